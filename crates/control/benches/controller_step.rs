@@ -1,0 +1,2 @@
+//! Benchmark (lands with its crate).
+fn main() {}

@@ -1,0 +1,1 @@
+//! Driver conformance kit (filled in by the HAL work).

@@ -1,0 +1,380 @@
+//! # servolab-hal
+//!
+//! The hardware abstraction between a servo controller and a motion card: the
+//! [`MotionCard`] trait, the plain data it carries ([`Capabilities`], [`CardConfig`],
+//! [`Feedback`], [`Command`], [`TickInfo`]), an error kind generic code can match on
+//! ([`ErrorKind`], embedded-hal style), and helpers every backend and user needs
+//! ([`EncoderUnwrapper`] for wrapping counters, [`DacSpec`] for DAC quantisation).
+//!
+//! The trait is shaped for a PCI card with counter, DAC and timer registers (the paper's
+//! rig used an EPCIO-6000) as much as for a network-attached card: everything crosses
+//! it as fixed-size plain data, nothing allocates, and no method assumes a simulator.
+//!
+//! ## For users (controller / runner authors)
+//! ```text
+//! card.configure(&cfg)?;   // checked against card.capabilities()
+//! card.enable()?;          // amplifiers on, outputs held at zero
+//! card.start()?;           // servo timer running
+//! loop {
+//!     let tick = card.wait_tick()?;  // blocks until the next servo period
+//!     card.read(&mut fb)?;           // raw encoder counters, amplifier-fault inputs
+//!     // ... controller ...
+//!     card.write(&cmd)?;             // latched, applied from the next tick
+//! }
+//! card.safe_state()?;      // always, on every exit path
+//! ```
+//! Errors report a [`ErrorKind`] through [`Error::kind`]; match on it to decide whether to
+//! stop (`Watchdog`, `AmplifierFault`, `EncoderFault`) or retry (`Timeout`).
+//!
+//! ## For driver authors
+//! See `docs/drivers.md` in the repository: what each method must guarantee, the timing
+//! contract of [`MotionCard::wait_tick`], error mapping, and how to run the
+//! [`conformance`] kit against real hardware.
+
+#![deny(missing_docs)]
+
+pub mod conformance;
+
+/// The most axes one card may expose through this trait.
+pub const MAX_AXES: usize = 8;
+
+/// What went wrong, in terms generic code can act on. Backends keep their own rich
+/// error type and map it onto one of these kinds.
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorKind {
+    /// The card did not answer in time (a missed interrupt, a lost network frame).
+    Timeout,
+    /// The link to the card failed (bus error, broken connection, bad checksum).
+    Communication,
+    /// An encoder channel reported a fault (broken line, counter error).
+    EncoderFault,
+    /// An amplifier reported a fault through its fault input.
+    AmplifierFault,
+    /// The card's watchdog expired: no command was written within the configured ticks.
+    Watchdog,
+    /// A command was written while the outputs were not enabled.
+    NotEnabled,
+    /// The call is not allowed in the card's current lifecycle state.
+    InvalidState,
+    /// The configuration does not fit the card's capabilities.
+    Config,
+    /// A command value was not acceptable (non-finite, wrong axis count).
+    InvalidCommand,
+    /// Anything else the backend cannot classify.
+    Other,
+}
+
+impl ErrorKind {
+    /// A stable lower-case name, as used in `summary.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorKind::Timeout => "timeout",
+            ErrorKind::Communication => "communication",
+            ErrorKind::EncoderFault => "encoder_fault",
+            ErrorKind::AmplifierFault => "amplifier_fault",
+            ErrorKind::Watchdog => "watchdog",
+            ErrorKind::NotEnabled => "not_enabled",
+            ErrorKind::InvalidState => "invalid_state",
+            ErrorKind::Config => "config",
+            ErrorKind::InvalidCommand => "invalid_command",
+            ErrorKind::Other => "other",
+        }
+    }
+}
+
+impl core::fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A backend error: any error type that can say which [`ErrorKind`] it is.
+pub trait Error: core::error::Error {
+    /// The kind of this error, for generic handling.
+    fn kind(&self) -> ErrorKind;
+}
+
+/// Lifecycle state of a card.
+///
+/// ```text
+/// Unconfigured --configure--> Configured --enable--> Enabled --start--> Running
+///       ^                        ^  |                   |                  |
+///       |                        |  +------disable------+------------------+
+///   (any state) --safe_state--> Configured (or Unconfigured if never configured)
+///   any fault --> Faulted --safe_state, reset_fault--> Configured
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CardState {
+    /// Opened, not configured: no output can be enabled.
+    Unconfigured,
+    /// Configured, amplifiers off, outputs zero.
+    Configured,
+    /// Amplifiers on, commands accepted, servo timer not yet running.
+    Enabled,
+    /// Amplifiers on and the servo timer running: `wait_tick` paces the loop.
+    Running,
+    /// A fault is latched: outputs zero, amplifiers off, until `reset_fault`.
+    Faulted,
+}
+
+/// What a card can do, reported before configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Capabilities {
+    /// Number of axes the card drives.
+    pub axes: usize,
+    /// Encoder counts per motor revolution, per axis (after quadrature decoding).
+    pub counts_per_rev: [u32; MAX_AXES],
+    /// Width of the hardware position counters in bits (1..=32); raw counts wrap modulo
+    /// `2^bits`. Use [`EncoderUnwrapper`] to turn them into a continuous count.
+    pub encoder_counter_bits: u8,
+    /// DAC resolution and range (the same for every axis).
+    pub dac: DacSpec,
+    /// Shortest servo period the card's timer supports, ns.
+    pub min_period_ns: u64,
+    /// Longest servo period the card's timer supports, ns.
+    pub max_period_ns: u64,
+    /// Longest watchdog the card supports, in ticks.
+    pub max_watchdog_ticks: u32,
+}
+
+/// The configuration a user asks of a card; checked against [`Capabilities`] by
+/// [`MotionCard::configure`], which refuses a mismatch with [`ErrorKind::Config`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CardConfig {
+    /// Number of axes to use (at most `Capabilities::axes`).
+    pub axes: usize,
+    /// Servo period, ns.
+    pub period_ns: u64,
+    /// Encoder counts per motor revolution expected per axis; must match the card.
+    pub counts_per_rev: [u32; MAX_AXES],
+    /// DAC the user expects; must match the card.
+    pub dac: DacSpec,
+    /// Ticks without a `write` after which the card zeroes its outputs and latches
+    /// [`ErrorKind::Watchdog`]. Motion cards commonly default to about 5 ms.
+    pub watchdog_ticks: u32,
+}
+
+/// DAC resolution and symmetric range.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DacSpec {
+    /// Resolution in bits (2..=24).
+    pub bits: u8,
+    /// Full scale: the DAC spans `[-range_v, +range_v]`, volts.
+    pub range_v: f64,
+}
+
+impl DacSpec {
+    /// Volts per DAC code, `range_v / 2^(bits-1)`: the step of a two's-complement DAC
+    /// whose codes span `-2^(bits-1) ..= 2^(bits-1)-1` (so `+range_v` itself saturates
+    /// one step below the rail).
+    pub fn lsb_v(&self) -> f64 {
+        self.range_v / f64::from(1u32 << (self.bits - 1))
+    }
+
+    /// Smallest and largest code.
+    pub fn code_limits(&self) -> (i32, i32) {
+        let half = 1i32 << (self.bits - 1);
+        (-half, half - 1)
+    }
+
+    /// The code a DAC writes for `volts`: rounded to the nearest step and saturated at
+    /// the rails. Non-finite input maps to code 0 (and should have been refused earlier).
+    pub fn code_for(&self, volts: f64) -> i32 {
+        if !volts.is_finite() {
+            return 0;
+        }
+        let (lo, hi) = self.code_limits();
+        let code = (volts / self.lsb_v()).round();
+        if code <= f64::from(lo) {
+            lo
+        } else if code >= f64::from(hi) {
+            hi
+        } else {
+            code as i32
+        }
+    }
+
+    /// Output voltage for a code.
+    pub fn volts_for(&self, code: i32) -> f64 {
+        f64::from(code) * self.lsb_v()
+    }
+
+    /// `volts` as the DAC actually outputs it (quantised and saturated).
+    pub fn quantise_v(&self, volts: f64) -> f64 {
+        self.volts_for(self.code_for(volts))
+    }
+
+    /// True when the spec is usable (bits in 2..=24, finite positive range).
+    pub fn is_valid(&self) -> bool {
+        (2..=24).contains(&self.bits) && self.range_v.is_finite() && self.range_v > 0.0
+    }
+}
+
+/// One servo tick as the card saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TickInfo {
+    /// Tick sequence number, strictly increasing from 1 after `start` (missed ticks
+    /// advance it too).
+    pub seq: u64,
+    /// Card timestamp of this tick, ns since `start`.
+    pub timestamp_ns: u64,
+    /// Configured period, ns.
+    pub nominal_period_ns: u64,
+    /// Time since the previous tick as the card measured it, ns.
+    pub measured_period_ns: u64,
+    /// Ticks missed since the previous `wait_tick` returned (0 when on time).
+    pub missed_ticks: u64,
+}
+
+/// Inputs sampled at a tick. Fixed-size, caller-owned: `read` fills it in place.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Feedback {
+    /// Number of valid axes in the arrays.
+    pub axes: usize,
+    /// Raw hardware position counters, modulo `2^encoder_counter_bits`.
+    pub raw_counts: [u32; MAX_AXES],
+    /// Amplifier-fault inputs (true = the drive reports a fault).
+    pub amp_fault: [bool; MAX_AXES],
+    /// The tick these samples belong to.
+    pub tick: TickInfo,
+}
+
+impl Default for Feedback {
+    fn default() -> Self {
+        Feedback {
+            axes: 0,
+            raw_counts: [0; MAX_AXES],
+            amp_fault: [false; MAX_AXES],
+            tick: TickInfo::default(),
+        }
+    }
+}
+
+/// Outputs to latch. The card applies them from the next tick on (zero-order hold).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Number of valid axes in the array.
+    pub axes: usize,
+    /// DAC voltage per axis (torque/current command to the drive), volts. The card
+    /// quantises to its DAC resolution and saturates at the rails.
+    pub dac_v: [f64; MAX_AXES],
+}
+
+impl Command {
+    /// All outputs zero for `axes` axes.
+    pub fn zero(axes: usize) -> Self {
+        Command {
+            axes,
+            dac_v: [0.0; MAX_AXES],
+        }
+    }
+}
+
+/// A motion card: encoders in, DAC commands out, paced by its servo timer.
+///
+/// Every method is non-allocating and must not panic. See the crate docs for the call
+/// order, and `docs/drivers.md` for each method's contract.
+pub trait MotionCard {
+    /// The backend's error type.
+    type Error: Error;
+
+    /// What the card can do. Callable in any state.
+    fn capabilities(&self) -> Capabilities;
+
+    /// Current lifecycle state.
+    fn state(&self) -> CardState;
+
+    /// Apply a configuration (Unconfigured or Configured -> Configured). Refuses a
+    /// configuration that does not fit [`MotionCard::capabilities`] with
+    /// [`ErrorKind::Config`], and any other state with [`ErrorKind::InvalidState`].
+    fn configure(&mut self, config: &CardConfig) -> Result<(), Self::Error>;
+
+    /// Switch the amplifiers on with zero output (Configured -> Enabled).
+    fn enable(&mut self) -> Result<(), Self::Error>;
+
+    /// Start the servo timer (Enabled -> Running); the first tick is one period later.
+    fn start(&mut self) -> Result<(), Self::Error>;
+
+    /// Block until the next servo tick (Running only). A real card waits for its timer
+    /// interrupt; a simulated card advances its plant by one period with the latched
+    /// command. Returns a latched fault (watchdog, amplifier, encoder) as an error.
+    fn wait_tick(&mut self) -> Result<TickInfo, Self::Error>;
+
+    /// Sample the inputs of the current tick into `feedback` (Enabled or Running).
+    fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error>;
+
+    /// Latch outputs for the next tick (Enabled or Running; otherwise
+    /// [`ErrorKind::NotEnabled`], and nothing is applied). Non-finite values are refused
+    /// with [`ErrorKind::InvalidCommand`]. Resets the watchdog.
+    fn write(&mut self, command: &Command) -> Result<(), Self::Error>;
+
+    /// Outputs to zero, amplifiers off, timer stopped (Enabled/Running -> Configured).
+    fn disable(&mut self) -> Result<(), Self::Error>;
+
+    /// Outputs to zero and amplifiers off, from any state, idempotent. A latched fault
+    /// stays latched. Implementations try every step even if one fails, and report the
+    /// first failure.
+    fn safe_state(&mut self) -> Result<(), Self::Error>;
+
+    /// Clear a latched fault (Faulted -> Configured). Outputs stay zero.
+    fn reset_fault(&mut self) -> Result<(), Self::Error>;
+}
+
+/// Turns a wrapping hardware counter into a continuous 64-bit count.
+///
+/// Correct as long as the counter moves less than half its range between two calls.
+#[derive(Debug, Clone, Copy)]
+pub struct EncoderUnwrapper {
+    bits: u8,
+    last_raw: u32,
+    count: i64,
+    primed: bool,
+}
+
+impl EncoderUnwrapper {
+    /// An unwrapper for a counter `bits` wide (clamped to 1..=32).
+    pub fn new(bits: u8) -> Self {
+        EncoderUnwrapper {
+            bits: bits.clamp(1, 32),
+            last_raw: 0,
+            count: 0,
+            primed: false,
+        }
+    }
+
+    /// Feed a raw counter value; returns the continuous count. The first value sets the
+    /// origin to the raw value read, sign-extended (so a counter that starts at 0 reads 0).
+    pub fn update(&mut self, raw: u32) -> i64 {
+        let shift = 32 - u32::from(self.bits);
+        if !self.primed {
+            self.primed = true;
+            self.last_raw = raw;
+            // sign-extend the first value so small negative positions read negative
+            self.count = i64::from(((raw << shift) as i32) >> shift);
+            return self.count;
+        }
+        let delta = ((raw.wrapping_sub(self.last_raw) << shift) as i32) >> shift;
+        self.last_raw = raw;
+        self.count += i64::from(delta);
+        self.count
+    }
+
+    /// The last continuous count.
+    pub fn count(&self) -> i64 {
+        self.count
+    }
+}
+
+/// Raw counter value for a continuous count, modulo `2^bits` (what a card reports).
+pub fn wrap_count(count: i64, bits: u8) -> u32 {
+    let bits = bits.clamp(1, 32);
+    let mask: u64 = if bits == 32 {
+        u64::from(u32::MAX)
+    } else {
+        (1u64 << bits) - 1
+    };
+    ((count as u64) & mask) as u32
+}

@@ -1,0 +1,67 @@
+//! # servolab-plant
+//!
+//! Plant dynamics for servolab: the "truth" the simulated motion card hosts, and the
+//! model equations (arm inertia matrix, LuGre friction) that controllers reuse as their
+//! nominal/identified models.
+//!
+//! * `Motor`: a single inertia with viscous friction and an external disturbance,
+//!   `J w' = tau - B w + d(t)`.
+//! * `TwoLinkArm`: the paper's horizontal two-link arm (Table 1), each joint driven by
+//!   a motor through a gear ratio `N` with the rotor inertia reflected as `N^2 J_rotor`,
+//!   and LuGre friction (Table 2) acting on the motor shaft.
+//! * `lugre`: the LuGre friction model with a bristle update that stays bounded for
+//!   stiff parameter sets.
+//! * `rk4`: the fixed-step integrator.
+//!
+//! Everything is SI (rad, rad/s, N m, kg m^2, s). Nothing here allocates per step, reads
+//! a clock, does I/O, or panics on finite input.
+//!
+//! ## The boundary every plant shares
+//! A [`Plant`] is advanced by one control period with the motor-shaft torques held
+//! constant (zero-order hold). It exposes the motor-shaft angle (what an encoder on the
+//! motor sees) and the true joint state (for evaluation only).
+
+#![deny(missing_docs)]
+
+// Modules land with the plant work (issue 2):
+// pub mod arm; pub mod disturbance; pub mod lugre; pub mod motor; pub mod rk4;
+
+/// The most axes any plant in this crate has (the two-link arm).
+pub const MAX_AXES: usize = 2;
+
+/// A plant that a simulated card can host.
+///
+/// Axis `i` is one motor (and, for the arm, the joint it drives through gear ratio
+/// `gear_ratio(i)`). Inputs are motor-shaft torques; the plant reflects them to the
+/// joint (`tau_joint = N tau_motor`).
+pub trait Plant {
+    /// Number of axes (motors).
+    fn axes(&self) -> usize;
+
+    /// Advance the plant by `dt_s` seconds with `motor_torque_nm[i]` applied to motor `i`
+    /// for the whole interval (zero-order hold). `motor_torque_nm.len()` must equal
+    /// [`Plant::axes`]; extra entries are ignored and missing ones are taken as zero.
+    /// Uses the plant's configured number of RK4 sub-steps.
+    fn advance(&mut self, dt_s: f64, motor_torque_nm: &[f64]);
+
+    /// Simulated time since construction, seconds.
+    fn time_s(&self) -> f64;
+
+    /// Motor-shaft angle of axis `i`, rad (`N q_i` for a geared joint).
+    fn motor_angle_rad(&self, axis: usize) -> f64;
+
+    /// True joint angle of axis `i`, rad. Evaluation only: a controller never reads it.
+    fn joint_position_rad(&self, axis: usize) -> f64;
+
+    /// True joint velocity of axis `i`, rad/s. Evaluation only.
+    fn joint_velocity_rad_s(&self, axis: usize) -> f64;
+
+    /// Gear ratio `N` of axis `i` (motor rad per joint rad); 1 for a direct drive.
+    fn gear_ratio(&self, axis: usize) -> f64;
+
+    /// Friction torque currently acting at joint `i` (joint side), N m. Evaluation only.
+    fn friction_torque_nm(&self, axis: usize) -> f64;
+
+    /// External disturbance torque at joint `i` at the current time, N m. Evaluation only.
+    fn disturbance_torque_nm(&self, axis: usize) -> f64;
+}

@@ -1,0 +1,4 @@
+//! The `servolab` command-line tool.
+fn main() {
+    println!("servolab: under construction");
+}

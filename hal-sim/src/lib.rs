@@ -1,0 +1,4 @@
+//! # servolab-hal-sim
+//!
+//! A simulated EPCIO-style motion card (under construction).
+#![deny(missing_docs)]

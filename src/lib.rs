@@ -1,0 +1,2 @@
+//! Shared support for servolab's workspace-level integration tests (in `tests/`).
+#![deny(missing_docs)]
