@@ -23,8 +23,19 @@
 
 #![deny(missing_docs)]
 
-// Modules land with the plant work (issue 2):
-// pub mod arm; pub mod disturbance; pub mod lugre; pub mod motor; pub mod rk4;
+pub mod arm;
+pub mod disturbance;
+mod error;
+pub mod lugre;
+pub mod motor;
+pub mod rk4;
+
+pub use arm::{ArmParams, DriveParams, Elbow, KinematicsError, LinkParams, TwoLinkArm};
+pub use disturbance::{Disturbance, DisturbanceSource, DisturbanceTerm, MAX_DISTURBANCE_TERMS};
+pub use error::PlantError;
+pub use lugre::{LuGre, LuGreParams, Stribeck};
+pub use motor::{Motor, MotorParams};
+pub use rk4::rk4_step;
 
 /// The most axes any plant in this crate has (the two-link arm).
 pub const MAX_AXES: usize = 2;

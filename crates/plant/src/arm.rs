@@ -1,0 +1,614 @@
+//! The paper's horizontal two-link planar arm (Table 1), each joint driven by a motor
+//! through a gear ratio `N`, with LuGre friction on the motor shafts.
+//!
+//! ## Model (joint side, SI)
+//! ```text
+//! M(q) q'' + C(q, q') q' + F(q', z) = tau_joint + d(t),   tau_joint,i = N_i tau_motor,i
+//! M11 = I1 + m1 lc1^2 + I2 + m2 (l1^2 + lc2^2 + 2 l1 lc2 cos q2) + N1^2 Jr1
+//! M12 = M21 = I2 + m2 (lc2^2 + l1 lc2 cos q2)
+//! M22 = I2 + m2 lc2^2 + N2^2 Jr2
+//! h = m2 l1 lc2 sin q2
+//! C = [[-h q2', -h (q1' + q2')], [h q1', 0]]          (M' - 2C is skew-symmetric)
+//! F_i = N_i F_LuGre,i(v_i, z_i),  v_i = N_i q_i'     (friction acts on the motor shaft)
+//! ```
+//! `q1` is the angle of link 1 from the base x axis, `q2` the angle of link 2 relative
+//! to link 1 (both counter-clockwise). The plane is horizontal: no gravity. The
+//! reflected rotor inertia `N^2 Jr` is added on the diagonal only (the usual
+//! gear-drive simplification: the rotor's own rotation with the link it sits on,
+//! `Jr q'`, is neglected against `N^2 Jr`, a factor `N^2 = 2500` smaller). Motor masses
+//! are taken to be inside Table 1's link data.
+//!
+//! ## Integration
+//! State `[q1, q2, q1', q2']` by RK4 with `substeps` steps per `advance`; the bristle
+//! states `z` are part of the plant state but advanced by the exact exponential update
+//! of [`crate::lugre`] once per sub-step with the motor velocity held at its sub-step
+//! start value. Over the sub-step the bristle friction `sigma0 mean(z) + sigma1 mean(z')`
+//! is a constant input to RK4, while the viscous part `N^2 sigma2 q'` is evaluated at
+//! each RK4 stage. Sine/step disturbances are evaluated at the stage times, random ones
+//! held per `advance`. Why not `z` inside RK4: with a stiff set (sigma0 = 1e5 N m/rad)
+//! the bristle eigenvalue `sigma0 |v| / s(v)` is ~1e8 1/s and RK4 would need sub-steps
+//! of ~10 ns; the exponential update is stable at any step and keeps `|z| <= Fs/sigma0`.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::Plant;
+use crate::disturbance::{Disturbance, DisturbanceSource};
+use crate::error::{PlantError, check_finite, check_non_negative, check_positive};
+use crate::lugre::{LuGre, LuGreParams};
+use crate::rk4::rk4_step;
+
+/// Geometry and mass of one link.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkParams {
+    /// Joint-to-joint (or joint-to-tool) length, m. `> 0`.
+    pub length_m: f64,
+    /// Mass, kg. `>= 0`.
+    pub mass_kg: f64,
+    /// Distance of the centre of mass from the link's proximal joint, along the link, m.
+    pub com_m: f64,
+    /// Inertia about the centre of mass (axis normal to the plane), kg m^2. `>= 0`.
+    pub inertia_kg_m2: f64,
+}
+
+impl LinkParams {
+    /// Table 1, link 1: 0.24 m, 2.35 kg, COM 0.1557 m, 0.01238 kg m^2.
+    pub fn paper_link1() -> Self {
+        Self {
+            length_m: 0.24,
+            mass_kg: 2.35,
+            com_m: 0.1557,
+            inertia_kg_m2: 0.01238,
+        }
+    }
+
+    /// Table 1, link 2: 0.16 m, 0.751 kg, COM 0.0981 m, 0.00187 kg m^2.
+    pub fn paper_link2() -> Self {
+        Self {
+            length_m: 0.16,
+            mass_kg: 0.751,
+            com_m: 0.0981,
+            inertia_kg_m2: 0.00187,
+        }
+    }
+
+    /// Check every field; the error names the field.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        check_positive("length_m", self.length_m)?;
+        check_non_negative("mass_kg", self.mass_kg)?;
+        check_finite("com_m", self.com_m)?;
+        check_non_negative("inertia_kg_m2", self.inertia_kg_m2)
+    }
+}
+
+/// The drive of one joint: motor rotor and transmission (and the motor-side friction).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveParams {
+    /// Gear ratio `N`, motor rad per joint rad. `> 0` (1 = direct drive).
+    pub gear_ratio: f64,
+    /// Motor rotor inertia `Jr`, kg m^2 (motor side). `>= 0`. Reflected as `N^2 Jr`.
+    pub rotor_inertia_kg_m2: f64,
+    /// LuGre friction on the MOTOR shaft (motor-side units), or none. At the joint it
+    /// is `N F(N q')`.
+    #[serde(default)]
+    pub friction: Option<LuGreParams>,
+}
+
+impl DriveParams {
+    /// Joint 1: N = 50, MHMD042 (400 W) rotor 0.67e-4 kg m^2, Table 2 joint-1 friction.
+    pub fn paper_joint1() -> Self {
+        Self {
+            gear_ratio: 50.0,
+            rotor_inertia_kg_m2: 0.67e-4,
+            friction: Some(LuGreParams::paper_joint1()),
+        }
+    }
+
+    /// Joint 2: N = 50, MHMD022 (200 W) rotor 0.42e-4 kg m^2, Table 2 joint-2 friction.
+    pub fn paper_joint2() -> Self {
+        Self {
+            gear_ratio: 50.0,
+            rotor_inertia_kg_m2: 0.42e-4,
+            friction: Some(LuGreParams::paper_joint2()),
+        }
+    }
+
+    /// Check every field; the error names the field.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        check_positive("gear_ratio", self.gear_ratio)?;
+        check_non_negative("rotor_inertia_kg_m2", self.rotor_inertia_kg_m2)?;
+        if let Some(f) = &self.friction {
+            f.validate().map_err(|e| e.within("friction"))?;
+        }
+        Ok(())
+    }
+
+    /// Reflected rotor inertia at the joint, `N^2 Jr`, kg m^2.
+    pub fn reflected_inertia_kg_m2(&self) -> f64 {
+        self.gear_ratio * self.gear_ratio * self.rotor_inertia_kg_m2
+    }
+}
+
+/// Which of the two inverse-kinematics solutions to take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Elbow {
+    /// `q2 <= 0`: reaching along +x, the elbow lies above the base-tool line.
+    Up,
+    /// `q2 >= 0`: reaching along +x, the elbow lies below the base-tool line.
+    Down,
+}
+
+impl Elbow {
+    /// The elbow configuration a joint angle `q2_rad` belongs to (`q2 = 0` counts as Down).
+    pub fn of(q2_rad: f64) -> Self {
+        if q2_rad < 0.0 { Elbow::Up } else { Elbow::Down }
+    }
+}
+
+/// Inverse kinematics failed.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+#[non_exhaustive]
+pub enum KinematicsError {
+    /// The point is outside the annulus the tool can reach.
+    #[error(
+        "point at {distance_m} m from the base is unreachable (reach {min_reach_m}..{max_reach_m} m)"
+    )]
+    Unreachable {
+        /// Distance of the target from the base, m.
+        distance_m: f64,
+        /// Smallest reachable distance `|l1 - l2|`, m.
+        min_reach_m: f64,
+        /// Largest reachable distance `l1 + l2`, m.
+        max_reach_m: f64,
+    },
+    /// A target coordinate is NaN or infinite.
+    #[error("target point is not finite")]
+    NonFinite,
+}
+
+/// Parameters of the whole arm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmParams {
+    /// Links 1 (base) and 2 (tool).
+    pub links: [LinkParams; 2],
+    /// Drives of joints 1 and 2.
+    pub drives: [DriveParams; 2],
+}
+
+/// Inertia constants of the arm: `M11 = a + 2 b cos q2`, `M12 = d + b cos q2`,
+/// `M22 = e` (rotor inertias included), `h = b sin q2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct InertiaConsts {
+    a: f64,
+    b: f64,
+    d: f64,
+    e: f64,
+}
+
+impl ArmParams {
+    /// The paper's arm (Table 1) with this project's transmission: N = 50 on both joints,
+    /// rotor inertias 0.67e-4 (joint 1, MHMD042) and 0.42e-4 kg m^2 (joint 2, MHMD022),
+    /// Table 2 friction on the motor shafts.
+    pub fn paper() -> Self {
+        Self {
+            links: [LinkParams::paper_link1(), LinkParams::paper_link2()],
+            drives: [DriveParams::paper_joint1(), DriveParams::paper_joint2()],
+        }
+    }
+
+    /// The same arm without friction (for energy checks and nominal models).
+    pub fn without_friction(mut self) -> Self {
+        self.drives[0].friction = None;
+        self.drives[1].friction = None;
+        self
+    }
+
+    /// Check every field; the error names the field, e.g. `links[1].mass_kg`.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        for (i, l) in self.links.iter().enumerate() {
+            l.validate().map_err(|e| e.within(&format!("links[{i}]")))?;
+        }
+        for (i, d) in self.drives.iter().enumerate() {
+            d.validate()
+                .map_err(|e| e.within(&format!("drives[{i}]")))?;
+        }
+        // M(q) must be positive definite for every q2 (the q2 = 0 and pi extremes are
+        // the worst case of the determinant, which is monotone in cos^2 q2).
+        let k = self.inertia_consts();
+        for c2 in [1.0_f64, -1.0, 0.0] {
+            let m11 = k.a + 2.0 * k.b * c2;
+            let m12 = k.d + k.b * c2;
+            let det = m11 * k.e - m12 * m12;
+            if !(m11 > 0.0 && det > 0.0) {
+                return Err(PlantError::invalid(
+                    "links",
+                    format!(
+                        "the mass matrix is not positive definite (M11 = {m11}, det = {det} at cos q2 = {c2}); give the links or rotors inertia"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn inertia_consts(&self) -> InertiaConsts {
+        let [l1, l2] = &self.links;
+        let b = l2.mass_kg * l1.length_m * l2.com_m;
+        let d = l2.inertia_kg_m2 + l2.mass_kg * l2.com_m * l2.com_m;
+        let a = l1.inertia_kg_m2
+            + l1.mass_kg * l1.com_m * l1.com_m
+            + d
+            + l2.mass_kg * l1.length_m * l1.length_m
+            + self.drives[0].reflected_inertia_kg_m2();
+        let e = d + self.drives[1].reflected_inertia_kg_m2();
+        InertiaConsts { a, b, d, e }
+    }
+
+    /// Joint-side mass matrix `M(q)`, kg m^2, including the reflected rotor inertia
+    /// `N^2 Jr` on the diagonal.
+    pub fn mass_matrix(&self, q_rad: [f64; 2]) -> [[f64; 2]; 2] {
+        let k = self.inertia_consts();
+        let c2 = q_rad[1].cos();
+        let m12 = k.d + k.b * c2;
+        [[k.a + 2.0 * k.b * c2, m12], [m12, k.e]]
+    }
+
+    /// Coriolis/centrifugal matrix `C(q, q')`, N m s/rad, the Christoffel form (so that
+    /// `M' - 2C` is skew-symmetric).
+    pub fn coriolis_matrix(&self, q_rad: [f64; 2], qd_rad_s: [f64; 2]) -> [[f64; 2]; 2] {
+        let h = self.inertia_consts().b * q_rad[1].sin();
+        [
+            [-h * qd_rad_s[1], -h * (qd_rad_s[0] + qd_rad_s[1])],
+            [h * qd_rad_s[0], 0.0],
+        ]
+    }
+
+    /// Joint accelerations `q'' = M^-1 (tau - C q')`, rad/s^2, without friction or
+    /// disturbance. `tau_joint_nm` are joint-side torques.
+    pub fn forward_dynamics(
+        &self,
+        q_rad: [f64; 2],
+        qd_rad_s: [f64; 2],
+        tau_joint_nm: [f64; 2],
+    ) -> [f64; 2] {
+        let k = self.inertia_consts();
+        let (s2, c2) = q_rad[1].sin_cos();
+        accel(&k, s2, c2, qd_rad_s, tau_joint_nm)
+    }
+
+    /// Kinetic energy `q'^T M q' / 2`, J.
+    pub fn kinetic_energy_j(&self, q_rad: [f64; 2], qd_rad_s: [f64; 2]) -> f64 {
+        let m = self.mass_matrix(q_rad);
+        let [w1, w2] = qd_rad_s;
+        0.5 * (m[0][0] * w1 * w1 + 2.0 * m[0][1] * w1 * w2 + m[1][1] * w2 * w2)
+    }
+
+    /// Tool point `[x_m, y_m]` (end of link 2), base joint at the origin.
+    pub fn forward_kinematics(&self, q_rad: [f64; 2]) -> [f64; 2] {
+        let (l1, l2) = (self.links[0].length_m, self.links[1].length_m);
+        let (s1, c1) = q_rad[0].sin_cos();
+        let (s12, c12) = (q_rad[0] + q_rad[1]).sin_cos();
+        [l1 * c1 + l2 * c12, l1 * s1 + l2 * s12]
+    }
+
+    /// Jacobian `d(x, y)/d(q1, q2)` of the tool point, m/rad (row = coordinate).
+    pub fn jacobian(&self, q_rad: [f64; 2]) -> [[f64; 2]; 2] {
+        let (l1, l2) = (self.links[0].length_m, self.links[1].length_m);
+        let (s1, c1) = q_rad[0].sin_cos();
+        let (s12, c12) = (q_rad[0] + q_rad[1]).sin_cos();
+        [
+            [-l1 * s1 - l2 * s12, -l2 * s12],
+            [l1 * c1 + l2 * c12, l2 * c12],
+        ]
+    }
+
+    /// Reachable distances from the base, `(|l1 - l2|, l1 + l2)`, m.
+    pub fn reach_m(&self) -> (f64, f64) {
+        let (l1, l2) = (self.links[0].length_m, self.links[1].length_m);
+        ((l1 - l2).abs(), l1 + l2)
+    }
+
+    /// Joint angles placing the tool at `p_m = [x, y]`, with the chosen elbow.
+    /// `q1` in `(-pi, pi]`, `q2` in `[-pi, pi]` (sign fixed by `elbow`).
+    /// Points outside the reachable annulus (beyond a 1e-12 relative rounding margin,
+    /// which is clamped onto the boundary) give [`KinematicsError::Unreachable`].
+    pub fn inverse_kinematics(
+        &self,
+        p_m: [f64; 2],
+        elbow: Elbow,
+    ) -> Result<[f64; 2], KinematicsError> {
+        let [x, y] = p_m;
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(KinematicsError::NonFinite);
+        }
+        let (l1, l2) = (self.links[0].length_m, self.links[1].length_m);
+        let r2 = x * x + y * y;
+        // Law of cosines for the elbow angle.
+        let cos_q2 = (r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
+        const MARGIN: f64 = 1e-12;
+        if cos_q2.is_nan() || cos_q2.abs() > 1.0 + MARGIN {
+            let (min_reach_m, max_reach_m) = self.reach_m();
+            return Err(KinematicsError::Unreachable {
+                distance_m: r2.sqrt(),
+                min_reach_m,
+                max_reach_m,
+            });
+        }
+        let cos_q2 = cos_q2.clamp(-1.0, 1.0);
+        let sin_abs = (1.0 - cos_q2 * cos_q2).max(0.0).sqrt();
+        let sin_q2 = match elbow {
+            Elbow::Down => sin_abs,
+            Elbow::Up => -sin_abs,
+        };
+        let q2 = sin_q2.atan2(cos_q2);
+        let q1 = y.atan2(x) - (l2 * sin_q2).atan2(l1 + l2 * cos_q2);
+        Ok([wrap_pi(q1), q2])
+    }
+}
+
+/// Wrap an angle into `(-pi, pi]`.
+fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let w = a - TAU * ((a + PI) / TAU).floor();
+    if w <= -PI { w + TAU } else { w }
+}
+
+/// `M^-1 (tau - C q')` with the 2x2 inverse written out (no allocation, no library).
+#[inline(always)]
+fn accel(k: &InertiaConsts, s2: f64, c2: f64, qd: [f64; 2], tau: [f64; 2]) -> [f64; 2] {
+    let m11 = k.a + 2.0 * k.b * c2;
+    let m12 = k.d + k.b * c2;
+    let m22 = k.e;
+    let h = k.b * s2;
+    // tau - C q' = tau + [h (2 q1' q2' + q2'^2), -h q1'^2]
+    let r1 = tau[0] + h * qd[1] * (2.0 * qd[0] + qd[1]);
+    let r2 = tau[1] - h * qd[0] * qd[0];
+    let inv_det = 1.0 / (m11 * m22 - m12 * m12);
+    [
+        (m22 * r1 - m12 * r2) * inv_det,
+        (m11 * r2 - m12 * r1) * inv_det,
+    ]
+}
+
+/// The two-link arm plant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TwoLinkArm {
+    params: ArmParams,
+    k: InertiaConsts,
+    gear: [f64; 2],
+    /// Joint-side viscous coefficient `N^2 sigma2`, N m s/rad.
+    viscous_joint: [f64; 2],
+    friction: [Option<LuGre>; 2],
+    disturbance: [DisturbanceSource; 2],
+    any_disturbance: bool,
+    substeps: u32,
+    time_s: f64,
+    q_rad: [f64; 2],
+    qd_rad_s: [f64; 2],
+    non_finite_inputs: u64,
+}
+
+impl TwoLinkArm {
+    /// Default RK4 sub-steps per `advance`: 4, i.e. 250 us at the 1 kHz loop. With the
+    /// paper's parameters the fastest mode (the LuGre bristle spring `N^2 sigma0` on the
+    /// joint inertia, ~40 rad/s; the `N^2 sigma1` damping, ~100 1/s) is resolved to
+    /// `w h` ~ 0.03.
+    pub const DEFAULT_SUBSTEPS: u32 = 4;
+
+    /// An arm at rest at `q = 0`, relaxed bristles. `disturbance[i]` acts at joint `i`.
+    pub fn new(
+        params: ArmParams,
+        disturbance: [Disturbance; 2],
+        substeps: u32,
+    ) -> Result<Self, PlantError> {
+        params.validate()?;
+        if substeps == 0 {
+            return Err(PlantError::invalid("substeps", "must be >= 1, got 0"));
+        }
+        let d0 = DisturbanceSource::new(disturbance[0]).map_err(|e| e.within("disturbance[0]"))?;
+        let d1 = DisturbanceSource::new(disturbance[1]).map_err(|e| e.within("disturbance[1]"))?;
+        let gear = [params.drives[0].gear_ratio, params.drives[1].gear_ratio];
+        let visc = |i: usize| {
+            params.drives[i]
+                .friction
+                .map_or(0.0, |f| gear[i] * gear[i] * f.sigma2_nm_s_per_rad)
+        };
+        Ok(Self {
+            params,
+            k: params.inertia_consts(),
+            gear,
+            viscous_joint: [visc(0), visc(1)],
+            friction: [
+                params.drives[0].friction.map(LuGre::new),
+                params.drives[1].friction.map(LuGre::new),
+            ],
+            any_disturbance: !(d0.is_none() && d1.is_none()),
+            disturbance: [d0, d1],
+            substeps,
+            time_s: 0.0,
+            q_rad: [0.0; 2],
+            qd_rad_s: [0.0; 2],
+            non_finite_inputs: 0,
+        })
+    }
+
+    /// Set joint angles (rad) and velocities (rad/s); bristle states are kept.
+    /// Ignored if any value is non-finite.
+    pub fn set_state(&mut self, q_rad: [f64; 2], qd_rad_s: [f64; 2]) {
+        if q_rad.iter().chain(&qd_rad_s).all(|v| v.is_finite()) {
+            self.q_rad = q_rad;
+            self.qd_rad_s = qd_rad_s;
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ArmParams {
+        &self.params
+    }
+
+    /// RK4 sub-steps per `advance`.
+    pub fn substeps(&self) -> u32 {
+        self.substeps
+    }
+
+    /// Joint angles, rad.
+    pub fn q_rad(&self) -> [f64; 2] {
+        self.q_rad
+    }
+
+    /// Joint velocities, rad/s.
+    pub fn qd_rad_s(&self) -> [f64; 2] {
+        self.qd_rad_s
+    }
+
+    /// True tool point `[x_m, y_m]`. Evaluation only.
+    pub fn tool_position_m(&self) -> [f64; 2] {
+        self.params.forward_kinematics(self.q_rad)
+    }
+
+    /// Bristle deflection of axis `axis`, rad on the MOTOR shaft (0 without friction or
+    /// for an axis out of range).
+    pub fn bristle_z_rad(&self, axis: usize) -> f64 {
+        self.friction
+            .get(axis)
+            .and_then(|f| f.as_ref())
+            .map_or(0.0, LuGre::z_rad)
+    }
+
+    /// Set the bristle deflection of `axis`, rad (motor shaft; clamped to `+-Fs/sigma0`).
+    pub fn set_bristle_z_rad(&mut self, axis: usize, z_rad: f64) {
+        if let Some(Some(f)) = self.friction.get_mut(axis) {
+            f.set_z_rad(z_rad);
+        }
+    }
+
+    /// How many `advance` calls got a non-finite torque (applied as 0), a non-finite or
+    /// non-positive `dt` (ignored), or produced a non-finite state (step rejected, state
+    /// kept). Non-zero means the caller has a bug.
+    pub fn non_finite_inputs(&self) -> u64 {
+        self.non_finite_inputs
+    }
+}
+
+impl Plant for TwoLinkArm {
+    fn axes(&self) -> usize {
+        2
+    }
+
+    fn advance(&mut self, dt_s: f64, motor_torque_nm: &[f64]) {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            self.non_finite_inputs += 1;
+            return;
+        }
+        let mut tau_joint = [0.0; 2];
+        for (i, t) in tau_joint.iter_mut().enumerate() {
+            let tm = motor_torque_nm.get(i).copied().unwrap_or(0.0);
+            if tm.is_finite() {
+                *t = self.gear[i] * tm;
+            } else {
+                self.non_finite_inputs += 1;
+            }
+        }
+        let h = dt_s / f64::from(self.substeps);
+        let t0 = self.time_s;
+        let mut x = [
+            self.q_rad[0],
+            self.q_rad[1],
+            self.qd_rad_s[0],
+            self.qd_rad_s[1],
+        ];
+        let mut friction = self.friction;
+        for step in 0..self.substeps {
+            // Bristle friction for this sub-step, motor velocity held at its start value.
+            let mut bristle_joint = [0.0; 2];
+            for i in 0..2 {
+                if let Some(f) = &mut friction[i] {
+                    let v_motor = self.gear[i] * x[2 + i];
+                    bristle_joint[i] = self.gear[i] * f.step_bristle_nm(v_motor, h);
+                }
+            }
+            let base = [
+                tau_joint[0] - bristle_joint[0],
+                tau_joint[1] - bristle_joint[1],
+            ];
+            let k = &self.k;
+            let visc = self.viscous_joint;
+            let dist = &self.disturbance;
+            let any_d = self.any_disturbance;
+            x = rk4_step(
+                |t, x| {
+                    let qd = [x[2], x[3]];
+                    let mut tau = [base[0] - visc[0] * qd[0], base[1] - visc[1] * qd[1]];
+                    if any_d {
+                        tau[0] += dist[0].torque_nm(t);
+                        tau[1] += dist[1].torque_nm(t);
+                    }
+                    let (s2, c2) = x[1].sin_cos();
+                    let a = accel(k, s2, c2, qd, tau);
+                    [qd[0], qd[1], a[0], a[1]]
+                },
+                t0 + f64::from(step) * h,
+                &x,
+                h,
+            );
+        }
+        let ok = x.iter().all(|v| v.is_finite())
+            && friction
+                .iter()
+                .all(|f| f.as_ref().is_none_or(|f| f.z_rad().is_finite()));
+        if ok {
+            self.q_rad = [x[0], x[1]];
+            self.qd_rad_s = [x[2], x[3]];
+            self.friction = friction;
+        } else {
+            self.non_finite_inputs += 1;
+        }
+        self.time_s = t0 + dt_s;
+        for d in &mut self.disturbance {
+            d.end_tick(dt_s);
+        }
+    }
+
+    fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    fn motor_angle_rad(&self, axis: usize) -> f64 {
+        if axis < 2 {
+            self.gear[axis] * self.q_rad[axis]
+        } else {
+            0.0
+        }
+    }
+
+    fn joint_position_rad(&self, axis: usize) -> f64 {
+        self.q_rad.get(axis).copied().unwrap_or(0.0)
+    }
+
+    fn joint_velocity_rad_s(&self, axis: usize) -> f64 {
+        self.qd_rad_s.get(axis).copied().unwrap_or(0.0)
+    }
+
+    fn gear_ratio(&self, axis: usize) -> f64 {
+        self.gear.get(axis).copied().unwrap_or(1.0)
+    }
+
+    /// Joint-side LuGre friction at the current state, `N F(N q', z)` (positive when it
+    /// opposes positive motion).
+    fn friction_torque_nm(&self, axis: usize) -> f64 {
+        match self.friction.get(axis) {
+            Some(Some(f)) => self.gear[axis] * f.friction_nm(self.gear[axis] * self.qd_rad_s[axis]),
+            _ => 0.0,
+        }
+    }
+
+    fn disturbance_torque_nm(&self, axis: usize) -> f64 {
+        self.disturbance
+            .get(axis)
+            .map_or(0.0, |d| d.torque_nm(self.time_s))
+    }
+}

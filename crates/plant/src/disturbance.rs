@@ -1,0 +1,391 @@
+//! Deterministic external torque `d(t)` acting at a joint (or the motor load).
+//!
+//! [`Disturbance`] is the configuration (plain `Copy` data); a plant turns it into a
+//! [`DisturbanceSource`] that owns whatever state a term needs (the random generator)
+//! and is evaluated without allocation.
+//!
+//! * Deterministic terms (`Sine`, `Step`) are pure functions of time and are evaluated
+//!   at the RK4 stage times, so the integrator sees them as smooth inputs.
+//! * `Random` is band-limited noise: unit Gaussian white noise (own splitmix64 PRNG,
+//!   Box-Muller) through a first-order low-pass with corner `bandwidth_hz`, discretised
+//!   exactly: `x_{k+1} = a x_k + sqrt(1 - a^2) std w_k`, `a = exp(-2 pi f_c dt)`. That
+//!   keeps the stationary standard deviation at exactly `std_nm` for any `dt`, and the
+//!   process starts in its stationary distribution (no start-up transient). Its value is
+//!   HELD over each plant `advance` (one control tick) and updated after it, so a given
+//!   seed and tick sequence gives the same torque sequence bit for bit.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PlantError, check_finite, check_non_negative, check_positive};
+
+/// Most terms a [`Disturbance::Sum`] can hold.
+pub const MAX_DISTURBANCE_TERMS: usize = 4;
+
+/// One elementary disturbance term (the building block of [`Disturbance::Sum`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DisturbanceTerm {
+    /// No torque.
+    #[default]
+    None,
+    /// `A sin(2 pi f t + phase)`.
+    Sine {
+        /// Amplitude `A`, N m.
+        amplitude_nm: f64,
+        /// Frequency `f`, Hz.
+        frequency_hz: f64,
+        /// Phase at `t = 0`, rad.
+        phase_rad: f64,
+    },
+    /// `A` for `t >= start`, else 0.
+    Step {
+        /// Step height `A`, N m.
+        amplitude_nm: f64,
+        /// Time of the step, s.
+        start_s: f64,
+    },
+    /// Band-limited Gaussian noise (first-order low-pass of white noise), held per tick.
+    Random {
+        /// Stationary standard deviation, N m.
+        std_nm: f64,
+        /// Corner frequency of the first-order filter, Hz.
+        bandwidth_hz: f64,
+        /// PRNG seed; equal seeds give identical sequences.
+        seed: u64,
+    },
+}
+
+/// External torque acting at a joint, N m. Configuration only; see [`DisturbanceSource`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Disturbance {
+    /// No torque.
+    #[default]
+    None,
+    /// `A sin(2 pi f t + phase)` (the paper's motor case: 15 N m at 10 or 80 Hz).
+    Sine {
+        /// Amplitude `A`, N m.
+        amplitude_nm: f64,
+        /// Frequency `f`, Hz.
+        frequency_hz: f64,
+        /// Phase at `t = 0`, rad.
+        phase_rad: f64,
+    },
+    /// `A` for `t >= start`, else 0.
+    Step {
+        /// Step height `A`, N m.
+        amplitude_nm: f64,
+        /// Time of the step, s.
+        start_s: f64,
+    },
+    /// Band-limited Gaussian noise (first-order low-pass of white noise), held per tick.
+    Random {
+        /// Stationary standard deviation, N m.
+        std_nm: f64,
+        /// Corner frequency of the first-order filter, Hz.
+        bandwidth_hz: f64,
+        /// PRNG seed; equal seeds give identical sequences.
+        seed: u64,
+    },
+    /// Sum of up to [`MAX_DISTURBANCE_TERMS`] terms (unused slots `None`). In a config
+    /// file, give a list of 1 to 4 terms; missing slots are filled with `None`.
+    Sum {
+        /// The terms.
+        #[serde(with = "terms_serde")]
+        terms: [DisturbanceTerm; MAX_DISTURBANCE_TERMS],
+    },
+}
+
+impl Disturbance {
+    /// A sine `A sin(2 pi f t)` with zero phase.
+    pub fn sine(amplitude_nm: f64, frequency_hz: f64) -> Self {
+        Disturbance::Sine {
+            amplitude_nm,
+            frequency_hz,
+            phase_rad: 0.0,
+        }
+    }
+
+    /// A sum of the given terms; `Err` if there are more than [`MAX_DISTURBANCE_TERMS`].
+    pub fn sum(terms: &[DisturbanceTerm]) -> Result<Self, PlantError> {
+        if terms.len() > MAX_DISTURBANCE_TERMS {
+            return Err(PlantError::invalid(
+                "terms",
+                format!("at most {MAX_DISTURBANCE_TERMS} terms, got {}", terms.len()),
+            ));
+        }
+        let mut t = [DisturbanceTerm::None; MAX_DISTURBANCE_TERMS];
+        t[..terms.len()].copy_from_slice(terms);
+        Ok(Disturbance::Sum { terms: t })
+    }
+
+    /// The elementary terms (padded with `None`).
+    pub fn terms(&self) -> [DisturbanceTerm; MAX_DISTURBANCE_TERMS] {
+        let mut t = [DisturbanceTerm::None; MAX_DISTURBANCE_TERMS];
+        t[0] = match *self {
+            Disturbance::None => DisturbanceTerm::None,
+            Disturbance::Sine {
+                amplitude_nm,
+                frequency_hz,
+                phase_rad,
+            } => DisturbanceTerm::Sine {
+                amplitude_nm,
+                frequency_hz,
+                phase_rad,
+            },
+            Disturbance::Step {
+                amplitude_nm,
+                start_s,
+            } => DisturbanceTerm::Step {
+                amplitude_nm,
+                start_s,
+            },
+            Disturbance::Random {
+                std_nm,
+                bandwidth_hz,
+                seed,
+            } => DisturbanceTerm::Random {
+                std_nm,
+                bandwidth_hz,
+                seed,
+            },
+            Disturbance::Sum { terms } => return terms,
+        };
+        t
+    }
+
+    /// Check every term; the error names the field.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        let multi = matches!(self, Disturbance::Sum { .. });
+        for (i, term) in self.terms().iter().enumerate() {
+            let r = validate_term(term);
+            if let Err(e) = r {
+                return Err(if multi {
+                    e.within(&format!("terms[{i}]"))
+                } else {
+                    e
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+fn validate_term(t: &DisturbanceTerm) -> Result<(), PlantError> {
+    match *t {
+        DisturbanceTerm::None => Ok(()),
+        DisturbanceTerm::Sine {
+            amplitude_nm,
+            frequency_hz,
+            phase_rad,
+        } => {
+            check_finite("amplitude_nm", amplitude_nm)?;
+            check_non_negative("frequency_hz", frequency_hz)?;
+            check_finite("phase_rad", phase_rad)
+        }
+        DisturbanceTerm::Step {
+            amplitude_nm,
+            start_s,
+        } => {
+            check_finite("amplitude_nm", amplitude_nm)?;
+            check_finite("start_s", start_s)
+        }
+        DisturbanceTerm::Random {
+            std_nm,
+            bandwidth_hz,
+            ..
+        } => {
+            check_non_negative("std_nm", std_nm)?;
+            check_positive("bandwidth_hz", bandwidth_hz)
+        }
+    }
+}
+
+/// splitmix64: a tiny, well-mixed 64-bit generator; enough for test noise and
+/// deterministic across platforms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in (0, 1]: 53 random bits, never 0 (the log in Box-Muller needs that).
+    fn next_open01(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 1.0) * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Standard normal sample (Box-Muller, one of the pair).
+    fn next_gaussian(&mut self) -> f64 {
+        let u1 = self.next_open01();
+        let u2 = self.next_open01();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// Per-term runtime state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TermState {
+    None,
+    Sine {
+        a_nm: f64,
+        w_rad_s: f64,
+        phase_rad: f64,
+    },
+    Step {
+        a_nm: f64,
+        start_s: f64,
+    },
+    Random {
+        std_nm: f64,
+        corner_rad_s: f64,
+        rng: SplitMix64,
+        value_nm: f64,
+    },
+}
+
+/// A disturbance with its runtime state, evaluable at any time without allocation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisturbanceSource {
+    config: Disturbance,
+    terms: [TermState; MAX_DISTURBANCE_TERMS],
+}
+
+impl DisturbanceSource {
+    /// Validate `config` and build its runtime state (random terms start in their
+    /// stationary distribution).
+    pub fn new(config: Disturbance) -> Result<Self, PlantError> {
+        config.validate()?;
+        let mut terms = [TermState::None; MAX_DISTURBANCE_TERMS];
+        for (slot, term) in terms.iter_mut().zip(config.terms()) {
+            *slot = match term {
+                DisturbanceTerm::None => TermState::None,
+                DisturbanceTerm::Sine {
+                    amplitude_nm,
+                    frequency_hz,
+                    phase_rad,
+                } => TermState::Sine {
+                    a_nm: amplitude_nm,
+                    w_rad_s: std::f64::consts::TAU * frequency_hz,
+                    phase_rad,
+                },
+                DisturbanceTerm::Step {
+                    amplitude_nm,
+                    start_s,
+                } => TermState::Step {
+                    a_nm: amplitude_nm,
+                    start_s,
+                },
+                DisturbanceTerm::Random {
+                    std_nm,
+                    bandwidth_hz,
+                    seed,
+                } => {
+                    let mut rng = SplitMix64(seed);
+                    let value_nm = std_nm * rng.next_gaussian();
+                    TermState::Random {
+                        std_nm,
+                        corner_rad_s: std::f64::consts::TAU * bandwidth_hz,
+                        rng,
+                        value_nm,
+                    }
+                }
+            };
+        }
+        Ok(Self { config, terms })
+    }
+
+    /// The configuration this source was built from.
+    pub fn config(&self) -> &Disturbance {
+        &self.config
+    }
+
+    /// True if the configuration has no terms (always zero torque).
+    pub fn is_none(&self) -> bool {
+        self.terms.iter().all(|t| matches!(t, TermState::None))
+    }
+
+    /// Torque at time `t_s`, N m: deterministic terms at `t_s`, random terms at their
+    /// held value for the current tick.
+    #[inline]
+    pub fn torque_nm(&self, t_s: f64) -> f64 {
+        let mut d = 0.0;
+        for term in &self.terms {
+            d += match *term {
+                TermState::None => 0.0,
+                TermState::Sine {
+                    a_nm,
+                    w_rad_s,
+                    phase_rad,
+                } => a_nm * (w_rad_s * t_s + phase_rad).sin(),
+                TermState::Step { a_nm, start_s } => {
+                    if t_s >= start_s {
+                        a_nm
+                    } else {
+                        0.0
+                    }
+                }
+                TermState::Random { value_nm, .. } => value_nm,
+            };
+        }
+        d
+    }
+
+    /// Advance the random terms' held value by one tick of `dt_s` seconds (the plant
+    /// calls this after each `advance`). No effect for `dt_s <= 0` or non-finite.
+    pub fn end_tick(&mut self, dt_s: f64) {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return;
+        }
+        for term in &mut self.terms {
+            if let TermState::Random {
+                std_nm,
+                corner_rad_s,
+                rng,
+                value_nm,
+            } = term
+            {
+                let a = (-*corner_rad_s * dt_s).exp();
+                let b = (1.0 - a * a).max(0.0).sqrt();
+                *value_nm = a * *value_nm + b * *std_nm * rng.next_gaussian();
+            }
+        }
+    }
+}
+
+/// Serde for the fixed-size term array: a list of 1..=4 terms, padded with `None`.
+mod terms_serde {
+    use super::{DisturbanceTerm, MAX_DISTURBANCE_TERMS};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(
+        terms: &[DisturbanceTerm; MAX_DISTURBANCE_TERMS],
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        let used = terms
+            .iter()
+            .rposition(|t| *t != DisturbanceTerm::None)
+            .map_or(0, |i| i + 1);
+        terms[..used].serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<[DisturbanceTerm; MAX_DISTURBANCE_TERMS], D::Error> {
+        let v = Vec::<DisturbanceTerm>::deserialize(d)?;
+        if v.len() > MAX_DISTURBANCE_TERMS {
+            return Err(serde::de::Error::custom(format!(
+                "at most {MAX_DISTURBANCE_TERMS} disturbance terms, got {}",
+                v.len()
+            )));
+        }
+        let mut t = [DisturbanceTerm::None; MAX_DISTURBANCE_TERMS];
+        t[..v.len()].copy_from_slice(&v);
+        Ok(t)
+    }
+}
