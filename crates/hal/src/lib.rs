@@ -100,11 +100,15 @@ pub trait Error: core::error::Error {
 ///
 /// ```text
 /// Unconfigured --configure--> Configured --enable--> Enabled --start--> Running
-///       ^                        ^  |                   |                  |
-///       |                        |  +------disable------+------------------+
-///   (any state) --safe_state--> Configured (or Unconfigured if never configured)
-///   any fault --> Faulted --safe_state, reset_fault--> Configured
+///                             Configured --configure--> Configured (reconfigure)
+///                             Configured <--disable-- Enabled | Running
+///                             Configured <--reset_fault-- Faulted
+///   a fault while Enabled or Running (watchdog, amplifier, encoder) --> Faulted
+///   safe_state: Enabled | Running -> Configured; Unconfigured, Configured, Faulted unchanged
 /// ```
+/// Every transition method accepts exactly the source states drawn above; from any
+/// other state it returns [`ErrorKind::InvalidState`] and changes nothing.
+/// [`MotionCard::safe_state`] is the one call accepted everywhere.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CardState {
@@ -142,6 +146,8 @@ pub struct Capabilities {
 
 /// The configuration a user asks of a card; checked against [`Capabilities`] by
 /// [`MotionCard::configure`], which refuses a mismatch with [`ErrorKind::Config`].
+///
+/// [`CardConfig::matching`] builds one that fits a card's capabilities.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CardConfig {
     /// Number of axes to use (at most `Capabilities::axes`).
@@ -157,8 +163,63 @@ pub struct CardConfig {
     pub watchdog_ticks: u32,
 }
 
+impl CardConfig {
+    /// A configuration using every axis of a card with `capabilities`, at `period_ns`,
+    /// with a watchdog of `watchdog_ticks` ticks. `configure` may still refuse it if the
+    /// period or watchdog is outside what the card supports.
+    pub fn matching(capabilities: &Capabilities, period_ns: u64, watchdog_ticks: u32) -> Self {
+        CardConfig {
+            axes: capabilities.axes,
+            period_ns,
+            counts_per_rev: capabilities.counts_per_rev,
+            dac: capabilities.dac,
+            watchdog_ticks,
+        }
+    }
+
+    /// Checks this configuration against `capabilities`, in the order `configure`
+    /// should: returns the name of the first field that does not fit, or `None`.
+    /// Backends may use it to implement the capability check of
+    /// [`MotionCard::configure`] (and then add their own checks).
+    pub fn mismatch(&self, capabilities: &Capabilities) -> Option<&'static str> {
+        if self.axes == 0 || self.axes > capabilities.axes || self.axes > MAX_AXES {
+            return Some("axes");
+        }
+        if self.period_ns == 0
+            || self.period_ns < capabilities.min_period_ns
+            || self.period_ns > capabilities.max_period_ns
+        {
+            return Some("period_ns");
+        }
+        if self.counts_per_rev[..self.axes] != capabilities.counts_per_rev[..self.axes] {
+            return Some("counts_per_rev");
+        }
+        if !self.dac.is_valid() || self.dac != capabilities.dac {
+            return Some("dac");
+        }
+        if self.watchdog_ticks == 0 || self.watchdog_ticks > capabilities.max_watchdog_ticks {
+            return Some("watchdog_ticks");
+        }
+        None
+    }
+}
+
 /// DAC resolution and symmetric range.
+///
+/// A two's-complement DAC with `bits` bits spans codes `-2^(bits-1) ..= 2^(bits-1)-1`,
+/// one code per [`DacSpec::lsb_v`] volts:
+/// ```
+/// use servolab_hal::DacSpec;
+/// let dac = DacSpec { bits: 16, range_v: 10.0 };
+/// assert_eq!(dac.code_limits(), (-32768, 32767));
+/// assert_eq!(dac.code_for(1.0), 3277);          // nearest step
+/// assert_eq!(dac.code_for(12.0), 32767);        // saturates one step below the rail
+/// assert_eq!(dac.quantise_v(-12.0), -10.0);     // the negative rail is a code
+/// ```
+/// The methods never panic; for a spec that is not [`DacSpec::is_valid`] they clamp
+/// `bits` into `2..=24` and their results are meaningless.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DacSpec {
     /// Resolution in bits (2..=24).
     pub bits: u8,
@@ -171,13 +232,18 @@ impl DacSpec {
     /// whose codes span `-2^(bits-1) ..= 2^(bits-1)-1` (so `+range_v` itself saturates
     /// one step below the rail).
     pub fn lsb_v(&self) -> f64 {
-        self.range_v / f64::from(1u32 << (self.bits - 1))
+        self.range_v / f64::from(1u32 << (self.clamped_bits() - 1))
     }
 
     /// Smallest and largest code.
     pub fn code_limits(&self) -> (i32, i32) {
-        let half = 1i32 << (self.bits - 1);
+        let half = 1i32 << (self.clamped_bits() - 1);
         (-half, half - 1)
+    }
+
+    /// `bits` forced into the valid range, so that no method can overflow a shift.
+    fn clamped_bits(&self) -> u32 {
+        u32::from(self.bits.clamp(2, 24))
     }
 
     /// The code a DAC writes for `volts`: rounded to the nearest step and saturated at
@@ -303,7 +369,10 @@ pub trait MotionCard {
     /// command. Returns a latched fault (watchdog, amplifier, encoder) as an error.
     fn wait_tick(&mut self) -> Result<TickInfo, Self::Error>;
 
-    /// Sample the inputs of the current tick into `feedback` (Enabled or Running).
+    /// Sample the inputs of the current tick into `feedback`. Allowed in every state
+    /// except Unconfigured (encoders and fault inputs are inputs: reading them is safe,
+    /// and after a fault the runner wants the final position); refused there with
+    /// [`ErrorKind::InvalidState`].
     fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error>;
 
     /// Latch outputs for the next tick (Enabled or Running; otherwise
@@ -323,9 +392,95 @@ pub trait MotionCard {
     fn reset_fault(&mut self) -> Result<(), Self::Error>;
 }
 
+/// Forwarding impl, so generic code can take `&mut C` (as embedded-hal does).
+impl<C: MotionCard + ?Sized> MotionCard for &mut C {
+    type Error = C::Error;
+    fn capabilities(&self) -> Capabilities {
+        (**self).capabilities()
+    }
+    fn state(&self) -> CardState {
+        (**self).state()
+    }
+    fn configure(&mut self, config: &CardConfig) -> Result<(), Self::Error> {
+        (**self).configure(config)
+    }
+    fn enable(&mut self) -> Result<(), Self::Error> {
+        (**self).enable()
+    }
+    fn start(&mut self) -> Result<(), Self::Error> {
+        (**self).start()
+    }
+    fn wait_tick(&mut self) -> Result<TickInfo, Self::Error> {
+        (**self).wait_tick()
+    }
+    fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
+        (**self).read(feedback)
+    }
+    fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
+        (**self).write(command)
+    }
+    fn disable(&mut self) -> Result<(), Self::Error> {
+        (**self).disable()
+    }
+    fn safe_state(&mut self) -> Result<(), Self::Error> {
+        (**self).safe_state()
+    }
+    fn reset_fault(&mut self) -> Result<(), Self::Error> {
+        (**self).reset_fault()
+    }
+}
+
+/// Forwarding impl, so a card chosen at run time (`Box<dyn MotionCard<Error = E>>`, or
+/// a boxed card hosting a `dyn` plant) is a card too.
+impl<C: MotionCard + ?Sized> MotionCard for Box<C> {
+    type Error = C::Error;
+    fn capabilities(&self) -> Capabilities {
+        (**self).capabilities()
+    }
+    fn state(&self) -> CardState {
+        (**self).state()
+    }
+    fn configure(&mut self, config: &CardConfig) -> Result<(), Self::Error> {
+        (**self).configure(config)
+    }
+    fn enable(&mut self) -> Result<(), Self::Error> {
+        (**self).enable()
+    }
+    fn start(&mut self) -> Result<(), Self::Error> {
+        (**self).start()
+    }
+    fn wait_tick(&mut self) -> Result<TickInfo, Self::Error> {
+        (**self).wait_tick()
+    }
+    fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
+        (**self).read(feedback)
+    }
+    fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
+        (**self).write(command)
+    }
+    fn disable(&mut self) -> Result<(), Self::Error> {
+        (**self).disable()
+    }
+    fn safe_state(&mut self) -> Result<(), Self::Error> {
+        (**self).safe_state()
+    }
+    fn reset_fault(&mut self) -> Result<(), Self::Error> {
+        (**self).reset_fault()
+    }
+}
+
 /// Turns a wrapping hardware counter into a continuous 64-bit count.
 ///
-/// Correct as long as the counter moves less than half its range between two calls.
+/// Correct as long as the counter moves less than half its range between two calls
+/// (a delta of exactly half the range is read as negative).
+/// ```
+/// use servolab_hal::{EncoderUnwrapper, wrap_count};
+/// let mut u = EncoderUnwrapper::new(16);
+/// assert_eq!(u.update(wrap_count(-3, 16)), -3); // raw 65533 read as -3
+/// assert_eq!(u.update(wrap_count(30_000, 16)), 30_000);
+/// assert_eq!(u.update(wrap_count(60_000, 16)), 60_000); // raw 60000
+/// assert_eq!(u.update(wrap_count(70_000, 16)), 70_000); // raw 4464: through the wrap
+/// ```
 #[derive(Debug, Clone, Copy)]
 pub struct EncoderUnwrapper {
     bits: u8,
@@ -366,6 +521,20 @@ impl EncoderUnwrapper {
     pub fn count(&self) -> i64 {
         self.count
     }
+
+    /// Counter width in bits this unwrapper assumes (after clamping to 1..=32).
+    pub fn bits(&self) -> u8 {
+        self.bits
+    }
+}
+
+/// Motor-shaft angle, rad, for a continuous encoder count: `count * 2 pi / counts_per_rev`
+/// (the lower edge of the count's quantisation interval). 0 for `counts_per_rev == 0`.
+pub fn counts_to_motor_rad(count: i64, counts_per_rev: u32) -> f64 {
+    if counts_per_rev == 0 {
+        return 0.0;
+    }
+    count as f64 * core::f64::consts::TAU / f64::from(counts_per_rev)
 }
 
 /// Raw counter value for a continuous count, modulo `2^bits` (what a card reports).
@@ -378,3 +547,6 @@ pub fn wrap_count(count: i64, bits: u8) -> u32 {
     };
     ((count as u64) & mask) as u32
 }
+
+#[cfg(test)]
+mod tests;

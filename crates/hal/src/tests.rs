@@ -1,0 +1,648 @@
+//! Unit tests for the HAL helpers, and tests that the conformance kit can fail: an
+//! in-memory card that follows the contract passes it, and each deliberately broken
+//! variant fails exactly the check aimed at that part of the contract.
+
+use super::*;
+use crate::conformance::{self, ConstantVoltage, Outcome};
+use proptest::prelude::*;
+
+// ---------------------------------------------------------------------------------
+// DacSpec
+
+const DAC16: DacSpec = DacSpec {
+    bits: 16,
+    range_v: 10.0,
+};
+
+/// The LSB is `range / 2^(bits-1)` and the code range is two's complement.
+#[test]
+fn dac_lsb_and_code_limits_follow_twos_complement() {
+    assert_eq!(DAC16.lsb_v(), 10.0 / 32768.0);
+    assert_eq!(DAC16.code_limits(), (-32768, 32767));
+    let d12 = DacSpec {
+        bits: 12,
+        range_v: 5.0,
+    };
+    assert_eq!(d12.lsb_v(), 5.0 / 2048.0);
+    assert_eq!(d12.code_limits(), (-2048, 2047));
+    let d2 = DacSpec {
+        bits: 2,
+        range_v: 1.0,
+    };
+    assert_eq!(d2.code_limits(), (-2, 1));
+}
+
+/// Out-of-range voltages saturate at the extreme codes: the positive rail is one LSB
+/// short of `+range_v`, the negative rail is exactly `-range_v`.
+#[test]
+fn dac_saturates_at_the_rails() {
+    for v in [10.0, 10.0 + 1e-9, 11.0, 1e300] {
+        assert_eq!(DAC16.code_for(v), 32767, "v = {v}");
+        assert_eq!(DAC16.quantise_v(v), 10.0 - DAC16.lsb_v());
+    }
+    for v in [-10.0, -10.0 - 1e-9, -11.0, -1e300] {
+        assert_eq!(DAC16.code_for(v), -32768, "v = {v}");
+        assert_eq!(DAC16.quantise_v(v), -10.0);
+    }
+}
+
+/// Non-finite input maps to code 0 rather than a rail.
+#[test]
+fn dac_non_finite_maps_to_zero() {
+    for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        assert_eq!(DAC16.code_for(v), 0);
+    }
+}
+
+/// Invalid specs are reported by `is_valid` and never make a method panic.
+#[test]
+fn dac_invalid_specs_do_not_panic() {
+    for bits in [0u8, 1, 25, 32, 33, 255] {
+        let d = DacSpec {
+            bits,
+            range_v: 10.0,
+        };
+        assert!(!d.is_valid(), "bits {bits}");
+        let _ = (
+            d.lsb_v(),
+            d.code_limits(),
+            d.code_for(3.0),
+            d.quantise_v(-3.0),
+        );
+    }
+    for range_v in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let d = DacSpec { bits: 16, range_v };
+        assert!(!d.is_valid(), "range {range_v}");
+        let _ = (d.lsb_v(), d.code_for(3.0), d.quantise_v(-3.0));
+    }
+    assert!(DAC16.is_valid());
+    assert!(
+        DacSpec {
+            bits: 2,
+            range_v: 1.0
+        }
+        .is_valid()
+    );
+    assert!(
+        DacSpec {
+            bits: 24,
+            range_v: 1.0
+        }
+        .is_valid()
+    );
+}
+
+/// Every code of an 8-bit DAC survives volts -> code -> volts exactly.
+#[test]
+fn dac_every_code_round_trips() {
+    let d = DacSpec {
+        bits: 8,
+        range_v: 10.0,
+    };
+    let (lo, hi) = d.code_limits();
+    for code in lo..=hi {
+        assert_eq!(d.code_for(d.volts_for(code)), code);
+    }
+}
+
+proptest! {
+    /// Inside the rails the quantisation error is at most half an LSB.
+    #[test]
+    fn dac_error_within_half_lsb(bits in 2u8..=24, range_v in 0.1f64..100.0, frac in -1.0f64..1.0) {
+        let d = DacSpec { bits, range_v };
+        let v = frac * (range_v - d.lsb_v());
+        let err = (d.quantise_v(v) - v).abs();
+        prop_assert!(err <= 0.5 * d.lsb_v() * (1.0 + 1e-12), "err {err} lsb {}", d.lsb_v());
+    }
+
+    /// Quantisation is monotone (a larger voltage never gives a smaller code), so a
+    /// DAC never reverses the sign of a torque step.
+    #[test]
+    fn dac_is_monotone(bits in 2u8..=24, a in -20.0f64..20.0, b in -20.0f64..20.0) {
+        let d = DacSpec { bits, range_v: 10.0 };
+        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+        prop_assert!(d.code_for(lo) <= d.code_for(hi));
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// EncoderUnwrapper and wrap_count
+
+/// `wrap_count` reduces modulo `2^bits`, negatives included.
+#[test]
+fn wrap_count_is_modulo() {
+    assert_eq!(wrap_count(-1, 32), u32::MAX);
+    assert_eq!(wrap_count(1 << 32, 32), 0);
+    assert_eq!(wrap_count(256, 8), 0);
+    assert_eq!(wrap_count(-1, 8), 255);
+    assert_eq!(wrap_count(65_537, 16), 1);
+    assert_eq!(wrap_count(3, 1), 1);
+    assert_eq!(wrap_count(-70_000, 16), (65_536 * 2 - 70_000) as u32);
+}
+
+/// A delta of exactly half the range is taken as negative; one less is positive.
+#[test]
+fn unwrapper_half_range_is_negative() {
+    let mut u = EncoderUnwrapper::new(16);
+    assert_eq!(u.update(0), 0);
+    assert_eq!(u.update(32_767), 32_767);
+    let mut u = EncoderUnwrapper::new(16);
+    u.update(0);
+    assert_eq!(u.update(32_768), -32_768);
+}
+
+/// The first value is sign-extended, so a counter just below zero reads negative.
+#[test]
+fn unwrapper_first_value_sign_extended() {
+    assert_eq!(EncoderUnwrapper::new(16).update(65_535), -1);
+    assert_eq!(EncoderUnwrapper::new(32).update(u32::MAX), -1);
+    assert_eq!(EncoderUnwrapper::new(12).update(2047), 2047);
+    assert_eq!(EncoderUnwrapper::new(12).update(2048), -2048);
+}
+
+/// Widths are clamped into 1..=32; high bits of a raw value beyond the width are ignored.
+#[test]
+fn unwrapper_clamps_bits_and_ignores_high_bits() {
+    assert_eq!(EncoderUnwrapper::new(0).bits(), 1);
+    assert_eq!(EncoderUnwrapper::new(40).bits(), 32);
+    let mut u = EncoderUnwrapper::new(8);
+    assert_eq!(u.update(0x1_05), 5);
+    assert_eq!(u.update(0xF_07), 7);
+    assert_eq!(u.count(), 7);
+}
+
+/// Forward through many wraps of a 16-bit counter, then back, ends where it started.
+#[test]
+fn unwrapper_many_wraps_round_trip() {
+    let mut u = EncoderUnwrapper::new(16);
+    let mut c: i64 = 0;
+    u.update(wrap_count(c, 16));
+    for _ in 0..1000 {
+        c += 30_001;
+        assert_eq!(u.update(wrap_count(c, 16)), c);
+    }
+    for _ in 0..1000 {
+        c -= 30_001;
+        assert_eq!(u.update(wrap_count(c, 16)), c);
+    }
+    assert_eq!(u.count(), 0);
+}
+
+proptest! {
+    /// For any width, start and sequence of moves smaller than half the range, the
+    /// unwrapped count tracks the true count exactly (up to the origin set by the
+    /// first, sign-extended sample).
+    #[test]
+    fn unwrapper_tracks_true_count(
+        bits in 1u8..=32,
+        start in -(1i64 << 40)..(1i64 << 40),
+        steps in proptest::collection::vec(-1.0f64..1.0, 1..200),
+    ) {
+        let half = 1i64 << (bits - 1);
+        let mut u = EncoderUnwrapper::new(bits);
+        let first = u.update(wrap_count(start, bits));
+        prop_assert!((-half..half).contains(&first));
+        prop_assert_eq!((first - start).rem_euclid(2 * half), 0);
+        let mut c = start;
+        for s in steps {
+            // |delta| <= half - 1: strictly less than half the range
+            let delta = (s * (half - 1) as f64) as i64;
+            c += delta;
+            prop_assert_eq!(u.update(wrap_count(c, bits)) - first, c - start);
+        }
+    }
+}
+
+#[test]
+fn counts_to_motor_rad_is_one_rev_per_counts_per_rev() {
+    assert_eq!(counts_to_motor_rad(10_000, 10_000), core::f64::consts::TAU);
+    assert_eq!(counts_to_motor_rad(-5_000, 10_000), -core::f64::consts::PI);
+    assert_eq!(counts_to_motor_rad(7, 0), 0.0);
+}
+
+// ---------------------------------------------------------------------------------
+// CardConfig
+
+fn caps() -> Capabilities {
+    let mut counts_per_rev = [0; MAX_AXES];
+    counts_per_rev[..2].copy_from_slice(&[10_000, 10_000]);
+    Capabilities {
+        axes: 2,
+        counts_per_rev,
+        encoder_counter_bits: 16,
+        dac: DAC16,
+        min_period_ns: 10_000,
+        max_period_ns: 10_000_000,
+        max_watchdog_ticks: 100,
+    }
+}
+
+/// `matching` fits; each field pushed out of range is named by `mismatch`.
+#[test]
+fn card_config_mismatch_names_the_field() {
+    let c = caps();
+    let ok = CardConfig::matching(&c, 1_000_000, 5);
+    assert_eq!(ok.mismatch(&c), None);
+    assert_eq!(CardConfig { axes: 1, ..ok }.mismatch(&c), None);
+    assert_eq!(CardConfig { axes: 3, ..ok }.mismatch(&c), Some("axes"));
+    assert_eq!(CardConfig { axes: 0, ..ok }.mismatch(&c), Some("axes"));
+    assert_eq!(
+        CardConfig {
+            period_ns: 9_999,
+            ..ok
+        }
+        .mismatch(&c),
+        Some("period_ns")
+    );
+    assert_eq!(
+        CardConfig {
+            period_ns: 10_000_001,
+            ..ok
+        }
+        .mismatch(&c),
+        Some("period_ns")
+    );
+    let mut cpr = ok;
+    cpr.counts_per_rev[1] = 4096;
+    assert_eq!(cpr.mismatch(&c), Some("counts_per_rev"));
+    // a mismatch on an unused axis does not matter
+    cpr.axes = 1;
+    assert_eq!(cpr.mismatch(&c), None);
+    let mut dac = ok;
+    dac.dac.bits = 12;
+    assert_eq!(dac.mismatch(&c), Some("dac"));
+    assert_eq!(
+        CardConfig {
+            watchdog_ticks: 0,
+            ..ok
+        }
+        .mismatch(&c),
+        Some("watchdog_ticks")
+    );
+    assert_eq!(
+        CardConfig {
+            watchdog_ticks: 101,
+            ..ok
+        }
+        .mismatch(&c),
+        Some("watchdog_ticks")
+    );
+}
+
+// ---------------------------------------------------------------------------------
+// The conformance kit against an in-memory card, correct and broken.
+
+/// Deliberate contract violations for [`MockCard`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Bugs {
+    write_accepted_when_configured: bool,
+    watchdog_one_tick_late: bool,
+    counter_modulus: Option<u64>,
+    safe_state_clears_fault: bool,
+    configure_ignores_dac: bool,
+    enable_twice_ok: bool,
+    nan_accepted: bool,
+    seq_skips: bool,
+}
+
+#[derive(Debug)]
+struct MockError(ErrorKind);
+
+impl core::fmt::Display for MockError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "mock card: {}", self.0)
+    }
+}
+impl core::error::Error for MockError {}
+impl Error for MockError {
+    fn kind(&self) -> ErrorKind {
+        self.0
+    }
+}
+
+/// A card with no plant: the DAC voltage accelerates a counter (1 count/tick^2 per
+/// volt). Follows the contract unless `bugs` says otherwise.
+struct MockCard {
+    bugs: Bugs,
+    cfg: Option<CardConfig>,
+    state: CardState,
+    latched: Option<ErrorKind>,
+    written: bool,
+    silent: u32,
+    seq: u64,
+    volts: [f64; MAX_AXES],
+    pos: [f64; MAX_AXES],
+    vel: [f64; MAX_AXES],
+    tick: TickInfo,
+}
+
+impl MockCard {
+    fn new(bugs: Bugs) -> Self {
+        MockCard {
+            bugs,
+            cfg: None,
+            state: CardState::Unconfigured,
+            latched: None,
+            written: false,
+            silent: 0,
+            seq: 0,
+            volts: [0.0; MAX_AXES],
+            pos: [0.0; MAX_AXES],
+            vel: [0.0; MAX_AXES],
+            tick: TickInfo::default(),
+        }
+    }
+    fn err<T>(kind: ErrorKind) -> Result<T, MockError> {
+        Err(MockError(kind))
+    }
+    fn outputs_off(&mut self) {
+        self.volts = [0.0; MAX_AXES];
+    }
+}
+
+impl MotionCard for MockCard {
+    type Error = MockError;
+
+    fn capabilities(&self) -> Capabilities {
+        caps()
+    }
+
+    fn state(&self) -> CardState {
+        self.state
+    }
+
+    fn configure(&mut self, config: &CardConfig) -> Result<(), MockError> {
+        if !matches!(self.state, CardState::Unconfigured | CardState::Configured) {
+            return Self::err(ErrorKind::InvalidState);
+        }
+        let mut checked = *config;
+        if self.bugs.configure_ignores_dac {
+            checked.dac = caps().dac;
+        }
+        if checked.mismatch(&caps()).is_some() {
+            return Self::err(ErrorKind::Config);
+        }
+        self.cfg = Some(*config);
+        self.state = CardState::Configured;
+        Ok(())
+    }
+
+    fn enable(&mut self) -> Result<(), MockError> {
+        let ok = self.state == CardState::Configured
+            || (self.bugs.enable_twice_ok && self.state == CardState::Enabled);
+        if !ok {
+            return Self::err(ErrorKind::InvalidState);
+        }
+        self.outputs_off();
+        self.written = false;
+        self.state = CardState::Enabled;
+        Ok(())
+    }
+
+    fn start(&mut self) -> Result<(), MockError> {
+        if self.state != CardState::Enabled {
+            return Self::err(ErrorKind::InvalidState);
+        }
+        self.seq = 0;
+        self.silent = 0;
+        self.tick = TickInfo::default();
+        self.state = CardState::Running;
+        Ok(())
+    }
+
+    fn wait_tick(&mut self) -> Result<TickInfo, MockError> {
+        if let (CardState::Faulted, Some(k)) = (self.state, self.latched) {
+            return Self::err(k);
+        }
+        if self.state != CardState::Running {
+            return Self::err(ErrorKind::InvalidState);
+        }
+        let cfg = self
+            .cfg
+            .unwrap_or_else(|| CardConfig::matching(&caps(), 1_000_000, 5));
+        if self.written {
+            self.silent = 0;
+        } else {
+            self.silent += 1;
+        }
+        self.written = false;
+        let limit = cfg.watchdog_ticks + u32::from(self.bugs.watchdog_one_tick_late);
+        let step = if self.bugs.seq_skips && self.seq == 3 {
+            2
+        } else {
+            1
+        };
+        self.seq += step;
+        if self.silent >= limit {
+            self.outputs_off();
+            self.latched = Some(ErrorKind::Watchdog);
+            self.state = CardState::Faulted;
+        }
+        for a in 0..cfg.axes {
+            self.vel[a] += self.volts[a];
+            self.pos[a] += self.vel[a];
+        }
+        self.tick = TickInfo {
+            seq: self.seq,
+            timestamp_ns: self.seq * cfg.period_ns,
+            nominal_period_ns: cfg.period_ns,
+            measured_period_ns: cfg.period_ns,
+            missed_ticks: 0,
+        };
+        match self.latched {
+            Some(k) => Self::err(k),
+            None => Ok(self.tick),
+        }
+    }
+
+    fn read(&mut self, feedback: &mut Feedback) -> Result<(), MockError> {
+        let Some(cfg) = self.cfg else {
+            return Self::err(ErrorKind::InvalidState);
+        };
+        feedback.axes = cfg.axes;
+        for a in 0..cfg.axes {
+            let count = self.pos[a].floor() as i64;
+            feedback.raw_counts[a] = match self.bugs.counter_modulus {
+                Some(m) => count.rem_euclid(m as i64) as u32,
+                None => wrap_count(count, caps().encoder_counter_bits),
+            };
+        }
+        feedback.tick = self.tick;
+        Ok(())
+    }
+
+    fn write(&mut self, command: &Command) -> Result<(), MockError> {
+        let enabled = matches!(self.state, CardState::Enabled | CardState::Running)
+            || (self.bugs.write_accepted_when_configured && self.state == CardState::Configured);
+        if !enabled {
+            return Self::err(ErrorKind::NotEnabled);
+        }
+        let axes = self.cfg.map_or(0, |c| c.axes);
+        if command.axes != axes {
+            return Self::err(ErrorKind::InvalidCommand);
+        }
+        if !self.bugs.nan_accepted && command.dac_v[..axes].iter().any(|v| !v.is_finite()) {
+            return Self::err(ErrorKind::InvalidCommand);
+        }
+        self.volts[..axes].copy_from_slice(&command.dac_v[..axes]);
+        self.written = true;
+        Ok(())
+    }
+
+    fn disable(&mut self) -> Result<(), MockError> {
+        if !matches!(self.state, CardState::Enabled | CardState::Running) {
+            return Self::err(ErrorKind::InvalidState);
+        }
+        self.outputs_off();
+        self.state = CardState::Configured;
+        Ok(())
+    }
+
+    fn safe_state(&mut self) -> Result<(), MockError> {
+        self.outputs_off();
+        self.state = match self.state {
+            CardState::Enabled | CardState::Running => CardState::Configured,
+            CardState::Faulted if self.bugs.safe_state_clears_fault => {
+                self.latched = None;
+                CardState::Configured
+            }
+            s => s,
+        };
+        Ok(())
+    }
+
+    fn reset_fault(&mut self) -> Result<(), MockError> {
+        if self.state != CardState::Faulted {
+            return Self::err(ErrorKind::InvalidState);
+        }
+        self.latched = None;
+        self.state = CardState::Configured;
+        Ok(())
+    }
+}
+
+fn mock_cfg() -> CardConfig {
+    CardConfig::matching(&caps(), 1_000_000, 5)
+}
+
+/// Accelerates axis 0 through several 16-bit wraps at under 600 counts per tick.
+fn motion() -> ConstantVoltage {
+    let mut dac_v = [0.0; MAX_AXES];
+    dac_v[0] = 1.0;
+    dac_v[1] = -0.5;
+    ConstantVoltage {
+        dac_v,
+        ticks: 600,
+        max_counts_per_tick: 601,
+    }
+}
+
+/// A card that follows the contract passes every check, the wrap check included.
+#[test]
+fn kit_passes_a_conforming_card() {
+    let report = conformance::run_all_with_motion(
+        || MockCard::new(Bugs::default()),
+        &mock_cfg(),
+        &mut motion(),
+    );
+    assert!(report.all_passed(), "{report}");
+    assert_eq!(report.results.len(), conformance::CHECKS.len());
+    assert_eq!(report.outcome("counter_wrap"), Some(&Outcome::Passed));
+}
+
+/// Without a motion provider the wrap check is skipped, not passed.
+#[test]
+fn kit_skips_wrap_without_motion() {
+    let report = conformance::run_all(|| MockCard::new(Bugs::default()), &mock_cfg());
+    assert!(report.all_passed(), "{report}");
+    assert!(matches!(
+        report.outcome("counter_wrap"),
+        Some(Outcome::Skipped(_))
+    ));
+}
+
+/// A motion too short to wrap the counter fails the wrap check (it is not silently
+/// passed).
+#[test]
+fn kit_fails_wrap_that_was_not_exercised() {
+    let mut m = motion();
+    m.ticks = 50;
+    let report =
+        conformance::run_all_with_motion(|| MockCard::new(Bugs::default()), &mock_cfg(), &mut m);
+    assert!(
+        report.outcome("counter_wrap").unwrap().is_failed(),
+        "{report}"
+    );
+}
+
+/// Each broken card fails the check aimed at its bug.
+#[test]
+fn kit_catches_each_bug() {
+    let cases: [(&str, Bugs); 8] = [
+        (
+            "write_refused_when_not_enabled",
+            Bugs {
+                write_accepted_when_configured: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            "watchdog",
+            Bugs {
+                watchdog_one_tick_late: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            "counter_wrap",
+            Bugs {
+                counter_modulus: Some(60_000),
+                ..Bugs::default()
+            },
+        ),
+        (
+            "safe_state_idempotent",
+            Bugs {
+                safe_state_clears_fault: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            "configure_rejects_mismatch",
+            Bugs {
+                configure_ignores_dac: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            "lifecycle_order",
+            Bugs {
+                enable_twice_ok: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            "invalid_command_refused",
+            Bugs {
+                nan_accepted: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            "tick_sequence",
+            Bugs {
+                seq_skips: true,
+                ..Bugs::default()
+            },
+        ),
+    ];
+    for (check, bugs) in cases {
+        let report =
+            conformance::run_all_with_motion(|| MockCard::new(bugs), &mock_cfg(), &mut motion());
+        let outcome = report.outcome(check).unwrap();
+        assert!(
+            outcome.is_failed(),
+            "{bugs:?} should fail {check}:\n{report}"
+        );
+    }
+}
