@@ -145,7 +145,7 @@ pub fn check_hurwitz<const N: usize>(a: &[[f64; N]; N]) -> Result<(), ControlErr
         })?;
     let bound = -HURWITZ_MARGIN * scale;
     for lambda in schur.complex_eigenvalues().iter() {
-        if !(lambda.re < bound) {
+        if lambda.re.is_nan() || lambda.re >= bound {
             return Err(ControlError::NotHurwitz(format!(
                 "eigenvalue {:.6e}{:+.6e}i is not in the open left half-plane",
                 lambda.re, lambda.im
@@ -166,12 +166,12 @@ pub fn check_spd<const N: usize>(m: &[[f64; N]; N], name: &str) -> Result<(), Co
         )));
     }
     let scale = m.iter().flatten().fold(1.0_f64, |s, x| s.max(x.abs()));
-    for i in 0..N {
-        for j in (i + 1)..N {
-            if (m[i][j] - m[j][i]).abs() > SYMMETRY_TOL * scale {
+    for (i, row) in m.iter().enumerate() {
+        for (j, &mij) in row.iter().enumerate().skip(i + 1) {
+            let mji = m[j][i];
+            if (mij - mji).abs() > SYMMETRY_TOL * scale {
                 return Err(ControlError::NotPositiveDefinite(format!(
-                    "{name} is not symmetric: [{i}][{j}] = {} but [{j}][{i}] = {}",
-                    m[i][j], m[j][i]
+                    "{name} is not symmetric: [{i}][{j}] = {mij} but [{j}][{i}] = {mji}"
                 )));
             }
         }
