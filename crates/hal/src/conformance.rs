@@ -954,16 +954,14 @@ pub fn check_tick_sequence<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Out
                         fb.axes, cfg.axes
                     ));
                 }
-                if bits < 32 {
-                    if let Some(axis) = fb.raw_counts[..cfg.axes]
-                        .iter()
-                        .position(|c| u64::from(*c) >> bits != 0)
-                    {
-                        return Err(format!(
-                            "raw_counts[{axis}] = {} exceeds the {bits}-bit counter",
-                            fb.raw_counts[axis]
-                        ));
-                    }
+                if let Some(axis) = fb.raw_counts[..cfg.axes]
+                    .iter()
+                    .position(|c| u64::from(*c) >> bits != 0)
+                {
+                    return Err(format!(
+                        "raw_counts[{axis}] = {} exceeds the {bits}-bit counter",
+                        fb.raw_counts[axis]
+                    ));
                 }
                 ok(card.write(&cmd), "write(zero)")?;
                 prev = t;
