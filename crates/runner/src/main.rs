@@ -1,4 +1,175 @@
 //! The `servolab` command-line tool.
-fn main() {
-    println!("servolab: under construction");
+//!
+//! Two stages: clap parses raw flags, then the config is loaded and validated into a run
+//! (errors name the file, the field and the problem, exit code 2). Exit codes: 0 run
+//! completed, 2 bad usage or bad config (nothing run), 3 run stopped by a safety fault
+//! (outputs written, `status: "faulted"`), 130 interrupted.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use servolab::config::{Config, ConfigErrors};
+use servolab::{bundled, config, run, validate};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "servolab",
+    version,
+    about = "Servo control with disturbance compensation: run experiments on the simulated card"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run one experiment (no CONFIG: the embedded default, the circle with PI +
+    /// friction compensation + the proposed observer).
+    Run {
+        /// A config file, or the name of a bundled scenario (see `servolab list`).
+        config: Option<String>,
+        /// Output folder (default: out/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Pace the loop by the wall clock instead of simulated time.
+        #[arg(long)]
+        realtime: bool,
+        /// Override the scenario's duration, s.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Check a config and print derived quantities (P, sampled-loop margins).
+    Validate {
+        /// A config file or a bundled scenario name.
+        config: String,
+    },
+    /// List the bundled scenarios.
+    List,
+    /// Print the JSON Schema of the config format.
+    Schema,
+}
+
+/// Load a config given as a path or a bundled name.
+fn load(arg: &str) -> Result<(Config, String), ConfigErrors> {
+    let path = Path::new(arg);
+    if !path.exists()
+        && let Some(r) = bundled::load(arg)
+    {
+        return r.map(|c| (c, bundled::label(arg)));
+    }
+    config::load(path).map(|c| (c, path.display().to_string()))
+}
+
+fn report_config_errors(e: &ConfigErrors) -> ExitCode {
+    eprintln!("error: invalid configuration");
+    for err in &e.0 {
+        eprintln!("  {err}");
+    }
+    ExitCode::from(2)
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match cli.command {
+        Command::Run {
+            config,
+            out,
+            realtime,
+            duration,
+            seed,
+        } => {
+            let loaded = match &config {
+                Some(arg) => load(arg),
+                None => match bundled::load(bundled::DEFAULT) {
+                    Some(r) => r.map(|c| (c, bundled::label(bundled::DEFAULT))),
+                    None => unreachable!("the default scenario is bundled"),
+                },
+            };
+            let (cfg, file) = match loaded {
+                Ok(x) => x,
+                Err(e) => return report_config_errors(&e),
+            };
+            if let Some(d) = duration
+                && !(d.is_finite() && d > 0.0)
+            {
+                eprintln!("error: --duration must be a positive number of seconds, got {d}");
+                return ExitCode::from(2);
+            }
+            let opts = run::RunOptions {
+                out_dir: out.unwrap_or_else(|| run::default_out_dir(&cfg)),
+                realtime,
+                duration_s: duration,
+                seed,
+                write_files: true,
+            };
+            let interrupted = servolab::rt::interrupt_flag();
+            match run::run(&cfg, &file, &opts, &interrupted) {
+                Ok(r) => {
+                    println!("{}", r.summary.human());
+                    println!("  outputs in {}", r.out_dir.display());
+                    match r.summary.status.as_str() {
+                        "completed" => ExitCode::SUCCESS,
+                        "interrupted" => ExitCode::from(130),
+                        _ => ExitCode::from(3),
+                    }
+                }
+                Err(run::RunError::Config(e)) => report_config_errors(&e),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Validate { config } => {
+            let (cfg, file) = match load(&config) {
+                Ok(x) => x,
+                Err(e) => return report_config_errors(&e),
+            };
+            match validate::validate(&cfg, &file) {
+                Ok(d) => {
+                    println!("{file}: ok ({})", cfg.scenario.name);
+                    for l in &d.lines {
+                        println!("{l}");
+                    }
+                    for w in &d.warnings {
+                        println!("warning: {w}");
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => report_config_errors(&e),
+            }
+        }
+        Command::List => {
+            for (name, text) in bundled::BUNDLED {
+                match config::parse(text, &bundled::label(name)) {
+                    Ok(c) => println!("{name:<36} {}", c.scenario.description),
+                    Err(e) => println!("{name:<36} (invalid: {e})"),
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Command::Schema => {
+            print!("{}", config::json_schema());
+            ExitCode::SUCCESS
+        }
+    }
 }

@@ -1,0 +1,355 @@
+//! From a config to the objects of a run: plant parameters, controllers, loop plan.
+//!
+//! Pure translation: every range check lives in [`crate::validate`], which runs first;
+//! errors here (from the constructors of the plant and control crates) are mapped to
+//! config errors naming the field, as a second line of defence.
+
+use servolab_control::ControlError;
+use servolab_control::cascade::Cascade;
+use servolab_control::dob::{Dob, DobConfig, QOrder};
+use servolab_control::eso::{Eso, EsoConfig};
+use servolab_control::filter::VelocityEstimator;
+use servolab_control::friction::{FrictionCompConfig, FrictionCompMode, FrictionCompensator};
+use servolab_control::observer::{
+    AdaptationSign, ArmObserver, ArmObserverConfig, GammaType, MotorObserver, MotorObserverConfig,
+    MotorOutput,
+};
+use servolab_control::pi::{VelocityPi, VelocityPiConfig};
+use servolab_plant::{
+    ArmParams, Disturbance, DriveParams, Elbow, LinkParams, LuGreParams, MotorParams, Stribeck,
+};
+
+use crate::config::*;
+use crate::controller::{ArmCompensation, ArmController, MotorCompensation, MotorController};
+
+/// An error while building, naming the config field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildError {
+    /// Dotted config path.
+    pub field: String,
+    /// Problem.
+    pub problem: String,
+}
+
+fn ctl(prefix: &str) -> impl Fn(ControlError) -> BuildError + '_ {
+    move |e| BuildError {
+        field: match &e {
+            ControlError::InvalidParameter { field, .. } => format!("{prefix}.{field}"),
+            _ => prefix.to_string(),
+        },
+        problem: e.to_string(),
+    }
+}
+
+/// LuGre parameters of a config section (paper's exponential Stribeck curve).
+pub fn lugre(s: &LuGreSection) -> LuGreParams {
+    LuGreParams {
+        sigma0_nm_per_rad: s.sigma0_nm_per_rad,
+        sigma1_nm_s_per_rad: s.sigma1_nm_s_per_rad,
+        sigma2_nm_s_per_rad: s.sigma2_nm_s_per_rad,
+        coulomb_nm: s.coulomb_nm,
+        stiction_nm: s.stiction_nm,
+        stribeck: Stribeck::Exponential {
+            alpha_s_per_rad: s.stribeck_alpha_s_per_rad,
+        },
+    }
+}
+
+fn link(s: &LinkSection) -> LinkParams {
+    LinkParams {
+        length_m: s.length_m,
+        mass_kg: s.mass_kg,
+        com_m: s.com_m,
+        inertia_kg_m2: s.inertia_kg_m2,
+    }
+}
+
+/// The true arm (with its true friction) of a circle experiment.
+pub fn true_arm(a: &ArmSection) -> ArmParams {
+    ArmParams {
+        links: [link(&a.link1), link(&a.link2)],
+        drives: [0, 1].map(|j| DriveParams {
+            gear_ratio: a.gear_ratio[j],
+            rotor_inertia_kg_m2: a.rotor_inertia_kg_m2[j],
+            friction: Some(lugre(&a.friction[j])),
+        }),
+    }
+}
+
+/// The controller's nominal rigid-body arm: Table 1 links and the drives' reflected
+/// inertia, no friction (friction is handled by the compensation, if any).
+pub fn nominal_arm(a: &ArmSection) -> ArmParams {
+    true_arm(a).without_friction()
+}
+
+/// The elbow branch of a config.
+pub fn elbow(e: ElbowSection) -> Elbow {
+    match e {
+        ElbowSection::Up => Elbow::Up,
+        ElbowSection::Down => Elbow::Down,
+    }
+}
+
+/// The plant-side disturbance of a config section; `seed` feeds the random kind.
+pub fn disturbance(d: &DisturbanceSection, seed: u64) -> Disturbance {
+    match *d {
+        DisturbanceSection::None => Disturbance::None,
+        DisturbanceSection::Sine {
+            amplitude_nm,
+            frequency_hz,
+            phase_rad,
+        } => Disturbance::Sine {
+            amplitude_nm,
+            frequency_hz,
+            phase_rad,
+        },
+        DisturbanceSection::Step {
+            amplitude_nm,
+            start_s,
+        } => Disturbance::Step {
+            amplitude_nm,
+            start_s,
+        },
+        DisturbanceSection::Random {
+            std_nm,
+            bandwidth_hz,
+        } => Disturbance::Random {
+            std_nm,
+            bandwidth_hz,
+            seed,
+        },
+    }
+}
+
+/// True motor parameters.
+pub fn motor_params(m: &MotorPlantSection) -> MotorParams {
+    MotorParams {
+        inertia_kg_m2: m.inertia_kg_m2,
+        viscous_nm_s_per_rad: m.viscous_nm_s_per_rad,
+    }
+}
+
+fn gamma_type(g: GammaTypeSection) -> GammaType {
+    match g {
+        GammaTypeSection::P => GammaType::P,
+        GammaTypeSection::Pi => GammaType::Pi,
+        GammaTypeSection::Pid => GammaType::Pid,
+    }
+}
+
+fn sign(s: AdaptationSignSection) -> AdaptationSign {
+    match s {
+        AdaptationSignSection::Corrected => AdaptationSign::Corrected,
+        AdaptationSignSection::Paper => AdaptationSign::Paper,
+    }
+}
+
+fn diag(d: [f64; 2]) -> [[f64; 2]; 2] {
+    [[d[0], 0.0], [0.0, d[1]]]
+}
+
+/// Pad a `[p, i, d]` prefix of length 1..=3 into an array (unused entries zero).
+pub fn gamma3(v: &[f64]) -> [f64; 3] {
+    let mut g = [0.0; 3];
+    for (d, s) in g.iter_mut().zip(v.iter()) {
+        *d = *s;
+    }
+    g
+}
+
+/// The motor observer config of a section.
+pub fn motor_observer_config(o: &MotorObserverSection, period_s: f64) -> MotorObserverConfig {
+    MotorObserverConfig {
+        nominal_inertia_kg_m2: o.nominal_inertia_kg_m2,
+        nominal_viscous_nm_s_per_rad: o.nominal_viscous_nm_s_per_rad,
+        a_k_lower_row: o.a_k_lower_row,
+        q_lyapunov: diag(o.q_lyapunov_diag),
+        gamma_type: gamma_type(o.gamma_type),
+        gamma_min: gamma3(&o.gamma_min),
+        gamma_max: gamma3(&o.gamma_max),
+        gamma_init: gamma3(&o.gamma_init),
+        adaptation_rate: o.adaptation_rate,
+        backstepping_c1_per_s: o.backstepping_c1_per_s,
+        adaptive: o.adaptive,
+        robust_term: o.robust_term,
+        adaptation_sign: sign(o.adaptation_sign),
+        output: match o.output {
+            ObserverOutputSection::Velocity => MotorOutput::Velocity,
+            ObserverOutputSection::Position => MotorOutput::Position,
+        },
+        period_s,
+    }
+}
+
+/// The arm observer config of a section.
+pub fn arm_observer_config(
+    o: &ArmObserverSection,
+    nominal: ArmParams,
+    period_s: f64,
+) -> ArmObserverConfig {
+    ArmObserverConfig {
+        nominal,
+        a_k_lower_row: o.a_k_lower_row,
+        q_lyapunov: diag(o.q_lyapunov_diag),
+        gamma_type: gamma_type(o.gamma_type),
+        gamma_min: [gamma3(&o.gamma_min[0]), gamma3(&o.gamma_min[1])],
+        gamma_max: [gamma3(&o.gamma_max[0]), gamma3(&o.gamma_max[1])],
+        gamma_init: [gamma3(&o.gamma_init[0]), gamma3(&o.gamma_init[1])],
+        adaptation_rate: o.adaptation_rate,
+        backstepping_c1_per_s: o.backstepping_c1_per_s,
+        adaptive: o.adaptive,
+        robust_term: o.robust_term,
+        adaptation_sign: sign(o.adaptation_sign),
+        period_s,
+    }
+}
+
+/// The motor controller of an experiment.
+pub fn motor_controller(
+    m: &MotorExperiment,
+    torque_limit_nm: f64,
+    period_s: f64,
+) -> Result<MotorController, BuildError> {
+    let estimator = VelocityEstimator::new(m.pi.velocity_filter_hz, period_s)
+        .map_err(ctl("motor.pi.velocity_filter_hz"))?;
+    let pi = VelocityPi::new(VelocityPiConfig {
+        kp_nm_s_per_rad: m.pi.kp_nm_s_per_rad,
+        ki_nm_per_rad: m.pi.ki_nm_per_rad,
+        torque_limit_nm,
+        period_s,
+    })
+    .map_err(ctl("motor.pi"))?;
+    let missing = |s: &str| BuildError {
+        field: format!("motor.{s}"),
+        problem: format!("scheme `{}` needs a [motor.{s}] section", m.scheme.as_str()),
+    };
+    let comp = match m.scheme {
+        MotorScheme::Pi => MotorCompensation::None,
+        MotorScheme::PiDob => {
+            let d = m.dob.as_ref().ok_or_else(|| missing("dob"))?;
+            MotorCompensation::Dob(
+                Dob::new(DobConfig {
+                    nominal_inertia_kg_m2: d.nominal_inertia_kg_m2,
+                    nominal_viscous_nm_s_per_rad: d.nominal_viscous_nm_s_per_rad,
+                    bandwidth_hz: d.bandwidth_hz,
+                    order: match d.order {
+                        QOrderSection::First => QOrder::First,
+                        QOrderSection::Second => QOrder::Second,
+                    },
+                    period_s,
+                })
+                .map_err(ctl("motor.dob"))?,
+            )
+        }
+        MotorScheme::PiEso => {
+            let e = m.eso.as_ref().ok_or_else(|| missing("eso"))?;
+            MotorCompensation::Eso(
+                Eso::new(EsoConfig {
+                    b0_per_kg_m2: 1.0 / e.nominal_inertia_kg_m2,
+                    observer_bandwidth_hz: e.observer_bandwidth_hz,
+                    period_s,
+                })
+                .map_err(ctl("motor.eso"))?,
+            )
+        }
+        MotorScheme::PiProposed => {
+            let o = m.observer.as_ref().ok_or_else(|| missing("observer"))?;
+            MotorCompensation::Proposed(
+                MotorObserver::new(motor_observer_config(o, period_s))
+                    .map_err(ctl("motor.observer"))?,
+            )
+        }
+    };
+    Ok(MotorController {
+        estimator,
+        pi,
+        comp,
+    })
+}
+
+/// Diagonal joint inertia the cascade is tuned against, kg m^2: `M_jj` of the nominal
+/// arm at the start pose of the circle.
+pub fn tuning_inertia(nominal: &ArmParams, q_start_rad: [f64; 2]) -> [f64; 2] {
+    let m = nominal.mass_matrix(q_start_rad);
+    [m[0][0], m[1][1]]
+}
+
+/// The arm controller of an experiment.
+pub fn arm_controller(
+    c: &CircleExperiment,
+    q_start_rad: [f64; 2],
+    torque_limit_nm: [f64; 2],
+    period_s: f64,
+) -> Result<ArmController, BuildError> {
+    let nominal = nominal_arm(&c.arm);
+    let inertia = tuning_inertia(&nominal, q_start_rad);
+    let mk_cascade = |j: usize| {
+        let mut cfg = ArmController::cascade_config(
+            inertia[j],
+            c.cascade.position_bandwidth_hz[j],
+            c.cascade.velocity_bandwidth_hz[j],
+            c.cascade.velocity_filter_hz,
+            torque_limit_nm[j],
+            period_s,
+        );
+        cfg.ki_pos_per_s2 = c.cascade.ki_pos_per_s2[j];
+        cfg.velocity_limit_rad_s = c.cascade.velocity_limit_rad_s[j];
+        Cascade::new(cfg).map_err(ctl("circle.cascade"))
+    };
+    let cascade = [mk_cascade(0)?, mk_cascade(1)?];
+    let missing = |s: &str| BuildError {
+        field: format!("circle.{s}"),
+        problem: format!(
+            "scheme `{}` needs a [circle.{s}] section",
+            c.scheme.as_str()
+        ),
+    };
+    let friction = if c.scheme.uses_friction_comp() {
+        let f = c
+            .friction_comp
+            .as_ref()
+            .ok_or_else(|| missing("friction_comp"))?;
+        let mk = |j: usize| {
+            FrictionCompensator::new(FrictionCompConfig {
+                lugre: lugre(&f.identified[j]),
+                gear_ratio: c.arm.gear_ratio[j],
+                mode: match f.mode {
+                    FrictionModeSection::FeedForward => FrictionCompMode::FeedForward,
+                    FrictionModeSection::Observer => FrictionCompMode::Observer,
+                },
+                period_s,
+            })
+            .map_err(ctl("circle.friction_comp"))
+        };
+        Some([mk(0)?, mk(1)?])
+    } else {
+        None
+    };
+    let comp = match c.scheme {
+        CircleScheme::Pi | CircleScheme::PiFriction => ArmCompensation::None,
+        CircleScheme::PiFrictionProposed => {
+            let o = c.observer.as_ref().ok_or_else(|| missing("observer"))?;
+            ArmCompensation::Proposed(Box::new(
+                ArmObserver::new(arm_observer_config(o, nominal, period_s))
+                    .map_err(ctl("circle.observer"))?,
+            ))
+        }
+        CircleScheme::PiFrictionEso => {
+            let e = c.eso.as_ref().ok_or_else(|| missing("eso"))?;
+            let mk = |j: usize| {
+                Eso::new(EsoConfig {
+                    b0_per_kg_m2: 1.0 / inertia[j],
+                    observer_bandwidth_hz: e.observer_bandwidth_hz,
+                    period_s,
+                })
+                .map_err(ctl("circle.eso"))
+            };
+            ArmCompensation::Eso([mk(0)?, mk(1)?])
+        }
+    };
+    Ok(ArmController {
+        cascade,
+        friction,
+        comp,
+    })
+}

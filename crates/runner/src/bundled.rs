@@ -1,0 +1,41 @@
+//! The experiment configs shipped with servolab (the files in `configs/`, embedded in
+//! the binary so that `servolab run NAME` and the default run work from any folder).
+
+use crate::config::{Config, parse};
+
+/// `(name, file text)` of every bundled config; `name` is the file stem under `configs/`.
+pub const BUNDLED: &[(&str, &str)] = &[(
+    "circle-pi-friction-proposed",
+    include_str!("../../../configs/circle-pi-friction-proposed.toml"),
+)];
+
+/// Name of the embedded default: the circle with PI + friction + the proposed observer.
+pub const DEFAULT: &str = "circle-pi-friction-proposed";
+
+/// The text of a bundled config by name.
+pub fn text(name: &str) -> Option<&'static str> {
+    BUNDLED.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// The file label used in errors and summaries for a bundled config.
+pub fn label(name: &str) -> String {
+    format!("configs/{name}.toml (bundled)")
+}
+
+/// Parse a bundled config by name.
+pub fn load(name: &str) -> Option<Result<Config, crate::config::ConfigErrors>> {
+    text(name).map(|t| parse(t, &label(name)))
+}
+
+/// The embedded default config and its label.
+///
+/// # Panics
+/// Never for a released build: a test parses every bundled config.
+pub fn default_config() -> (Config, String) {
+    let label = label(DEFAULT);
+    match load(DEFAULT) {
+        Some(Ok(c)) => (c, label),
+        Some(Err(e)) => panic!("bundled default config is invalid: {e}"),
+        None => panic!("bundled default config missing"),
+    }
+}

@@ -1,0 +1,236 @@
+//! Per-tick recording: `timeseries.csv` written incrementally (one row per tick, a
+//! header with units), and in-memory series for the plots.
+//!
+//! Buffers are sized once before the loop starts, so recording allocates nothing per
+//! tick; the CSV goes through a `BufWriter` and is flushed on every exit path by
+//! [`RunRecorder::finish`].
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+
+use crate::servo_loop::{Recorder, TickRecord};
+
+/// Which columns a run records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// Motor velocity control (one axis).
+    Motor,
+    /// Circle tracking (two joints).
+    Circle,
+}
+
+const MOTOR_HEADER: &str = "time_s,vel_ref_rad_s,vel_meas_rad_s,vel_true_rad_s,pos_ref_rad,pos_meas_rad,pos_true_rad,vel_err_meas_rad_s,vel_err_true_rad_s,u_nm,comp_nm,torque_cmd_nm,dac_v,disturbance_true_nm,gamma_p,gamma_i,gamma_d,saturated";
+
+const CIRCLE_HEADER: &str = "time_s,q1_ref_rad,q2_ref_rad,q1_meas_rad,q2_meas_rad,q1_true_rad,q2_true_rad,qd1_ref_rad_s,qd2_ref_rad_s,qd1_est_rad_s,qd2_est_rad_s,qd1_true_rad_s,qd2_true_rad_s,x_ref_m,y_ref_m,x_true_m,y_true_m,contour_err_meas_um,contour_err_true_um,u1_nm,u2_nm,ff1_nm,ff2_nm,comp1_nm,comp2_nm,torque1_cmd_nm,torque2_cmd_nm,dac1_v,dac2_v,friction1_true_nm,friction2_true_nm,gamma_p1,gamma_i1,gamma_d1,gamma_p2,gamma_i2,gamma_d2,saturated";
+
+/// Time series kept for plotting.
+#[derive(Debug, Default, Clone)]
+pub struct Series {
+    /// Time, s.
+    pub t_s: Vec<f64>,
+    /// Motor: reference velocity; circle: reference x.
+    pub a: Vec<f64>,
+    /// Motor: true velocity; circle: reference y.
+    pub b: Vec<f64>,
+    /// Motor: measured velocity; circle: true x.
+    pub c: Vec<f64>,
+    /// Motor: disturbance; circle: true y.
+    pub d: Vec<f64>,
+    /// Circle: contour error from the encoders, um. Motor: compensation, N m.
+    pub e: Vec<f64>,
+    /// Circle: contour error from the true state, um. Motor: true velocity error.
+    pub f: Vec<f64>,
+    /// Observer gains per tick: `[p1, i1, d1, p2, i2, d2]`.
+    pub gains: [Vec<f64>; 6],
+}
+
+impl Series {
+    fn with_capacity(n: usize, gains: bool) -> Self {
+        let g = if gains { n } else { 0 };
+        Series {
+            t_s: Vec::with_capacity(n),
+            a: Vec::with_capacity(n),
+            b: Vec::with_capacity(n),
+            c: Vec::with_capacity(n),
+            d: Vec::with_capacity(n),
+            e: Vec::with_capacity(n),
+            f: Vec::with_capacity(n),
+            gains: std::array::from_fn(|_| Vec::with_capacity(g)),
+        }
+    }
+}
+
+/// Records a run: CSV rows and plot series.
+#[derive(Debug)]
+pub struct RunRecorder {
+    layout: Layout,
+    csv: Option<BufWriter<File>>,
+    keep_series: bool,
+    keep_gains: bool,
+    /// The series kept for plotting.
+    pub series: Series,
+    /// Rows written.
+    pub rows: u64,
+}
+
+impl RunRecorder {
+    /// A recorder; `csv` is the open output file (header written here), `ticks` sizes the
+    /// series buffers once.
+    pub fn new(
+        layout: Layout,
+        csv: Option<File>,
+        ticks: u64,
+        keep_series: bool,
+        keep_gains: bool,
+    ) -> std::io::Result<Self> {
+        let mut csv = csv.map(|f| BufWriter::with_capacity(1 << 16, f));
+        if let Some(w) = &mut csv {
+            let h = match layout {
+                Layout::Motor => MOTOR_HEADER,
+                Layout::Circle => CIRCLE_HEADER,
+            };
+            writeln!(w, "{h}")?;
+        }
+        // One slot per tick plus the start-up row; capped to keep a typo from
+        // reserving gigabytes (validation caps ticks anyway).
+        let n = if keep_series {
+            (ticks as usize).saturating_add(1).min(50_000_000)
+        } else {
+            0
+        };
+        Ok(RunRecorder {
+            layout,
+            csv,
+            keep_series,
+            keep_gains,
+            series: Series::with_capacity(n, keep_gains),
+            rows: 0,
+        })
+    }
+
+    /// Flush the CSV. Called on every exit path of a run.
+    pub fn finish(&mut self) -> std::io::Result<()> {
+        if let Some(w) = &mut self.csv {
+            w.flush()?;
+        }
+        Ok(())
+    }
+}
+
+fn row(w: &mut impl Write, vals: &[f64], saturated: bool) -> std::io::Result<()> {
+    for v in vals {
+        write!(w, "{v},")?;
+    }
+    writeln!(w, "{}", u8::from(saturated))
+}
+
+impl Recorder for RunRecorder {
+    fn record(&mut self, r: &TickRecord) -> std::io::Result<()> {
+        self.rows += 1;
+        let tr = &r.truth;
+        let g = &r.out.gains;
+        match self.layout {
+            Layout::Motor => {
+                let vel_true = if r.has_truth {
+                    tr.qd_rad_s[0]
+                } else {
+                    f64::NAN
+                };
+                let pos_true = if r.has_truth { tr.q_rad[0] } else { f64::NAN };
+                let vals = [
+                    r.time_s,
+                    r.reference.vel_rad_s[0],
+                    r.out.vel_est_rad_s[0],
+                    vel_true,
+                    r.reference.pos_rad[0],
+                    r.meas_pos_rad[0],
+                    pos_true,
+                    r.reference.vel_rad_s[0] - r.out.vel_est_rad_s[0],
+                    r.reference.vel_rad_s[0] - vel_true,
+                    r.out.u_nm[0],
+                    r.out.comp_nm[0],
+                    r.torque_cmd_nm[0],
+                    r.dac_v[0],
+                    tr.disturbance_nm[0],
+                    g[0][0],
+                    g[0][1],
+                    g[0][2],
+                ];
+                if let Some(w) = &mut self.csv {
+                    row(w, &vals, r.saturated)?;
+                }
+                if self.keep_series {
+                    let s = &mut self.series;
+                    s.t_s.push(r.time_s);
+                    s.a.push(r.reference.vel_rad_s[0]);
+                    s.b.push(vel_true);
+                    s.c.push(r.out.vel_est_rad_s[0]);
+                    s.d.push(tr.disturbance_nm[0]);
+                    s.e.push(r.out.comp_nm[0]);
+                    s.f.push(r.reference.vel_rad_s[0] - vel_true);
+                }
+            }
+            Layout::Circle => {
+                let vals = [
+                    r.time_s,
+                    r.reference.pos_rad[0],
+                    r.reference.pos_rad[1],
+                    r.meas_pos_rad[0],
+                    r.meas_pos_rad[1],
+                    tr.q_rad[0],
+                    tr.q_rad[1],
+                    r.reference.vel_rad_s[0],
+                    r.reference.vel_rad_s[1],
+                    r.out.vel_est_rad_s[0],
+                    r.out.vel_est_rad_s[1],
+                    tr.qd_rad_s[0],
+                    tr.qd_rad_s[1],
+                    r.tool_ref_m[0],
+                    r.tool_ref_m[1],
+                    r.tool_true_m[0],
+                    r.tool_true_m[1],
+                    r.contour_meas_m * 1e6,
+                    r.contour_true_m * 1e6,
+                    r.out.u_nm[0],
+                    r.out.u_nm[1],
+                    r.out.ff_nm[0],
+                    r.out.ff_nm[1],
+                    r.out.comp_nm[0],
+                    r.out.comp_nm[1],
+                    r.torque_cmd_nm[0],
+                    r.torque_cmd_nm[1],
+                    r.dac_v[0],
+                    r.dac_v[1],
+                    tr.friction_nm[0],
+                    tr.friction_nm[1],
+                    g[0][0],
+                    g[0][1],
+                    g[0][2],
+                    g[1][0],
+                    g[1][1],
+                    g[1][2],
+                ];
+                if let Some(w) = &mut self.csv {
+                    row(w, &vals, r.saturated)?;
+                }
+                if self.keep_series {
+                    let s = &mut self.series;
+                    s.t_s.push(r.time_s);
+                    s.a.push(r.tool_ref_m[0]);
+                    s.b.push(r.tool_ref_m[1]);
+                    s.c.push(r.tool_true_m[0]);
+                    s.d.push(r.tool_true_m[1]);
+                    s.e.push(r.contour_meas_m * 1e6);
+                    s.f.push(r.contour_true_m * 1e6);
+                }
+            }
+        }
+        if self.keep_series && self.keep_gains {
+            let flat = [g[0][0], g[0][1], g[0][2], g[1][0], g[1][1], g[1][2]];
+            for (v, x) in self.series.gains.iter_mut().zip(flat) {
+                v.push(x);
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,172 @@
+//! `summary.json`: the machine-readable result of a run (the contract in
+//! `docs/architecture.md`), and the short human summary printed on stdout.
+
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::{ContourMetrics, RmsMax};
+
+/// A fault as reported in `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultJson {
+    /// Stable kind (`following_error`, `watchdog`, `amplifier_fault`, ...).
+    pub kind: String,
+    /// Tick at which it was detected.
+    pub tick: u64,
+    /// What happened.
+    pub message: String,
+}
+
+/// Metrics of a run. Circle runs fill the contour keys, motor runs the velocity keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct MetricsJson {
+    /// Contour error from the encoder-measured joints, um.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub contour_error_um: Option<ContourMetrics>,
+    /// Contour error from the true joint state, um (simulation only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub contour_error_true_um: Option<ContourMetrics>,
+    /// Velocity error from the encoder-difference estimate, rad/s.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub velocity_error_rad_s: Option<RmsMax>,
+    /// Velocity error from the true velocity, rad/s (simulation only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub velocity_error_true_rad_s: Option<RmsMax>,
+    /// Start and end of the window the metrics cover, s.
+    pub window_s: [f64; 2],
+    /// Samples in the window.
+    pub samples: u64,
+}
+
+/// Wake-up jitter percentiles, us.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct JitterJson {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+/// Loop statistics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopJson {
+    /// Loop rate, Hz.
+    pub rate_hz: f64,
+    /// Ticks executed.
+    pub ticks: u64,
+    /// Ticks planned.
+    pub ticks_planned: u64,
+    /// Ticks that started more than a period late (realtime only; 0 in simulated time).
+    pub overruns: u64,
+    /// Ticks the card reported missed.
+    pub missed_ticks: u64,
+    /// Ticks with a saturated torque command.
+    pub saturated_ticks: u64,
+    /// "simulated" or "realtime".
+    pub clock: String,
+    /// Wake-up jitter (with `--realtime` only).
+    pub jitter_us: Option<JitterJson>,
+    /// Wall time spent in the loop alone, s.
+    pub loop_wall_s: f64,
+    /// Mean wall time per tick in the loop, ns.
+    pub ns_per_tick: f64,
+}
+
+/// The whole `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Experiment: "motor" or "circle".
+    pub experiment: String,
+    /// Scheme, e.g. "pi+friction+proposed".
+    pub controller: String,
+    /// "completed", "faulted" or "interrupted".
+    pub status: String,
+    /// The fault, when `status` is "faulted".
+    pub fault: Option<FaultJson>,
+    /// Error metrics.
+    pub metrics: MetricsJson,
+    /// Final observer gains per axis `[p, i, d]` (absent for schemes without one).
+    pub gains_final: Option<Vec<[f64; 3]>>,
+    /// Loop statistics.
+    #[serde(rename = "loop")]
+    pub loop_stats: LoopJson,
+    /// Wall time of the whole run including outputs, s.
+    pub wall_s: f64,
+    /// Simulated time over loop wall time.
+    pub realtime_factor: f64,
+    /// Seed used.
+    pub seed: u64,
+    /// Config file (or `<embedded default>`).
+    pub config: String,
+    /// Largest following error per axis, rad.
+    pub max_following_error_rad: Vec<f64>,
+    /// Files written, relative to the output folder.
+    pub files: Vec<String>,
+}
+
+impl Summary {
+    /// A few lines for a person at a terminal.
+    pub fn human(&self) -> String {
+        let mut s = format!(
+            "{} ({} / {}): {}",
+            self.scenario, self.experiment, self.controller, self.status
+        );
+        if let Some(f) = &self.fault {
+            s += &format!("\n  fault: {} at tick {}: {}", f.kind, f.tick, f.message);
+        }
+        let m = &self.metrics;
+        if let Some(c) = &m.contour_error_um {
+            s += &format!(
+                "\n  contour error (encoders): AIAE {:.2} um, RMS {:.2} um, MAX {:.2} um",
+                c.aiae, c.rms, c.max
+            );
+        }
+        if let Some(c) = &m.contour_error_true_um {
+            s += &format!(
+                "\n  contour error (true):     AIAE {:.2} um, RMS {:.2} um, MAX {:.2} um",
+                c.aiae, c.rms, c.max
+            );
+        }
+        if let Some(v) = &m.velocity_error_rad_s {
+            s += &format!(
+                "\n  velocity error (encoder): RMS {:.4} rad/s, MAX {:.4} rad/s",
+                v.rms, v.max
+            );
+        }
+        if let Some(v) = &m.velocity_error_true_rad_s {
+            s += &format!(
+                "\n  velocity error (true):    RMS {:.4} rad/s, MAX {:.4} rad/s",
+                v.rms, v.max
+            );
+        }
+        s += &format!(
+            "\n  window {:.3}..{:.3} s, {} samples",
+            m.window_s[0], m.window_s[1], m.samples
+        );
+        if let Some(g) = &self.gains_final {
+            let parts: Vec<String> = g
+                .iter()
+                .map(|a| format!("[{:.3}, {:.3}, {:.3}]", a[0], a[1], a[2]))
+                .collect();
+            s += &format!("\n  final gains [p, i, d]: {}", parts.join(" "));
+        }
+        let l = &self.loop_stats;
+        s += &format!(
+            "\n  loop: {} ticks at {} Hz ({}), {:.0} ns/tick, {:.0}x real time, {} saturated",
+            l.ticks, l.rate_hz, l.clock, l.ns_per_tick, self.realtime_factor, l.saturated_ticks
+        );
+        if let Some(j) = &l.jitter_us {
+            s += &format!(
+                "\n  jitter: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; {} overruns",
+                j.p50, j.p99, j.p999, j.max, l.overruns
+            );
+        }
+        s += &format!("\n  wall {:.3} s", self.wall_s);
+        s
+    }
+}
