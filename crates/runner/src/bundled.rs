@@ -4,10 +4,53 @@
 use crate::config::{Config, parse};
 
 /// `(name, file text)` of every bundled config; `name` is the file stem under `configs/`.
-pub const BUNDLED: &[(&str, &str)] = &[(
-    "circle-pi-friction-proposed",
-    include_str!("../../../configs/circle-pi-friction-proposed.toml"),
-)];
+pub const BUNDLED: &[(&str, &str)] = &[
+    (
+        "circle-pi-friction-proposed",
+        include_str!("../../../configs/circle-pi-friction-proposed.toml"),
+    ),
+    ("circle-pi", include_str!("../../../configs/circle-pi.toml")),
+    (
+        "circle-pi-friction",
+        include_str!("../../../configs/circle-pi-friction.toml"),
+    ),
+    (
+        "circle-pi-friction-eso",
+        include_str!("../../../configs/circle-pi-friction-eso.toml"),
+    ),
+    (
+        "motor-pi-10hz",
+        include_str!("../../../configs/motor-pi-10hz.toml"),
+    ),
+    (
+        "motor-pi-80hz",
+        include_str!("../../../configs/motor-pi-80hz.toml"),
+    ),
+    (
+        "motor-pi-dob-10hz",
+        include_str!("../../../configs/motor-pi-dob-10hz.toml"),
+    ),
+    (
+        "motor-pi-dob-80hz",
+        include_str!("../../../configs/motor-pi-dob-80hz.toml"),
+    ),
+    (
+        "motor-pi-eso-10hz",
+        include_str!("../../../configs/motor-pi-eso-10hz.toml"),
+    ),
+    (
+        "motor-pi-eso-80hz",
+        include_str!("../../../configs/motor-pi-eso-80hz.toml"),
+    ),
+    (
+        "motor-pi-proposed-10hz",
+        include_str!("../../../configs/motor-pi-proposed-10hz.toml"),
+    ),
+    (
+        "motor-pi-proposed-80hz",
+        include_str!("../../../configs/motor-pi-proposed-80hz.toml"),
+    ),
+];
 
 /// Name of the embedded default: the circle with PI + friction + the proposed observer.
 pub const DEFAULT: &str = "circle-pi-friction-proposed";
