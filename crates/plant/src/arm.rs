@@ -35,8 +35,8 @@ use thiserror::Error;
 use crate::Plant;
 use crate::disturbance::{Disturbance, DisturbanceSource};
 use crate::error::{PlantError, check_finite, check_non_negative, check_positive};
-use crate::lugre::{LuGre, LuGreParams};
-use crate::rk4::rk4_step;
+use crate::lugre::{BristleStep, LuGre, LuGreParams, bristle_step};
+use crate::rk4::rk4_step_with_k1;
 
 /// Geometry and mass of one link.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -374,6 +374,34 @@ fn accel(k: &InertiaConsts, s2: f64, c2: f64, qd: [f64; 2], tau: [f64; 2]) -> [f
     ]
 }
 
+/// `M^-1` and the joint torque balance without the bristle friction,
+/// `R = tau + d - C q' - N^2 sigma2 q'`, at one state.
+#[inline(always)]
+fn inverse_and_rhs(
+    k: &InertiaConsts,
+    s2: f64,
+    c2: f64,
+    qd: [f64; 2],
+    tau: [f64; 2],
+    d: [f64; 2],
+    visc: [f64; 2],
+) -> ([[f64; 2]; 2], [f64; 2]) {
+    let m11 = k.a + 2.0 * k.b * c2;
+    let m12 = k.d + k.b * c2;
+    let m22 = k.e;
+    let inv_det = 1.0 / (m11 * m22 - m12 * m12);
+    let minv = [
+        [m22 * inv_det, -m12 * inv_det],
+        [-m12 * inv_det, m11 * inv_det],
+    ];
+    let h = k.b * s2;
+    let r = [
+        tau[0] + d[0] + h * qd[1] * (2.0 * qd[0] + qd[1]) - visc[0] * qd[0],
+        tau[1] + d[1] - h * qd[0] * qd[0] - visc[1] * qd[1],
+    ];
+    (minv, r)
+}
+
 /// The two-link arm plant.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TwoLinkArm {
@@ -385,6 +413,8 @@ pub struct TwoLinkArm {
     friction: [Option<LuGre>; 2],
     disturbance: [DisturbanceSource; 2],
     any_disturbance: bool,
+    /// Disturbance at `time_s`, N m (cached: it starts the next sub-step).
+    d_now_nm: [f64; 2],
     substeps: u32,
     time_s: f64,
     q_rad: [f64; 2],
@@ -427,6 +457,7 @@ impl TwoLinkArm {
                 params.drives[1].friction.map(LuGre::new),
             ],
             any_disturbance: !(d0.is_none() && d1.is_none()),
+            d_now_nm: [d0.torque_nm(0.0), d1.torque_nm(0.0)],
             disturbance: [d0, d1],
             substeps,
             time_s: 0.0,
@@ -494,6 +525,151 @@ impl TwoLinkArm {
     }
 }
 
+/// Most Gauss-Seidel sweeps over the two axes in the implicit friction solve.
+const MAX_SWEEPS: usize = 8;
+/// Most safeguarded-Newton iterations per axis and sweep.
+const MAX_NEWTON: usize = 80;
+
+impl TwoLinkArm {
+    /// Advance the bristle states over one sub-step and return the joint-side bristle
+    /// friction `N_i B_i` (N m) to hold over it.
+    ///
+    /// The held motor velocities `v` solve the theta-method balance over the sub-step
+    /// ```text
+    /// v = v0 + Theta (w - G B(v)),   w = h N M^-1 R0,   G = h N M^-1 N
+    /// ```
+    /// where `R0` is every other joint torque at the sub-step start (input,
+    /// disturbance, Coriolis, viscous) and `B(v)` the exact-update bristle force.
+    /// `theta_i = 1/2 + rho_i / (2 (1 + rho_i))` with `rho_i = G_ii max(B'_i(v0), 0)`,
+    /// the friction's stiffness measured in sub-steps: for the paper's set
+    /// `rho ~ 0.03` and `theta ~ 1/2` (implicit midpoint, second order, since
+    /// `theta - 1/2 = O(h)`); for a stiff set `rho >> 1`, `theta -> 1` (backward Euler,
+    /// L-stable: the stiff stick-phase spring is damped, neither ringing nor creeping).
+    ///
+    /// Solution: one coupled linearised (Newton) step from `v0`, then Gauss-Seidel
+    /// sweeps of a bracketed Newton iteration per axis. The bracket always exists
+    /// because `|B| <= Fs (1 + 2 sigma1 / (sigma0 h))` is bounded, so the solve never
+    /// fails; bisection takes over where Newton would leave it (the steep bristle
+    /// sigmoid around `v = 0` of a stiff set). The exact update at the solved `v` gives
+    /// `z`, so `|z| <= Fs/sigma0` holds whatever `v` is.
+    #[inline]
+    fn bristle_substep(
+        &self,
+        friction: &mut [Option<LuGre>; 2],
+        minv: &[[f64; 2]; 2],
+        r: &[f64; 2],
+        qd0: [f64; 2],
+        h: f64,
+    ) -> [f64; 2] {
+        let n = self.gear;
+        let w = [
+            h * n[0] * (minv[0][0] * r[0] + minv[0][1] * r[1]),
+            h * n[1] * (minv[1][0] * r[0] + minv[1][1] * r[1]),
+        ];
+        let g = [
+            [h * n[0] * minv[0][0] * n[0], h * n[0] * minv[0][1] * n[1]],
+            [h * n[1] * minv[1][0] * n[0], h * n[1] * minv[1][1] * n[1]],
+        ];
+        let v0 = [n[0] * qd0[0], n[1] * qd0[1]];
+        let has = [friction[0].is_some(), friction[1].is_some()];
+        let eval = |f: &Option<LuGre>, v: f64| -> BristleStep {
+            match f {
+                Some(f) => bristle_step(f.params(), f.z_rad(), v, h),
+                None => BristleStep {
+                    z_end_rad: 0.0,
+                    bristle_nm: 0.0,
+                    slope_nm_s_per_rad: 0.0,
+                },
+            }
+        };
+        let at_v0 = [eval(&friction[0], v0[0]), eval(&friction[1], v0[1])];
+        let mut theta = [0.5; 2];
+        let mut slope = [0.0; 2];
+        for i in 0..2 {
+            slope[i] = at_v0[i].slope_nm_s_per_rad.max(0.0);
+            let rho = g[i][i] * slope[i];
+            theta[i] = 0.5 + 0.5 * rho / (1.0 + rho);
+        }
+        // Coupled linearised step: (I + Theta G D) dv = Theta (w - G B(v0)). With
+        // Theta, D >= 0 diagonal and G SPD its eigenvalues are >= 1: always solvable.
+        let b0 = [at_v0[0].bristle_nm, at_v0[1].bristle_nm];
+        let rhs = [
+            theta[0] * (w[0] - g[0][0] * b0[0] - g[0][1] * b0[1]),
+            theta[1] * (w[1] - g[1][0] * b0[0] - g[1][1] * b0[1]),
+        ];
+        let l11 = 1.0 + theta[0] * g[0][0] * slope[0];
+        let l12 = theta[0] * g[0][1] * slope[1];
+        let l21 = theta[1] * g[1][0] * slope[0];
+        let l22 = 1.0 + theta[1] * g[1][1] * slope[1];
+        let inv_l = 1.0 / (l11 * l22 - l12 * l21);
+        let mut v = [
+            v0[0] + (l22 * rhs[0] - l12 * rhs[1]) * inv_l,
+            v0[1] + (l11 * rhs[1] - l21 * rhs[0]) * inv_l,
+        ];
+        let mut cur = [eval(&friction[0], v[0]), eval(&friction[1], v[1])];
+        // Gauss-Seidel refinement of the nonlinear balance, axis by axis.
+        for _sweep in 0..MAX_SWEEPS {
+            let mut moved = false;
+            for i in 0..2 {
+                let Some(f) = &friction[i] else { continue };
+                let j = 1 - i;
+                let p = f.params();
+                let tg = theta[i] * g[i][i];
+                let c = v0[i] + theta[i] * (w[i] - g[i][j] * cur[j].bristle_nm);
+                let b_max =
+                    p.stiction_nm * (1.0 + 2.0 * p.sigma1_nm_s_per_rad / (p.sigma0_nm_per_rad * h));
+                let (mut lo, mut hi) = (c - tg * b_max, c + tg * b_max);
+                let tol = 1e-7 * (v[i].abs() + v0[i].abs())
+                    + 1e-12 * p.stiction_nm / (p.sigma0_nm_per_rad * h);
+                let start = v[i];
+                for _ in 0..MAX_NEWTON {
+                    let phi = v[i] - c + tg * cur[i].bristle_nm;
+                    if phi < 0.0 {
+                        lo = lo.max(v[i]);
+                    } else {
+                        hi = hi.min(v[i]);
+                    }
+                    let dphi = 1.0 + tg * cur[i].slope_nm_s_per_rad;
+                    let newton = if dphi > 0.0 {
+                        v[i] - phi / dphi
+                    } else {
+                        f64::NAN
+                    };
+                    if newton.is_finite() && (newton - v[i]).abs() <= tol {
+                        break;
+                    }
+                    let next = if newton > lo && newton < hi {
+                        newton
+                    } else {
+                        0.5 * (lo + hi)
+                    };
+                    if hi - lo <= tol || next == v[i] {
+                        break;
+                    }
+                    v[i] = next;
+                    cur[i] = eval(&friction[i], v[i]);
+                }
+                if (v[i] - start).abs() > tol {
+                    moved = true;
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+        let mut out = [0.0; 2];
+        for i in 0..2 {
+            if has[i] {
+                if let Some(f) = &mut friction[i] {
+                    f.set_z_unchecked(cur[i].z_end_rad);
+                }
+                out[i] = n[i] * cur[i].bristle_nm;
+            }
+        }
+        out
+    }
+}
+
 impl Plant for TwoLinkArm {
     fn axes(&self) -> usize {
         2
@@ -522,39 +698,59 @@ impl Plant for TwoLinkArm {
             self.qd_rad_s[1],
         ];
         let mut friction = self.friction;
-        for step in 0..self.substeps {
-            // Bristle friction for this sub-step, motor velocity held at its start value.
-            let mut bristle_joint = [0.0; 2];
-            for i in 0..2 {
-                if let Some(f) = &mut friction[i] {
-                    let v_motor = self.gear[i] * x[2 + i];
-                    bristle_joint[i] = self.gear[i] * f.step_bristle_nm(v_motor, h);
-                }
+        let has_friction = friction.iter().any(Option::is_some);
+        let k = &self.k;
+        let visc = self.viscous_joint;
+        let dist = &self.disturbance;
+        let any_d = self.any_disturbance;
+        let eval_d = |t: f64| {
+            if any_d {
+                [dist[0].torque_nm(t), dist[1].torque_nm(t)]
+            } else {
+                [0.0; 2]
             }
-            let base = [
-                tau_joint[0] - bristle_joint[0],
-                tau_joint[1] - bristle_joint[1],
+        };
+        let mut d_start = self.d_now_nm;
+        for step in 0..self.substeps {
+            let t_start = t0 + f64::from(step) * h;
+            // Stage times of RK4: start, mid (stages 2 and 3), end. Each distinct time's
+            // disturbance is evaluated once, the end value reused as the next start.
+            let t_mid = t_start + 0.5 * h;
+            let (d_mid, d_end) = (eval_d(t_mid), eval_d(t_start + h));
+            let qd0 = [x[2], x[3]];
+            let (s2, c2) = x[1].sin_cos();
+            let (minv, r0) = inverse_and_rhs(k, s2, c2, qd0, tau_joint, d_start, visc);
+            let bristle = if has_friction {
+                self.bristle_substep(&mut friction, &minv, &r0, qd0, h)
+            } else {
+                [0.0; 2]
+            };
+            let f0 = [r0[0] - bristle[0], r0[1] - bristle[1]];
+            let k1 = [
+                qd0[0],
+                qd0[1],
+                minv[0][0] * f0[0] + minv[0][1] * f0[1],
+                minv[1][0] * f0[0] + minv[1][1] * f0[1],
             ];
-            let k = &self.k;
-            let visc = self.viscous_joint;
-            let dist = &self.disturbance;
-            let any_d = self.any_disturbance;
-            x = rk4_step(
+            let base = [tau_joint[0] - bristle[0], tau_joint[1] - bristle[1]];
+            x = rk4_step_with_k1(
                 |t, x| {
+                    let d = if t > t_mid { d_end } else { d_mid };
                     let qd = [x[2], x[3]];
-                    let mut tau = [base[0] - visc[0] * qd[0], base[1] - visc[1] * qd[1]];
-                    if any_d {
-                        tau[0] += dist[0].torque_nm(t);
-                        tau[1] += dist[1].torque_nm(t);
-                    }
+                    let tau = [
+                        base[0] - visc[0] * qd[0] + d[0],
+                        base[1] - visc[1] * qd[1] + d[1],
+                    ];
                     let (s2, c2) = x[1].sin_cos();
                     let a = accel(k, s2, c2, qd, tau);
                     [qd[0], qd[1], a[0], a[1]]
                 },
-                t0 + f64::from(step) * h,
+                t_start,
                 &x,
+                &k1,
                 h,
             );
+            d_start = d_end;
         }
         let ok = x.iter().all(|v| v.is_finite())
             && friction
@@ -571,6 +767,10 @@ impl Plant for TwoLinkArm {
         for d in &mut self.disturbance {
             d.end_tick(dt_s);
         }
+        self.d_now_nm = [
+            self.disturbance[0].torque_nm(self.time_s),
+            self.disturbance[1].torque_nm(self.time_s),
+        ];
     }
 
     fn time_s(&self) -> f64 {
@@ -607,8 +807,6 @@ impl Plant for TwoLinkArm {
     }
 
     fn disturbance_torque_nm(&self, axis: usize) -> f64 {
-        self.disturbance
-            .get(axis)
-            .map_or(0.0, |d| d.torque_nm(self.time_s))
+        self.d_now_nm.get(axis).copied().unwrap_or(0.0)
     }
 }

@@ -179,33 +179,68 @@ pub struct BristleStep {
     /// Deflection at the end of the interval, rad.
     pub z_end_rad: f64,
     /// Bristle part of the friction averaged over the interval,
-    /// `sigma0 mean(z) + sigma1 mean(z')`, N m (the `sigma2 v` term is not included).
+    /// `B = sigma0 mean(z) + sigma1 mean(z')`, N m (the `sigma2 v` term is not included).
     pub bristle_nm: f64,
+    /// `dB/dv` at the held velocity, N m s/rad (for an implicit treatment of the
+    /// friction; see [`crate::arm`]). In the stick regime it is
+    /// `~ sigma0 h/2 + sigma1`; at `v = 0`, where `B` has a kink, the mean of the two
+    /// one-sided slopes is given. It can be negative on the Stribeck branch.
+    pub slope_nm_s_per_rad: f64,
 }
 
 /// Exact bristle update for constant `v` over `h_s > 0` (see the module docs).
+///
+/// With `x = lambda h`, `u = z_ss - z`: `z_end = z + u (1 - e^-x)` and
+/// `B = sigma0 z + u [sigma0 (1 - phi(x)) + sigma1 (1 - e^-x) / h]`,
+/// `phi(x) = (1 - e^-x) / x` (the weight of the initial offset in the interval mean).
 #[inline]
 pub fn bristle_step(p: &LuGreParams, z_rad: f64, v_rad_s: f64, h_s: f64) -> BristleStep {
+    let s0 = p.sigma0_nm_per_rad;
+    let s1 = p.sigma1_nm_s_per_rad;
     if v_rad_s == 0.0 {
         // z' = 0: the bristle holds its deflection and acts as a spring.
         return BristleStep {
             z_end_rad: z_rad,
-            bristle_nm: p.sigma0_nm_per_rad * z_rad,
+            bristle_nm: s0 * z_rad,
+            slope_nm_s_per_rad: 0.5 * s0 * h_s + s1,
         };
     }
-    let s = p.stribeck_nm(v_rad_s);
-    let z_ss = sgn(v_rad_s) * s / p.sigma0_nm_per_rad;
-    let x = p.sigma0_nm_per_rad * v_rad_s.abs() / s * h_s; // lambda h >= 0
-    // 1 - exp(-x), accurate for small x.
+    let w = v_rad_s.abs();
+    let sg = sgn(v_rad_s);
+    // Stribeck curve s(w) and its slope ds/dw from one exponential.
+    let drop = p.stiction_nm - p.coulomb_nm;
+    let (shape, dshape) = match p.stribeck {
+        Stribeck::Exponential { alpha_s_per_rad } => {
+            let e = (-alpha_s_per_rad * w).exp();
+            (e, -alpha_s_per_rad * e)
+        }
+        Stribeck::Gaussian { velocity_rad_s } => {
+            let r = w / velocity_rad_s;
+            let e = (-r * r).exp();
+            (e, -2.0 * r / velocity_rad_s * e)
+        }
+    };
+    let s = p.coulomb_nm + drop * shape;
+    let sp = drop * dshape;
+    let u = sg * s / s0 - z_rad;
+    let x = s0 * w * h_s / s;
     let one_minus_e = -(-x).exp_m1();
-    // (1 - exp(-x)) / x, the weight of the initial offset in the interval mean.
-    let phi = if x > 1e-300 { one_minus_e / x } else { 1.0 };
-    let dz = (z_ss - z_rad) * one_minus_e;
-    let z_end = z_rad + dz;
-    let z_mean = z_ss + (z_rad - z_ss) * phi;
+    let e = 1.0 - one_minus_e;
+    // phi and phi' = (e^-x - phi)/x, by series near 0 where the closed forms cancel.
+    let (phi, dphi) = if x < 1e-4 {
+        (1.0 - x / 2.0 + x * x / 6.0, -0.5 + x / 3.0 - x * x / 8.0)
+    } else {
+        let phi = one_minus_e / x;
+        (phi, (e - phi) / x)
+    };
+    let weight = s0 * (1.0 - phi) + s1 * one_minus_e / h_s;
+    let dweight_dx = -s0 * dphi + s1 * e / h_s;
+    let dx_dw = s0 * h_s * (s - w * sp) / (s * s);
     BristleStep {
-        z_end_rad: z_end,
-        bristle_nm: p.sigma0_nm_per_rad * z_mean + p.sigma1_nm_s_per_rad * dz / h_s,
+        z_end_rad: z_rad + u * one_minus_e,
+        bristle_nm: s0 * z_rad + u * weight,
+        // dB/dv = sg dB/dw, with du/dw = sg s'/sigma0.
+        slope_nm_s_per_rad: sp / s0 * weight + sg * u * dweight_dx * dx_dw,
     }
 }
 
@@ -268,6 +303,12 @@ impl LuGre {
         let s = bristle_step(&self.params, self.z_rad, v_rad_s, dt_s);
         self.z_rad = s.z_end_rad;
         s.bristle_nm
+    }
+
+    /// Set `z` from an exact update computed elsewhere (already within the bound).
+    #[inline]
+    pub(crate) fn set_z_unchecked(&mut self, z_rad: f64) {
+        self.z_rad = z_rad;
     }
 
     /// Instantaneous friction `sigma0 z + sigma1 z' + sigma2 v` at the current `z`, N m.

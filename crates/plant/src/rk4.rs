@@ -16,9 +16,23 @@ pub fn rk4_step<const N: usize>(
     x: &[f64; N],
     h_s: f64,
 ) -> [f64; N] {
-    let half = 0.5 * h_s;
     let k1 = f(t_s, x);
-    let x2 = axpy(x, half, &k1);
+    rk4_step_with_k1(f, t_s, x, &k1, h_s)
+}
+
+/// [`rk4_step`] with the first stage `k1 = f(t_s, x)` supplied by the caller (who often
+/// has it for free from work done at the step start); `f` is then called three times,
+/// at `t_s + h/2` (twice) and `t_s + h`. Same result as [`rk4_step`] for the same `k1`.
+#[inline]
+pub fn rk4_step_with_k1<const N: usize>(
+    mut f: impl FnMut(f64, &[f64; N]) -> [f64; N],
+    t_s: f64,
+    x: &[f64; N],
+    k1: &[f64; N],
+    h_s: f64,
+) -> [f64; N] {
+    let half = 0.5 * h_s;
+    let x2 = axpy(x, half, k1);
     let k2 = f(t_s + half, &x2);
     let x3 = axpy(x, half, &k2);
     let k3 = f(t_s + half, &x3);
@@ -61,6 +75,18 @@ mod tests {
         };
         let ratio = err(10) / err(20);
         assert!((14.0..18.0).contains(&ratio), "ratio {ratio}");
+    }
+
+    /// Supplying k1 gives bit-identical results to computing it inside.
+    #[test]
+    fn supplied_k1_matches() {
+        let f = |t: f64, x: &[f64; 2]| [x[1], -x[0] + t.sin()];
+        let x = [0.3, -0.2];
+        let k1 = f(0.1, &x);
+        assert_eq!(
+            rk4_step(f, 0.1, &x, 0.01),
+            rk4_step_with_k1(f, 0.1, &x, &k1, 0.01)
+        );
     }
 
     /// Time-varying input: x' = cos(t) integrates to sin(t); stage times must be right.
