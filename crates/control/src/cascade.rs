@@ -23,9 +23,9 @@
 //! `+-velocity_limit_rad_s`.
 //!
 //! ## Non-finite input
-//! A non-finite reference or measurement holds the last torque (and increments
-//! [`Cascade::non_finite_inputs`]); the velocity estimator bridges a dropped angle over
-//! the true elapsed time.
+//! A non-finite reference or measurement (or finite inputs so large that a gain product
+//! overflows) holds the last torque (and increments [`Cascade::non_finite_inputs`]); the
+//! velocity estimator bridges a dropped angle over the true elapsed time.
 
 use serde::{Deserialize, Serialize};
 
@@ -222,6 +222,12 @@ impl Cascade {
         let vlim = self.cfg.velocity_limit_rad_s;
         let candidate = self.pos_integral_rad_s + self.cfg.ki_pos_per_s2 * self.cfg.period_s * e;
         let v_unsat = vel_ref_rad_s + self.cfg.kp_pos_per_s * e + candidate;
+        if !v_unsat.is_finite() {
+            // Finite but absurd inputs that overflow a gain product: reject like NaN.
+            self.rejected = self.rejected.saturating_add(1);
+            self.last.velocity_est_rad_s = v_est;
+            return self.last;
+        }
         let v_cmd = v_unsat.clamp(-vlim, vlim);
         let rejected_before = self.vel_pi.non_finite_inputs();
         let torque = self.vel_pi.step_within(v_cmd, v_est, lower_nm, upper_nm);

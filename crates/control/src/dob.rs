@@ -51,8 +51,9 @@
 //! only past torques and the current velocity.
 //!
 //! ## Non-finite input
-//! A non-finite velocity or torque leaves the state unchanged and returns the last
-//! estimate again, incrementing [`Dob::non_finite_inputs`].
+//! A non-finite velocity or torque (or finite inputs so large that the update would
+//! overflow) leaves the state unchanged and returns the last estimate again,
+//! incrementing [`Dob::non_finite_inputs`].
 
 use serde::{Deserialize, Serialize};
 
@@ -196,8 +197,15 @@ impl Dob {
             self.pre[0] - self.gamma[0] * applied_torque_nm,
             self.pre[1] - self.gamma[1] * applied_torque_nm,
         ];
-        self.d_hat_nm = xi[0] + self.h * vel_meas_rad_s;
-        self.pre = self.advance(xi, vel_meas_rad_s);
+        let d_hat_nm = xi[0] + self.h * vel_meas_rad_s;
+        let pre = self.advance(xi, vel_meas_rad_s);
+        if !(d_hat_nm.is_finite() && pre[0].is_finite() && pre[1].is_finite()) {
+            // Finite but absurd inputs that overflow: treated like a non-finite input.
+            self.rejected = self.rejected.saturating_add(1);
+            return self.d_hat_nm;
+        }
+        self.d_hat_nm = d_hat_nm;
+        self.pre = pre;
         self.d_hat_nm
     }
 

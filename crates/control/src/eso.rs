@@ -45,8 +45,9 @@
 //! A usual LADRC choice is `w_o` three to five times the controller bandwidth.
 //!
 //! ## Non-finite input
-//! A non-finite angle or torque leaves the state unchanged and returns the last output
-//! again, incrementing [`Eso::non_finite_inputs`].
+//! A non-finite angle or torque (or finite inputs so large that the update would
+//! overflow) leaves the state unchanged and returns the last output again, incrementing
+//! [`Eso::non_finite_inputs`].
 
 use serde::{Deserialize, Serialize};
 
@@ -152,7 +153,13 @@ impl Eso {
         // Correct with the current measurement.
         let innov = pos_meas_rad - q_bar;
         let [l1, l2, l3] = self.gains;
-        self.x = [q_bar + l1 * innov, v_bar + l2 * innov, f + l3 * innov];
+        let x = [q_bar + l1 * innov, v_bar + l2 * innov, f + l3 * innov];
+        if !x.iter().all(|v| v.is_finite()) {
+            // Finite but absurd inputs that overflow: treated like a non-finite input.
+            self.rejected = self.rejected.saturating_add(1);
+            return self.output();
+        }
+        self.x = x;
         self.output()
     }
 

@@ -213,9 +213,11 @@ impl VelocityEstimator {
         self.filter.output()
     }
 
-    /// Non-finite angles rejected since construction or the last reset.
+    /// Non-finite angles (or differences that overflow) rejected since construction or
+    /// the last reset.
     pub fn non_finite_inputs(&self) -> u64 {
         self.rejected
+            .saturating_add(self.filter.non_finite_inputs())
     }
 }
 

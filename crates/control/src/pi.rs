@@ -29,8 +29,9 @@
 //! takes the head-room that is left so the anti-windup sees the real saturation.
 //!
 //! ## Non-finite input
-//! A non-finite reference or measurement leaves the state unchanged, returns the last
-//! output again and increments [`VelocityPi::non_finite_inputs`].
+//! A non-finite reference or measurement (or an error so large that a gain product
+//! overflows) leaves the state unchanged, returns the last output again and increments
+//! [`VelocityPi::non_finite_inputs`].
 
 use serde::{Deserialize, Serialize};
 
@@ -123,6 +124,11 @@ impl VelocityPi {
         }
         let p_nm = self.cfg.kp_nm_s_per_rad * e;
         let candidate_nm = self.integral_nm + self.cfg.ki_nm_per_rad * self.cfg.period_s * e;
+        if !(p_nm.is_finite() && candidate_nm.is_finite()) {
+            // A finite but absurd error that overflows a gain product.
+            self.rejected = self.rejected.saturating_add(1);
+            return self.output_nm;
+        }
         let unsat_nm = p_nm + candidate_nm;
         let winds_up = (unsat_nm > hi && e > 0.0) || (unsat_nm < lo && e < 0.0);
         if !winds_up {
