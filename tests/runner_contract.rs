@@ -1,0 +1,213 @@
+//! The runner's output contract (docs/architecture.md), end to end on the simulated
+//! card: real bundled configs, driven through the HAL exactly as a real card would be.
+
+use std::path::{Path, PathBuf};
+
+use servolab::bundled;
+use servolab::run::{RunOptions, run};
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("servolab-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn opts(out: &Path) -> RunOptions {
+    RunOptions {
+        out_dir: out.to_path_buf(),
+        realtime: false,
+        duration_s: None,
+        seed: None,
+        write_files: true,
+    }
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The embedded default (circle, PI + friction + proposed) completes; the CSV has one
+/// row per executed tick under a header with units; summary.json has every contract key
+/// and finite metrics; the plots exist.
+#[test]
+fn default_run_completes_with_complete_outputs() {
+    let (cfg, file) = bundled::default_config();
+    let out = tmp_dir("default");
+    let r = run(&cfg, &file, &opts(&out), &|| false).unwrap();
+    assert_eq!(r.summary.status, "completed");
+
+    let s = json(&out.join("summary.json"));
+    for key in [
+        "scenario",
+        "controller",
+        "status",
+        "fault",
+        "metrics",
+        "gains_final",
+        "loop",
+        "wall_s",
+        "realtime_factor",
+    ] {
+        assert!(s.get(key).is_some(), "summary.json lacks `{key}`");
+    }
+    assert_eq!(s["status"], "completed");
+    assert!(s["fault"].is_null());
+    assert_eq!(s["scenario"], "circle-pi-friction-proposed");
+    assert_eq!(s["controller"], "pi+friction+proposed");
+    let ticks = s["loop"]["ticks"].as_u64().unwrap();
+    assert_eq!(ticks, 10_000, "10 s at 1 kHz");
+    assert_eq!(s["loop"]["rate_hz"], 1000.0);
+    for k in ["overruns", "missed_ticks", "saturated_ticks"] {
+        assert!(s["loop"][k].is_u64(), "loop.{k}");
+    }
+    for k in ["rms", "aiae", "max"] {
+        let v = s["metrics"]["contour_error_um"][k].as_f64().unwrap();
+        assert!(v.is_finite() && v >= 0.0, "contour_error_um.{k} = {v}");
+        let v = s["metrics"]["contour_error_true_um"][k].as_f64().unwrap();
+        assert!(v.is_finite() && v >= 0.0);
+    }
+    let g = s["gains_final"].as_array().unwrap();
+    assert_eq!(g.len(), 2, "one [p, i, d] per joint");
+    assert!(s["wall_s"].as_f64().unwrap() > 0.0);
+    assert!(s["realtime_factor"].as_f64().unwrap() > 0.0);
+
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("time_s,"));
+    assert!(header.contains("contour_err_meas_um") && header.contains("torque1_cmd_nm"));
+    let cols = header.split(',').count();
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len() as u64, ticks, "one CSV row per tick");
+    for r in rows.iter().take(50) {
+        assert_eq!(r.split(',').count(), cols);
+    }
+    for f in ["path.svg", "contour_error.svg", "gains.svg"] {
+        let svg = std::fs::read_to_string(out.join(f)).unwrap();
+        assert!(svg.contains("<svg"), "{f} is an SVG");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A motor run fills the velocity metrics (not the contour ones) and its CSV rows equal
+/// its ticks.
+#[test]
+fn motor_run_reports_velocity_metrics() {
+    let cfg = bundled::load("motor-pi-dob-80hz").unwrap().unwrap();
+    let out = tmp_dir("motor");
+    let mut o = opts(&out);
+    o.duration_s = Some(0.6);
+    let r = run(&cfg, "motor-pi-dob-80hz", &o, &|| false).unwrap();
+    assert_eq!(r.summary.status, "completed");
+    let s = json(&out.join("summary.json"));
+    assert!(
+        s["metrics"]["velocity_error_rad_s"]["rms"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert!(s["metrics"].get("contour_error_um").is_none());
+    assert_eq!(s["loop"]["ticks"], 60_000);
+    let rows = std::fs::read_to_string(out.join("timeseries.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert_eq!(rows, 60_000);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Every bundled config parses and validates (what `servolab validate` checks), and
+/// every file in configs/ is bundled.
+#[test]
+fn every_bundled_config_validates() {
+    for (name, text) in bundled::BUNDLED {
+        let cfg = servolab::config::parse(text, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        servolab::validate::validate(&cfg, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(
+            &cfg.scenario.name, name,
+            "scenario.name matches the file name"
+        );
+    }
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "toml") {
+            let stem = p.file_stem().unwrap().to_str().unwrap();
+            assert!(bundled::text(stem).is_some(), "{stem} is not bundled");
+        }
+    }
+}
+
+/// A bad config is refused before anything runs, naming file, field and problem.
+#[test]
+fn bad_config_is_refused_with_file_and_field() {
+    let text = bundled::text("circle-pi")
+        .unwrap()
+        .replace("radius_m = 0.05", "radius_m = -0.05");
+    let cfg = servolab::config::parse(&text, "bad.toml").unwrap();
+    let out = tmp_dir("bad");
+    let err = run(&cfg, "bad.toml", &opts(&out), &|| false).unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("bad.toml") && msg.contains("circle.path.radius_m"),
+        "{msg}"
+    );
+    assert!(!out.exists(), "nothing was created for a refused config");
+
+    let text = bundled::text("circle-pi")
+        .unwrap()
+        .replace("radius_m", "radius_mm");
+    let e = servolab::config::parse(&text, "typo.toml").unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("typo.toml") && msg.contains("radius_mm"),
+        "{msg}"
+    );
+    assert!(msg.contains(':'), "line and column: {msg}");
+}
+
+/// Same config, same seed: byte-identical CSV and identical summary metrics; a
+/// different seed of a random disturbance changes the output.
+#[test]
+fn runs_are_deterministic() {
+    let mut text = bundled::text("circle-pi-friction-proposed")
+        .unwrap()
+        .to_string();
+    text = text.replacen(
+        "[[circle.disturbance]]\nkind = \"none\"",
+        "[[circle.disturbance]]\nkind = \"random\"\nstd_nm = 0.5\nbandwidth_hz = 20.0",
+        1,
+    );
+    let cfg = servolab::config::parse(&text, "det.toml").unwrap();
+    let mut csvs = Vec::new();
+    for (i, seed) in [(0, 7u64), (1, 7), (2, 8)] {
+        let out = tmp_dir(&format!("det{i}"));
+        let mut o = opts(&out);
+        o.duration_s = Some(2.0);
+        o.seed = Some(seed);
+        let r = run(&cfg, "det.toml", &o, &|| false).unwrap();
+        assert_eq!(r.summary.status, "completed");
+        csvs.push(std::fs::read(out.join("timeseries.csv")).unwrap());
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    assert!(csvs[0] == csvs[1], "same seed, same bytes");
+    assert!(csvs[0] != csvs[2], "another seed, another disturbance");
+}
+
+/// The committed JSON Schema (docs/config.schema.json) is what `servolab schema` prints.
+#[test]
+fn json_schema_is_in_sync() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/config.schema.json");
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    let now = servolab::config::json_schema();
+    if committed != now && std::env::var_os("SERVOLAB_BLESS").is_some() {
+        std::fs::write(&path, &now).unwrap();
+        return;
+    }
+    assert!(
+        committed == now,
+        "docs/config.schema.json is stale: run `SERVOLAB_BLESS=1 cargo test --release --test runner_contract json_schema`"
+    );
+}
