@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::Plant;
+use crate::clock::SimClock;
 use crate::disturbance::{Disturbance, DisturbanceSource};
 use crate::error::{PlantError, check_finite, check_non_negative, check_positive};
 use crate::lugre::{BristleStep, LuGre, LuGreParams, bristle_step};
@@ -416,6 +417,7 @@ pub struct TwoLinkArm {
     /// Disturbance at `time_s`, N m (cached: it starts the next sub-step).
     d_now_nm: [f64; 2],
     substeps: u32,
+    clock: SimClock,
     time_s: f64,
     q_rad: [f64; 2],
     qd_rad_s: [f64; 2],
@@ -460,6 +462,7 @@ impl TwoLinkArm {
             d_now_nm: [d0.torque_nm(0.0), d1.torque_nm(0.0)],
             disturbance: [d0, d1],
             substeps,
+            clock: SimClock::default(),
             time_s: 0.0,
             q_rad: [0.0; 2],
             qd_rad_s: [0.0; 2],
@@ -763,7 +766,8 @@ impl Plant for TwoLinkArm {
         } else {
             self.non_finite_inputs += 1;
         }
-        self.time_s = t0 + dt_s;
+        self.clock.advance(dt_s);
+        self.time_s = self.clock.now_s();
         for d in &mut self.disturbance {
             d.end_tick(dt_s);
         }

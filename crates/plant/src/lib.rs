@@ -16,6 +16,26 @@
 //! Everything is SI (rad, rad/s, N m, kg m^2, s). Nothing here allocates per step, reads
 //! a clock, does I/O, or panics on finite input.
 //!
+//! ## Example
+//! ```
+//! use servolab_plant::{ArmParams, Disturbance, Plant, TwoLinkArm};
+//!
+//! // The paper's arm: Table 1 links, N = 50 drives, Table 2 LuGre on the motor shafts.
+//! let mut arm = TwoLinkArm::new(
+//!     ArmParams::paper(),
+//!     [Disturbance::None, Disturbance::sine(0.2, 5.0)],
+//!     TwoLinkArm::DEFAULT_SUBSTEPS,
+//! )?;
+//! for _ in 0..1000 {
+//!     // One 1 ms control tick with motor-shaft torques held (ZOH).
+//!     arm.advance(1e-3, &[0.2, -0.1]);
+//! }
+//! assert!((arm.time_s() - 1.0).abs() < 1e-12);
+//! // The encoder sits on the motor shaft: it sees N q.
+//! assert_eq!(arm.motor_angle_rad(0), 50.0 * arm.joint_position_rad(0));
+//! # Ok::<(), servolab_plant::PlantError>(())
+//! ```
+//!
 //! ## The boundary every plant shares
 //! A [`Plant`] is advanced by one control period with the motor-shaft torques held
 //! constant (zero-order hold). It exposes the motor-shaft angle (what an encoder on the
@@ -24,6 +44,7 @@
 #![deny(missing_docs)]
 
 pub mod arm;
+mod clock;
 pub mod disturbance;
 mod error;
 pub mod lugre;

@@ -8,9 +8,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::Plant;
+use crate::clock::SimClock;
 use crate::disturbance::{Disturbance, DisturbanceSource};
 use crate::error::{PlantError, check_non_negative, check_positive};
-use crate::rk4::rk4_step;
+use crate::rk4::rk4_step_with_k1;
 
 /// Motor parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -44,7 +45,10 @@ pub struct Motor {
     params: MotorParams,
     disturbance: DisturbanceSource,
     substeps: u32,
+    clock: SimClock,
     time_s: f64,
+    /// Disturbance at `time_s`, N m (cached: it starts the next sub-step).
+    d_now_nm: f64,
     pos_rad: f64,
     vel_rad_s: f64,
     non_finite_inputs: u64,
@@ -69,8 +73,10 @@ impl Motor {
             DisturbanceSource::new(disturbance).map_err(|e| e.within("disturbance"))?;
         Ok(Self {
             params,
+            d_now_nm: disturbance.torque_nm(0.0),
             disturbance,
             substeps,
+            clock: SimClock::default(),
             time_s: 0.0,
             pos_rad: 0.0,
             vel_rad_s: 0.0,
@@ -134,19 +140,31 @@ impl Plant for Motor {
         let dist = &self.disturbance;
         let t0 = self.time_s;
         let mut x = [self.pos_rad, self.vel_rad_s];
+        let mut d_start = self.d_now_nm;
         for k in 0..self.substeps {
             let t = t0 + f64::from(k) * h;
-            x = rk4_step(
-                |t, x| [x[1], (tau - b * x[1] + dist.torque_nm(t)) * inv_j],
+            // d(t) at the RK4 stage times; each distinct time evaluated once.
+            let t_mid = t + 0.5 * h;
+            let (d_mid, d_end) = (dist.torque_nm(t_mid), dist.torque_nm(t + h));
+            let k1 = [x[1], (tau - b * x[1] + d_start) * inv_j];
+            x = rk4_step_with_k1(
+                |t, x| {
+                    let d = if t > t_mid { d_end } else { d_mid };
+                    [x[1], (tau - b * x[1] + d) * inv_j]
+                },
                 t,
                 &x,
+                &k1,
                 h,
             );
+            d_start = d_end;
         }
         self.pos_rad = x[0];
         self.vel_rad_s = x[1];
-        self.time_s = t0 + dt_s;
+        self.clock.advance(dt_s);
+        self.time_s = self.clock.now_s();
         self.disturbance.end_tick(dt_s);
+        self.d_now_nm = self.disturbance.torque_nm(self.time_s);
     }
 
     fn time_s(&self) -> f64 {
@@ -179,10 +197,6 @@ impl Plant for Motor {
     }
 
     fn disturbance_torque_nm(&self, axis: usize) -> f64 {
-        if axis == 0 {
-            self.disturbance.torque_nm(self.time_s)
-        } else {
-            0.0
-        }
+        if axis == 0 { self.d_now_nm } else { 0.0 }
     }
 }
