@@ -1,0 +1,1056 @@
+//! SVG plots of experiment outputs.
+//!
+//! Used by `servolab run` (one set of figures per run) and `servolab reproduce`
+//! (report figures). Everything is drawn with the `plotters` SVG backend, which
+//! writes text as `<text>` elements: no font file, font loader or system
+//! library is involved, the viewer picks a `sans-serif` face.
+//!
+//! Properties the callers rely on:
+//!
+//! - **Robust to bad data.** Non-finite points (and non-positive x on a
+//!   logarithmic axis) are skipped and break the line there; empty series and
+//!   constant series render (a degenerate range is padded). Nothing here panics
+//!   on any `f64` input.
+//! - **Fast on long records.** Each series is decimated to at most
+//!   [`MAX_DRAWN_POINTS`] points with a min/max-preserving scheme
+//!   ([`decimate_min_max`]): a one-sample contour-error spike at a quadrant
+//!   reversal stays visible however long the run is.
+//! - **Deterministic.** Same input, byte-identical SVG (no timestamps, no hash
+//!   ordering).
+//! - **Equal aspect** on request, for x-y tool paths: the same metres per
+//!   pixel on both axes, so a circle is drawn round. Micrometre deviations on a
+//!   centimetre circle are invisible at any honest scale, so
+//!   [`path_error_plot`] magnifies the radial deviation instead.
+//!
+//! ```
+//! use servolab::plot::{render_svg, PlotSpec, Series};
+//! let t: Vec<f64> = (0..1000).map(|i| i as f64 * 1e-3).collect();
+//! let e: Vec<f64> = t.iter().map(|t| (40.0 * t).sin() * 1e-5).collect();
+//! let spec = PlotSpec { title: "tracking error", x_label: "time (s)", y_label: "error (rad)", ..PlotSpec::default() };
+//! let svg = render_svg(&spec, &[Series { label: "PI", x: &t, y: &e }]).unwrap();
+//! assert!(svg.starts_with("<svg"));
+//! ```
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+/// Upper bound on the points drawn per series; longer series are decimated
+/// with [`decimate_min_max`]. A plot is at most ~1000 px wide, so 2000 points
+/// (a min and a max per pixel column) lose nothing visible.
+pub const MAX_DRAWN_POINTS: usize = 2000;
+
+/// One named curve: `x[i]` against `y[i]`. Both slices must have the same length.
+#[derive(Debug, Clone, Copy)]
+pub struct Series<'a> {
+    /// Legend text; an empty label leaves the series out of the legend.
+    pub label: &'a str,
+    /// Abscissae, in the unit named by [`PlotSpec::x_label`].
+    pub x: &'a [f64],
+    /// Ordinates, in the unit named by [`PlotSpec::y_label`].
+    pub y: &'a [f64],
+}
+
+/// What a figure looks like: text, axis kinds and size.
+#[derive(Debug, Clone, Copy)]
+pub struct PlotSpec<'a> {
+    /// Figure title, drawn bold above the plot; empty for none. Default: empty.
+    pub title: &'a str,
+    /// X-axis label including its unit, e.g. `"time (s)"`. Default: empty.
+    pub x_label: &'a str,
+    /// Y-axis label including its unit, e.g. `"error (rad)"`. Default: empty.
+    pub y_label: &'a str,
+    /// Logarithmic x axis (frequency sweeps); points with `x <= 0` are skipped.
+    /// Default: `false`.
+    pub log_x: bool,
+    /// Same data units per pixel on both axes (x-y paths: a circle looks like
+    /// a circle). Not combinable with `log_x`. Default: `false`.
+    pub equal_aspect: bool,
+    /// Figure width in pixels, 200..=10000. Default: 800.
+    pub width_px: u32,
+    /// Figure height in pixels, 150..=10000. Default: 500.
+    pub height_px: u32,
+}
+
+impl Default for PlotSpec<'_> {
+    fn default() -> Self {
+        Self {
+            title: "",
+            x_label: "",
+            y_label: "",
+            log_x: false,
+            equal_aspect: false,
+            width_px: 800,
+            height_px: 500,
+        }
+    }
+}
+
+/// Why a plot could not be produced.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// A [`PlotSpec`] field (or a plot argument) is out of its allowed range.
+    #[error("plot spec field `{field}` {problem}")]
+    InvalidSpec {
+        /// The offending field or argument name.
+        field: &'static str,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// A series has different numbers of x and y values.
+    #[error("series {label:?} has {x_len} x values but {y_len} y values")]
+    LengthMismatch {
+        /// The series label.
+        label: String,
+        /// `x.len()`.
+        x_len: usize,
+        /// `y.len()`.
+        y_len: usize,
+    },
+    /// The finite data span overflows `f64` (e.g. values near ±1e308), so no
+    /// axis scale exists.
+    #[error("{axis} data range {lo:e} .. {hi:e} is too wide to plot")]
+    RangeTooWide {
+        /// `"x"` or `"y"`.
+        axis: &'static str,
+        /// Smallest finite value.
+        lo: f64,
+        /// Largest finite value.
+        hi: f64,
+    },
+    /// The drawing backend reported an error (not expected with the in-memory
+    /// SVG backend; kept so nothing is unwrapped).
+    #[error("drawing failed: {0}")]
+    Backend(String),
+    /// The SVG file could not be written.
+    #[error("cannot write plot {}: {source}", path.display())]
+    Write {
+        /// Target file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Rendering the plot destined for `path` failed.
+    #[error("plot {}: {source}", path.display())]
+    InFile {
+        /// Target file.
+        path: PathBuf,
+        /// What went wrong.
+        source: Box<PlotError>,
+    },
+}
+
+fn backend_err<E: std::fmt::Display>(e: E) -> PlotError {
+    PlotError::Backend(e.to_string())
+}
+
+/// Renders `series` as a line plot and writes the SVG to `path` (the parent
+/// directory must exist; an existing file is replaced).
+pub fn line_plot(path: &Path, spec: &PlotSpec, series: &[Series]) -> Result<(), PlotError> {
+    let svg = render_svg(spec, series).map_err(|e| in_file(path, e))?;
+    write_file(path, &svg)
+}
+
+/// Renders `series` as a line plot into an SVG document string (what
+/// [`line_plot`] writes).
+pub fn render_svg(spec: &PlotSpec, series: &[Series]) -> Result<String, PlotError> {
+    validate_spec(spec)?;
+    let mut prepared = Vec::with_capacity(series.len());
+    for (i, s) in series.iter().enumerate() {
+        check_lengths(s)?;
+        let segments = decimate_filtered(s.x, s.y, MAX_DRAWN_POINTS, |x, y| {
+            x.is_finite() && y.is_finite() && (!spec.log_x || x > 0.0)
+        });
+        prepared.push(Prepared {
+            label: s.label.to_owned(),
+            colour: palette(i),
+            stroke: 3,
+            on_top: false,
+            segments,
+        });
+    }
+    render_prepared(spec, &prepared)
+}
+
+/// Draws the desired circle (centre `centre_m`, radius `radius_m`) and each
+/// actual x-y tool path of `series` (x and y in metres) with its radial
+/// deviation magnified by `magnification` = k, then writes the SVG to `path`.
+///
+/// Each actual point at polar position (r, θ) about the centre is drawn at
+/// radius `r_plot = R + k (r - R)` and the same angle θ, so a path that is
+/// 10 µm outside the circle is drawn 10·k µm outside it, while the circle
+/// itself keeps its true size. `r_plot` is clamped at 0 (a deviation larger
+/// than R/k inwards is drawn at the centre). The axes are in metres of the
+/// *drawing* (exact for the desired circle), always equal-aspect and linear;
+/// each legend entry says "radial error ×k" and the largest |r - R| found.
+///
+/// `spec.equal_aspect` is implied; `spec.log_x` must be `false`.
+pub fn path_error_plot(
+    path: &Path,
+    spec: &PlotSpec,
+    centre_m: [f64; 2],
+    radius_m: f64,
+    series: &[Series],
+    magnification: f64,
+) -> Result<(), PlotError> {
+    let svg = render_path_error_svg(spec, centre_m, radius_m, series, magnification)
+        .map_err(|e| in_file(path, e))?;
+    write_file(path, &svg)
+}
+
+/// [`path_error_plot`] into an SVG document string.
+pub fn render_path_error_svg(
+    spec: &PlotSpec,
+    centre_m: [f64; 2],
+    radius_m: f64,
+    series: &[Series],
+    magnification: f64,
+) -> Result<String, PlotError> {
+    validate_spec(spec)?;
+    if spec.log_x {
+        return Err(PlotError::InvalidSpec {
+            field: "log_x",
+            problem: "must be false for a path error plot (axes are metres)".into(),
+        });
+    }
+    if !(centre_m[0].is_finite() && centre_m[1].is_finite()) {
+        return Err(PlotError::InvalidSpec {
+            field: "centre_m",
+            problem: format!("must be finite, got {centre_m:?}"),
+        });
+    }
+    if !(radius_m.is_finite() && radius_m > 0.0) {
+        return Err(PlotError::InvalidSpec {
+            field: "radius_m",
+            problem: format!("must be finite and > 0, got {radius_m}"),
+        });
+    }
+    if !(magnification.is_finite() && magnification > 0.0) {
+        return Err(PlotError::InvalidSpec {
+            field: "magnification",
+            problem: format!("must be finite and > 0, got {magnification}"),
+        });
+    }
+    let [cx, cy] = centre_m;
+
+    // The desired circle: 720 chords keep the polygon error below R·4e-5,
+    // i.e. sub-pixel on any sensible figure.
+    const CIRCLE_CHORDS: usize = 720;
+    let circle: Vec<(f64, f64)> = (0..=CIRCLE_CHORDS)
+        .map(|i| {
+            let th = std::f64::consts::TAU * i as f64 / CIRCLE_CHORDS as f64;
+            (cx + radius_m * th.cos(), cy + radius_m * th.sin())
+        })
+        .collect();
+    let mut prepared = vec![Prepared {
+        label: format!("desired (R = {})", fmt_length_m(radius_m)),
+        colour: RGBColor(40, 40, 40),
+        stroke: 2,
+        on_top: true,
+        segments: vec![circle],
+    }];
+
+    let k_text = fmt_sig(magnification, 4);
+    let mut mx = Vec::new();
+    let mut my = Vec::new();
+    for (i, s) in series.iter().enumerate() {
+        check_lengths(s)?;
+        mx.clear();
+        my.clear();
+        let mut max_dev_m = 0.0_f64;
+        for (&x, &y) in s.x.iter().zip(s.y) {
+            let (dx, dy) = (x - cx, y - cy);
+            let r = dx.hypot(dy);
+            if !r.is_finite() {
+                // Gap marker: the decimator breaks the line here.
+                mx.push(f64::NAN);
+                my.push(f64::NAN);
+                continue;
+            }
+            max_dev_m = max_dev_m.max((r - radius_m).abs());
+            let r_plot = (radius_m + magnification * (r - radius_m)).max(0.0);
+            let th = dy.atan2(dx);
+            mx.push(cx + r_plot * th.cos());
+            my.push(cy + r_plot * th.sin());
+        }
+        let segments = decimate_filtered(&mx, &my, MAX_DRAWN_POINTS, |x, y| {
+            x.is_finite() && y.is_finite()
+        });
+        let name = if s.label.is_empty() {
+            "actual"
+        } else {
+            s.label
+        };
+        prepared.push(Prepared {
+            label: format!(
+                "{name} (radial error \u{d7}{k_text}, max {})",
+                fmt_length_m(max_dev_m)
+            ),
+            colour: palette(i),
+            stroke: 3,
+            on_top: false,
+            segments,
+        });
+    }
+    let spec = PlotSpec {
+        equal_aspect: true,
+        ..*spec
+    };
+    render_prepared(&spec, &prepared)
+}
+
+/// Min/max-preserving decimation of the curve `(x[i], y[i])` for drawing.
+///
+/// Returns the polylines to draw: runs of finite points, split wherever a
+/// non-finite point was skipped. If there are more than `max_points` points,
+/// the index range is cut into equal buckets and each bucket keeps only its
+/// first and last finite point and the points where y is smallest and largest
+/// (and, when x is not monotone, e.g. an x-y path, also where x is smallest and
+/// largest), in their original order. So every local extreme wider than a
+/// bucket survives, and the global min and max of x and y always do, which
+/// keeps a single-sample spike visible. At most `max(max_points, 6)` points
+/// are returned in total. Extra values of the longer slice are ignored.
+pub fn decimate_min_max(x: &[f64], y: &[f64], max_points: usize) -> Vec<Vec<(f64, f64)>> {
+    decimate_filtered(x, y, max_points, |x, y| x.is_finite() && y.is_finite())
+}
+
+fn decimate_filtered(
+    x: &[f64],
+    y: &[f64],
+    max_points: usize,
+    valid: impl Fn(f64, f64) -> bool,
+) -> Vec<Vec<(f64, f64)>> {
+    let n = x.len().min(y.len());
+    let (x, y) = (&x[..n], &y[..n]);
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    // `run` numbers the maximal runs of valid points; a change of run between
+    // two kept points means a gap was skipped, so the line is broken there.
+    let push = |out: &mut Vec<Vec<(f64, f64)>>, last_run: &mut Option<usize>, run, p| {
+        if *last_run != Some(run) || out.is_empty() {
+            out.push(Vec::new());
+            *last_run = Some(run);
+        }
+        if let Some(seg) = out.last_mut() {
+            seg.push(p);
+        }
+    };
+    let mut last_run = None;
+
+    if n <= max_points {
+        let mut run = 0;
+        for i in 0..n {
+            if valid(x[i], y[i]) {
+                push(&mut out, &mut last_run, run, (x[i], y[i]));
+            } else {
+                run += 1;
+            }
+        }
+        return out;
+    }
+
+    let mut monotone_x = true;
+    let mut prev = f64::NEG_INFINITY;
+    for i in 0..n {
+        if valid(x[i], y[i]) {
+            if x[i] < prev {
+                monotone_x = false;
+                break;
+            }
+            prev = x[i];
+        }
+    }
+    let per_bucket = if monotone_x { 4 } else { 6 };
+    let buckets = (max_points / per_bucket).max(1);
+    let bucket_len = n.div_ceil(buckets);
+
+    let mut run = 0;
+    let mut start = 0;
+    while start < n {
+        let end = (start + bucket_len).min(n);
+        // (index, run) of: first, last, min y, max y, min x, max x.
+        let mut keep: [Option<(usize, usize)>; 6] = [None; 6];
+        for i in start..end {
+            let (xi, yi) = (x[i], y[i]);
+            if !valid(xi, yi) {
+                run += 1;
+                continue;
+            }
+            let cand = Some((i, run));
+            if keep[0].is_none() {
+                keep = [cand; 6];
+                continue;
+            }
+            keep[1] = cand;
+            let better = |slot: Option<(usize, usize)>, v: &[f64], less: bool| match slot {
+                Some((j, _)) => {
+                    if less {
+                        v[i] < v[j]
+                    } else {
+                        v[i] > v[j]
+                    }
+                }
+                None => true,
+            };
+            if better(keep[2], y, true) {
+                keep[2] = cand;
+            }
+            if better(keep[3], y, false) {
+                keep[3] = cand;
+            }
+            if !monotone_x {
+                if better(keep[4], x, true) {
+                    keep[4] = cand;
+                }
+                if better(keep[5], x, false) {
+                    keep[5] = cand;
+                }
+            }
+        }
+        let mut picked: Vec<(usize, usize)> = keep.iter().flatten().copied().collect();
+        picked.sort_unstable();
+        picked.dedup();
+        for (i, r) in picked {
+            push(&mut out, &mut last_run, r, (x[i], y[i]));
+        }
+        start = end;
+    }
+    out
+}
+
+/// A series ready to draw.
+struct Prepared {
+    label: String,
+    colour: RGBColor,
+    /// Line width in canvas units (`SS` per CSS px).
+    stroke: u32,
+    /// Drawn after all other series (a reference that must stay visible
+    /// where the actual path coincides with it).
+    on_top: bool,
+    segments: Vec<Vec<(f64, f64)>>,
+}
+
+fn in_file(path: &Path, e: PlotError) -> PlotError {
+    PlotError::InFile {
+        path: path.to_path_buf(),
+        source: Box::new(e),
+    }
+}
+
+fn write_file(path: &Path, svg: &str) -> Result<(), PlotError> {
+    std::fs::write(path, svg).map_err(|source| PlotError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn validate_spec(spec: &PlotSpec) -> Result<(), PlotError> {
+    if !(200..=10_000).contains(&spec.width_px) {
+        return Err(PlotError::InvalidSpec {
+            field: "width_px",
+            problem: format!("must be in 200..=10000, got {}", spec.width_px),
+        });
+    }
+    if !(150..=10_000).contains(&spec.height_px) {
+        return Err(PlotError::InvalidSpec {
+            field: "height_px",
+            problem: format!("must be in 150..=10000, got {}", spec.height_px),
+        });
+    }
+    if spec.log_x && spec.equal_aspect {
+        return Err(PlotError::InvalidSpec {
+            field: "equal_aspect",
+            problem: "cannot be combined with log_x".into(),
+        });
+    }
+    Ok(())
+}
+
+fn check_lengths(s: &Series) -> Result<(), PlotError> {
+    if s.x.len() != s.y.len() {
+        return Err(PlotError::LengthMismatch {
+            label: s.label.to_owned(),
+            x_len: s.x.len(),
+            y_len: s.y.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Tableau-10: distinct hues that stay distinguishable in print.
+fn palette(i: usize) -> RGBColor {
+    const P: [RGBColor; 10] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+    ];
+    P[i % P.len()]
+}
+
+// ---------------------------------------------------------------- layout ---
+
+/// Supersampling: plotters snaps every coordinate to an integer, so the
+/// document is drawn on a canvas `SS` times the requested size and the root
+/// `<svg>` element is given the requested `width`/`height` with the canvas as
+/// its `viewBox`. Lines then land on half-pixel positions, which keeps
+/// steep sinusoids and spikes from looking stair-stepped. All layout
+/// constants below are in canvas units (`SS` per CSS pixel).
+const SS: i32 = 2;
+const SSF: f64 = SS as f64;
+
+/// plotters' SVG backend writes `font-size = size / 1.24`; these are the
+/// sizes as they appear in the file, chosen so that `px * 1.24 / 1.24`
+/// prints exactly (12, 12.5, 14 and 18 CSS px).
+const FONT: &str = "sans-serif";
+const TITLE_PX: f64 = 18.0 * SSF;
+const LEGEND_PX: f64 = 12.5 * SSF;
+const TICK_PX: f64 = 12.0 * SSF;
+const AXIS_DESC_PX: f64 = 14.0 * SSF;
+const FONT_SCALE: f64 = 1.24;
+/// Rough mean advance of a sans-serif glyph, in em (for layout only; SVG
+/// text is placed with anchors, so an overestimate only costs whitespace).
+const GLYPH_EM: f64 = 0.58;
+
+const OUTER_MARGIN: i32 = 10 * SS;
+const TITLE_BAND: i32 = 32 * SS;
+const LEGEND_ROW: i32 = 20 * SS;
+const CHART_MARGIN_TOP: u32 = 6 * SS as u32;
+const CHART_MARGIN_RIGHT: u32 = 24 * SS as u32;
+const CHART_MARGIN_LEFT: u32 = 4 * SS as u32;
+const CHART_MARGIN_BOTTOM: u32 = 4 * SS as u32;
+const X_LABEL_AREA: u32 = 46 * SS as u32;
+/// Grid, axis and frame line width (1 CSS px).
+const HAIRLINE: u32 = SS as u32;
+
+fn font(px: f64) -> FontDesc<'static> {
+    (FONT, px * FONT_SCALE).into_font()
+}
+
+fn text_width_px(text: &str, px: f64) -> i32 {
+    (text.chars().count() as f64 * px * GLYPH_EM).ceil() as i32
+}
+
+/// Legend entries laid out left to right, wrapping; returns `(x, row)` per
+/// entry and the number of rows.
+fn legend_layout(labels: &[&str], avail_px: i32) -> (Vec<(i32, i32)>, i32) {
+    const SWATCH: i32 = 26 * SS;
+    const GAP: i32 = 22 * SS;
+    let mut pos = Vec::with_capacity(labels.len());
+    let (mut x, mut row) = (0, 0);
+    for l in labels {
+        let w = SWATCH + text_width_px(l, LEGEND_PX);
+        if x > 0 && x + w > avail_px {
+            x = 0;
+            row += 1;
+        }
+        pos.push((x, row));
+        x += w + GAP;
+    }
+    let rows = if labels.is_empty() { 0 } else { row + 1 };
+    (pos, rows)
+}
+
+/// How tick values on one linear axis are printed: `value / 10^exponent` with
+/// `decimals` digits; a non-zero exponent is appended to the axis label.
+#[derive(Debug, Clone, Copy)]
+struct TickFormat {
+    exponent: i32,
+    decimals: usize,
+}
+
+impl TickFormat {
+    fn for_ticks(ticks: &[f64], lo: f64, hi: f64) -> Self {
+        let max_abs = lo.abs().max(hi.abs());
+        // Engineering exponent outside [1e-3, 1e6): "12 ×1e-6" reads better
+        // than "0.000012".
+        let exponent = if max_abs > 0.0 && !(1e-3..1e6).contains(&max_abs) {
+            (max_abs.log10().floor() / 3.0).floor() as i32 * 3
+        } else {
+            0
+        };
+        let scale = 10f64.powi(-exponent);
+        let step = match ticks {
+            [a, b, ..] => ((b - a) * scale).abs(),
+            _ => (hi - lo).abs() * scale,
+        };
+        let decimals = if step > 0.0 && step.is_finite() {
+            // Enough digits to tell neighbouring ticks apart; plotters' steps
+            // are 1, 2 or 5 times a power of ten, so this is exact.
+            (-(step.log10() - 1e-9).floor()).clamp(0.0, 12.0) as usize
+        } else {
+            0
+        };
+        Self { exponent, decimals }
+    }
+
+    fn format(&self, v: f64) -> String {
+        let s = v * 10f64.powi(-self.exponent);
+        let mut out = format!("{:.*}", self.decimals, s);
+        if out.starts_with('-') && out[1..].chars().all(|c| c == '0' || c == '.') {
+            out.remove(0); // no "-0.0"
+        }
+        out
+    }
+
+    fn axis_label(&self, label: &str) -> String {
+        if self.exponent == 0 {
+            label.to_owned()
+        } else if label.is_empty() {
+            format!("\u{d7}1e{}", self.exponent)
+        } else {
+            format!("{label}  \u{d7}1e{}", self.exponent)
+        }
+    }
+}
+
+/// Tick label on a logarithmic axis: 4 significant digits, scientific outside
+/// [1e-3, 1e5).
+fn fmt_log_tick(v: f64) -> String {
+    let a = v.abs();
+    if a > 0.0 && !(1e-3..1e5).contains(&a) {
+        let e = a.log10().floor() as i32;
+        let m = v / 10f64.powi(e);
+        let ms = fmt_sig(m, 3);
+        if ms == "1" {
+            format!("1e{e}")
+        } else {
+            format!("{ms}e{e}")
+        }
+    } else {
+        fmt_sig(v, 4)
+    }
+}
+
+/// `v` with at most `sig` significant digits, trailing zeros removed.
+fn fmt_sig(v: f64, sig: i32) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let dec = (sig - 1 - v.abs().log10().floor() as i32).clamp(0, 15) as usize;
+    let mut s = format!("{v:.dec$}");
+    if s.contains('.') {
+        while s.ends_with('0') {
+            s.pop();
+        }
+        if s.ends_with('.') {
+            s.pop();
+        }
+    }
+    s
+}
+
+/// A length in metres with a readable unit and 3 significant digits.
+fn fmt_length_m(v: f64) -> String {
+    let a = v.abs();
+    let (scale, unit) = if a == 0.0 || a >= 1.0 {
+        (1.0, "m")
+    } else if a >= 1e-3 {
+        (1e3, "mm")
+    } else if a >= 1e-6 {
+        (1e6, "\u{b5}m")
+    } else {
+        (1e9, "nm")
+    };
+    format!("{} {unit}", fmt_sig(v * scale, 3))
+}
+
+// ---------------------------------------------------------------- ranges ---
+
+fn data_bounds(prepared: &[Prepared]) -> Option<([f64; 2], [f64; 2])> {
+    let mut b: Option<([f64; 2], [f64; 2])> = None;
+    for p in prepared {
+        for &(x, y) in p.segments.iter().flatten() {
+            b = Some(match b {
+                None => ([x, x], [y, y]),
+                Some((bx, by)) => ([bx[0].min(x), bx[1].max(x)], [by[0].min(y), by[1].max(y)]),
+            });
+        }
+    }
+    b
+}
+
+/// A linear axis range around `[lo, hi]` with `pad` fraction added on each
+/// side; a zero-width range is widened so the axis still has a scale.
+fn linear_range(axis: &'static str, lo: f64, hi: f64, pad: f64) -> Result<[f64; 2], PlotError> {
+    let span = hi - lo;
+    if !span.is_finite() {
+        return Err(PlotError::RangeTooWide { axis, lo, hi });
+    }
+    let mag = lo.abs().max(hi.abs());
+    if span <= mag * 1e-12 {
+        let c = 0.5 * (lo + hi);
+        let half = if c.abs() * 0.05 >= f64::MIN_POSITIVE * 1e3 {
+            c.abs() * 0.05
+        } else {
+            1.0
+        };
+        return Ok([c - half, c + half]);
+    }
+    let r = [lo - pad * span, hi + pad * span];
+    if r[0].is_finite() && r[1].is_finite() {
+        Ok(r)
+    } else {
+        Ok([lo, hi])
+    }
+}
+
+/// A logarithmic x range over positive `[lo, hi]`; a single value gets a
+/// decade around it. plotters' log key points iterate per decade, so a ratio
+/// that overflows `f64` (or a subnormal bound) is refused rather than looped on.
+fn log_range(lo: f64, hi: f64) -> Result<[f64; 2], PlotError> {
+    let ratio = hi / lo;
+    if !ratio.is_finite() || !lo.is_normal() {
+        return Err(PlotError::RangeTooWide { axis: "x", lo, hi });
+    }
+    if ratio < 1.0 + 1e-9 {
+        let r = [lo / 10f64.sqrt(), hi * 10f64.sqrt()];
+        if r[0].is_normal() && r[1].is_finite() {
+            return Ok(r);
+        }
+        return Err(PlotError::RangeTooWide { axis: "x", lo, hi });
+    }
+    Ok([lo, hi])
+}
+
+// ---------------------------------------------------------------- render ---
+
+fn render_prepared(spec: &PlotSpec, prepared: &[Prepared]) -> Result<String, PlotError> {
+    let (w, h) = (spec.width_px as i32 * SS, spec.height_px as i32 * SS);
+
+    // Data ranges (before the equal-aspect adjustment).
+    let bounds = data_bounds(prepared);
+    let (mut xr, mut yr) = match bounds {
+        Some((bx, by)) => {
+            let xr = if spec.log_x {
+                log_range(bx[0], bx[1])?
+            } else {
+                // Time and frequency axes are drawn tight; x-y paths get
+                // the same margin as y.
+                let pad = if spec.equal_aspect { 0.05 } else { 0.0 };
+                linear_range("x", bx[0], bx[1], pad)?
+            };
+            (xr, linear_range("y", by[0], by[1], 0.05)?)
+        }
+        None if spec.log_x => ([1.0, 10.0], [0.0, 1.0]),
+        None => ([0.0, 1.0], [0.0, 1.0]),
+    };
+
+    // Bands above the chart: title, then legend rows.
+    let labels: Vec<&str> = prepared
+        .iter()
+        .map(|p| p.label.as_str())
+        .filter(|l| !l.is_empty())
+        .collect();
+    let title_band = if spec.title.is_empty() { 0 } else { TITLE_BAND };
+    let (legend_pos, legend_rows) = legend_layout(&labels, w - 2 * OUTER_MARGIN - 60 * SS);
+    let legend_band = legend_rows * LEGEND_ROW + if legend_rows > 0 { 4 * SS } else { 0 };
+    let top = OUTER_MARGIN + title_band + legend_band;
+
+    // Tick counts from the plotting-area size (roughly one label per 90 px
+    // horizontally, per 45 px vertically).
+    let chart_w = (w - 2 * OUTER_MARGIN).max(50 * SS);
+    let chart_h = (h - top - OUTER_MARGIN).max(50 * SS);
+    let n_x = ((chart_w - 80 * SS) / (90 * SS)).clamp(2, 12) as usize;
+    let n_y = ((chart_h - X_LABEL_AREA as i32) / (45 * SS)).clamp(2, 12) as usize;
+
+    let y_fmt_pre = tick_format(yr, n_y);
+    let y_label_area = y_label_area_px(yr, n_y, y_fmt_pre);
+
+    let mut buf = String::with_capacity(64 * 1024);
+    {
+        let root = SVGBackend::with_string(&mut buf, (w as u32, h as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(backend_err)?;
+        let chart_area = root.margin(top, OUTER_MARGIN, OUTER_MARGIN, OUTER_MARGIN);
+
+        if spec.equal_aspect {
+            // Equal metres per pixel: grow the range of the axis that would be
+            // drawn at the finer scale until both scales match.
+            let (px_w, px_h) = plotting_pixels(&chart_area, y_label_area)?;
+            let sx = (xr[1] - xr[0]) / px_w;
+            let sy = (yr[1] - yr[0]) / px_h;
+            let s = sx.max(sy);
+            let (cx, cy) = (0.5 * (xr[0] + xr[1]), 0.5 * (yr[0] + yr[1]));
+            xr = [cx - 0.5 * s * px_w, cx + 0.5 * s * px_w];
+            yr = [cy - 0.5 * s * px_h, cy + 0.5 * s * px_h];
+            let finite = |r: [f64; 2]| r[0].is_finite() && r[1].is_finite();
+            if !finite(xr) {
+                return Err(PlotError::RangeTooWide {
+                    axis: "x",
+                    lo: xr[0],
+                    hi: xr[1],
+                });
+            }
+            if !finite(yr) {
+                return Err(PlotError::RangeTooWide {
+                    axis: "y",
+                    lo: yr[0],
+                    hi: yr[1],
+                });
+            }
+        }
+
+        if !spec.title.is_empty() {
+            root.draw(&Text::new(
+                spec.title.to_owned(),
+                (w / 2, OUTER_MARGIN + title_band / 2),
+                font(TITLE_PX)
+                    .style(FontStyle::Bold)
+                    .color(&BLACK)
+                    .pos(Pos::new(HPos::Center, VPos::Center)),
+            ))
+            .map_err(backend_err)?;
+        }
+        let legend_x0 = OUTER_MARGIN + y_label_area as i32;
+        let legend_y0 = OUTER_MARGIN + title_band + LEGEND_ROW / 2;
+        for (p, &(lx, row)) in prepared
+            .iter()
+            .filter(|p| !p.label.is_empty())
+            .zip(&legend_pos)
+        {
+            let (x, y) = (legend_x0 + lx, legend_y0 + row * LEGEND_ROW);
+            // Swatch as a filled bar (not a polyline, so only data are polylines).
+            let half = (p.stroke as i32 + SS) / 2;
+            root.draw(&Rectangle::new(
+                [(x, y - half), (x + 20 * SS, y + half)],
+                p.colour.filled(),
+            ))
+            .map_err(backend_err)?;
+            root.draw(&Text::new(
+                p.label.clone(),
+                (x + 26 * SS, y),
+                font(LEGEND_PX)
+                    .color(&BLACK)
+                    .pos(Pos::new(HPos::Left, VPos::Center)),
+            ))
+            .map_err(backend_err)?;
+        }
+
+        let y_fmt = tick_format(yr, n_y);
+        let y_desc = y_fmt.axis_label(spec.y_label);
+        let yrange = yr[0]..yr[1];
+        if spec.log_x {
+            let x_fmt = |v: &f64| fmt_log_tick(*v);
+            let xrange = (xr[0]..xr[1]).log_scale();
+            draw_chart(
+                &chart_area,
+                xrange,
+                yrange,
+                ChartText {
+                    x_desc: spec.x_label.to_owned(),
+                    y_desc,
+                    n_x,
+                    n_y,
+                    y_label_area,
+                },
+                &x_fmt,
+                &|v: &f64| y_fmt.format(*v),
+                prepared,
+                spec.log_x,
+            )?;
+        } else {
+            let x_tf = tick_format(xr, n_x);
+            let x_fmt = |v: &f64| x_tf.format(*v);
+            draw_chart(
+                &chart_area,
+                xr[0]..xr[1],
+                yrange,
+                ChartText {
+                    x_desc: x_tf.axis_label(spec.x_label),
+                    y_desc,
+                    n_x,
+                    n_y,
+                    y_label_area,
+                },
+                &x_fmt,
+                &|v: &f64| y_fmt.format(*v),
+                prepared,
+                spec.log_x,
+            )?;
+        }
+        root.present().map_err(backend_err)?;
+    }
+    // Display size = requested size; the canvas stays the viewBox.
+    let canvas = format!("<svg width=\"{w}\" height=\"{h}\" ");
+    let display = format!(
+        "<svg width=\"{}\" height=\"{}\" ",
+        spec.width_px, spec.height_px
+    );
+    if buf.starts_with(&canvas) {
+        buf.replace_range(..canvas.len(), &display);
+    } else {
+        return Err(PlotError::Backend(format!(
+            "unexpected SVG header {:?}",
+            buf.get(..80).unwrap_or(&buf)
+        )));
+    }
+    Ok(buf)
+}
+
+fn tick_format(r: [f64; 2], n: usize) -> TickFormat {
+    let ticks = RangedCoordf64::from(r[0]..r[1]).key_points(n);
+    TickFormat::for_ticks(&ticks, r[0], r[1])
+}
+
+/// Width of the y tick labels plus room for the rotated axis label.
+fn y_label_area_px(r: [f64; 2], n: usize, f: TickFormat) -> u32 {
+    let ticks = RangedCoordf64::from(r[0]..r[1]).key_points(n);
+    let widest = ticks
+        .iter()
+        .map(|&t| text_width_px(&f.format(t), TICK_PX))
+        .max()
+        .unwrap_or(0);
+    // +1 glyph of slack: an equal-aspect range grows after this is sized.
+    let area = widest + (TICK_PX * GLYPH_EM) as i32 + 12 * SS + AXIS_DESC_PX as i32 + 10 * SS;
+    area.clamp(40 * SS, 200 * SS) as u32
+}
+
+/// Size (px) of the plotting area that [`draw_chart`] will produce on `area`.
+fn plotting_pixels(
+    area: &DrawingArea<SVGBackend, Shift>,
+    y_label_area: u32,
+) -> Result<(f64, f64), PlotError> {
+    let chart = chart_builder(area, y_label_area)
+        .build_cartesian_2d(0f64..1f64, 0f64..1f64)
+        .map_err(backend_err)?;
+    let (px, py) = chart.plotting_area().get_pixel_range();
+    Ok((
+        f64::from((px.end - px.start).max(1)),
+        f64::from((py.end - py.start).max(1)),
+    ))
+}
+
+fn chart_builder<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, Shift>,
+    y_label_area: u32,
+) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
+    let mut b = ChartBuilder::on(area);
+    b.margin_top(CHART_MARGIN_TOP)
+        .margin_right(CHART_MARGIN_RIGHT)
+        .margin_left(CHART_MARGIN_LEFT)
+        .margin_bottom(CHART_MARGIN_BOTTOM)
+        .x_label_area_size(X_LABEL_AREA)
+        .y_label_area_size(y_label_area);
+    b
+}
+
+struct ChartText {
+    x_desc: String,
+    y_desc: String,
+    n_x: usize,
+    n_y: usize,
+    y_label_area: u32,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn draw_chart<XS>(
+    area: &DrawingArea<SVGBackend, Shift>,
+    x_spec: XS,
+    y_range: Range<f64>,
+    text: ChartText,
+    x_fmt: &dyn Fn(&f64) -> String,
+    y_fmt: &dyn Fn(&f64) -> String,
+    prepared: &[Prepared],
+    log_x_minor_grid: bool,
+) -> Result<(), PlotError>
+where
+    XS: AsRangedCoord<Value = f64>,
+    XS::CoordDescType: ValueFormatter<f64>,
+{
+    let mut chart = chart_builder(area, text.y_label_area)
+        .build_cartesian_2d(x_spec, y_range)
+        .map_err(backend_err)?;
+    let grid_major = RGBColor(205, 205, 205);
+    let grid_minor = RGBColor(236, 236, 236);
+    chart
+        .configure_mesh()
+        .x_labels(text.n_x)
+        .y_labels(text.n_y)
+        .max_light_lines(2)
+        .x_label_formatter(x_fmt)
+        .y_label_formatter(y_fmt)
+        .x_desc(text.x_desc)
+        .y_desc(text.y_desc)
+        .label_style(font(TICK_PX).color(&RGBColor(30, 30, 30)))
+        .axis_desc_style(font(AXIS_DESC_PX).color(&BLACK))
+        .bold_line_style(grid_major.stroke_width(HAIRLINE))
+        .light_line_style(grid_minor.stroke_width(HAIRLINE))
+        .axis_style(RGBColor(60, 60, 60).stroke_width(HAIRLINE))
+        .set_all_tick_mark_size(4 * SS)
+        .draw()
+        .map_err(backend_err)?;
+
+    if log_x_minor_grid {
+        // plotters draws log-axis grid lines only at decades; add the
+        // 2..9 multiples so readings between decades are possible.
+        let r = chart.x_range();
+        let (lo, hi) = (r.start.min(r.end), r.start.max(r.end));
+        let ys = chart.y_range();
+        let mut decade = 10f64.powf(lo.log10().floor());
+        // Beyond a dozen decades minor lines would merge into a grey wash.
+        let decades = (hi / lo).log10();
+        while decade.is_normal() && decade <= hi && decades <= 12.0 {
+            for m in 2..=9 {
+                let xv = decade * f64::from(m);
+                if xv > lo && xv < hi {
+                    chart
+                        .plotting_area()
+                        .draw(&PathElement::new(
+                            vec![(xv, ys.start), (xv, ys.end)],
+                            grid_minor.stroke_width(HAIRLINE),
+                        ))
+                        .map_err(backend_err)?;
+                }
+            }
+            decade *= 10.0;
+        }
+    }
+
+    let order = prepared
+        .iter()
+        .filter(|p| !p.on_top)
+        .chain(prepared.iter().filter(|p| p.on_top));
+    for p in order {
+        let style = p.colour.stroke_width(p.stroke);
+        for seg in &p.segments {
+            if seg.len() == 1 {
+                // An isolated valid sample between gaps: show it as a dot.
+                chart
+                    .draw_series(std::iter::once(Circle::new(seg[0], 2 * SS, style.filled())))
+                    .map_err(backend_err)?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(seg.iter().copied(), style))
+                    .map_err(backend_err)?;
+            }
+        }
+    }
+
+    // Close the frame (plotters draws only the left and bottom axes).
+    let (px, py) = chart.plotting_area().get_pixel_range();
+    let frame = RGBColor(60, 60, 60).stroke_width(HAIRLINE);
+    area.draw(&PathElement::new(
+        vec![
+            (px.start - area_base(area).0, py.start - area_base(area).1),
+            (px.end - area_base(area).0, py.start - area_base(area).1),
+            (px.end - area_base(area).0, py.end - area_base(area).1),
+        ],
+        frame,
+    ))
+    .map_err(backend_err)?;
+    Ok(())
+}
+
+fn area_base(area: &DrawingArea<SVGBackend, Shift>) -> (i32, i32) {
+    area.get_base_pixel()
+}
