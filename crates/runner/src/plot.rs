@@ -1038,19 +1038,16 @@ where
 
     // Close the frame (plotters draws only the left and bottom axes).
     let (px, py) = chart.plotting_area().get_pixel_range();
+    let (bx, by) = area.get_base_pixel();
     let frame = RGBColor(60, 60, 60).stroke_width(HAIRLINE);
     area.draw(&PathElement::new(
         vec![
-            (px.start - area_base(area).0, py.start - area_base(area).1),
-            (px.end - area_base(area).0, py.start - area_base(area).1),
-            (px.end - area_base(area).0, py.end - area_base(area).1),
+            (px.start - bx, py.start - by),
+            (px.end - bx, py.start - by),
+            (px.end - bx, py.end - by),
         ],
         frame,
     ))
     .map_err(backend_err)?;
     Ok(())
-}
-
-fn area_base(area: &DrawingArea<SVGBackend, Shift>) -> (i32, i32) {
-    area.get_base_pixel()
 }
