@@ -432,11 +432,9 @@ where
         rec.torque_cmd_nm = torque;
         rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
         let hung = plan.stop_writing_at_tick.is_some_and(|k| tick.seq >= k);
-        if !hung {
-            if let Err(e) = card.write(&cmd) {
-                let f = card_fault(&e, tick.seq);
-                return fault_tick(card, recorder, &mut rec, tick.seq, &f.kind, f.message);
-            }
+        if !hung && let Err(e) = card.write(&cmd) {
+            let f = card_fault(&e, tick.seq);
+            return fault_tick(card, recorder, &mut rec, tick.seq, &f.kind, f.message);
         }
 
         // Metrics over the window.

@@ -575,13 +575,23 @@ fn validate_motor(
             .as_ref()
             .filter(|_| m.scheme == MotorScheme::PiProposed)
         {
-            let gmax = o.gamma_max.first().copied().unwrap_or(0.0);
+            // The observer's largest velocity-error gain (Gamma bound + J_n k2 of the
+            // robust term) adds to the PI's Kp on the same velocity error.
+            let oc = build::motor_observer_config(o, period_s);
+            let g = oc.velocity_gain_nm_s_per_rad() + m.pi.kp_nm_s_per_rad;
             margin(
                 d,
-                "observer Gamma_p,max on velocity error",
-                gmax,
+                "PI Kp + observer velocity gain (bounds) on J",
+                g,
                 period_s,
                 j,
+            );
+            margin(
+                d,
+                "the same on the observer's nominal J_n",
+                g,
+                period_s,
+                o.nominal_inertia_kg_m2,
             );
         }
         let kt = c.torque_constant_nm_per_v[0];
@@ -774,14 +784,11 @@ fn validate_circle(
             }
         }
     }
-    for j in 0..2 {
-        if qd_max[j] > sv.velocity_limit_rad_s[j] {
+    for (j, (&need, &limit)) in qd_max.iter().zip(&sv.velocity_limit_rad_s).enumerate() {
+        if need > limit {
             v.err(
                 &format!("supervisor.velocity_limit_rad_s[{j}]"),
-                format!(
-                    "the circle needs {:.3} rad/s on joint {j}, above the limit {}",
-                    qd_max[j], sv.velocity_limit_rad_s[j]
-                ),
+                format!("the circle needs {need:.3} rad/s on joint {j}, above the limit {limit}"),
             );
         }
     }
@@ -831,12 +838,13 @@ fn validate_circle(
             .observer
             .as_ref()
             .filter(|_| ci.scheme == CircleScheme::PiFrictionProposed)
-            && o.gamma_max[j].len() == 3
         {
+            let oc = build::arm_observer_config(o, nominal, period_s);
+            let g = oc.velocity_gain_nm_s_per_rad()[j] + kp_vel;
             margin(
                 d,
-                &format!("joint {j} observer Gamma_d,max on velocity error"),
-                o.gamma_max[j][2],
+                &format!("joint {j} kp_vel + observer velocity gain (Gamma_d bound + robust term)"),
+                g,
                 period_s,
                 jeff_min[j],
             );
