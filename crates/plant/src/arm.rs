@@ -19,15 +19,27 @@
 //! are taken to be inside Table 1's link data.
 //!
 //! ## Integration
-//! State `[q1, q2, q1', q2']` by RK4 with `substeps` steps per `advance`; the bristle
-//! states `z` are part of the plant state but advanced by the exact exponential update
-//! of [`crate::lugre`] once per sub-step with the motor velocity held at its sub-step
-//! start value. Over the sub-step the bristle friction `sigma0 mean(z) + sigma1 mean(z')`
-//! is a constant input to RK4, while the viscous part `N^2 sigma2 q'` is evaluated at
-//! each RK4 stage. Sine/step disturbances are evaluated at the stage times, random ones
-//! held per `advance`. Why not `z` inside RK4: with a stiff set (sigma0 = 1e5 N m/rad)
-//! the bristle eigenvalue `sigma0 |v| / s(v)` is ~1e8 1/s and RK4 would need sub-steps
-//! of ~10 ns; the exponential update is stable at any step and keeps `|z| <= Fs/sigma0`.
+//! State `[q1, q2, q1', q2']` by classic RK4 with `substeps` steps per `advance`; the
+//! bristle states `z` are part of the plant state but advanced by the exact exponential
+//! update of [`crate::lugre`], once per sub-step, at a held motor velocity `v`.
+//! Over the sub-step the bristle friction `B = sigma0 mean(z) + sigma1 mean(z')` is a
+//! constant input to RK4, while the viscous part `N^2 sigma2 q'` is evaluated at each
+//! RK4 stage. The held `v` is not the start value (first order, and an explicit
+//! treatment of a stiff bristle spring that chatters and creeps through stiction) but
+//! the solution of a theta-method balance over the sub-step, see
+//! `TwoLinkArm::bristle_substep`: theta ~ 1/2 (implicit midpoint, second order) for
+//! the paper's soft bristles, theta -> 1 (backward Euler, L-stable) for stiff ones.
+//! Sine/step disturbances are evaluated at the RK4 stage times, random ones held per
+//! `advance`.
+//!
+//! Why not `z` inside RK4: with a stiff set (sigma0 = 1e5 N m/rad) the bristle
+//! eigenvalue `sigma0 |v| / s(v)` is ~1e8 1/s and RK4 would need sub-steps of ~10 ns;
+//! the exponential update is stable at any step and keeps `|z| <= Fs/sigma0`.
+//!
+//! Measured (tests): with the paper's friction the joint angles after 1 s agree with a
+//! 64-sub-step run to 2.4e-6 rad at the default 4 sub-steps (about 1 um at the tool),
+//! and successive halvings shrink the difference ~4x; a joint held below breakaway by a
+//! stiff set moves 2e-8 rad in 1 s.
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -414,8 +426,6 @@ pub struct TwoLinkArm {
     friction: [Option<LuGre>; 2],
     disturbance: [DisturbanceSource; 2],
     any_disturbance: bool,
-    /// Disturbance at `time_s`, N m (cached: it starts the next sub-step).
-    d_now_nm: [f64; 2],
     substeps: u32,
     clock: SimClock,
     time_s: f64,
@@ -459,7 +469,6 @@ impl TwoLinkArm {
                 params.drives[1].friction.map(LuGre::new),
             ],
             any_disturbance: !(d0.is_none() && d1.is_none()),
-            d_now_nm: [d0.torque_nm(0.0), d1.torque_nm(0.0)],
             disturbance: [d0, d1],
             substeps,
             clock: SimClock::default(),
@@ -706,20 +715,22 @@ impl Plant for TwoLinkArm {
         let visc = self.viscous_joint;
         let dist = &self.disturbance;
         let any_d = self.any_disturbance;
-        let eval_d = |t: f64| {
+        // Disturbance at the RK4 stage times t0 + j h/2 (start, mid for stages 2 and
+        // 3, end = next start): each distinct time sampled once, sines by recurrence.
+        let mut samplers = [dist[0].sampler(t0, 0.5 * h), dist[1].sampler(t0, 0.5 * h)];
+        let mut sample = || {
             if any_d {
-                [dist[0].torque_nm(t), dist[1].torque_nm(t)]
+                [samplers[0].next_nm(), samplers[1].next_nm()]
             } else {
                 [0.0; 2]
             }
         };
-        let mut d_start = self.d_now_nm;
+        let mut d_start = sample();
         for step in 0..self.substeps {
             let t_start = t0 + f64::from(step) * h;
-            // Stage times of RK4: start, mid (stages 2 and 3), end. Each distinct time's
-            // disturbance is evaluated once, the end value reused as the next start.
             let t_mid = t_start + 0.5 * h;
-            let (d_mid, d_end) = (eval_d(t_mid), eval_d(t_start + h));
+            let d_mid = sample();
+            let d_end = sample();
             let qd0 = [x[2], x[3]];
             let (s2, c2) = x[1].sin_cos();
             let (minv, r0) = inverse_and_rhs(k, s2, c2, qd0, tau_joint, d_start, visc);
@@ -771,10 +782,6 @@ impl Plant for TwoLinkArm {
         for d in &mut self.disturbance {
             d.end_tick(dt_s);
         }
-        self.d_now_nm = [
-            self.disturbance[0].torque_nm(self.time_s),
-            self.disturbance[1].torque_nm(self.time_s),
-        ];
     }
 
     fn time_s(&self) -> f64 {
@@ -811,6 +818,8 @@ impl Plant for TwoLinkArm {
     }
 
     fn disturbance_torque_nm(&self, axis: usize) -> f64 {
-        self.d_now_nm.get(axis).copied().unwrap_or(0.0)
+        self.disturbance
+            .get(axis)
+            .map_or(0.0, |d| d.torque_nm(self.time_s))
     }
 }

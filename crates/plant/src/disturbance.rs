@@ -358,6 +358,110 @@ impl DisturbanceSource {
     }
 }
 
+/// Successive samples `d(t0 + k dt)`, `k = 0, 1, 2, ...`, of a [`DisturbanceSource`]
+/// within one tick, without a `sin` per sample: each sine term is rotated by the fixed
+/// angle `w dt` (angle-addition recurrence, seeded with an exact `sin_cos` at `t0`), so
+/// a tick of `n` RK4 sub-steps costs one `sin_cos` per sine term instead of `2n`.
+/// The recurrence's rounding grows by ~1e-16 per sample and restarts exactly every tick.
+#[derive(Debug, Clone, Copy)]
+pub struct DisturbanceSampler {
+    terms: [SamplerTerm; MAX_DISTURBANCE_TERMS],
+    t0_s: f64,
+    dt_s: f64,
+    k: u32,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum SamplerTerm {
+    Zero,
+    Constant(f64),
+    Sine {
+        a_nm: f64,
+        sin: f64,
+        cos: f64,
+        rot_sin: f64,
+        rot_cos: f64,
+    },
+    Step {
+        a_nm: f64,
+        start_s: f64,
+    },
+}
+
+impl DisturbanceSampler {
+    /// The sample at `t0 + k dt` for the current `k`, then advance `k`.
+    #[inline]
+    pub fn next_nm(&mut self) -> f64 {
+        let t = self.t0_s + f64::from(self.k) * self.dt_s;
+        self.k += 1;
+        let mut d = 0.0;
+        for term in &mut self.terms {
+            d += match term {
+                SamplerTerm::Zero => 0.0,
+                SamplerTerm::Constant(v) => *v,
+                SamplerTerm::Sine {
+                    a_nm,
+                    sin,
+                    cos,
+                    rot_sin,
+                    rot_cos,
+                } => {
+                    let value = *a_nm * *sin;
+                    let (s, c) = (*sin, *cos);
+                    *sin = s * *rot_cos + c * *rot_sin;
+                    *cos = c * *rot_cos - s * *rot_sin;
+                    value
+                }
+                SamplerTerm::Step { a_nm, start_s } => {
+                    if t >= *start_s {
+                        *a_nm
+                    } else {
+                        0.0
+                    }
+                }
+            };
+        }
+        d
+    }
+}
+
+impl DisturbanceSource {
+    /// A sampler yielding `d(t0_s + k dt_s)` for `k = 0, 1, 2, ...` (random terms at
+    /// their held value). Use it within one tick; build a new one each tick.
+    #[inline]
+    pub fn sampler(&self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
+        let mut terms = [SamplerTerm::Zero; MAX_DISTURBANCE_TERMS];
+        for (out, term) in terms.iter_mut().zip(&self.terms) {
+            *out = match *term {
+                TermState::None => SamplerTerm::Zero,
+                TermState::Sine {
+                    a_nm,
+                    w_rad_s,
+                    phase_rad,
+                } => {
+                    let (sin, cos) = (w_rad_s * t0_s + phase_rad).sin_cos();
+                    let (rot_sin, rot_cos) = (w_rad_s * dt_s).sin_cos();
+                    SamplerTerm::Sine {
+                        a_nm,
+                        sin,
+                        cos,
+                        rot_sin,
+                        rot_cos,
+                    }
+                }
+                TermState::Step { a_nm, start_s } => SamplerTerm::Step { a_nm, start_s },
+                TermState::Random { value_nm, .. } => SamplerTerm::Constant(value_nm),
+            };
+        }
+        DisturbanceSampler {
+            terms,
+            t0_s,
+            dt_s,
+            k: 0,
+        }
+    }
+}
+
 /// Serde for the fixed-size term array: a list of 1..=4 terms, padded with `None`.
 mod terms_serde {
     use super::{DisturbanceTerm, MAX_DISTURBANCE_TERMS};

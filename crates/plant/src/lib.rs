@@ -52,7 +52,9 @@ pub mod motor;
 pub mod rk4;
 
 pub use arm::{ArmParams, DriveParams, Elbow, KinematicsError, LinkParams, TwoLinkArm};
-pub use disturbance::{Disturbance, DisturbanceSource, DisturbanceTerm, MAX_DISTURBANCE_TERMS};
+pub use disturbance::{
+    Disturbance, DisturbanceSampler, DisturbanceSource, DisturbanceTerm, MAX_DISTURBANCE_TERMS,
+};
 pub use error::PlantError;
 pub use lugre::{LuGre, LuGreParams, Stribeck};
 pub use motor::{Motor, MotorParams};

@@ -27,12 +27,10 @@
 //!   the interval is exact. Because `|z(t + h) - z| <= 2 Fs / sigma0`, even the `sigma1`
 //!   term stays bounded (`<= 2 sigma1 Fs / (sigma0 h)`), whatever the stiffness.
 //!
-//! The price is first-order accuracy in the coupling between `v` and `z` when `v`
-//! changes within a sub-step (the plant holds `v` at its sub-step start value). The
-//! tests check that results converge when the step is halved. In the stick phase of a
-//! very stiff set the velocity chatters at an amplitude of about
-//! `F_max h / J` (bounded, small), since the pre-sliding spring `sigma0` is far too stiff
-//! to resolve at the sub-step; add sub-steps if the pre-sliding motion matters.
+//! Holding `v` over a sub-step is the one approximation. Which `v` to hold is the
+//! plant's business: the arm solves for it implicitly (see [`crate::arm`]), using the
+//! slope `dB/dv` this module also returns, so that a stiff bristle spring neither rings
+//! nor creeps through stiction at the plant's sub-step.
 
 use serde::{Deserialize, Serialize};
 

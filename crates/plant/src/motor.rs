@@ -47,8 +47,6 @@ pub struct Motor {
     substeps: u32,
     clock: SimClock,
     time_s: f64,
-    /// Disturbance at `time_s`, N m (cached: it starts the next sub-step).
-    d_now_nm: f64,
     pos_rad: f64,
     vel_rad_s: f64,
     non_finite_inputs: u64,
@@ -73,7 +71,6 @@ impl Motor {
             DisturbanceSource::new(disturbance).map_err(|e| e.within("disturbance"))?;
         Ok(Self {
             params,
-            d_now_nm: disturbance.torque_nm(0.0),
             disturbance,
             substeps,
             clock: SimClock::default(),
@@ -140,12 +137,13 @@ impl Plant for Motor {
         let dist = &self.disturbance;
         let t0 = self.time_s;
         let mut x = [self.pos_rad, self.vel_rad_s];
-        let mut d_start = self.d_now_nm;
+        // d(t) at the RK4 stage times t0 + j h/2; each distinct time sampled once.
+        let mut samples = dist.sampler(t0, 0.5 * h);
+        let mut d_start = samples.next_nm();
         for k in 0..self.substeps {
             let t = t0 + f64::from(k) * h;
-            // d(t) at the RK4 stage times; each distinct time evaluated once.
             let t_mid = t + 0.5 * h;
-            let (d_mid, d_end) = (dist.torque_nm(t_mid), dist.torque_nm(t + h));
+            let (d_mid, d_end) = (samples.next_nm(), samples.next_nm());
             let k1 = [x[1], (tau - b * x[1] + d_start) * inv_j];
             x = rk4_step_with_k1(
                 |t, x| {
@@ -164,7 +162,6 @@ impl Plant for Motor {
         self.clock.advance(dt_s);
         self.time_s = self.clock.now_s();
         self.disturbance.end_tick(dt_s);
-        self.d_now_nm = self.disturbance.torque_nm(self.time_s);
     }
 
     fn time_s(&self) -> f64 {
@@ -197,6 +194,10 @@ impl Plant for Motor {
     }
 
     fn disturbance_torque_nm(&self, axis: usize) -> f64 {
-        if axis == 0 { self.d_now_nm } else { 0.0 }
+        if axis == 0 {
+            self.disturbance.torque_nm(self.time_s)
+        } else {
+            0.0
+        }
     }
 }

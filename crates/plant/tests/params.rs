@@ -334,3 +334,33 @@ fn deterministic_terms_evaluate_as_specified() {
     }
     assert!(DisturbanceSource::new(Disturbance::None).unwrap().is_none());
 }
+
+/// The per-tick sampler (sines by angle-addition recurrence) agrees with direct
+/// evaluation at every stage time of a tick, late in a run where `w t` is large. At
+/// t = 1000 s the phase `w t ~ 5e5 rad` itself is only known to ~1e-10 rad (one ulp),
+/// so the two agree to `A * 1e-10` per rad of rounding, ~1e-9 N m here, not better.
+#[test]
+fn sampler_matches_direct_evaluation() {
+    let src = DisturbanceSource::new(
+        Disturbance::sum(&[
+            DisturbanceTerm::Sine {
+                amplitude_nm: 15.0,
+                frequency_hz: 80.0,
+                phase_rad: 0.3,
+            },
+            DisturbanceTerm::Step {
+                amplitude_nm: 1.0,
+                start_s: 1000.0005,
+            },
+        ])
+        .unwrap(),
+    )
+    .unwrap();
+    let (t0, dt) = (1000.0, 1.25e-4);
+    let mut s = src.sampler(t0, dt);
+    for k in 0..9 {
+        let t = t0 + f64::from(k) * dt;
+        let (a, b) = (s.next_nm(), src.torque_nm(t));
+        assert!((a - b).abs() < 1e-8, "k {k}: {a} vs {b}");
+    }
+}
