@@ -220,25 +220,30 @@ pub fn bristle_step(p: &LuGreParams, z_rad: f64, v_rad_s: f64, h_s: f64) -> Bris
     };
     let s = p.coulomb_nm + drop * shape;
     let sp = drop * dshape;
-    let u = sg * s / s0 - z_rad;
-    let x = s0 * w * h_s / s;
+    // Reciprocals once (independent divisions, so they overlap in the pipeline).
+    let inv_s = 1.0 / s;
+    let inv_s0 = 1.0 / s0;
+    let inv_h = 1.0 / h_s;
+    let u = sg * s * inv_s0 - z_rad;
+    let x = s0 * w * h_s * inv_s;
     let one_minus_e = -(-x).exp_m1();
     let e = 1.0 - one_minus_e;
     // phi and phi' = (e^-x - phi)/x, by series near 0 where the closed forms cancel.
     let (phi, dphi) = if x < 1e-4 {
         (1.0 - x / 2.0 + x * x / 6.0, -0.5 + x / 3.0 - x * x / 8.0)
     } else {
-        let phi = one_minus_e / x;
-        (phi, (e - phi) / x)
+        let inv_x = 1.0 / x;
+        let phi = one_minus_e * inv_x;
+        (phi, (e - phi) * inv_x)
     };
-    let weight = s0 * (1.0 - phi) + s1 * one_minus_e / h_s;
-    let dweight_dx = -s0 * dphi + s1 * e / h_s;
-    let dx_dw = s0 * h_s * (s - w * sp) / (s * s);
+    let weight = s0 * (1.0 - phi) + s1 * one_minus_e * inv_h;
+    let dweight_dx = -s0 * dphi + s1 * e * inv_h;
+    let dx_dw = s0 * h_s * (s - w * sp) * inv_s * inv_s;
     BristleStep {
         z_end_rad: z_rad + u * one_minus_e,
         bristle_nm: s0 * z_rad + u * weight,
         // dB/dv = sg dB/dw, with du/dw = sg s'/sigma0.
-        slope_nm_s_per_rad: sp / s0 * weight + sg * u * dweight_dx * dx_dw,
+        slope_nm_s_per_rad: sp * inv_s0 * weight + sg * u * dweight_dx * dx_dw,
     }
 }
 
