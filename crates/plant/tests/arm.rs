@@ -390,3 +390,19 @@ fn disturbance_acts_at_the_joint() {
     assert_eq!(arm.disturbance_torque_nm(1), 0.5);
     assert_eq!(arm.disturbance_torque_nm(0), 0.0);
 }
+
+/// Absurd but finite inputs (1e300 N m, a 1e-300 s tick, a 1e6 s tick) neither panic nor
+/// leave a non-finite state; a step that would overflow is rejected and counted.
+#[test]
+fn extreme_finite_inputs_do_not_poison_the_state() {
+    let mut arm = TwoLinkArm::new(ArmParams::paper(), [Disturbance::None; 2], 4).unwrap();
+    arm.set_state([0.3, 0.8], [0.1, -0.1]);
+    arm.advance(1e-3, &[1e300, -1e300]);
+    arm.advance(1e-300, &[0.1, 0.1]);
+    arm.advance(1e6, &[0.1, 0.1]);
+    for i in 0..2 {
+        assert!(arm.q_rad()[i].is_finite() && arm.qd_rad_s()[i].is_finite());
+        assert!(arm.bristle_z_rad(i).is_finite());
+        assert!(arm.friction_torque_nm(i).is_finite());
+    }
+}
