@@ -1,0 +1,159 @@
+//! The simulated card passes the driver conformance kit (`servolab_hal::conformance`),
+//! hosting the paper's motor, the two-link arm, and a plant chosen at run time.
+
+mod hal_common;
+
+use servolab_hal::conformance::{self, ConstantVoltage, Outcome};
+use servolab_hal::{CardConfig, MAX_AXES, MotionCard};
+use servolab_hal_sim::{SimCard, SimCardConfig};
+use servolab_plant::{ArmParams, Disturbance, Motor, MotorParams, Plant, TwoLinkArm};
+
+fn motor() -> Motor {
+    Motor::new(MotorParams::paper(), Disturbance::None, 1).unwrap()
+}
+
+fn sim_config(bits: u8) -> SimCardConfig {
+    SimCardConfig {
+        encoder_counter_bits: bits,
+        ..SimCardConfig::default()
+    }
+}
+
+/// With 16-bit counters and a constant torque on the paper's motor, every check passes,
+/// the counter wrap included (the motor turns several counter ranges).
+#[test]
+fn sim_card_with_motor_passes_the_kit_including_wrap() {
+    let make = || SimCard::new(motor(), sim_config(16)).unwrap();
+    let cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 5);
+    // 0.5 V x 1 N m/V on J = 3.3e-4 kg m^2: ~1500 rad/s^2. After 0.3 s the motor has
+    // turned ~68 rad (~108000 counts, 1.6 ranges of 65536), at < 730 counts per tick.
+    let mut dac_v = [0.0; MAX_AXES];
+    dac_v[0] = 0.5;
+    let mut motion = ConstantVoltage {
+        dac_v,
+        ticks: 300,
+        max_counts_per_tick: 1_000,
+    };
+    let report = conformance::run_all_with_motion(make, &cfg, &mut motion);
+    assert!(report.all_passed(), "{report}");
+    assert_eq!(
+        report.outcome("counter_wrap"),
+        Some(&Outcome::Passed),
+        "{report}"
+    );
+}
+
+/// The same, backwards and on a 12-bit counter.
+#[test]
+fn sim_card_wraps_backwards_on_a_12_bit_counter() {
+    let make = || SimCard::new(motor(), sim_config(12)).unwrap();
+    let cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 5);
+    let mut dac_v = [0.0; MAX_AXES];
+    dac_v[0] = -0.5;
+    // ~1500 rad/s^2 for 0.1 s: ~7.6 rad ~ 12000 counts (3 ranges of 4096), < 250 counts
+    // per tick
+    let mut motion = ConstantVoltage {
+        dac_v,
+        ticks: 100,
+        max_counts_per_tick: 300,
+    };
+    let report = conformance::run_all_with_motion(make, &cfg, &mut motion);
+    assert!(report.all_passed(), "{report}");
+    assert_eq!(
+        report.outcome("counter_wrap"),
+        Some(&Outcome::Passed),
+        "{report}"
+    );
+}
+
+/// With the default 32-bit counters and no motion provider, everything but the wrap
+/// check passes, and the wrap check is reported as skipped.
+#[test]
+fn sim_card_with_arm_passes_the_kit() {
+    let make = || {
+        let arm = TwoLinkArm::new(ArmParams::paper(), [Disturbance::None; 2], 4).unwrap();
+        let config = SimCardConfig {
+            torque_constant_nm_per_v: vec![0.38, 0.19],
+            ..SimCardConfig::default()
+        };
+        SimCard::new(arm, config).unwrap()
+    };
+    let caps = make().capabilities();
+    assert_eq!(caps.axes, 2);
+    let cfg = CardConfig::matching(&caps, 1_000_000, 5);
+    let report = conformance::run_all(make, &cfg);
+    assert!(report.all_passed(), "{report}");
+    assert!(matches!(
+        report.outcome("counter_wrap"),
+        Some(Outcome::Skipped(_))
+    ));
+}
+
+/// A card built around a plant chosen at run time (`Box<SimCard<dyn Plant>>`) is a
+/// `MotionCard` too, and conforms; so does a card using fewer axes than it has.
+#[test]
+fn boxed_dyn_plant_card_and_partial_axes_pass_the_kit() {
+    let make = || -> Box<SimCard<dyn Plant>> {
+        let arm = TwoLinkArm::new(ArmParams::paper(), [Disturbance::None; 2], 1).unwrap();
+        Box::new(SimCard::new(arm, SimCardConfig::default()).unwrap())
+    };
+    let mut cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 3);
+    let report = conformance::run_all(make, &cfg);
+    assert!(report.all_passed(), "{report}");
+    cfg.axes = 1;
+    let report = conformance::run_all(make, &cfg);
+    assert!(report.all_passed(), "{report}");
+}
+
+/// The kit's verdict depends on the card: a watchdog limit the kit is not told about
+/// (the card configured for 5, the kit expecting 4) is caught.
+#[test]
+fn kit_detects_a_watchdog_mismatch_on_the_sim_card() {
+    let make = || SimCard::new(motor(), sim_config(32)).unwrap();
+    let cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 4);
+    let mut card = make();
+    // A wrapper that configures the card with one tick more than it was asked for.
+    struct Sticky<C>(C);
+    impl<C: MotionCard> MotionCard for Sticky<C> {
+        type Error = C::Error;
+        fn capabilities(&self) -> servolab_hal::Capabilities {
+            self.0.capabilities()
+        }
+        fn state(&self) -> servolab_hal::CardState {
+            self.0.state()
+        }
+        fn configure(&mut self, c: &CardConfig) -> Result<(), C::Error> {
+            let c = CardConfig {
+                watchdog_ticks: c.watchdog_ticks + 1,
+                ..*c
+            };
+            self.0.configure(&c)
+        }
+        fn enable(&mut self) -> Result<(), C::Error> {
+            self.0.enable()
+        }
+        fn start(&mut self) -> Result<(), C::Error> {
+            self.0.start()
+        }
+        fn wait_tick(&mut self) -> Result<servolab_hal::TickInfo, C::Error> {
+            self.0.wait_tick()
+        }
+        fn read(&mut self, f: &mut servolab_hal::Feedback) -> Result<(), C::Error> {
+            self.0.read(f)
+        }
+        fn write(&mut self, c: &servolab_hal::Command) -> Result<(), C::Error> {
+            self.0.write(c)
+        }
+        fn disable(&mut self) -> Result<(), C::Error> {
+            self.0.disable()
+        }
+        fn safe_state(&mut self) -> Result<(), C::Error> {
+            self.0.safe_state()
+        }
+        fn reset_fault(&mut self) -> Result<(), C::Error> {
+            self.0.reset_fault()
+        }
+    }
+    let outcome = conformance::check_watchdog(&mut Sticky(&mut card), &cfg);
+    assert!(outcome.is_failed(), "{outcome:?}");
+}
