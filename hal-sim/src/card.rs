@@ -214,7 +214,7 @@ impl<P: Plant + ?Sized> SimCard<P> {
     /// Samples every encoder at the current plant state into `raw_counts`. Returns a
     /// divergence fault if the plant's motor angle is non-finite.
     fn sample_encoders(&mut self) -> Option<SimError> {
-        let faults = self.config.faults;
+        let faults = &self.config.faults;
         let cpr = f64::from(self.config.counts_per_rev);
         let bits = self.config.encoder_counter_bits;
         let seq = self.seq;
@@ -278,7 +278,8 @@ impl<P: Plant + ?Sized> SimCard<P> {
     fn step_period(&mut self, first: bool, watchdog_ticks: u32) -> Option<SimError> {
         let n = self.lifetime_ticks + 1;
         let seq = self.seq + 1;
-        let faults = self.config.faults;
+        let amplifier_fault = self.config.faults.amplifier_fault;
+        let encoder_loss = self.config.faults.encoder_loss;
 
         if first && self.written_since_tick {
             self.silent_ticks = 0;
@@ -291,14 +292,14 @@ impl<P: Plant + ?Sized> SimCard<P> {
         self.delay_line[(n % len) as usize] = self.latched_code;
 
         let mut fault = None;
-        if let Some(a) = faults.amplifier_fault.filter(|a| a.tick == seq) {
+        if let Some(a) = amplifier_fault.filter(|a| a.tick == seq) {
             self.amp_fault_input[a.axis] = true;
             fault = Some(SimError::AmplifierFault {
                 axis: a.axis,
                 tick: seq,
             });
         }
-        if let Some(l) = faults.encoder_loss.filter(|l| l.tick == seq) {
+        if let Some(l) = encoder_loss.filter(|l| l.tick == seq) {
             self.encoder_lost[l.axis].get_or_insert(seq);
             fault.get_or_insert(SimError::EncoderLost {
                 axis: l.axis,
