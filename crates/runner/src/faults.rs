@@ -7,11 +7,71 @@ use servolab_hal_sim::{
     GlitchMode, MissedTicks, SimCardConfig, StuckEncoder,
 };
 
-use crate::config::{CardSection, GlitchModeSection};
+use crate::config::{CardSection, FaultsSection, GlitchModeSection};
+
+/// Announce every injected fault in the log, so a degraded run can never be mistaken for
+/// a clean one (a warning each: the run's results are not those of a healthy rig).
+fn log_fault_plan(f: &FaultsSection) {
+    if let Some(g) = &f.encoder_glitch {
+        tracing::warn!(
+            axis = g.axis,
+            tick = g.tick,
+            counts = g.counts,
+            mode = ?g.mode,
+            "fault injection: encoder glitch"
+        );
+    }
+    if let Some(l) = &f.encoder_loss {
+        tracing::warn!(
+            axis = l.axis,
+            tick = l.tick,
+            "fault injection: encoder loss"
+        );
+    }
+    if let Some(s) = &f.stuck_encoder {
+        tracing::warn!(
+            axis = s.axis,
+            from_tick = s.from_tick,
+            "fault injection: stuck encoder"
+        );
+    }
+    if let Some(m) = &f.missed_ticks {
+        tracing::warn!(
+            at_tick = m.at_tick,
+            count = m.count,
+            "fault injection: missed ticks"
+        );
+    }
+    if let Some(l) = &f.added_latency {
+        tracing::warn!(
+            from_tick = l.from_tick,
+            extra_ticks = l.ticks,
+            "fault injection: added command latency (the card cannot report it; expect a larger tracking error)"
+        );
+    }
+    if let Some(a) = &f.amplifier_fault {
+        tracing::warn!(
+            axis = a.axis,
+            tick = a.tick,
+            "fault injection: amplifier fault"
+        );
+    }
+    if let Some(n) = f.encoder_noise_counts {
+        tracing::warn!(std_counts = n, "fault injection: encoder noise");
+    }
+    if let Some(t) = f.stop_writing_at_tick {
+        tracing::warn!(
+            tick = t,
+            "fault injection: the controller stops writing commands (watchdog test)"
+        );
+    }
+}
 
 /// The simulated card for a `[card]` section; `torque_constant_nm_per_v` per axis.
+/// Every injected fault is announced with a `warn` log line.
 pub fn sim_card_config(c: &CardSection, kt: [f64; MAX_AXES], seed: u64) -> SimCardConfig {
     let f = &c.faults;
+    log_fault_plan(f);
     let axes = c.torque_constant_nm_per_v.len().clamp(1, MAX_AXES);
     SimCardConfig {
         counts_per_rev: c.counts_per_rev,

@@ -226,6 +226,22 @@ where
     };
     outcome.saturated_ticks = supervisor.saturated_ticks;
     outcome.max_following_error_rad = supervisor.max_following_error_rad;
+    if outcome.saturated_ticks > 0 {
+        tracing::warn!(
+            saturated_ticks = outcome.saturated_ticks,
+            ticks = outcome.ticks,
+            "the torque command was saturated during part of the run"
+        );
+    }
+    if outcome.missed_ticks > 0 {
+        tracing::warn!(
+            missed_ticks = outcome.missed_ticks,
+            "the card missed servo ticks during the run"
+        );
+    }
+    if let LoopEnd::Faulted(f) = &outcome.end {
+        tracing::error!(kind = %f.kind, tick = f.tick, "safe stop: {}", f.message);
+    }
     outcome
 }
 
@@ -282,6 +298,9 @@ where
     let mut applied = [0.0; AXES];
     let mut motor_pos_ref = meas.pos_rad[0];
     let mut last_seq = 0u64;
+    let mut last_out = ControlOutput::default();
+    let mut warned_saturation = false;
+    let mut warned_missed = false;
     let dac = plan.card.dac;
 
     for _ in 0..plan.ticks {
@@ -302,12 +321,66 @@ where
         }
         let tick = match card.wait_tick() {
             Ok(t) => t,
-            Err(e) => return LoopEnd::Faulted(card_fault(&e, last_seq + 1)),
+            Err(e) => {
+                // The card latched a fault during this period (watchdog, drive alarm,
+                // broken encoder line). Safe state first, then log what the card still
+                // shows, so the faulting tick has its row like every other trip.
+                let _ = card.safe_state();
+                let read_ok = card.read(&mut fb).is_ok();
+                let seq = if read_ok && fb.tick.seq > last_seq {
+                    fb.tick.seq
+                } else {
+                    last_seq + 1
+                };
+                let f = card_fault(&e, seq);
+                let fault_fb = read_ok.then_some(&fb);
+                let ctx = FaultRow {
+                    seq,
+                    missed_ticks: fault_fb.map_or(0, |f| f.tick.missed_ticks),
+                    last_out: &last_out,
+                };
+                record_fault_row(
+                    card,
+                    recorder,
+                    reference,
+                    plan,
+                    &mut rec,
+                    &mut unwrap,
+                    &mut counts,
+                    &mut meas,
+                    motor_pos_ref,
+                    fault_fb,
+                    &ctx,
+                    outcome,
+                );
+                return LoopEnd::Faulted(f);
+            }
         };
-        last_seq = tick.seq;
         if let Err(e) = card.read(&mut fb) {
-            return LoopEnd::Faulted(card_fault(&e, tick.seq));
+            let _ = card.safe_state();
+            let f = card_fault(&e, tick.seq);
+            let ctx = FaultRow {
+                seq: tick.seq,
+                missed_ticks: tick.missed_ticks,
+                last_out: &last_out,
+            };
+            record_fault_row(
+                card,
+                recorder,
+                reference,
+                plan,
+                &mut rec,
+                &mut unwrap,
+                &mut counts,
+                &mut meas,
+                motor_pos_ref,
+                None,
+                &ctx,
+                outcome,
+            );
+            return LoopEnd::Faulted(f);
         }
+        last_seq = tick.seq;
         outcome.ticks += 1;
         outcome.missed_ticks += tick.missed_ticks;
         let t = tick.seq as f64 * plan.period_s;
@@ -352,6 +425,7 @@ where
 
         let mut out = ControlOutput::default();
         let ctrl_result = controller.step(&meas, &r, &applied, &mut out);
+        last_out = out;
 
         // Fill the record before any trip so a faulting tick is logged too.
         rec.seq = tick.seq;
@@ -392,6 +466,15 @@ where
             );
             return fault_tick(card, recorder, &mut rec, tick.seq, "missed_ticks", msg);
         }
+        if tick.missed_ticks > 0 && !warned_missed {
+            warned_missed = true;
+            tracing::warn!(
+                tick = tick.seq,
+                missed = tick.missed_ticks,
+                limit = plan.max_missed_ticks,
+                "the card missed servo ticks (tolerated; the total is in summary loop.missed_ticks)"
+            );
+        }
         if let Err(trip) = supervisor.check_feedback(
             &step_counts,
             &meas.pos_rad,
@@ -428,6 +511,14 @@ where
             cmd.dac_v[a] = v;
             // What the drive will really apply: the DAC's quantised, saturated output.
             applied[a] = dac.quantise_v(v) / plan.volts_per_nm[a];
+        }
+        if rec.saturated && !warned_saturation {
+            warned_saturation = true;
+            tracing::warn!(
+                tick = tick.seq,
+                torque_nm = ?&out.torque_nm[..axes],
+                "torque command saturated at the supervisor's limit (a degradation, not a trip; the count is in summary loop.saturated_ticks)"
+            );
         }
         rec.torque_cmd_nm = torque;
         rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
@@ -468,6 +559,94 @@ where
         }
     }
     LoopEnd::Completed
+}
+
+/// What the row of a tick the card faulted in needs beyond the loop state.
+struct FaultRow<'a> {
+    seq: u64,
+    missed_ticks: u64,
+    /// The controller's last output: its estimates and gains are the state at the fault.
+    last_out: &'a ControlOutput,
+}
+
+/// Log the row of a tick in which the card reported a fault: the feedback it still shows
+/// (`None`: the card gave none, the measurement columns are NaN), the reference, the
+/// controller's last estimates and gains, and a zero command (the outputs are off).
+#[allow(clippy::too_many_arguments)]
+fn record_fault_row<C: MotionCard + TruthProbe, R: Recorder>(
+    card: &mut C,
+    recorder: &mut R,
+    reference: &ReferenceSource,
+    plan: &LoopPlan,
+    rec: &mut TickRecord,
+    unwrap: &mut [servolab_hal::EncoderUnwrapper; AXES],
+    counts: &mut [i64; AXES],
+    meas: &mut Measurement,
+    motor_pos_ref: f64,
+    fb: Option<&Feedback>,
+    ctx: &FaultRow<'_>,
+    outcome: &mut LoopOutcome,
+) {
+    let axes = plan.axes.min(AXES);
+    let t = ctx.seq as f64 * plan.period_s;
+    for a in 0..axes {
+        match fb {
+            Some(fb) => {
+                counts[a] = unwrap[a].update(fb.raw_counts[a]);
+                meas.pos_rad[a] = counts[a] as f64 * plan.rad_per_count[a];
+            }
+            None => meas.pos_rad[a] = f64::NAN,
+        }
+    }
+    let mut r = Reference::default();
+    let mut tool_ref = [f64::NAN; 2];
+    match reference {
+        ReferenceSource::Velocity(v) => {
+            let w = v.velocity_rad_s(t);
+            r.vel_rad_s[0] = w;
+            r.pos_rad[0] = motor_pos_ref + w * plan.period_s;
+        }
+        ReferenceSource::Circle(c) => {
+            if let Ok(p) = c.at(t) {
+                r.pos_rad = p.q_rad;
+                r.vel_rad_s = p.qd_rad_s;
+                tool_ref = p.tool_m;
+            }
+        }
+    }
+    rec.seq = ctx.seq;
+    rec.time_s = t;
+    rec.reference = r;
+    rec.tool_ref_m = tool_ref;
+    rec.meas_pos_rad = meas.pos_rad;
+    rec.counts = *counts;
+    rec.out = ControlOutput {
+        vel_est_rad_s: ctx.last_out.vel_est_rad_s,
+        gains: ctx.last_out.gains,
+        ..ControlOutput::default()
+    };
+    rec.missed_ticks = ctx.missed_ticks;
+    rec.saturated = false;
+    rec.late_ns = 0;
+    rec.has_truth = card.true_state(&mut rec.truth);
+    if let ReferenceSource::Circle(c) = reference {
+        rec.tool_meas_m = c.forward_kinematics(meas.pos_rad);
+        rec.contour_meas_m = c.contour_error_m(rec.tool_meas_m);
+        if rec.has_truth {
+            rec.tool_true_m = c.forward_kinematics(rec.truth.q_rad);
+            rec.contour_true_m = c.contour_error_m(rec.tool_true_m);
+        } else {
+            rec.tool_true_m = [f64::NAN; 2];
+            rec.contour_true_m = f64::NAN;
+        }
+    }
+    outcome.ticks += 1;
+    outcome.missed_ticks += ctx.missed_ticks;
+    outcome.sim_time_s = t;
+    outcome.gains_final = ctx.last_out.gains;
+    rec.torque_cmd_nm = [0.0; AXES];
+    rec.dac_v = [0.0; AXES];
+    let _ = recorder.record(rec);
 }
 
 /// Stop on a fault detected at `tick`: outputs to zero in this tick, log the row with a

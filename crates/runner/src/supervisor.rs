@@ -7,13 +7,29 @@
 //!   `limit = min + (max - min) * min(1, |v_ref| / v_scale)` (trip).
 //! * Encoder plausibility: a jump of more counts than the axis can move in one tick (trip,
 //!   `encoder_fault`).
+//! * Stuck encoder: the counter has not changed by a single count while the reference
+//!   moved away by more than `following_error_min_rad` (trip, `encoder_stuck`). A card
+//!   cannot see a frozen counter (it is a valid reading), and a velocity loop has no
+//!   position error to trip on: without this check a frozen encoder on the motor makes the
+//!   PI integrate to the torque limit and the motor run away unseen. For a position loop
+//!   the following-error check would trip too, a little later and with a less telling
+//!   name; the stuck check runs first, so a frozen counter is reported as such. The
+//!   distance is the standstill following-error allowance, which validation keeps above
+//!   a few counts, so quantisation alone can never trip it; in normal running the arm
+//!   changes count every tick or two, three orders of magnitude inside that distance.
 //! * A non-finite command (trip).
 //!
 //! All checks are allocation-free and run in a fixed order, so the first limit crossed
-//! is the one reported.
+//! is the one reported. A trip is latched: every later check returns it again until
+//! [`Supervisor::reset`], as a drive's fault latch does.
 
 use crate::config::SupervisorSection;
 use crate::controller::AXES;
+
+/// `x` is over `limit`, or not a number: a NaN measurement must trip, not pass a `>` test.
+fn exceeds(x: f64, limit: f64) -> bool {
+    x.is_nan() || x > limit
+}
 
 /// Why the supervisor stopped the run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +64,13 @@ pub enum Trip {
         /// Counts moved in one tick.
         step_counts: i64,
     },
+    /// The encoder count did not change while the reference moved away.
+    EncoderStuck {
+        /// Axis.
+        axis: usize,
+        /// How far the reference moved since the last count change, rad.
+        ref_travel_rad: f64,
+    },
     /// The controller produced a non-finite command.
     NonFiniteCommand {
         /// Axis.
@@ -63,6 +86,7 @@ impl Trip {
             Trip::PositionLimit { .. } => "position_limit",
             Trip::VelocityLimit { .. } => "velocity_limit",
             Trip::EncoderJump { .. } => "encoder_fault",
+            Trip::EncoderStuck { .. } => "encoder_stuck",
             Trip::NonFiniteCommand { .. } => "non_finite_command",
         }
     }
@@ -86,6 +110,12 @@ impl Trip {
             Trip::EncoderJump { axis, step_counts } => format!(
                 "axis {axis}: encoder moved {step_counts} counts in one tick (implausible: glitch or broken line)"
             ),
+            Trip::EncoderStuck {
+                axis,
+                ref_travel_rad,
+            } => format!(
+                "axis {axis}: encoder count unchanged while the reference moved {ref_travel_rad:.6} rad (stuck encoder or stalled axis)"
+            ),
             Trip::NonFiniteCommand { axis } => {
                 format!("axis {axis}: controller produced a non-finite torque command")
             }
@@ -104,6 +134,10 @@ pub struct Supervisor {
     fe_max_rad: f64,
     fe_speed_rad_s: f64,
     max_step_counts: u64,
+    /// Reference position at the last count change per axis (`None` before the first
+    /// tick), rad.
+    stall_anchor_rad: [Option<f64>; AXES],
+    tripped: Option<Trip>,
     /// Ticks in which at least one axis was saturated.
     pub saturated_ticks: u64,
     /// Largest following error seen per axis, rad.
@@ -122,6 +156,8 @@ impl Supervisor {
             fe_max_rad: cfg.following_error_max_rad,
             fe_speed_rad_s: cfg.following_error_speed_rad_s,
             max_step_counts: cfg.max_encoder_step_counts,
+            stall_anchor_rad: [None; AXES],
+            tripped: None,
             saturated_ticks: 0,
             max_following_error_rad: [0.0; AXES],
         };
@@ -143,8 +179,25 @@ impl Supervisor {
         self.fe_min_rad + (self.fe_max_rad - self.fe_min_rad) * x
     }
 
-    /// Check the feedback of one tick: encoder steps, position and velocity limits and
-    /// following error (position reference vs measured position).
+    /// The latched trip, if any.
+    pub fn tripped(&self) -> Option<Trip> {
+        self.tripped
+    }
+
+    /// Clear the latched trip and the stuck-encoder history (an explicit operator reset;
+    /// the counters of saturated ticks and the largest following error are kept).
+    pub fn reset(&mut self) {
+        self.tripped = None;
+        self.stall_anchor_rad = [None; AXES];
+    }
+
+    fn trip(&mut self, t: Trip) -> Result<(), Trip> {
+        self.tripped.get_or_insert(t);
+        Err(t)
+    }
+
+    /// Check the feedback of one tick: encoder steps, stuck encoder, position and
+    /// velocity limits and following error (position reference vs measured position).
     pub fn check_feedback(
         &mut self,
         step_counts: &[i64; AXES],
@@ -154,22 +207,38 @@ impl Supervisor {
         vel_ref_rad_s: &[f64; AXES],
         check_following: bool,
     ) -> Result<(), Trip> {
+        if let Some(t) = self.tripped {
+            return Err(t);
+        }
         for a in 0..self.axes {
             if step_counts[a].unsigned_abs() > self.max_step_counts {
-                return Err(Trip::EncoderJump {
+                return self.trip(Trip::EncoderJump {
                     axis: a,
                     step_counts: step_counts[a],
                 });
             }
+            // Stuck encoder: measured from the reference at the last count change.
+            match self.stall_anchor_rad[a] {
+                Some(anchor) if step_counts[a] == 0 => {
+                    let travel = (pos_ref_rad[a] - anchor).abs();
+                    if exceeds(travel, self.fe_min_rad) {
+                        return self.trip(Trip::EncoderStuck {
+                            axis: a,
+                            ref_travel_rad: travel,
+                        });
+                    }
+                }
+                _ => self.stall_anchor_rad[a] = Some(pos_ref_rad[a]),
+            }
             let [lo, hi] = self.position_limit_rad[a];
             if !(pos_rad[a] >= lo && pos_rad[a] <= hi) {
-                return Err(Trip::PositionLimit {
+                return self.trip(Trip::PositionLimit {
                     axis: a,
                     pos_rad: pos_rad[a],
                 });
             }
-            if vel_rad_s[a].abs() > self.velocity_limit_rad_s[a] {
-                return Err(Trip::VelocityLimit {
+            if exceeds(vel_rad_s[a].abs(), self.velocity_limit_rad_s[a]) {
+                return self.trip(Trip::VelocityLimit {
                     axis: a,
                     vel_rad_s: vel_rad_s[a],
                 });
@@ -180,8 +249,8 @@ impl Supervisor {
                     self.max_following_error_rad[a] = e;
                 }
                 let limit = self.following_error_limit_rad(vel_ref_rad_s[a]);
-                if e > limit {
-                    return Err(Trip::FollowingError {
+                if exceeds(e, limit) {
+                    return self.trip(Trip::FollowingError {
                         axis: a,
                         error_rad: e,
                         limit_rad: limit,
@@ -194,9 +263,13 @@ impl Supervisor {
 
     /// Saturate a torque command in place; trips on a non-finite value.
     pub fn limit_command(&mut self, torque_nm: &mut [f64; AXES]) -> Result<bool, Trip> {
+        if let Some(t) = self.tripped {
+            return Err(t);
+        }
         let mut saturated = false;
         for (a, t) in torque_nm.iter_mut().enumerate().take(self.axes) {
             if !t.is_finite() {
+                self.tripped = Some(Trip::NonFiniteCommand { axis: a });
                 return Err(Trip::NonFiniteCommand { axis: a });
             }
             let lim = self.torque_limit_nm[a];
@@ -257,37 +330,101 @@ mod tests {
     /// Each feedback limit trips with its own kind.
     #[test]
     fn feedback_trips() {
-        let mut s = Supervisor::new(&cfg(), 2);
         let z = [0.0; 2];
-        assert!(s.check_feedback(&[0, 0], &z, &z, &z, &z, true).is_ok());
+        let kind = |step: [i64; 2], pos: [f64; 2], vel: [f64; 2], pos_ref: [f64; 2]| {
+            // a fresh supervisor each time: trips are latched
+            let mut s = Supervisor::new(&cfg(), 2);
+            s.check_feedback(&step, &pos, &vel, &pos_ref, &z, true)
+                .err()
+                .map(|t| t.kind())
+        };
+        assert_eq!(kind([0, 0], z, z, z), None);
+        assert_eq!(kind([0, 101], z, z, z), Some("encoder_fault"));
         assert_eq!(
-            s.check_feedback(&[0, 101], &z, &z, &z, &z, true)
-                .unwrap_err()
-                .kind(),
-            "encoder_fault"
+            kind([0, 0], [1.5, 0.0], z, [1.5, 0.0]),
+            Some("position_limit")
         );
-        assert_eq!(
-            s.check_feedback(&[0, 0], &[1.5, 0.0], &z, &[1.5, 0.0], &z, true)
-                .unwrap_err()
-                .kind(),
-            "position_limit"
-        );
-        assert_eq!(
-            s.check_feedback(&[0, 0], &z, &[0.0, -4.0], &z, &z, true)
-                .unwrap_err()
-                .kind(),
-            "velocity_limit"
-        );
-        assert_eq!(
-            s.check_feedback(&[0, 0], &z, &z, &[0.02, 0.0], &z, true)
-                .unwrap_err()
-                .kind(),
-            "following_error"
-        );
+        assert_eq!(kind([0, 0], z, [0.0, -4.0], z), Some("velocity_limit"));
+        // (the first tick only anchors the stuck-encoder check, so it cannot trip here)
+        assert_eq!(kind([0, 0], z, z, [0.02, 0.0]), Some("following_error"));
         // not checked when disabled (the motor's velocity loop has no position reference)
+        let mut s = Supervisor::new(&cfg(), 2);
         assert!(
             s.check_feedback(&[0, 0], &z, &z, &[0.02, 0.0], &z, false)
                 .is_ok()
+        );
+    }
+
+    /// A trip is latched: later checks return it even on good data, until `reset`.
+    #[test]
+    fn trips_are_latched_until_reset() {
+        let mut s = Supervisor::new(&cfg(), 2);
+        let z = [0.0; 2];
+        let first = s
+            .check_feedback(&[0, 0], &z, &[0.0, -4.0], &z, &z, true)
+            .unwrap_err();
+        assert_eq!(first.kind(), "velocity_limit");
+        assert_eq!(s.check_feedback(&[1, 1], &z, &z, &z, &z, true), Err(first));
+        assert_eq!(s.limit_command(&mut [0.0, 0.0]), Err(first));
+        assert_eq!(s.tripped(), Some(first));
+        s.reset();
+        assert!(s.check_feedback(&[1, 1], &z, &z, &z, &z, true).is_ok());
+        assert_eq!(s.limit_command(&mut [0.0, 0.0]), Ok(false));
+    }
+
+    /// A frozen counter trips `encoder_stuck` once the reference has moved more than the
+    /// standstill following-error allowance since the last count change, in a velocity
+    /// loop too; any count change re-arms the check from the current reference.
+    #[test]
+    fn stuck_encoder_trips_after_min_ferror_of_reference_travel() {
+        let mut s = Supervisor::new(&cfg(), 2);
+        let z = [0.0; 2];
+        // Tick 1 anchors the reference; the counter then stays frozen.
+        let mut q_ref = 0.0;
+        let mut trip = None;
+        for k in 0..100 {
+            let step = if k == 0 { [1, 1] } else { [0, 1] };
+            if let Err(t) = s.check_feedback(&step, &z, &z, &[q_ref, 0.0], &z, false) {
+                trip = Some((k, t));
+                break;
+            }
+            // a power of two: exact sums, so the expected tick is exact
+            q_ref += 1.0 / 1024.0;
+        }
+        let (k, t) = trip.expect("a frozen counter must trip");
+        assert_eq!(t.kind(), "encoder_stuck");
+        // 0.01 rad of travel is allowed: the trip comes at the first tick past it
+        // (11/1024 > 0.01 >= 10/1024).
+        assert_eq!(k, 11);
+        // A moving counter never trips it, however far the reference goes.
+        let mut s = Supervisor::new(&cfg(), 2);
+        for k in 0..100 {
+            let q = 0.001 * k as f64;
+            assert!(
+                s.check_feedback(&[1, 1], &z, &z, &[q, q], &z, false)
+                    .is_ok()
+            );
+        }
+    }
+
+    /// NaN feedback or reference trips instead of slipping through a `>` comparison.
+    #[test]
+    fn nan_feedback_trips() {
+        let z = [0.0; 2];
+        let mut s = Supervisor::new(&cfg(), 2);
+        assert!(
+            s.check_feedback(&[0, 0], &z, &[f64::NAN, 0.0], &z, &z, false)
+                .is_err()
+        );
+        let mut s = Supervisor::new(&cfg(), 2);
+        assert!(
+            s.check_feedback(&[0, 0], &[f64::NAN, 0.0], &z, &z, &z, false)
+                .is_err()
+        );
+        let mut s = Supervisor::new(&cfg(), 2);
+        assert!(
+            s.check_feedback(&[0, 0], &z, &z, &[f64::NAN, 0.0], &z, true)
+                .is_err()
         );
     }
 }
