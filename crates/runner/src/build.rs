@@ -5,7 +5,7 @@
 //! config errors naming the field, as a second line of defence.
 
 use servolab_control::ControlError;
-use servolab_control::cascade::Cascade;
+use servolab_control::cascade::{Cascade, CascadeConfig};
 use servolab_control::dob::{Dob, DobConfig, QOrder};
 use servolab_control::eso::{Eso, EsoConfig};
 use servolab_control::filter::VelocityEstimator;
@@ -284,7 +284,7 @@ pub fn arm_controller(
     let nominal = nominal_arm(&c.arm);
     let inertia = tuning_inertia(&nominal, q_start_rad);
     let mk_cascade = |j: usize| {
-        let mut cfg = ArmController::cascade_config(
+        let mut cfg = CascadeConfig::from_bandwidths(
             inertia[j],
             c.cascade.position_bandwidth_hz[j],
             c.cascade.velocity_bandwidth_hz[j],

@@ -7,7 +7,7 @@
 //! never the plant's true state.
 
 use servolab_control::ControlError;
-use servolab_control::cascade::{Cascade, CascadeConfig};
+use servolab_control::cascade::Cascade;
 use servolab_control::dob::Dob;
 use servolab_control::eso::Eso;
 use servolab_control::filter::VelocityEstimator;
@@ -166,27 +166,6 @@ pub struct ArmController {
     pub friction: Option<[FrictionCompensator; 2]>,
     /// Compensation.
     pub comp: ArmCompensation,
-}
-
-impl ArmController {
-    /// Cascade configuration for one joint from bandwidths against an inertia.
-    pub fn cascade_config(
-        inertia_kg_m2: f64,
-        pos_bw_hz: f64,
-        vel_bw_hz: f64,
-        velocity_filter_hz: f64,
-        torque_limit_nm: f64,
-        period_s: f64,
-    ) -> CascadeConfig {
-        CascadeConfig::from_bandwidths(
-            inertia_kg_m2,
-            pos_bw_hz,
-            vel_bw_hz,
-            velocity_filter_hz,
-            torque_limit_nm,
-            period_s,
-        )
-    }
 }
 
 impl ServoController for ArmController {
