@@ -117,11 +117,21 @@ impl RunRecorder {
     }
 }
 
+/// One CSV row: every value in its shortest round-trip form, then the saturation flag.
+///
+/// `zmij` prints the same digits `core::fmt` would (shortest representation that parses
+/// back to the same `f64`; `NaN`, `inf`, `-inf` alike) but switches to exponent notation
+/// for very small/large magnitudes (`1e-7`, not `0.0000001`), which every CSV reader
+/// parses. Formatting dominated a run's wall time with `write!("{v}")` (about 1000
+/// instructions per value under callgrind, 38 values x 10 000 rows); this is several
+/// times cheaper and writes straight into the `BufWriter`, allocation-free.
 fn row(w: &mut impl Write, vals: &[f64], saturated: bool) -> std::io::Result<()> {
+    let mut buf = zmij::Buffer::new();
     for v in vals {
-        write!(w, "{v},")?;
+        w.write_all(buf.format(*v).as_bytes())?;
+        w.write_all(b",")?;
     }
-    writeln!(w, "{}", u8::from(saturated))
+    w.write_all(if saturated { b"1\n" } else { b"0\n" })
 }
 
 impl Recorder for RunRecorder {
@@ -232,5 +242,46 @@ impl Recorder for RunRecorder {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::row;
+
+    /// A CSV row parses back to exactly the values written (shortest round-trip
+    /// formatting loses nothing), non-finite values included, and ends with the flag.
+    #[test]
+    fn row_round_trips_every_value() {
+        let vals = [
+            0.0,
+            -0.0,
+            1.0,
+            0.1,
+            -2.5e-7,
+            1e-300,
+            6.02214076e23,
+            std::f64::consts::PI,
+            f64::MIN_POSITIVE,
+            f64::MAX,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut out = Vec::new();
+        row(&mut out, &vals, true).unwrap();
+        let line = String::from_utf8(out).unwrap();
+        let line = line.strip_suffix('\n').unwrap();
+        let fields: Vec<&str> = line.split(',').collect();
+        assert_eq!(fields.len(), vals.len() + 1);
+        for (f, v) in fields.iter().zip(vals) {
+            let back: f64 = f.parse().unwrap();
+            if v.is_nan() {
+                assert!(back.is_nan(), "{f}");
+            } else {
+                assert_eq!(back.to_bits(), v.to_bits(), "{f} vs {v:e}");
+            }
+        }
+        assert_eq!(fields[vals.len()], "1");
     }
 }
