@@ -1,15 +1,22 @@
 //! Loop pacing: simulated time (no waiting) or the wall clock (`--realtime`).
 //!
-//! The wall-clock pacer keeps absolute deadlines `t0 + k T` (no drift from accumulated
-//! sleep errors), sleeps until `spin` before a deadline and then spins on the monotonic
-//! clock, which on a shared Linux machine reaches a wake-up jitter of a few microseconds
-//! where a plain `sleep` gives 50-100 us. The wake-up lateness of every tick goes into a
-//! fixed-size histogram (1 us bins up to 100 ms, allocated once), so percentiles are
-//! exact to 1 us and recording costs no allocation.
+//! The wall-clock pacer keeps an absolute deadline grid `t0 + k T` on the monotonic
+//! clock (no drift from accumulated sleep errors: a late wake-up delays one tick, not
+//! every later one). It sleeps until `spin` before each deadline with an absolute-time
+//! sleep (`clock_nanosleep(TIMER_ABSTIME)` on Linux, so a preemption between reading
+//! the clock and going to sleep cannot push the wake-up later), then spins on the
+//! clock to the deadline. The sleep's own wake-up latency (timer slack, scheduler) is
+//! absorbed by the spin window; what remains is the lateness after the spin, which on
+//! a shared Linux machine is a microsecond or so where a plain relative sleep gives
+//! 50-100 us.
 //!
-//! This is the only module of the loop that reads a clock.
-
-use std::time::{Duration, Instant};
+//! The wake-up lateness of every tick goes into a fixed-size histogram (1 us bins up to
+//! 100 ms, allocated once), so percentiles are exact to 1 us and recording costs no
+//! allocation.
+//!
+//! The clock is a trait ([`PaceClock`]) so the deadline and overrun logic is tested
+//! with a fake clock; [`MonotonicClock`] is the real one. This is the only module of the
+//! loop that reads a clock.
 
 use crate::config::OverrunPolicy;
 
@@ -75,10 +82,34 @@ impl JitterHistogram {
     }
 }
 
+/// A monotonic clock the pacer can read and sleep on.
+pub trait PaceClock {
+    /// Time since an arbitrary fixed origin, ns; never decreases.
+    fn now_ns(&mut self) -> u64;
+    /// Block until `now_ns() >= t_ns` (or close after: the pacer spins the rest).
+    /// Returns at once when `t_ns` has passed.
+    fn sleep_until_ns(&mut self, t_ns: u64);
+}
+
+/// The system's monotonic clock (`CLOCK_MONOTONIC`, the clock `std::time::Instant`
+/// reads), with absolute-deadline sleeps.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MonotonicClock;
+
+impl PaceClock for MonotonicClock {
+    fn now_ns(&mut self) -> u64 {
+        crate::rt::monotonic_ns()
+    }
+
+    fn sleep_until_ns(&mut self, t_ns: u64) {
+        crate::rt::sleep_until_monotonic_ns(t_ns);
+    }
+}
+
 /// What the pacer saw at one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct PaceEvent {
-    /// This tick started more than one period late.
+    /// This tick started more than one period late (at least one deadline missed).
     pub overrun: bool,
     /// Deadlines dropped to re-align (policy `skip`/`fault`).
     pub skipped: u64,
@@ -88,13 +119,16 @@ pub struct PaceEvent {
     pub late_ns: u64,
 }
 
-/// Paces the loop against the wall clock.
+/// Paces the loop against a clock (the monotonic wall clock unless a test gives
+/// another).
 #[derive(Debug)]
-pub struct WallPacer {
-    period: Duration,
-    spin: Duration,
-    start: Instant,
-    next_deadline: Duration,
+pub struct WallPacer<C: PaceClock = MonotonicClock> {
+    clock: C,
+    period_ns: u64,
+    spin_ns: u64,
+    start_ns: u64,
+    /// Absolute time of the next deadline, ns on the clock.
+    next_deadline_ns: u64,
     policy: OverrunPolicy,
     fault_after: u32,
     consecutive_overruns: u32,
@@ -102,19 +136,36 @@ pub struct WallPacer {
     pub jitter: JitterHistogram,
     /// Ticks that started more than one period late.
     pub overruns: u64,
-    /// Deadlines dropped by the `skip` policy.
+    /// Deadlines dropped by the `skip`/`fault` policies.
     pub skipped_deadlines: u64,
 }
 
-impl WallPacer {
-    /// A pacer with period `period_s`; the first deadline is one period from now.
+impl WallPacer<MonotonicClock> {
+    /// A pacer on the monotonic clock with period `period_s`; the first deadline is one
+    /// period from now (call [`WallPacer::restart`] right before the loop).
     pub fn new(period_s: f64, spin_us: u32, policy: OverrunPolicy, fault_after: u32) -> Self {
-        let period = Duration::from_secs_f64(period_s);
+        Self::with_clock(MonotonicClock, period_s, spin_us, policy, fault_after)
+    }
+}
+
+impl<C: PaceClock> WallPacer<C> {
+    /// A pacer on `clock`; see [`WallPacer::new`].
+    pub fn with_clock(
+        mut clock: C,
+        period_s: f64,
+        spin_us: u32,
+        policy: OverrunPolicy,
+        fault_after: u32,
+    ) -> Self {
+        // Whole nanoseconds: the grid t0 + k T is then exact integer arithmetic.
+        let period_ns = ((period_s * 1e9).round() as u64).max(1);
+        let start_ns = clock.now_ns();
         WallPacer {
-            period,
-            spin: Duration::from_micros(u64::from(spin_us)),
-            start: Instant::now(),
-            next_deadline: period,
+            clock,
+            period_ns,
+            spin_ns: u64::from(spin_us) * 1000,
+            start_ns,
+            next_deadline_ns: start_ns + period_ns,
             policy,
             fault_after,
             consecutive_overruns: 0,
@@ -126,41 +177,48 @@ impl WallPacer {
 
     /// Restart the deadline grid from now.
     pub fn restart(&mut self) {
-        self.start = Instant::now();
-        self.next_deadline = self.period;
+        self.start_ns = self.clock.now_ns();
+        self.next_deadline_ns = self.start_ns + self.period_ns;
+        self.consecutive_overruns = 0;
     }
 
-    /// Wait for the next deadline: sleep, then spin; record the lateness.
+    /// Wait for the next deadline: sleep to `spin` before it, then spin; record the
+    /// lateness and apply the overrun policy.
     pub fn wait(&mut self) -> PaceEvent {
-        let deadline = self.next_deadline;
-        let now = self.start.elapsed();
-        if now + self.spin < deadline {
-            std::thread::sleep(deadline - now - self.spin);
+        let deadline = self.next_deadline_ns;
+        let now = self.clock.now_ns();
+        if now.saturating_add(self.spin_ns) < deadline {
+            self.clock.sleep_until_ns(deadline - self.spin_ns);
         }
-        let mut now = self.start.elapsed();
+        let mut now = self.clock.now_ns();
         while now < deadline {
             std::hint::spin_loop();
-            now = self.start.elapsed();
+            now = self.clock.now_ns();
         }
         let late = now - deadline;
-        self.jitter.record_ns(late.as_nanos() as u64);
+        self.jitter.record_ns(late);
         let mut ev = PaceEvent {
-            late_ns: late.as_nanos() as u64,
+            late_ns: late,
             ..PaceEvent::default()
         };
-        if late > self.period {
+        if late > self.period_ns {
+            // The next deadline has passed already: at least one period was lost.
             ev.overrun = true;
             self.overruns += 1;
-            self.consecutive_overruns += 1;
+            self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
             match self.policy {
                 OverrunPolicy::CatchUp => {
-                    self.next_deadline = deadline + self.period;
+                    // Keep the grid: the following ticks run back to back until the
+                    // loop is on time again, so no period of control is dropped.
+                    self.next_deadline_ns = deadline + self.period_ns;
                 }
                 OverrunPolicy::Skip | OverrunPolicy::Fault => {
-                    let missed = (late.as_nanos() / self.period.as_nanos().max(1)) as u64;
+                    // Drop the deadlines that passed and re-align to the first future
+                    // grid point: `deadline + (missed + 1) T > now`.
+                    let missed = late / self.period_ns;
                     self.skipped_deadlines += missed;
                     ev.skipped = missed;
-                    self.next_deadline = deadline + self.period * (missed as u32 + 1);
+                    self.next_deadline_ns = deadline + self.period_ns * (missed + 1);
                     if self.policy == OverrunPolicy::Fault
                         && self.consecutive_overruns >= self.fault_after
                     {
@@ -170,20 +228,70 @@ impl WallPacer {
             }
         } else {
             self.consecutive_overruns = 0;
-            self.next_deadline = deadline + self.period;
+            self.next_deadline_ns = deadline + self.period_ns;
         }
         ev
     }
 
     /// Wall time since the grid started, s.
-    pub fn elapsed_s(&self) -> f64 {
-        self.start.elapsed().as_secs_f64()
+    pub fn elapsed_s(&mut self) -> f64 {
+        (self.clock.now_ns() - self.start_ns) as f64 * 1e-9
+    }
+
+    /// The clock (tests drive a fake one through this).
+    pub fn clock_mut(&mut self) -> &mut C {
+        &mut self.clock
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A fake clock: time moves only when the pacer sleeps (to the requested instant
+    /// plus an injected oversleep), spins (`spin_step_ns` per read), or the test says so
+    /// (`stall`, the loop's work taking too long).
+    #[derive(Debug)]
+    struct FakeClock {
+        t_ns: u64,
+        spin_step_ns: u64,
+        oversleep_ns: u64,
+        sleeps: u64,
+    }
+
+    impl FakeClock {
+        fn new() -> Self {
+            FakeClock {
+                t_ns: 1_000_000_000,
+                spin_step_ns: 100,
+                oversleep_ns: 30_000,
+                sleeps: 0,
+            }
+        }
+        fn stall(&mut self, ns: u64) {
+            self.t_ns += ns;
+        }
+    }
+
+    impl PaceClock for FakeClock {
+        fn now_ns(&mut self) -> u64 {
+            let t = self.t_ns;
+            self.t_ns += self.spin_step_ns;
+            t
+        }
+        fn sleep_until_ns(&mut self, t_ns: u64) {
+            self.sleeps += 1;
+            self.t_ns = self.t_ns.max(t_ns) + self.oversleep_ns;
+        }
+    }
+
+    const T_NS: u64 = 1_000_000;
+
+    fn pacer(policy: OverrunPolicy, fault_after: u32) -> WallPacer<FakeClock> {
+        let mut p = WallPacer::with_clock(FakeClock::new(), 1e-3, 150, policy, fault_after);
+        p.restart();
+        p
+    }
 
     /// Quantiles come out at the upper edge of the right 1-us bin.
     #[test]
@@ -201,11 +309,120 @@ mod tests {
         assert_eq!(h.quantile_us(1.0), BINS as f64);
     }
 
-    /// The pacer never wakes before its deadline, and its deadline grid is absolute:
-    /// 20 ticks of 2 ms take at least 40 ms.
+    /// On time, the pacer sleeps then spins and wakes within one spin read of each
+    /// absolute deadline `t0 + k T`: the oversleep of the sleep (30 us, inside the
+    /// 150 us spin window) never shows, and errors do not accumulate.
     #[test]
-    fn pacer_waits_for_absolute_deadlines() {
+    fn on_time_ticks_follow_the_absolute_grid() {
+        let mut p = pacer(OverrunPolicy::Skip, 10);
+        let t0 = p.start_ns;
+        for k in 1..=50u64 {
+            let ev = p.wait();
+            assert!(!ev.overrun && !ev.fault && ev.skipped == 0);
+            assert!(ev.late_ns < 200, "tick {k} late by {} ns", ev.late_ns);
+            let now = p.clock.t_ns;
+            assert!(now >= t0 + k * T_NS && now < t0 + k * T_NS + 1_000);
+            // the loop's work: 300 us
+            p.clock_mut().stall(300_000);
+        }
+        assert_eq!(p.clock.sleeps, 50);
+        assert_eq!(p.overruns, 0);
+        assert_eq!(p.jitter.count(), 50);
+    }
+
+    /// `skip`: a 3.5-period stall is one overrun; the three deadlines that passed are
+    /// dropped and the next tick is back on the original grid (not shifted by the
+    /// stall), on time.
+    #[test]
+    fn skip_drops_missed_deadlines_and_realigns_to_the_grid() {
+        let mut p = pacer(OverrunPolicy::Skip, 10);
+        let t0 = p.start_ns;
+        p.wait();
+        p.clock_mut().stall(3 * T_NS + T_NS / 2);
+        let ev = p.wait();
+        assert!(ev.overrun && !ev.fault);
+        assert_eq!(
+            ev.skipped, 2,
+            "deadlines 3 and 4 passed while tick 2 was late"
+        );
+        let ev = p.wait();
+        assert!(!ev.overrun && ev.skipped == 0 && ev.late_ns < 200);
+        let now = p.clock.t_ns;
+        assert!(now >= t0 + 5 * T_NS && now < t0 + 5 * T_NS + 1_000);
+        assert_eq!(p.overruns, 1);
+        assert_eq!(p.skipped_deadlines, 2);
+    }
+
+    /// `catch_up`: after the same stall no deadline is dropped; the late ticks run back
+    /// to back without sleeping until the loop is on time again, then it sleeps.
+    #[test]
+    fn catch_up_keeps_every_deadline() {
+        let mut p = pacer(OverrunPolicy::CatchUp, 10);
+        p.wait();
+        p.clock_mut().stall(3 * T_NS + T_NS / 2);
+        let sleeps = p.clock.sleeps;
+        let e2 = p.wait();
+        let e3 = p.wait();
+        let e4 = p.wait();
+        assert!(e2.overrun && e3.overrun, "ticks 2 and 3 start > T late");
+        assert!(!e4.overrun, "tick 4 is late by < T");
+        assert!(e2.late_ns > e3.late_ns && e3.late_ns > e4.late_ns);
+        assert_eq!(p.clock.sleeps, sleeps, "no sleep while catching up");
+        assert_eq!(p.skipped_deadlines, 0);
+        let e5 = p.wait();
+        assert!(!e5.overrun && e5.late_ns < 200, "back on time at tick 5");
+        assert_eq!(p.overruns, 2);
+    }
+
+    /// `fault`: isolated overruns are tolerated; `overrun_fault_after` in a row fault,
+    /// and an on-time tick resets the count.
+    #[test]
+    fn fault_after_n_consecutive_overruns() {
+        let mut p = pacer(OverrunPolicy::Fault, 3);
+        p.wait();
+        for _ in 0..2 {
+            p.clock_mut().stall(2 * T_NS + T_NS / 2);
+            let ev = p.wait();
+            assert!(ev.overrun && !ev.fault);
+        }
+        // on time: the count restarts
+        assert!(!p.wait().overrun);
+        for k in 1..=3 {
+            p.clock_mut().stall(2 * T_NS + T_NS / 2);
+            let ev = p.wait();
+            assert!(ev.overrun);
+            assert_eq!(
+                ev.fault,
+                k == 3,
+                "fault exactly at the 3rd overrun in a row"
+            );
+        }
+        assert_eq!(p.overruns, 5);
+    }
+
+    /// Lateness up to one period is jitter, not an overrun, under every policy.
+    #[test]
+    fn lateness_below_a_period_is_not_an_overrun() {
+        for policy in [
+            OverrunPolicy::Skip,
+            OverrunPolicy::CatchUp,
+            OverrunPolicy::Fault,
+        ] {
+            let mut p = pacer(policy, 1);
+            p.wait();
+            p.clock_mut().stall(T_NS + T_NS / 2);
+            let ev = p.wait();
+            assert!(!ev.overrun && !ev.fault, "{policy:?}");
+            assert!(ev.late_ns >= T_NS / 2);
+        }
+    }
+
+    /// The real clock: the pacer never wakes before its deadline, and 20 ticks of 2 ms
+    /// take at least 40 ms (no timing upper bound: this machine is shared).
+    #[test]
+    fn monotonic_pacer_waits_for_absolute_deadlines() {
         let mut p = WallPacer::new(0.002, 200, OverrunPolicy::Skip, 10);
+        p.restart();
         for _ in 0..20 {
             p.wait();
         }

@@ -311,9 +311,9 @@ where
             rt.overrun_fault_after,
         )
     });
-    if opts.realtime {
-        crate::rt::prepare_realtime();
-    }
+    // Memory lock, SCHED_FIFO and timer slack for the loop only: the guard restores
+    // normal scheduling before the outputs are written.
+    let rt_guard = opts.realtime.then(crate::rt::prepare_realtime);
 
     let loop_start = Instant::now();
     let outcome = run_loop(
@@ -327,6 +327,7 @@ where
         interrupted,
     );
     let loop_wall_s = loop_start.elapsed().as_secs_f64();
+    drop(rt_guard);
     let flush = recorder.finish();
 
     let mut summary = make_summary(
