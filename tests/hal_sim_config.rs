@@ -80,9 +80,12 @@ fn toml_config_parses_with_defaults() {
     );
     assert_eq!(c.faults.stuck_encoder, None);
     c.validate(2).unwrap();
-    // and it round-trips through JSON
+    // and it round-trips through JSON and TOML (unset faults are left out)
     let json = serde_json::to_string(&c).unwrap();
     assert_eq!(serde_json::from_str::<SimCardConfig>(&json).unwrap(), c);
+    let text = toml::to_string(&c).unwrap();
+    assert!(!text.contains("stuck_encoder"), "{text}");
+    assert_eq!(toml::from_str::<SimCardConfig>(&text).unwrap(), c);
 }
 
 /// A misspelt key is an error, at the top level and inside the fault plan, never a

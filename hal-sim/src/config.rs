@@ -79,18 +79,25 @@ impl Default for SimCardConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct FaultPlan {
     /// A wrong count on one axis at one tick (spike) or from one tick on (slip).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub encoder_glitch: Option<EncoderGlitch>,
     /// One axis' counter stops counting from a tick on.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub stuck_encoder: Option<StuckEncoder>,
     /// One axis' encoder line breaks at a tick: the card detects it and faults.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub encoder_loss: Option<EncoderLoss>,
     /// The loop misses ticks: one `wait_tick` returns late, after several periods.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub missed_ticks: Option<MissedTicks>,
     /// Extra command latency from a tick on (on top of `transport_delay_ticks`).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub added_latency: Option<AddedLatency>,
     /// One drive raises its fault input at a tick.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub amplifier_fault: Option<AmplifierFaultAt>,
     /// Seeded random noise on every encoder sample.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub encoder_noise: Option<EncoderNoise>,
 }
 
