@@ -39,6 +39,7 @@ pub mod pacer;
 pub mod plot;
 pub mod record;
 pub mod reference;
+pub mod reproduce;
 pub mod rt;
 pub mod run;
 pub mod servo_loop;

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use servolab::config::{Config, ConfigErrors};
-use servolab::{bundled, config, run, validate};
+use servolab::{bundled, config, reproduce, run, validate};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -52,6 +52,17 @@ enum Command {
     List,
     /// Print the JSON Schema of the config format.
     Schema,
+    /// Run every paper scenario (bundled configs) and the studies beyond the paper, and
+    /// write DIR/report.md with tables and figures beside the paper's numbers, plus
+    /// DIR/results.json. A copy of the report with links relative to DIR's parent is
+    /// written beside DIR as DIR.md (`--out docs/results` writes docs/results.md).
+    /// Exit 0 done, 2 output folder not writable, 3 a paper run faulted (report still
+    /// written), 130 interrupted.
+    Reproduce {
+        /// Output folder (default: out/reproduce).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// Load a config given as a path or a bundled name.
@@ -170,6 +181,31 @@ fn main() -> ExitCode {
         Command::Schema => {
             print!("{}", config::json_schema());
             ExitCode::SUCCESS
+        }
+        Command::Reproduce { out } => {
+            let opts = reproduce::ReproduceOptions {
+                out_dir: out.unwrap_or_else(|| PathBuf::from("out/reproduce")),
+                threads: reproduce::default_threads(),
+            };
+            let interrupted = servolab::rt::interrupt_flag();
+            match reproduce::reproduce(&opts, &interrupted) {
+                Ok(r) => {
+                    println!("{}", r.human());
+                    if r.incomplete.is_empty() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(3)
+                    }
+                }
+                Err(reproduce::ReproduceError::Interrupted) => {
+                    eprintln!("error: interrupted; the report was not written");
+                    ExitCode::from(130)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
         }
     }
 }

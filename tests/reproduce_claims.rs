@@ -1,0 +1,255 @@
+//! The paper's claims, asserted on the bundled configs (the same ones `servolab
+//! reproduce` runs), and the contract of `results.json`.
+//!
+//! The claim tests run the scenarios in process without files, so they check the
+//! simulation itself, not the report code; the last test runs the full `reproduce`
+//! once and checks what it writes.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use servolab::bundled;
+use servolab::metrics::ContourMetrics;
+use servolab::reproduce::{self, CIRCLE_SCHEMES, MOTOR_SCHEMES, ReproduceOptions};
+use servolab::run::{self, RunOptions};
+use servolab::summary::Summary;
+
+/// Run a bundled scenario in memory (no files) and return its summary.
+fn run_bundled(name: &str) -> Summary {
+    let cfg = match bundled::load(name) {
+        Some(Ok(c)) => c,
+        Some(Err(e)) => panic!("bundled config {name} is invalid: {e}"),
+        None => panic!("no bundled config {name}"),
+    };
+    let opts = RunOptions {
+        out_dir: PathBuf::new(),
+        realtime: false,
+        duration_s: None,
+        seed: None,
+        write_files: false,
+    };
+    let r = run::run(&cfg, &bundled::label(name), &opts, &|| false)
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    assert_eq!(
+        r.summary.status, "completed",
+        "{name}: {:?}",
+        r.summary.fault
+    );
+    r.summary
+}
+
+/// Velocity-error RMS from the true velocity, rad/s.
+fn motor_rms(name: &str) -> f64 {
+    run_bundled(name)
+        .metrics
+        .velocity_error_true_rad_s
+        .unwrap_or_else(|| panic!("{name}: no true velocity error"))
+        .rms
+}
+
+/// Contour error from the encoders, um.
+fn contour(name: &str) -> ContourMetrics {
+    run_bundled(name)
+        .metrics
+        .contour_error_um
+        .unwrap_or_else(|| panic!("{name}: no contour error"))
+}
+
+/// Paper Fig. 3: the proposed observer is below the conventional DOB in both
+/// disturbance cases, and going from 10 Hz to 80 Hz hurts the DOB more than any other
+/// of the paper's schemes (PI alone, PI + proposed).
+#[test]
+fn motor_proposed_beats_dob_and_dob_degrades_most_at_80_hz() {
+    let schemes = ["pi", "pi-dob", "pi-proposed"];
+    let rms: Vec<[f64; 2]> = schemes
+        .iter()
+        .map(|s| {
+            [
+                motor_rms(&format!("motor-{s}-10hz")),
+                motor_rms(&format!("motor-{s}-80hz")),
+            ]
+        })
+        .collect();
+    let [pi, dob, prop] = [rms[0], rms[1], rms[2]];
+    for (k, hz) in [10, 80].iter().enumerate() {
+        assert!(
+            prop[k] < dob[k],
+            "{hz} Hz: proposed RMS {} rad/s is not below the DOB's {}",
+            prop[k],
+            dob[k]
+        );
+        assert!(
+            dob[k] < pi[k],
+            "{hz} Hz: the DOB ({}) should improve on PI alone ({})",
+            dob[k],
+            pi[k]
+        );
+    }
+    let ratio = |r: [f64; 2]| r[1] / r[0];
+    let (rd, rp, rpi) = (ratio(dob), ratio(prop), ratio(pi));
+    assert!(
+        rd > rp && rd > rpi,
+        "DOB degradation x{rd} is not the largest (proposed x{rp}, PI x{rpi})"
+    );
+    // "Degrades" must mean something: the 80 Hz DOB is clearly worse than at 10 Hz.
+    assert!(rd > 2.0, "DOB 80/10 Hz ratio only x{rd}");
+}
+
+/// Paper Table 3: PI > PI + friction > PI + friction + proposed in AIAE, RMS and MAX,
+/// each step better by more than 10 % in every metric, and the PI-alone RMS in the
+/// paper's decade range (the paper: 103.63 um; accepted 10..1000 um).
+#[test]
+fn circle_ordering_with_clear_steps_and_plausible_magnitude() {
+    let m: Vec<ContourMetrics> = [
+        "circle-pi",
+        "circle-pi-friction",
+        "circle-pi-friction-proposed",
+    ]
+    .iter()
+    .map(|n| contour(n))
+    .collect();
+    type Get = fn(&ContourMetrics) -> f64;
+    let metrics: [(&str, Get); 3] = [("AIAE", |c| c.aiae), ("RMS", |c| c.rms), ("MAX", |c| c.max)];
+    for (name, get) in metrics {
+        for k in 0..2 {
+            let (a, b) = (get(&m[k]), get(&m[k + 1]));
+            assert!(
+                b < 0.9 * a,
+                "{name}: step {} -> {} is {a} -> {b} um, not a >10 % improvement",
+                k,
+                k + 1
+            );
+        }
+    }
+    assert!(
+        m[0].rms > 10.0 && m[0].rms < 1000.0,
+        "PI-alone RMS {} um outside 10..1000 um",
+        m[0].rms
+    );
+}
+
+fn as_str<'a>(v: &'a serde_json::Value, key: &str) -> &'a str {
+    v.get(key)
+        .and_then(|x| x.as_str())
+        .unwrap_or_else(|| panic!("missing string {key:?} in {v}"))
+}
+
+/// Every image and file link in a Markdown text resolves relative to `base`.
+fn assert_links_resolve(text: &str, base: &Path) {
+    let mut n = 0;
+    for (i, _) in text.match_indices("](") {
+        let rest = &text[i + 2..];
+        let Some(end) = rest.find(')') else { continue };
+        let target = &rest[..end];
+        if target.starts_with("http") || target.starts_with('#') {
+            continue;
+        }
+        assert!(
+            base.join(target).exists(),
+            "link {target:?} does not resolve from {}",
+            base.display()
+        );
+        n += 1;
+    }
+    assert!(n >= 10, "only {n} links found");
+}
+
+/// The full `reproduce`: results.json has one entry per bundled scenario with the
+/// stable keys and scheme names, its metrics are those of the run's summary.json, the
+/// sweep covers 1..200 Hz for the DOB, ESO and proposed (and agrees with the paper
+/// runs at the paper's frequencies: same config, same numbers), and the report's links
+/// resolve both from DIR/report.md and from the copy beside DIR.
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulation-heavy (100 kHz motor runs): run with --release"
+)]
+fn full_reproduce_writes_a_consistent_report() {
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("reproduce-claims");
+    let _ = std::fs::remove_dir_all(&root);
+    let dir = root.join("results");
+    let opts = ReproduceOptions {
+        out_dir: dir.clone(),
+        threads: 2,
+    };
+    let r = reproduce::reproduce(&opts, &|| false).unwrap_or_else(|e| panic!("{e}"));
+    assert!(r.incomplete.is_empty(), "{:?}", r.incomplete);
+    assert!(r.claims.iter().all(|c| c.holds), "{:#?}", r.claims);
+
+    let text = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let entries = v.as_array().expect("results.json is an array");
+    assert_eq!(entries.len(), bundled::BUNDLED.len());
+    let mut seen: [BTreeSet<String>; 2] = Default::default();
+    for e in entries {
+        let scenario = as_str(e, "scenario");
+        let experiment = as_str(e, "experiment");
+        let scheme = as_str(e, "scheme").to_string();
+        let metrics = e.get("metrics").expect("metrics");
+        match experiment {
+            "motor" => {
+                assert!(MOTOR_SCHEMES.contains(&scheme.as_str()), "{scheme}");
+                let hz = e["disturbance_hz"].as_f64().expect("motor disturbance_hz");
+                assert!(hz == 10.0 || hz == 80.0, "{scenario}: {hz} Hz");
+                assert!(metrics["velocity_error_rad_s"]["rms"].is_number());
+                seen[0].insert(scheme);
+            }
+            "circle" => {
+                assert!(CIRCLE_SCHEMES.contains(&scheme.as_str()), "{scheme}");
+                assert!(e.get("disturbance_hz").is_some());
+                for k in ["aiae", "rms", "max"] {
+                    assert!(metrics["contour_error_um"][k].is_number(), "{k}");
+                }
+                seen[1].insert(scheme);
+            }
+            other => panic!("unexpected experiment {other:?}"),
+        }
+        let dir_rel = as_str(e, "dir");
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(dir_rel).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(&summary["metrics"], metrics, "{scenario}: metrics differ");
+    }
+    let want = |l: &[&str]| l.iter().map(|s| s.to_string()).collect::<BTreeSet<_>>();
+    assert_eq!(seen[0], want(&MOTOR_SCHEMES));
+    assert_eq!(seen[1], want(&CIRCLE_SCHEMES));
+
+    // Sweep coverage and agreement with the table at the paper's frequencies.
+    for scheme in ["pi+dob", "pi+eso", "pi+proposed"] {
+        let f: Vec<f64> = r
+            .sweep
+            .iter()
+            .filter(|p| p.scheme == scheme)
+            .map(|p| p.disturbance_hz)
+            .collect();
+        assert!(f.len() >= 12, "{scheme}: {} points", f.len());
+        let (lo, hi) = (
+            f.iter().copied().fold(f64::INFINITY, f64::min),
+            f.iter().copied().fold(0.0, f64::max),
+        );
+        assert!(lo <= 1.0 && hi >= 200.0, "{scheme}: {lo}..{hi} Hz");
+        for hz in [10.0, 80.0] {
+            let s = r
+                .sweep
+                .iter()
+                .find(|p| p.scheme == scheme && p.disturbance_hz == hz)
+                .unwrap();
+            let t = r
+                .results
+                .iter()
+                .find(|e| e.scheme == scheme && e.disturbance_hz == Some(hz))
+                .unwrap();
+            let rms = t.metrics.velocity_error_true_rad_s.unwrap().rms;
+            assert_eq!(s.rms_true_rad_s, rms, "{scheme} at {hz} Hz");
+        }
+    }
+
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.starts_with(reproduce::REPORT_MARKER));
+    assert!(report.contains("103.63"), "Table 3 is quoted");
+    assert_links_resolve(&report, &dir);
+    let sibling = std::fs::read_to_string(root.join("results.md")).unwrap();
+    assert_links_resolve(&sibling, &root);
+    let _ = std::fs::remove_dir_all(&root);
+}
