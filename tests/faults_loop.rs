@@ -1,0 +1,252 @@
+//! The servo loop's behaviour around a fault and at start-up, seen from the card: a spy
+//! wraps the simulated card and logs every call the loop makes.
+//!
+//! * Safe stop in the tick of detection: after the last `wait_tick`, the loop calls
+//!   `safe_state` before anything else and never `write`s again, whether the fault was a
+//!   supervisor trip or a card fault; the card ends neither enabled nor running.
+//! * Bumpless start: the first command is small, the controller's gains start at their
+//!   configured initial values.
+
+mod faults_support;
+
+use faults_support::*;
+use servolab::servo_loop::{LoopEnd, Recorder, TickRecord, TrueState, TruthProbe, run_loop};
+use servolab_hal::{Capabilities, CardConfig, CardState, Command, Feedback, MotionCard, TickInfo};
+
+/// A card call, as logged by [`Spy`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Call {
+    Configure,
+    Enable,
+    Start,
+    WaitTick { ok: bool },
+    Read,
+    Write,
+    Disable,
+    SafeState,
+    ResetFault,
+}
+
+/// Logs every call, then forwards it to the card inside.
+struct Spy<C> {
+    inner: C,
+    calls: Vec<Call>,
+}
+
+impl<C: MotionCard> MotionCard for Spy<C> {
+    type Error = C::Error;
+    fn capabilities(&self) -> Capabilities {
+        self.inner.capabilities()
+    }
+    fn state(&self) -> CardState {
+        self.inner.state()
+    }
+    fn configure(&mut self, config: &CardConfig) -> Result<(), Self::Error> {
+        self.calls.push(Call::Configure);
+        self.inner.configure(config)
+    }
+    fn enable(&mut self) -> Result<(), Self::Error> {
+        self.calls.push(Call::Enable);
+        self.inner.enable()
+    }
+    fn start(&mut self) -> Result<(), Self::Error> {
+        self.calls.push(Call::Start);
+        self.inner.start()
+    }
+    fn wait_tick(&mut self) -> Result<TickInfo, Self::Error> {
+        let r = self.inner.wait_tick();
+        self.calls.push(Call::WaitTick { ok: r.is_ok() });
+        r
+    }
+    fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
+        self.calls.push(Call::Read);
+        self.inner.read(feedback)
+    }
+    fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
+        self.calls.push(Call::Write);
+        self.inner.write(command)
+    }
+    fn disable(&mut self) -> Result<(), Self::Error> {
+        self.calls.push(Call::Disable);
+        self.inner.disable()
+    }
+    fn safe_state(&mut self) -> Result<(), Self::Error> {
+        self.calls.push(Call::SafeState);
+        self.inner.safe_state()
+    }
+    fn reset_fault(&mut self) -> Result<(), Self::Error> {
+        self.calls.push(Call::ResetFault);
+        self.inner.reset_fault()
+    }
+}
+
+impl<C: TruthProbe> TruthProbe for Spy<C> {
+    fn true_state(&self, out: &mut TrueState) -> bool {
+        self.inner.true_state(out)
+    }
+}
+
+/// Keeps every record.
+#[derive(Default)]
+struct Keep(Vec<TickRecord>);
+
+impl Recorder for Keep {
+    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
+        self.0.push(*rec);
+        Ok(())
+    }
+}
+
+/// Run a fault config's circle through the spy; returns the loop's end, the call log,
+/// the records and the card's final state.
+fn spy_run(name: &str) -> (LoopEnd, Vec<Call>, Vec<TickRecord>, CardState) {
+    let (cfg, file) = load_fault_config(name);
+    let mut rig = CircleRig::new(&cfg, &file);
+    let mut card = Spy {
+        inner: rig.card,
+        calls: Vec::new(),
+    };
+    let mut keep = Keep::default();
+    let outcome = run_loop(
+        &mut card,
+        &mut rig.controller,
+        &rig.reference,
+        &mut rig.supervisor,
+        &rig.plan,
+        &mut keep,
+        None,
+        &|| false,
+    );
+    assert_eq!(
+        outcome.ticks as usize,
+        keep.0.len(),
+        "{name}: a record per tick"
+    );
+    let state = card.state();
+    (outcome.end, card.calls, keep.0, state)
+}
+
+/// After the last `wait_tick` the loop makes the card safe first and never writes.
+fn assert_safe_stop(name: &str, kind: &str) {
+    let (end, calls, recs, state) = spy_run(name);
+    let LoopEnd::Faulted(f) = end else {
+        panic!("{name}: did not fault: {end:?}")
+    };
+    assert_eq!(f.kind, kind, "{name}");
+    let last_tick = calls
+        .iter()
+        .rposition(|c| matches!(c, Call::WaitTick { .. }))
+        .unwrap();
+    let after = &calls[last_tick + 1..];
+    assert!(
+        !after.contains(&Call::Write),
+        "{name}: write after the fault: {after:?}"
+    );
+    let first_safe = after
+        .iter()
+        .position(|c| *c == Call::SafeState)
+        .unwrap_or_else(|| panic!("{name}: no safe_state after the fault: {after:?}"));
+    assert!(
+        after[..first_safe].iter().all(|c| *c == Call::Read),
+        "{name}: calls before safe_state: {after:?}"
+    );
+    assert!(
+        !matches!(state, CardState::Enabled | CardState::Running),
+        "{name}: card left {state:?}"
+    );
+    // and every tick before the faulting one was written (the loop was live)
+    let ticks_ok = calls
+        .iter()
+        .filter(|c| **c == Call::WaitTick { ok: true })
+        .count();
+    let writes = calls.iter().filter(|c| **c == Call::Write).count();
+    // one write before the first tick (the zero command), one per tick after
+    let faulting_tick_was_ok = calls[last_tick] == (Call::WaitTick { ok: true });
+    let expected_writes = 1 + ticks_ok - usize::from(faulting_tick_was_ok);
+    if name != "watchdog" {
+        assert_eq!(writes, expected_writes, "{name}: writes");
+    }
+    let last = recs.last().unwrap();
+    assert_eq!(
+        last.seq, f.tick,
+        "{name}: the last record is the faulting tick"
+    );
+    assert_eq!(last.dac_v, [0.0; 2], "{name}: DAC on the faulting row");
+}
+
+/// A supervisor trip (bad encoder sample): safe state in the same tick, no write.
+#[test]
+fn supervisor_trip_makes_the_card_safe_before_anything_else() {
+    assert_safe_stop("encoder-glitch", "encoder_fault");
+}
+
+/// A card fault reported by `wait_tick` (drive alarm): safe state at once, no write.
+#[test]
+fn card_fault_makes_the_card_safe_before_anything_else() {
+    assert_safe_stop("amplifier-fault", "amplifier_fault");
+}
+
+/// The hung-controller case: the card's watchdog trips, the loop then stops safely.
+#[test]
+fn watchdog_trip_makes_the_card_safe_before_anything_else() {
+    assert_safe_stop("watchdog", "watchdog");
+}
+
+/// Bumpless start on the circle (whose start pose is far from zero, so a controller
+/// not primed with the measured position would see a velocity of q0 / T and kick): the
+/// command at tick 1 is under 1 % of the torque limit and under 10 % of the largest
+/// command of the first second, and the observer's gains at tick 1 are `gamma_init`.
+#[test]
+fn start_is_bumpless() {
+    let (cfg, file) = load_fault_config("encoder-glitch");
+    let mut cfg = cfg;
+    cfg.card.faults = Default::default();
+    cfg.scenario.duration_s = 1.0;
+    let mut rig = CircleRig::new(&cfg, &file);
+    let mut keep = Keep::default();
+    let out = run_loop(
+        &mut rig.card,
+        &mut rig.controller,
+        &rig.reference,
+        &mut rig.supervisor,
+        &rig.plan,
+        &mut keep,
+        None,
+        &|| false,
+    );
+    assert_eq!(out.end, LoopEnd::Completed);
+    let first = &keep.0[0];
+    assert_eq!(first.seq, 1);
+    let ci = cfg.circle.as_ref().unwrap();
+    let obs = ci.observer.as_ref().unwrap();
+    for j in 0..2 {
+        let limit = cfg.supervisor.torque_limit_nm[j];
+        let peak = keep
+            .0
+            .iter()
+            .map(|r| r.torque_cmd_nm[j].abs())
+            .fold(0.0, f64::max);
+        let t1 = first.torque_cmd_nm[j].abs();
+        assert!(
+            t1 < 0.01 * limit,
+            "joint {j}: {t1} N m at tick 1 (limit {limit})"
+        );
+        assert!(
+            t1 < 0.1 * peak,
+            "joint {j}: {t1} N m at tick 1, peak {peak}"
+        );
+        assert!(
+            first.out.vel_est_rad_s[j].abs() < 0.1,
+            "joint {j}: velocity kick"
+        );
+        // the adaptive law has run once, from gamma_init: within one step of it
+        for k in 0..3 {
+            let g = first.out.gains[j][k];
+            let g0 = obs.gamma_init[j][k];
+            assert!(
+                (g - g0).abs() <= 1e-3 * g0.max(1.0),
+                "gain [{j}][{k}] = {g}, init {g0}"
+            );
+        }
+    }
+}

@@ -1,0 +1,282 @@
+//! Shared helpers for the reliability tests (`faults_*.rs`, `bad_input*.rs`, `soak.rs`,
+//! `interrupt.rs`): loading the configs under `configs/faults/`, scratch folders, reading
+//! a run's `timeseries.csv` and `summary.json`, the built `servolab` binary, and the
+//! circle experiment assembled around `servo_loop::run_loop` for tests that need their
+//! own recorder or a spy card.
+//!
+//! Every test binary includes this module and uses a different subset of it.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use servolab::config::{Config, parse};
+use servolab::run::{RunOptions, RunResult};
+use servolab::servo_loop::{LoopPlan, ReferenceSource};
+use servolab::supervisor::Supervisor;
+use servolab_hal::{CardConfig, DacSpec, MAX_AXES};
+use servolab_hal_sim::SimCard;
+use servolab_plant::TwoLinkArm;
+
+/// The workspace root (the root package's manifest folder).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Path of `configs/faults/<name>.toml`.
+pub fn fault_config_path(name: &str) -> PathBuf {
+    root().join("configs/faults").join(format!("{name}.toml"))
+}
+
+/// Parse `configs/faults/<name>.toml`; returns the config and its file label.
+pub fn load_fault_config(name: &str) -> (Config, String) {
+    let path = fault_config_path(name);
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path:?}: {e}"));
+    let label = path.display().to_string();
+    let cfg = parse(&text, &label).unwrap_or_else(|e| panic!("{e}"));
+    (cfg, label)
+}
+
+/// Where [`scratch`] puts the folder `name` (without creating it).
+pub fn scratch_path(name: &str) -> PathBuf {
+    std::env::temp_dir()
+        .join("servolab-tests")
+        .join(format!("{name}-{}", std::process::id()))
+}
+
+/// A fresh, empty scratch folder for one test.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = scratch_path(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Run a config in-process, writing files to `out`.
+pub fn run_to(cfg: &Config, file: &str, out: &Path) -> RunResult {
+    let opts = RunOptions {
+        out_dir: out.to_path_buf(),
+        realtime: false,
+        duration_s: None,
+        seed: None,
+        write_files: true,
+    };
+    servolab::run::run(cfg, file, &opts, &|| false).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `timeseries.csv`: the header and every row parsed as numbers (`NaN` allowed).
+pub struct Csv {
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Csv {
+    /// Read and parse `dir/timeseries.csv`; panics on a malformed row (a truncated or
+    /// unflushed file shows up here).
+    pub fn read(dir: &Path) -> Csv {
+        let text = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+        assert!(
+            text.ends_with('\n'),
+            "timeseries.csv does not end with a newline"
+        );
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .expect("header")
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let rows = lines
+            .enumerate()
+            .map(|(i, l)| {
+                let r: Vec<f64> = l
+                    .split(',')
+                    .map(|v| {
+                        v.parse()
+                            .unwrap_or_else(|_| panic!("row {i}: bad number {v:?}"))
+                    })
+                    .collect();
+                assert_eq!(r.len(), header.len(), "row {i} has a wrong column count");
+                r
+            })
+            .collect();
+        Csv { header, rows }
+    }
+
+    /// Index of a column.
+    pub fn col(&self, name: &str) -> usize {
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"))
+    }
+}
+
+/// `dir/summary.json` as JSON.
+pub fn read_summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Assert `summary.json` carries every key of the output contract
+/// (docs/architecture.md), with the types a consumer relies on.
+pub fn assert_summary_complete(s: &serde_json::Value) {
+    for k in [
+        "scenario",
+        "experiment",
+        "controller",
+        "status",
+        "fault",
+        "metrics",
+        "gains_final",
+        "loop",
+        "wall_s",
+        "realtime_factor",
+        "seed",
+        "config",
+        "max_following_error_rad",
+        "files",
+    ] {
+        assert!(s.get(k).is_some(), "summary.json lacks `{k}`: {s}");
+    }
+    for k in [
+        "rate_hz",
+        "ticks",
+        "ticks_planned",
+        "overruns",
+        "missed_ticks",
+        "saturated_ticks",
+        "jitter_us",
+    ] {
+        assert!(s["loop"].get(k).is_some(), "summary.json lacks `loop.{k}`");
+    }
+    assert!(s["loop"]["ticks"].is_u64());
+    let status = s["status"].as_str().unwrap();
+    assert!(["completed", "faulted", "interrupted"].contains(&status));
+    if status == "faulted" {
+        let f = &s["fault"];
+        assert!(f["kind"].is_string() && f["tick"].is_u64() && f["message"].is_string());
+        assert!(!f["message"].as_str().unwrap().is_empty());
+    } else {
+        assert!(s["fault"].is_null());
+    }
+    let files = s["files"].as_array().unwrap();
+    assert!(files.iter().any(|f| f == "summary.json"));
+    assert!(files.iter().any(|f| f == "timeseries.csv"));
+    let m = &s["metrics"];
+    assert!(
+        m.get("contour_error_um").is_some() || m.get("velocity_error_rad_s").is_some(),
+        "no metrics in {m}"
+    );
+}
+
+/// The `servolab` binary cargo built next to this test (`target/<profile>/servolab`),
+/// if it exists: `cargo test --workspace` builds it; `cargo test -p servolab-suite`
+/// alone does not (the binary belongs to another package), and then the binary-level
+/// checks are skipped with a note, the in-process tests still covering the behaviour.
+pub fn servolab_binary() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let profile_dir = exe.parent()?.parent()?;
+    let bin = profile_dir.join(format!("servolab{}", std::env::consts::EXE_SUFFIX));
+    if bin.is_file() {
+        Some(bin)
+    } else {
+        eprintln!(
+            "note: {} not built (run `cargo test --workspace`); binary-level checks skipped",
+            bin.display()
+        );
+        None
+    }
+}
+
+/// The circle experiment of a config, assembled as `run::run` assembles it, for tests
+/// that drive `servo_loop::run_loop` themselves (own recorder, spy card). `soak.rs`
+/// checks that this assembly reproduces `run::run` bit for bit.
+pub struct CircleRig {
+    /// The simulated card with the arm inside.
+    pub card: SimCard<TwoLinkArm>,
+    /// The controller.
+    pub controller: servolab::controller::ArmController,
+    /// The circle.
+    pub reference: ReferenceSource,
+    /// The supervisor.
+    pub supervisor: Supervisor,
+    /// The loop plan.
+    pub plan: LoopPlan,
+}
+
+impl CircleRig {
+    /// Build the rig of a (valid) circle config.
+    pub fn new(cfg: &Config, file: &str) -> CircleRig {
+        use servolab::build;
+        use servolab::reference::CircleTrajectory;
+        let derived = servolab::validate::validate(cfg, file).unwrap_or_else(|e| panic!("{e}"));
+        let ci = cfg.circle.as_ref().expect("a circle config");
+        let seed = cfg.scenario.seed;
+        let arm = build::true_arm(&ci.arm);
+        let traj = CircleTrajectory::new(arm, &ci.path);
+        let start = traj.at(0.0).unwrap();
+        let mut plant = TwoLinkArm::new(
+            arm,
+            [
+                build::disturbance(&ci.disturbance[0], seed),
+                build::disturbance(&ci.disturbance[1], seed.wrapping_add(1)),
+            ],
+            ci.arm.substeps,
+        )
+        .unwrap();
+        plant.set_state(start.q_rad, [0.0; 2]);
+        let sv = &cfg.supervisor;
+        let controller = build::arm_controller(
+            ci,
+            start.q_rad,
+            [sv.torque_limit_nm[0], sv.torque_limit_nm[1]],
+            derived.period_s,
+        )
+        .unwrap();
+        let c = &cfg.card;
+        let mut kt = [1.0; MAX_AXES];
+        kt[..2].copy_from_slice(&c.torque_constant_nm_per_v[..2]);
+        let card = SimCard::new(plant, servolab::faults::sim_card_config(c, kt, seed)).unwrap();
+        let mut counts_per_rev = [0u32; MAX_AXES];
+        counts_per_rev[..2].fill(c.counts_per_rev);
+        let card_cfg = CardConfig {
+            axes: 2,
+            period_ns: (1e9 / cfg.scenario.rate_hz).round() as u64,
+            counts_per_rev,
+            dac: DacSpec {
+                bits: c.dac_bits,
+                range_v: c.dac_range_v,
+            },
+            watchdog_ticks: c.watchdog_ticks,
+        };
+        let mut rad_per_count = [0.0; 2];
+        let mut volts_per_nm = [0.0; 2];
+        for a in 0..2 {
+            let n = ci.arm.gear_ratio[a];
+            rad_per_count[a] = std::f64::consts::TAU / (f64::from(c.counts_per_rev) * n);
+            volts_per_nm[a] = 1.0 / (n * c.torque_constant_nm_per_v[a]);
+        }
+        let plan = LoopPlan {
+            card: card_cfg,
+            counter_bits: c.encoder_counter_bits,
+            ticks: derived.ticks,
+            period_s: derived.period_s,
+            axes: 2,
+            rad_per_count,
+            volts_per_nm,
+            check_following: true,
+            metrics_start_s: cfg.scenario.metrics_start_s,
+            stop_writing_at_tick: c.faults.stop_writing_at_tick,
+            max_missed_ticks: sv.max_missed_ticks,
+        };
+        CircleRig {
+            card,
+            controller,
+            reference: ReferenceSource::Circle(Box::new(traj)),
+            supervisor: Supervisor::new(sv, 2),
+            plan,
+        }
+    }
+}
