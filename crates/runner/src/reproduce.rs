@@ -1350,6 +1350,18 @@ fn sig(v: f64, n: i32) -> String {
     format!("{v:.dec$}")
 }
 
+/// A final gain, marked when it sits on a bound of the projection box.
+fn gain_text(v: f64, bounds: Option<(Option<f64>, Option<f64>)>) -> String {
+    // Within 0.01 % of a bound counts as on it: the projected gain rides the bound with
+    // sub-step dips from the forward-Euler update.
+    let at = |b: Option<f64>| b.is_some_and(|b| (v - b).abs() <= 1e-4 * b.abs().max(1.0));
+    match bounds {
+        Some((_, hi)) if at(hi) => format!("{} (upper bound)", sig(v, 4)),
+        Some((lo, _)) if at(lo) => format!("{} (lower bound)", sig(v, 4)),
+        _ => sig(v, 4),
+    }
+}
+
 fn pct(v: f64) -> String {
     if v.is_finite() {
         format!("{v:+.1} %")
@@ -1553,6 +1565,12 @@ fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunInfo) -> Str
             );
         }
     }
+    let _ = writeln!(
+        s,
+        "\nAll velocity errors in rad/s. The paper gives Fig. 3 only (no numbers); \
+        its claim is the ordering and the DOB's loss at 80 Hz. The ESO (LADRC-style extended-state observer) is \
+        a baseline beyond the paper.\n"
+    );
     if let (Some(lo), Some(hi)) = (cases.first(), cases.last())
         && cases.len() > 1
     {
@@ -1589,12 +1607,6 @@ fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunInfo) -> Str
             );
         }
     }
-    let _ = writeln!(
-        s,
-        "\nAll velocity errors in rad/s. The paper gives Fig. 3 only (no numbers); \
-        its claim is the ordering and the DOB's loss at 80 Hz. The ESO (LADRC-style extended-state observer) is \
-        a baseline beyond the paper.\n"
-    );
     for (hz, vel, err) in &figs.motor_velocity {
         let _ = writeln!(s, "![Motor velocity, {hz} Hz]({prefix}{vel})\n");
         let _ = writeln!(
@@ -1613,12 +1625,20 @@ fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunInfo) -> Str
         .filter(|r| r.experiment == "motor" && r.scheme == "pi+proposed")
     {
         if let Some(g) = r.gains_final.as_ref().and_then(|g| g.first()) {
+            let obs = c
+                .scenarios
+                .iter()
+                .find(|s| s.name == r.scenario)
+                .and_then(|s| s.motor())
+                .and_then(|m| m.observer.as_ref());
+            let b =
+                |k: usize| obs.map(|o| (o.gamma_min.get(k).copied(), o.gamma_max.get(k).copied()));
             let _ = writeln!(
                 s,
                 "- {}: final Γp = {}, Γi = {}",
                 r.scenario,
-                sig(g[0], 4),
-                sig(g[1], 4)
+                gain_text(g[0], b(0)),
+                gain_text(g[1], b(1))
             );
         }
     }
@@ -1789,20 +1809,34 @@ fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunInfo) -> Str
         "Adaptive gains of the proposed observer, joint 1 and joint 2 (Γ = [Γp, Γi, Γd] per joint):\n"
     );
     img(&mut s, "Circle adaptive gains", &figs.circle_gains);
-    if let Some(g) = c
+    if let Some(r) = c
         .results
         .iter()
         .find(|r| r.experiment == "circle" && r.scheme == "pi+friction+proposed")
-        .and_then(|r| r.gains_final.clone())
+        && let Some(g) = r.gains_final.clone()
     {
+        let obs = c
+            .scenarios
+            .iter()
+            .find(|s| s.name == r.scenario)
+            .and_then(|s| s.circle())
+            .and_then(|ci| ci.observer.as_ref());
         for (j, a) in g.iter().enumerate() {
+            let b = |k: usize| {
+                obs.map(|o| {
+                    (
+                        o.gamma_min.get(j).and_then(|v| v.get(k).copied()),
+                        o.gamma_max.get(j).and_then(|v| v.get(k).copied()),
+                    )
+                })
+            };
             let _ = writeln!(
                 s,
                 "- joint {}: final Γp = {}, Γi = {}, Γd = {}",
                 j + 1,
-                sig(a[0], 4),
-                sig(a[1], 4),
-                sig(a[2], 4)
+                gain_text(a[0], b(0)),
+                gain_text(a[1], b(1)),
+                gain_text(a[2], b(2))
             );
         }
         s.push('\n');
