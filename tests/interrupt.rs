@@ -1,0 +1,104 @@
+//! An interrupt (Ctrl-C, SIGTERM) stops the loop in order: the card is made safe,
+//! `status: "interrupted"` with no fault, exit 130, and the files are complete (one CSV
+//! row per executed tick, flushed; `summary.json` with every contract key).
+
+mod faults_support;
+
+use std::cell::Cell;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use faults_support::*;
+use servolab::run::RunOptions;
+
+/// Run `configs/faults/ok-added-latency.toml` (a clean circle until tick 1000) in-process,
+/// interrupted at the `polls`-th check of the flag.
+fn interrupted_run(realtime: bool, polls: u64) -> (serde_json::Value, Csv) {
+    let (mut cfg, file) = load_fault_config("ok-added-latency");
+    cfg.card.faults = Default::default();
+    let out = scratch(&format!("interrupt-{realtime}"));
+    let opts = RunOptions {
+        out_dir: out.clone(),
+        realtime,
+        duration_s: None,
+        seed: None,
+        write_files: true,
+    };
+    let n = Cell::new(0u64);
+    let flag = || {
+        n.set(n.get() + 1);
+        n.get() > polls
+    };
+    let r = servolab::run::run(&cfg, &file, &opts, &flag).unwrap();
+    assert_eq!(r.summary.status, "interrupted");
+    (read_summary(&out), Csv::read(&out))
+}
+
+fn check_interrupted(s: &serde_json::Value, csv: &Csv, polls: u64) {
+    assert_summary_complete(s);
+    assert_eq!(s["status"], "interrupted");
+    assert!(s["fault"].is_null());
+    // the flag is polled once per tick before the tick: `polls` ticks ran
+    assert_eq!(s["loop"]["ticks"], polls);
+    assert_eq!(csv.rows.len() as u64, polls);
+    assert!(s["loop"]["ticks_planned"].as_u64().unwrap() > polls);
+}
+
+/// Simulated time: the interrupt stops after exactly the ticks before it.
+#[test]
+fn interrupt_in_simulated_time_keeps_complete_files() {
+    let (s, csv) = interrupted_run(false, 700);
+    check_interrupted(&s, &csv, 700);
+}
+
+/// `--realtime` pacing: the same orderly stop.
+#[test]
+fn interrupt_in_realtime_keeps_complete_files() {
+    let t0 = Instant::now();
+    let (s, csv) = interrupted_run(true, 300);
+    check_interrupted(&s, &csv, 300);
+    assert_eq!(s["loop"]["clock"], "realtime");
+    // paced: 300 ticks at 1 kHz take at least about 0.3 s of wall time
+    assert!(t0.elapsed() >= Duration::from_millis(250));
+}
+
+/// The binary under `--realtime`, sent SIGINT and SIGTERM mid-run: exit 130,
+/// `status: "interrupted"`, rows == ticks < planned.
+#[test]
+fn signals_stop_the_binary_in_order_with_exit_130() {
+    let Some(bin) = servolab_binary() else { return };
+    for signal in ["INT", "TERM"] {
+        let out = scratch(&format!("interrupt-cli-{signal}"));
+        let cfg = fault_config_path("ok-added-latency");
+        let child = Command::new(&bin)
+            .args(["run", cfg.to_str().unwrap(), "--realtime", "--out"])
+            .arg(&out)
+            .env("NO_COLOR", "1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // wait until the loop is running (rows reach the CSV through its 64 KiB buffer
+        // only later, so wait on the file's creation, then a little longer)
+        let csv_path = out.join("timeseries.csv");
+        let t0 = Instant::now();
+        while !csv_path.exists() && t0.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_millis(600));
+        let st = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let o = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(130), "SIG{signal}: {stderr}");
+        let s = read_summary(&out);
+        assert_summary_complete(&s);
+        assert_eq!(s["status"], "interrupted");
+        let ticks = s["loop"]["ticks"].as_u64().unwrap();
+        assert!(ticks > 100 && ticks < s["loop"]["ticks_planned"].as_u64().unwrap());
+        assert_eq!(Csv::read(&out).rows.len() as u64, ticks, "SIG{signal}");
+    }
+}
