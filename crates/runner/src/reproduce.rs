@@ -2153,10 +2153,11 @@ fn circle_discussion(s: &mut String, c: &Ctx) {
     );
     let _ = writeln!(
         s,
-        "\nWhy: the simulated arm has exactly one imperfection the friction compensation does not know, the friction-parameter \
-         mismatch between the true plant and Table 2 (see assumptions), and it is the error source the compensation and the \
-         observer are designed to remove. What remains after them is mostly quantisation and the cascade's own tracking lag. \
-         The rig's contour error also contains effects this model does not have, which neither the LuGre compensation nor a \
+        "\nWhy: in the simulation the controller's rigid-body model is exact (its nominal arm is the true arm without friction: \
+         same links, same reflected rotor inertias), no external disturbance acts{dist}, and the one error the compensation does \
+         not know is the friction-parameter mismatch between the true plant and Table 2 (see assumptions), which is exactly \
+         what the observer is designed to remove. Besides it, only the encoder quantisation and the cascade's finite bandwidth \
+         limit the contour error. The rig's contour error also contains effects this model does not have, which neither the LuGre compensation nor a \
          joint-level observer of this kind removes well, and which put a floor under each step's gain:\n\n\
          - torque ripple and cogging of the AC servomotors, and the current-loop dynamics of the drives (modelled as an ideal torque source);\n\
          - the transmission: backlash, compliance and kinematic error of a harmonic-drive-like gear (the model is a rigid, \
@@ -2168,7 +2169,16 @@ fn circle_discussion(s: &mut String, c: &Ctx) {
            appear directly as contour error;\n\
          - card I/O latency beyond one sample (the simulated card applies each command at the next tick).\n\n\
          No parameter was tuned to match the paper's numbers; the configs hold physically plausible choices for everything the \
-         paper leaves open (listed below).\n"
+         paper leaves open (listed below).\n",
+        dist = if c.scenarios.iter().filter_map(|s| s.circle()).all(|ci| ci
+            .disturbance
+            .iter()
+            .all(|d| matches!(d, DisturbanceSection::None)))
+        {
+            " (`circle.disturbance` is none in every circle config)"
+        } else {
+            " beyond the configured `circle.disturbance`"
+        }
     );
 }
 
