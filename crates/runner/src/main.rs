@@ -65,6 +65,14 @@ enum Command {
     },
 }
 
+/// `println!` that ignores a closed stdout (`servolab list | head` must not panic).
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 /// Load a config given as a path or a bundled name.
 fn load(arg: &str) -> Result<(Config, String), ConfigErrors> {
     let path = Path::new(arg);
@@ -135,8 +143,8 @@ fn main() -> ExitCode {
             let interrupted = servolab::rt::interrupt_flag();
             match run::run(&cfg, &file, &opts, &interrupted) {
                 Ok(r) => {
-                    println!("{}", r.summary.human());
-                    println!("  outputs in {}", r.out_dir.display());
+                    out!("{}", r.summary.human());
+                    out!("  outputs in {}", r.out_dir.display());
                     match r.summary.status.as_str() {
                         "completed" => ExitCode::SUCCESS,
                         "interrupted" => ExitCode::from(130),
@@ -157,12 +165,12 @@ fn main() -> ExitCode {
             };
             match validate::validate(&cfg, &file) {
                 Ok(d) => {
-                    println!("{file}: ok ({})", cfg.scenario.name);
+                    out!("{file}: ok ({})", cfg.scenario.name);
                     for l in &d.lines {
-                        println!("{l}");
+                        out!("{l}");
                     }
                     for w in &d.warnings {
-                        println!("warning: {w}");
+                        out!("warning: {w}");
                     }
                     ExitCode::SUCCESS
                 }
@@ -172,14 +180,14 @@ fn main() -> ExitCode {
         Command::List => {
             for (name, text) in bundled::BUNDLED {
                 match config::parse(text, &bundled::label(name)) {
-                    Ok(c) => println!("{name:<36} {}", c.scenario.description),
-                    Err(e) => println!("{name:<36} (invalid: {e})"),
+                    Ok(c) => out!("{name:<36} {}", c.scenario.description),
+                    Err(e) => out!("{name:<36} (invalid: {e})"),
                 }
             }
             ExitCode::SUCCESS
         }
         Command::Schema => {
-            print!("{}", config::json_schema());
+            out!("{}", config::json_schema().trim_end());
             ExitCode::SUCCESS
         }
         Command::Reproduce { out } => {
@@ -190,7 +198,7 @@ fn main() -> ExitCode {
             let interrupted = servolab::rt::interrupt_flag();
             match reproduce::reproduce(&opts, &interrupted) {
                 Ok(r) => {
-                    println!("{}", r.human());
+                    out!("{}", r.human());
                     if r.incomplete.is_empty() {
                         ExitCode::SUCCESS
                     } else {
