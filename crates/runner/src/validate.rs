@@ -136,12 +136,24 @@ fn gamma_len(t: GammaTypeSection) -> usize {
     }
 }
 
-fn check_gammas(v: &mut V, p: &str, t: GammaTypeSection, min: &[f64], max: &[f64], init: &[f64]) {
+/// Check the gain bounds of one observer axis. Fields are named
+/// `{p}.gamma_min[k]` (motor) or `{p}.gamma_min[joint][k]` (arm).
+fn check_gammas(
+    v: &mut V,
+    p: &str,
+    joint: Option<usize>,
+    t: GammaTypeSection,
+    min: &[f64],
+    max: &[f64],
+    init: &[f64],
+) {
     let n = gamma_len(t);
+    let j = joint.map_or(String::new(), |j| format!("[{j}]"));
+    let mut all_finite = true;
     for (name, g) in [("gamma_min", min), ("gamma_max", max), ("gamma_init", init)] {
         if g.len() != n {
             v.err(
-                &format!("{p}.{name}"),
+                &format!("{p}.{name}{j}"),
                 format!(
                     "gamma_type `{t:?}` needs {n} entries ([p, i, d] prefix), got {}",
                     g.len()
@@ -150,18 +162,23 @@ fn check_gammas(v: &mut V, p: &str, t: GammaTypeSection, min: &[f64], max: &[f64
             return;
         }
         for (k, x) in g.iter().enumerate() {
-            v.non_negative(&format!("{p}.{name}[{k}]"), *x);
+            all_finite &= x.is_finite();
+            v.non_negative(&format!("{p}.{name}{j}[{k}]"), *x);
         }
+    }
+    if !all_finite {
+        // already reported; the order checks below would only repeat it
+        return;
     }
     for k in 0..n {
         if min[k] > max[k] {
             v.err(
-                &format!("{p}.gamma_min[{k}]"),
+                &format!("{p}.gamma_min{j}[{k}]"),
                 format!("gamma_min ({}) > gamma_max ({})", min[k], max[k]),
             );
         } else if !(min[k] <= init[k] && init[k] <= max[k]) {
             v.err(
-                &format!("{p}.gamma_init[{k}]"),
+                &format!("{p}.gamma_init{j}[{k}]"),
                 format!(
                     "gamma_init ({}) must lie in [gamma_min, gamma_max] = [{}, {}]",
                     init[k], min[k], max[k]
@@ -231,6 +248,57 @@ fn fmt_p(p: &[[f64; 2]; 2]) -> String {
         "P = [[{:.4}, {:.4}], [{:.4}, {:.4}]]",
         p[0][0], p[0][1], p[1][0], p[1][1]
     )
+}
+
+/// Smallest standstill following-error allowance, in encoder counts at the joint. The
+/// measured position is quantised to one count while the reference is continuous, and an
+/// axis creeping slower than a count per tick legitimately shows no count change for up
+/// to one count of travel: both the following-error and the stuck-encoder checks need a
+/// few counts of margin over that, or quantisation alone trips them.
+pub const MIN_FOLLOWING_ERROR_COUNTS: f64 = 4.0;
+
+/// Checks that depend on the drive train of each axis (`gear[k]` joint per motor
+/// radian): the DAC must be able to command the supervisor's torque limit (otherwise
+/// the DAC clips silently below the limit and saturation goes uncounted), and the
+/// following-error allowance must be several encoder counts.
+fn check_drive_limits(v: &mut V, c: &CardSection, sv: &SupervisorSection, gear: &[f64]) {
+    let cpr = f64::from(c.counts_per_rev);
+    for (k, &n) in gear.iter().enumerate() {
+        let kt = c
+            .torque_constant_nm_per_v
+            .get(k)
+            .copied()
+            .unwrap_or(f64::NAN);
+        let limit = sv.torque_limit_nm.get(k).copied().unwrap_or(f64::NAN);
+        let span_nm = c.dac_range_v * kt * n;
+        if span_nm.is_finite()
+            && span_nm > 0.0
+            && limit.is_finite()
+            && limit > span_nm * (1.0 + 1e-9)
+        {
+            v.err(
+                &format!("supervisor.torque_limit_nm[{k}]"),
+                format!(
+                    "{limit} N m is more than the DAC can command on axis {k} (dac_range_v x torque_constant_nm_per_v x gear = {span_nm:.6} N m): the DAC would clip silently below the limit"
+                ),
+            );
+        }
+        let rad_per_count = std::f64::consts::TAU / (cpr * n);
+        let fe_min = sv.following_error_min_rad;
+        if c.counts_per_rev > 0
+            && rad_per_count.is_finite()
+            && fe_min.is_finite()
+            && fe_min < MIN_FOLLOWING_ERROR_COUNTS * rad_per_count
+        {
+            v.err(
+                "supervisor.following_error_min_rad",
+                format!(
+                    "{fe_min} rad is less than {MIN_FOLLOWING_ERROR_COUNTS} encoder counts on axis {k} ({:.3e} rad): quantisation alone would trip the following-error and stuck-encoder checks",
+                    MIN_FOLLOWING_ERROR_COUNTS * rad_per_count
+                ),
+            );
+        }
+    }
 }
 
 /// Validate a parsed config. `file` names it in errors.
@@ -372,13 +440,22 @@ pub fn validate(cfg: &Config, file: &str) -> Result<Derived, ConfigErrors> {
     if let Some(g) = &f.amplifier_fault {
         axis_ok(&mut v, "card.faults.amplifier_fault.axis", g.axis);
     }
-    if let Some(m) = &f.missed_ticks
-        && (m.count == 0 || m.count > 10_000)
-    {
-        v.err(
-            "card.faults.missed_ticks.count",
-            format!("must be in 1..=10000, got {}", m.count),
-        );
+    if let Some(g) = &f.encoder_loss {
+        axis_ok(&mut v, "card.faults.encoder_loss.axis", g.axis);
+    }
+    if let Some(m) = &f.missed_ticks {
+        if m.count == 0 || m.count > 10_000 {
+            v.err(
+                "card.faults.missed_ticks.count",
+                format!("must be in 1..=10000, got {}", m.count),
+            );
+        }
+        if m.at_tick == 0 {
+            v.err(
+                "card.faults.missed_ticks.at_tick",
+                "must be >= 1 (tick 1 is the first period after start)",
+            );
+        }
     }
     if let Some(l) = &f.added_latency
         && l.ticks > 100
@@ -389,7 +466,14 @@ pub fn validate(cfg: &Config, file: &str) -> Result<Derived, ConfigErrors> {
         );
     }
     if let Some(n) = f.encoder_noise_counts {
-        v.non_negative("card.faults.encoder_noise_counts", n);
+        // the sim card's own bound: beyond it the counts themselves lose meaning
+        v.range(
+            "card.faults.encoder_noise_counts",
+            n,
+            0.0,
+            1e9,
+            "a standard deviation in counts",
+        );
     }
 
     // --- supervisor -----------------------------------------------------------------
@@ -407,7 +491,14 @@ pub fn validate(cfg: &Config, file: &str) -> Result<Derived, ConfigErrors> {
         ) {
             for (k, [lo, hi]) in sv.position_limit_rad.iter().enumerate() {
                 let field = format!("supervisor.position_limit_rad[{k}]");
-                if lo.is_nan() || hi.is_nan() || lo >= hi {
+                if !(lo.is_finite() && hi.is_finite()) {
+                    v.err(
+                        &field,
+                        format!(
+                            "limits must be finite numbers (use a wide range to allow free rotation), got [{lo}, {hi}]"
+                        ),
+                    );
+                } else if lo >= hi {
                     v.err(&field, format!("needs min < max, got [{lo}, {hi}]"));
                 }
             }
@@ -478,6 +569,7 @@ fn validate_motor(
     period_s: f64,
     lsb_v: f64,
 ) {
+    check_drive_limits(v, c, sv, &[1.0]);
     v.finite("motor.velocity_setpoint_rad_s", m.velocity_setpoint_rad_s);
     v.non_negative("motor.setpoint_ramp_s", m.setpoint_ramp_s);
     v.positive("motor.plant.inertia_kg_m2", m.plant.inertia_kg_m2);
@@ -558,6 +650,7 @@ fn validate_motor(
         check_gammas(
             v,
             p,
+            None,
             o.gamma_type,
             &o.gamma_min,
             &o.gamma_max,
@@ -653,6 +746,9 @@ fn validate_circle(
             ci.cascade.velocity_limit_rad_s[j],
         );
     }
+    if a.gear_ratio.iter().all(|n| n.is_finite() && *n > 0.0) {
+        check_drive_limits(v, c, sv, &a.gear_ratio);
+    }
     if !(1..=1000).contains(&a.substeps) {
         v.err(
             "circle.arm.substeps",
@@ -723,7 +819,8 @@ fn validate_circle(
         for j in 0..2 {
             check_gammas(
                 v,
-                &format!("{pre}[joint {j}]"),
+                pre,
+                Some(j),
                 o.gamma_type,
                 &o.gamma_min[j],
                 &o.gamma_max[j],
