@@ -3,6 +3,7 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use servolab_hal::{CardConfig, DacSpec, MAX_AXES};
@@ -279,8 +280,8 @@ fn execute<C, K>(
     experiment: &str,
 ) -> Result<RunResult, RunError>
 where
-    C: servolab_hal::MotionCard + TruthProbe,
-    K: ServoController,
+    C: servolab_hal::MotionCard + TruthProbe + Send,
+    K: ServoController + Send,
 {
     let out = &opts.out_dir;
     let csv = if opts.write_files && cfg.output.csv {
@@ -311,23 +312,55 @@ where
             rt.overrun_fault_after,
         )
     });
-    // Memory lock, SCHED_FIFO and timer slack for the loop only: the guard restores
-    // normal scheduling before the outputs are written.
-    let rt_guard = opts.realtime.then(crate::rt::prepare_realtime);
-
-    let loop_start = Instant::now();
-    let outcome = run_loop(
-        &mut card,
-        &mut ctrl,
-        &reference,
-        &mut supervisor,
-        &plan,
-        &mut recorder,
-        pacer.as_mut(),
-        interrupted,
-    );
-    let loop_wall_s = loop_start.elapsed().as_secs_f64();
-    drop(rt_guard);
+    let mut timed_loop = |interrupted: &dyn Fn() -> bool| {
+        let loop_start = Instant::now();
+        let outcome = run_loop(
+            &mut card,
+            &mut ctrl,
+            &reference,
+            &mut supervisor,
+            &plan,
+            &mut recorder,
+            pacer.as_mut(),
+            interrupted,
+        );
+        (outcome, loop_start.elapsed().as_secs_f64())
+    };
+    let (outcome, loop_wall_s) = if opts.realtime {
+        // A dedicated loop thread: memory lock, SCHED_FIFO and 1 ns timer slack apply
+        // to it alone and end with it (the guard also restores them), so the outputs
+        // are written at normal priority. The caller's thread polls the caller's
+        // interrupt check every 5 ms and relays it through an atomic flag, which the
+        // loop reads once per tick.
+        let stop = AtomicBool::new(false);
+        let loop_stop = || stop.load(Ordering::Relaxed);
+        let spawned = std::thread::scope(|s| {
+            let h = std::thread::Builder::new()
+                .name("servolab-loop".into())
+                .spawn_scoped(s, || {
+                    let _rt = crate::rt::prepare_realtime();
+                    timed_loop(&loop_stop)
+                })?;
+            while !h.is_finished() {
+                if interrupted() {
+                    stop.store(true, Ordering::Relaxed);
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            Ok::<_, std::io::Error>(h.join())
+        });
+        match spawned {
+            Ok(Ok(done)) => done,
+            Ok(Err(panic)) => std::panic::resume_unwind(panic),
+            Err(e) => {
+                tracing::warn!("realtime: cannot start the loop thread ({e}); running it here");
+                let _rt = crate::rt::prepare_realtime();
+                timed_loop(interrupted)
+            }
+        }
+    } else {
+        timed_loop(interrupted)
+    };
     let flush = recorder.finish();
 
     let mut summary = make_summary(
