@@ -12,8 +12,8 @@ use faults_support::*;
 use servolab::run::RunOptions;
 
 /// Run `configs/faults/ok-added-latency.toml` (a clean circle until tick 1000) in-process,
-/// interrupted at the `polls`-th check of the flag.
-fn interrupted_run(realtime: bool, polls: u64) -> (serde_json::Value, Csv) {
+/// with an interrupt check that turns true when `stop` says so.
+fn interrupted_run(realtime: bool, stop: &dyn Fn() -> bool) -> (serde_json::Value, Csv) {
     let (mut cfg, file) = load_fault_config("ok-added-latency");
     cfg.card.faults = Default::default();
     let out = scratch(&format!("interrupt-{realtime}"));
@@ -24,42 +24,46 @@ fn interrupted_run(realtime: bool, polls: u64) -> (serde_json::Value, Csv) {
         seed: None,
         write_files: true,
     };
-    let n = Cell::new(0u64);
-    let flag = || {
-        n.set(n.get() + 1);
-        n.get() > polls
-    };
-    let r = servolab::run::run(&cfg, &file, &opts, &flag).unwrap();
+    let r = servolab::run::run(&cfg, &file, &opts, stop).unwrap();
     assert_eq!(r.summary.status, "interrupted");
     (read_summary(&out), Csv::read(&out))
 }
 
-fn check_interrupted(s: &serde_json::Value, csv: &Csv, polls: u64) {
+/// Complete files of an interrupted run: rows == ticks < planned.
+fn check_interrupted(s: &serde_json::Value, csv: &Csv) -> u64 {
     assert_summary_complete(s);
     assert_eq!(s["status"], "interrupted");
     assert!(s["fault"].is_null());
-    // the flag is polled once per tick before the tick: `polls` ticks ran
-    assert_eq!(s["loop"]["ticks"], polls);
-    assert_eq!(csv.rows.len() as u64, polls);
-    assert!(s["loop"]["ticks_planned"].as_u64().unwrap() > polls);
+    let ticks = s["loop"]["ticks"].as_u64().unwrap();
+    assert_eq!(csv.rows.len() as u64, ticks);
+    assert!(s["loop"]["ticks_planned"].as_u64().unwrap() > ticks);
+    ticks
 }
 
-/// Simulated time: the interrupt stops after exactly the ticks before it.
+/// Simulated time: the loop polls the check once per tick, before the tick, so the
+/// interrupt stops after exactly the ticks before it.
 #[test]
 fn interrupt_in_simulated_time_keeps_complete_files() {
-    let (s, csv) = interrupted_run(false, 700);
-    check_interrupted(&s, &csv, 700);
+    let n = Cell::new(0u64);
+    let stop = || {
+        n.set(n.get() + 1);
+        n.get() > 700
+    };
+    let (s, csv) = interrupted_run(false, &stop);
+    assert_eq!(check_interrupted(&s, &csv), 700);
 }
 
-/// `--realtime` pacing: the same orderly stop.
+/// `--realtime` pacing (the loop on its own thread, the check relayed to it): the same
+/// orderly stop, after about as many ticks as the wall time allowed.
 #[test]
 fn interrupt_in_realtime_keeps_complete_files() {
     let t0 = Instant::now();
-    let (s, csv) = interrupted_run(true, 300);
-    check_interrupted(&s, &csv, 300);
+    let stop = || t0.elapsed() >= Duration::from_millis(400);
+    let (s, csv) = interrupted_run(true, &stop);
+    let ticks = check_interrupted(&s, &csv);
     assert_eq!(s["loop"]["clock"], "realtime");
-    // paced: 300 ticks at 1 kHz take at least about 0.3 s of wall time
-    assert!(t0.elapsed() >= Duration::from_millis(250));
+    // paced at 1 kHz: 400 ms of wall time is about 400 ticks, never thousands
+    assert!((100..=1000).contains(&ticks), "{ticks} ticks");
 }
 
 /// The binary under `--realtime`, sent SIGINT and SIGTERM mid-run: exit 130,
