@@ -136,6 +136,11 @@ const TABLE: &[Bad] = &[
     m("a_k_lower_row = [-2.0, -10.0]", "a_k_lower_row = [0.0, -10.0]", "motor.observer.a_k_lower_row", "hurwitz"),
     c("q_lyapunov_diag = [50.0, 50.0]", "q_lyapunov_diag = [0.0, 50.0]", "circle.observer.q_lyapunov_diag", "positive definite"),
     c("q_lyapunov_diag = [50.0, 50.0]", "q_lyapunov_diag = [50.0, -1.0]", "circle.observer.q_lyapunov_diag", "positive definite"),
+    // --- caught by building the objects of the run (validation builds them once)
+    Bad { base: "motor-pi-eso-10hz", find: "observer_bandwidth_hz = 300.0", replace: "observer_bandwidth_hz = 3.0e5", field: "motor.eso.observer_bandwidth_hz", problem: "nyquist" },
+    c("mass_kg = 0.751", "mass_kg = 7.51e17", "circle.arm", "positive definite"),
+    c("velocity_bandwidth_hz = [30.0, 30.0]", "velocity_bandwidth_hz = [1.0e300, 30.0]", "circle.cascade.velocity_bandwidth_hz[0]", "nyquist"),
+    c("position_bandwidth_hz = [6.0, 6.0]", "position_bandwidth_hz = [6.0, 600.0]", "circle.cascade.position_bandwidth_hz[1]", "nyquist"),
     // --- the circle must lie in the workspace
     c("radius_m = 0.05", "radius_m = 0.3", "circle.path", "workspace"),
     c("centre_m = [0.25, 0.0]", "centre_m = [1.0, 0.0]", "circle.path", "workspace"),
@@ -180,7 +185,7 @@ fn errors(text: &str) -> Option<ConfigErrors> {
 /// Both bundled bases are valid: every error below comes from its mutation.
 #[test]
 fn bases_are_valid() {
-    for base in [CIRCLE, MOTOR] {
+    for base in [CIRCLE, MOTOR, "motor-pi-eso-10hz"] {
         assert!(
             errors(servolab::bundled::text(base).unwrap()).is_none(),
             "{base}"

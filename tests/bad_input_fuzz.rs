@@ -1,7 +1,8 @@
 //! Property: whatever is done to a bundled config (keys deleted, types changed, NaN,
 //! inf, huge, tiny, zero or negative numbers injected, the text truncated), servolab
 //! never panics and never hangs: the config is rejected with errors naming the file and
-//! a problem, or the run completes or faults.
+//! a problem, or the run completes or faults. What `validate` accepts, `run` runs (it
+//! never fails later in its set-up).
 //!
 //! Runs that pass validation are capped at a few thousand ticks (through the duration,
 //! as `--duration` would) and must finish within a wall-clock deadline. 64 cases by
@@ -16,7 +17,7 @@ use std::time::Duration;
 use proptest::prelude::*;
 use proptest::sample::Index;
 use servolab::config::parse;
-use servolab::run::{RunError, RunOptions};
+use servolab::run::RunOptions;
 use toml::{Table, Value};
 
 /// One step of a path into a TOML document.
@@ -232,13 +233,8 @@ fn judge(text: String) -> Verdict {
             assert!(r.summary.loop_stats.ticks <= r.summary.loop_stats.ticks_planned);
             Verdict::Ran(status)
         }
-        // a constructor refusing what validation let through: still a config error
-        // (exit 2) naming the file, never a panic
-        Err(RunError::Config(e)) => {
-            check_errors(&e);
-            Verdict::Rejected
-        }
-        Err(e) => panic!("unexpected error {e}"),
+        // validation builds every object the run builds: what it accepts must run
+        Err(e) => panic!("validate accepted the config but run refused it: {e}"),
     }
 }
 

@@ -70,8 +70,14 @@ fn log_fault_plan(f: &FaultsSection) {
 /// The simulated card for a `[card]` section; `torque_constant_nm_per_v` per axis.
 /// Every injected fault is announced with a `warn` log line.
 pub fn sim_card_config(c: &CardSection, kt: [f64; MAX_AXES], seed: u64) -> SimCardConfig {
+    log_fault_plan(&c.faults);
+    sim_card_config_quiet(c, kt, seed)
+}
+
+/// [`sim_card_config`] without the log lines (for validation, which builds it only to
+/// check it).
+pub fn sim_card_config_quiet(c: &CardSection, kt: [f64; MAX_AXES], seed: u64) -> SimCardConfig {
     let f = &c.faults;
-    log_fault_plan(f);
     let axes = c.torque_constant_nm_per_v.len().clamp(1, MAX_AXES);
     SimCardConfig {
         counts_per_rev: c.counts_per_rev,

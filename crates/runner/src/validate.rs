@@ -554,9 +554,76 @@ pub fn validate(cfg: &Config, file: &str) -> Result<Derived, ConfigErrors> {
     }
 
     if v.errors.is_empty() {
+        check_constructors(&mut v, cfg, period_s);
+    }
+    if v.errors.is_empty() {
         Ok(d)
     } else {
         Err(ConfigErrors(v.errors))
+    }
+}
+
+/// Build, once, every object a run builds from the config (plant, controller, card), so
+/// that a constructor refusing what the range checks above let through (a mass matrix
+/// that is not positive definite, a gain that overflows to infinity, an observer pole
+/// past Nyquist) is a validation error naming its field: `servolab validate` then agrees
+/// with `servolab run`, and a run never starts to fail in its set-up.
+fn check_constructors(v: &mut V, cfg: &Config, period_s: f64) {
+    use servolab_hal::MAX_AXES;
+    let seed = cfg.scenario.seed;
+    let sv = &cfg.supervisor;
+    let mut kt = [1.0; MAX_AXES];
+    for (k, x) in cfg
+        .card
+        .torque_constant_nm_per_v
+        .iter()
+        .take(MAX_AXES)
+        .enumerate()
+    {
+        kt[k] = *x;
+    }
+    let sim = crate::faults::sim_card_config_quiet(&cfg.card, kt, seed);
+    let card_err = |v: &mut V, e: servolab_hal_sim::SimError| v.err("card", e.to_string());
+    if let Some(m) = &cfg.motor {
+        match servolab_plant::Motor::new(
+            build::motor_params(&m.plant),
+            build::disturbance(&m.disturbance, seed),
+            m.plant.substeps,
+        ) {
+            Ok(_) => {
+                if let Err(e) = sim.validate(1) {
+                    card_err(v, e);
+                }
+            }
+            Err(e) => v.err("motor.plant", e.to_string()),
+        }
+        if let Err(e) = build::motor_controller(m, sv.torque_limit_nm[0], period_s) {
+            v.err(&e.field, e.problem);
+        }
+    }
+    if let Some(ci) = &cfg.circle {
+        let arm = build::true_arm(&ci.arm);
+        match servolab_plant::TwoLinkArm::new(
+            arm,
+            [
+                build::disturbance(&ci.disturbance[0], seed),
+                build::disturbance(&ci.disturbance[1], seed.wrapping_add(1)),
+            ],
+            ci.arm.substeps,
+        ) {
+            Ok(_) => {
+                if let Err(e) = sim.validate(2) {
+                    card_err(v, e);
+                }
+            }
+            Err(e) => v.err("circle.arm", e.to_string()),
+        }
+        if let Ok(start) = CircleTrajectory::new(arm, &ci.path).at(0.0) {
+            let limits = [sv.torque_limit_nm[0], sv.torque_limit_nm[1]];
+            if let Err(e) = build::arm_controller(ci, start.q_rad, limits, period_s) {
+                v.err(&e.field, e.problem);
+            }
+        }
     }
 }
 
@@ -760,6 +827,21 @@ fn validate_circle(
         ci.cascade.velocity_filter_hz,
     );
     let nyquist = 0.5 / period_s;
+    // A loop bandwidth at or past Nyquist cannot be realised by a sampled loop (and an
+    // absurd one overflows the derived gains to infinity).
+    for j in 0..2 {
+        for (name, f) in [
+            ("position_bandwidth_hz", ci.cascade.position_bandwidth_hz[j]),
+            ("velocity_bandwidth_hz", ci.cascade.velocity_bandwidth_hz[j]),
+        ] {
+            if f.is_finite() && f >= nyquist {
+                v.err(
+                    &format!("circle.cascade.{name}[{j}]"),
+                    format!("must be below the Nyquist frequency {nyquist:.0} Hz, got {f}"),
+                );
+            }
+        }
+    }
     if ci.cascade.velocity_filter_hz.is_finite() && ci.cascade.velocity_filter_hz >= nyquist {
         v.err(
             "circle.cascade.velocity_filter_hz",
