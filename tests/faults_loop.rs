@@ -4,8 +4,8 @@
 //! * Safe stop in the tick of detection: after the last `wait_tick`, the loop calls
 //!   `safe_state` before anything else and never `write`s again, whether the fault was a
 //!   supervisor trip or a card fault; the card ends neither enabled nor running.
-//! * Bumpless start: the first command is small, the controller's gains start at their
-//!   configured initial values.
+//! * Bumpless start: feedback is read before the amplifiers are enabled, the first
+//!   command is small, the controller's gains start at their configured initial values.
 
 mod faults_support;
 
@@ -190,6 +190,25 @@ fn card_fault_makes_the_card_safe_before_anything_else() {
 #[test]
 fn watchdog_trip_makes_the_card_safe_before_anything_else() {
     assert_safe_stop("watchdog", "watchdog");
+}
+
+/// Bring-up order: the encoders are read (and the controller primed from them) while
+/// the amplifiers are still off, a zero command is latched as soon as they are on, and
+/// only then does the timer start.
+#[test]
+fn feedback_is_read_before_the_amplifiers_are_enabled() {
+    let (_, calls, _, _) = spy_run("encoder-glitch");
+    assert_eq!(
+        calls[..6],
+        [
+            Call::Configure,
+            Call::Read,
+            Call::Enable,
+            Call::Write,
+            Call::Start,
+            Call::WaitTick { ok: true }
+        ]
+    );
 }
 
 /// Bumpless start on the circle (whose start pose is far from zero, so a controller

@@ -263,17 +263,14 @@ where
     R: Recorder,
 {
     let axes = plan.axes.min(AXES);
-    let start = (|| {
-        card.configure(&plan.card)?;
-        card.enable()?;
-        card.start()
-    })();
-    if let Err(e) = start {
+    // Bumpless start, in the order a drive is brought up: configure, then read the
+    // encoders and prime the unwrappers and the controller (filters at the measured
+    // position, integrators and adaptive gains at their initial values) while the
+    // amplifiers are still off, then enable with a zero command latched, then start the
+    // timer. The command therefore tracks the feedback before power is applied.
+    if let Err(e) = card.configure(&plan.card) {
         return LoopEnd::Faulted(card_fault(&e, 0));
     }
-
-    // Bumpless start: prime the encoders and the controller with the measured state and
-    // hold a zero command before the first tick.
     let mut fb = Feedback::default();
     if let Err(e) = card.read(&mut fb) {
         return LoopEnd::Faulted(card_fault(&e, 0));
@@ -287,7 +284,12 @@ where
     }
     controller.reset(&meas);
     let mut cmd = Command::zero(axes);
-    if let Err(e) = card.write(&cmd) {
+    let start = (|| {
+        card.enable()?;
+        card.write(&cmd)?;
+        card.start()
+    })();
+    if let Err(e) = start {
         return LoopEnd::Faulted(card_fault(&e, 0));
     }
     if let Some(p) = pacer.as_deref_mut() {
