@@ -250,7 +250,10 @@ pub struct SupervisorSection {
     pub position_limit_rad: Vec<[f64; 2]>,
     /// Joint velocity limit per axis (absolute), rad/s.
     pub velocity_limit_rad_s: Vec<f64>,
-    /// Following-error limit at standstill, rad (LinuxCNC's MIN_FERROR).
+    /// Following-error limit at standstill, rad (LinuxCNC's MIN_FERROR). Also the
+    /// stuck-encoder distance: an axis whose count does not change while its position
+    /// reference moves this far trips `encoder_stuck` (in velocity loops too, which have
+    /// no following-error trip). At least 4 encoder counts.
     pub following_error_min_rad: f64,
     /// Following-error limit at `following_error_speed_rad_s`, rad (LinuxCNC's FERROR);
     /// the limit grows linearly with commanded speed between the two.

@@ -152,6 +152,10 @@ fn main() -> ExitCode {
                     }
                 }
                 Err(run::RunError::Config(e)) => report_config_errors(&e),
+                Err(e @ run::RunError::SummaryLost { .. }) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(3)
+                }
                 Err(e) => {
                     eprintln!("error: {e}");
                     ExitCode::from(2)

@@ -23,6 +23,9 @@ const MOTOR_HEADER: &str = "time_s,vel_ref_rad_s,vel_meas_rad_s,vel_true_rad_s,p
 
 const CIRCLE_HEADER: &str = "time_s,q1_ref_rad,q2_ref_rad,q1_meas_rad,q2_meas_rad,q1_true_rad,q2_true_rad,qd1_ref_rad_s,qd2_ref_rad_s,qd1_est_rad_s,qd2_est_rad_s,qd1_true_rad_s,qd2_true_rad_s,x_ref_m,y_ref_m,x_true_m,y_true_m,contour_err_meas_um,contour_err_true_um,u1_nm,u2_nm,ff1_nm,ff2_nm,comp1_nm,comp2_nm,torque1_cmd_nm,torque2_cmd_nm,dac1_v,dac2_v,friction1_true_nm,friction2_true_nm,gamma_p1,gamma_i1,gamma_d1,gamma_p2,gamma_i2,gamma_d2,saturated";
 
+/// Most samples per plot series; longer runs are thinned by a fixed stride.
+pub const MAX_PLOT_SAMPLES: usize = 200_000;
+
 /// Time series kept for plotting.
 #[derive(Debug, Default, Clone)]
 pub struct Series {
@@ -67,6 +70,8 @@ pub struct RunRecorder {
     csv: Option<BufWriter<File>>,
     keep_series: bool,
     keep_gains: bool,
+    /// Keep every `stride`-th tick in the plot series.
+    stride: u64,
     /// The series kept for plotting.
     pub series: Series,
     /// Rows written.
@@ -91,10 +96,15 @@ impl RunRecorder {
             };
             writeln!(w, "{h}")?;
         }
-        // One slot per tick plus the start-up row; capped to keep a typo from
-        // reserving gigabytes (validation caps ticks anyway).
+        // The plots draw at most a few thousand points per series (min/max decimation
+        // in `plot`), so the series keep every tick only up to MAX_PLOT_SAMPLES and are
+        // thinned by a fixed stride beyond: an hour at 1 kHz keeps 200 000 samples, not
+        // 3.6 million (the CSV keeps every tick).
+        let stride = (ticks.saturating_add(1))
+            .div_ceil(MAX_PLOT_SAMPLES as u64)
+            .max(1);
         let n = if keep_series {
-            (ticks as usize).saturating_add(1).min(50_000_000)
+            (ticks.saturating_add(1) / stride + 1) as usize
         } else {
             0
         };
@@ -103,6 +113,7 @@ impl RunRecorder {
             csv,
             keep_series,
             keep_gains,
+            stride,
             series: Series::with_capacity(n, keep_gains),
             rows: 0,
         })
@@ -139,6 +150,7 @@ impl Recorder for RunRecorder {
         self.rows += 1;
         let tr = &r.truth;
         let g = &r.out.gains;
+        let keep = self.keep_series && (self.rows - 1).is_multiple_of(self.stride);
         match self.layout {
             Layout::Motor => {
                 let vel_true = if r.has_truth {
@@ -169,7 +181,7 @@ impl Recorder for RunRecorder {
                 if let Some(w) = &mut self.csv {
                     row(w, &vals, r.saturated)?;
                 }
-                if self.keep_series {
+                if keep {
                     let s = &mut self.series;
                     s.t_s.push(r.time_s);
                     s.a.push(r.reference.vel_rad_s[0]);
@@ -223,7 +235,7 @@ impl Recorder for RunRecorder {
                 if let Some(w) = &mut self.csv {
                     row(w, &vals, r.saturated)?;
                 }
-                if self.keep_series {
+                if keep {
                     let s = &mut self.series;
                     s.t_s.push(r.time_s);
                     s.a.push(r.tool_ref_m[0]);
@@ -235,7 +247,7 @@ impl Recorder for RunRecorder {
                 }
             }
         }
-        if self.keep_series && self.keep_gains {
+        if keep && self.keep_gains {
             let flat = [g[0][0], g[0][1], g[0][2], g[1][0], g[1][1], g[1][2]];
             for (v, x) in self.series.gains.iter_mut().zip(flat) {
                 v.push(x);

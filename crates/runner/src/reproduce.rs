@@ -321,7 +321,9 @@ fn run_job(job: &Job, interrupted: &(dyn Fn() -> bool + Sync)) -> Result<Done, R
     };
     tracing::info!(run = %job.name, "reproduce: running");
     let r = run::run(&job.cfg, &job.label, &opts, interrupted).map_err(|e| match e {
-        RunError::Output { path, problem } => ReproduceError::Output { path, problem },
+        RunError::Output { path, problem } | RunError::SummaryLost { path, problem } => {
+            ReproduceError::Output { path, problem }
+        }
         RunError::Config(c) => ReproduceError::Config {
             name: job.name.clone(),
             source: c,

@@ -46,6 +46,15 @@ pub enum RunError {
     /// The config is invalid.
     #[error("{0}")]
     Config(#[from] ConfigErrors),
+    /// The loop ran (the card is in its safe state, the CSV is flushed) but
+    /// `summary.json` could not be written afterwards (exit code 3, not 2: something ran).
+    #[error("the run executed, but its summary was lost: output folder {path}: {problem}")]
+    SummaryLost {
+        /// The folder.
+        path: String,
+        /// What is wrong.
+        problem: String,
+    },
     /// The output folder cannot be written.
     #[error("output folder {path}: {problem}")]
     Output {
@@ -396,7 +405,7 @@ where
         }
         summary.files.push("summary.json".into());
         summary.wall_s = wall.elapsed().as_secs_f64();
-        output::write_summary(out, &summary).map_err(|e| RunError::Output {
+        output::write_summary(out, &summary).map_err(|e| RunError::SummaryLost {
             path: out.display().to_string(),
             problem: format!("cannot write summary.json: {e}"),
         })?;
