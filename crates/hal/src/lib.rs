@@ -392,82 +392,58 @@ pub trait MotionCard {
     fn reset_fault(&mut self) -> Result<(), Self::Error>;
 }
 
-/// Forwarding impl, so generic code can take `&mut C` (as embedded-hal does).
-impl<C: MotionCard + ?Sized> MotionCard for &mut C {
-    type Error = C::Error;
-    fn capabilities(&self) -> Capabilities {
-        (**self).capabilities()
-    }
-    fn state(&self) -> CardState {
-        (**self).state()
-    }
-    fn configure(&mut self, config: &CardConfig) -> Result<(), Self::Error> {
-        (**self).configure(config)
-    }
-    fn enable(&mut self) -> Result<(), Self::Error> {
-        (**self).enable()
-    }
-    fn start(&mut self) -> Result<(), Self::Error> {
-        (**self).start()
-    }
-    fn wait_tick(&mut self) -> Result<TickInfo, Self::Error> {
-        (**self).wait_tick()
-    }
-    fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
-        (**self).read(feedback)
-    }
-    fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
-        (**self).write(command)
-    }
-    fn disable(&mut self) -> Result<(), Self::Error> {
-        (**self).disable()
-    }
-    fn safe_state(&mut self) -> Result<(), Self::Error> {
-        (**self).safe_state()
-    }
-    fn reset_fault(&mut self) -> Result<(), Self::Error> {
-        (**self).reset_fault()
-    }
+/// One forwarding impl of [`MotionCard`] for a pointer type to a card.
+macro_rules! forward_motion_card {
+    ($(#[$doc:meta])* $ptr:ty) => {
+        $(#[$doc])*
+        impl<C: MotionCard + ?Sized> MotionCard for $ptr {
+            type Error = C::Error;
+            fn capabilities(&self) -> Capabilities {
+                (**self).capabilities()
+            }
+            fn state(&self) -> CardState {
+                (**self).state()
+            }
+            fn configure(&mut self, config: &CardConfig) -> Result<(), Self::Error> {
+                (**self).configure(config)
+            }
+            fn enable(&mut self) -> Result<(), Self::Error> {
+                (**self).enable()
+            }
+            fn start(&mut self) -> Result<(), Self::Error> {
+                (**self).start()
+            }
+            fn wait_tick(&mut self) -> Result<TickInfo, Self::Error> {
+                (**self).wait_tick()
+            }
+            fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
+                (**self).read(feedback)
+            }
+            fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
+                (**self).write(command)
+            }
+            fn disable(&mut self) -> Result<(), Self::Error> {
+                (**self).disable()
+            }
+            fn safe_state(&mut self) -> Result<(), Self::Error> {
+                (**self).safe_state()
+            }
+            fn reset_fault(&mut self) -> Result<(), Self::Error> {
+                (**self).reset_fault()
+            }
+        }
+    };
 }
 
-/// Forwarding impl, so a card chosen at run time (`Box<dyn MotionCard<Error = E>>`, or
-/// a boxed card hosting a `dyn` plant) is a card too.
-impl<C: MotionCard + ?Sized> MotionCard for Box<C> {
-    type Error = C::Error;
-    fn capabilities(&self) -> Capabilities {
-        (**self).capabilities()
-    }
-    fn state(&self) -> CardState {
-        (**self).state()
-    }
-    fn configure(&mut self, config: &CardConfig) -> Result<(), Self::Error> {
-        (**self).configure(config)
-    }
-    fn enable(&mut self) -> Result<(), Self::Error> {
-        (**self).enable()
-    }
-    fn start(&mut self) -> Result<(), Self::Error> {
-        (**self).start()
-    }
-    fn wait_tick(&mut self) -> Result<TickInfo, Self::Error> {
-        (**self).wait_tick()
-    }
-    fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
-        (**self).read(feedback)
-    }
-    fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
-        (**self).write(command)
-    }
-    fn disable(&mut self) -> Result<(), Self::Error> {
-        (**self).disable()
-    }
-    fn safe_state(&mut self) -> Result<(), Self::Error> {
-        (**self).safe_state()
-    }
-    fn reset_fault(&mut self) -> Result<(), Self::Error> {
-        (**self).reset_fault()
-    }
-}
+forward_motion_card!(
+    /// Forwarding impl, so generic code can take `&mut C` (as embedded-hal does).
+    &mut C
+);
+forward_motion_card!(
+    /// Forwarding impl, so a card chosen at run time (`Box<dyn MotionCard<Error = E>>`,
+    /// or a boxed card hosting a `dyn` plant) is a card too.
+    Box<C>
+);
 
 /// Turns a wrapping hardware counter into a continuous 64-bit count.
 ///
