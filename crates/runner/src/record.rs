@@ -21,7 +21,7 @@ pub enum Layout {
 
 const MOTOR_HEADER: &str = "time_s,vel_ref_rad_s,vel_meas_rad_s,vel_true_rad_s,pos_ref_rad,pos_meas_rad,pos_true_rad,vel_err_meas_rad_s,vel_err_true_rad_s,u_nm,comp_nm,torque_cmd_nm,dac_v,disturbance_true_nm,gamma_p,gamma_i,gamma_d,saturated";
 
-const CIRCLE_HEADER: &str = "time_s,q1_ref_rad,q2_ref_rad,q1_meas_rad,q2_meas_rad,q1_true_rad,q2_true_rad,qd1_ref_rad_s,qd2_ref_rad_s,qd1_est_rad_s,qd2_est_rad_s,qd1_true_rad_s,qd2_true_rad_s,x_ref_m,y_ref_m,x_true_m,y_true_m,contour_err_meas_um,contour_err_true_um,u1_nm,u2_nm,ff1_nm,ff2_nm,comp1_nm,comp2_nm,torque1_cmd_nm,torque2_cmd_nm,dac1_v,dac2_v,friction1_true_nm,friction2_true_nm,gamma_p1,gamma_i1,gamma_d1,gamma_p2,gamma_i2,gamma_d2,saturated";
+const CIRCLE_HEADER: &str = "time_s,q1_ref_rad,q2_ref_rad,q1_meas_rad,q2_meas_rad,q1_true_rad,q2_true_rad,qd1_ref_rad_s,qd2_ref_rad_s,qd1_est_rad_s,qd2_est_rad_s,qd1_true_rad_s,qd2_true_rad_s,x_ref_m,y_ref_m,x_meas_m,y_meas_m,x_true_m,y_true_m,contour_err_meas_um,contour_err_true_um,u1_nm,u2_nm,ff1_nm,ff2_nm,comp1_nm,comp2_nm,torque1_cmd_nm,torque2_cmd_nm,dac1_v,dac2_v,friction1_true_nm,friction2_true_nm,gamma_p1,gamma_i1,gamma_d1,gamma_p2,gamma_i2,gamma_d2,saturated";
 
 /// Most samples per plot series; longer runs are thinned by a fixed stride.
 pub const MAX_PLOT_SAMPLES: usize = 200_000;
@@ -209,6 +209,8 @@ impl Recorder for RunRecorder {
                     tr.qd_rad_s[1],
                     r.tool_ref_m[0],
                     r.tool_ref_m[1],
+                    r.tool_meas_m[0],
+                    r.tool_meas_m[1],
                     r.tool_true_m[0],
                     r.tool_true_m[1],
                     r.contour_meas_m * 1e6,
