@@ -245,6 +245,42 @@ fn full_reproduce_writes_a_consistent_report() {
         }
     }
 
+    // Realism study: the idealised baseline first (it is the paper runs themselves),
+    // then each condition with one run per circle scheme and the step keys.
+    let realism: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("realism_study.json")).unwrap())
+            .unwrap();
+    assert!(realism["paper_friction_rms_change_percent"].is_number());
+    assert!(realism["paper_proposed_rms_change_percent"].is_number());
+    let conds = realism["conditions"].as_array().expect("conditions array");
+    assert_eq!(as_str(&conds[0], "condition"), "ideal");
+    assert!(conds.len() >= 5, "{} conditions", conds.len());
+    for c in conds {
+        let name = as_str(c, "condition");
+        assert!(c.get("change").is_some_and(|v| v.is_string()), "{name}");
+        for k in [
+            "friction_rms_change_percent",
+            "proposed_rms_change_percent",
+            "eso_rms_change_percent",
+        ] {
+            assert!(c.get(k).is_some(), "{name}: no {k}");
+        }
+        let runs = c["runs"].as_array().expect("runs array");
+        let schemes: BTreeSet<String> = runs.iter().map(|r| as_str(r, "scheme").into()).collect();
+        assert_eq!(schemes, want(&CIRCLE_SCHEMES), "{name}");
+        for run in runs {
+            let st = as_str(run, "status");
+            assert!(st == "completed" || st == "faulted", "{name}: {st}");
+            if name == "ideal" {
+                let e = entries
+                    .iter()
+                    .find(|e| e["scenario"] == run["scenario"])
+                    .unwrap();
+                assert_eq!(run["contour_error_um"], e["metrics"]["contour_error_um"]);
+            }
+        }
+    }
+
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(report.starts_with(reproduce::REPORT_MARKER));
     assert!(report.contains("103.63"), "Table 3 is quoted");

@@ -8,11 +8,13 @@
 //!    `timeseries.csv`, `summary.json` and SVG plots.
 //! 2. Runs the studies beyond the paper on in-memory copies of the bundled motor
 //!    configs: a disturbance-frequency sweep (no files, metrics only) and an encoder
-//!    resolution study (`DIR/studies/encoder/<run>/`, CSV and summary only).
+//!    resolution study (`DIR/studies/encoder/<run>/`, CSV and summary only); and, on
+//!    in-memory copies of the circle configs, a rig-realism study (command latency,
+//!    encoder noise, a random joint torque, one at a time; metrics only).
 //! 3. Reads the recorded series back from the runs' `timeseries.csv` (the report
 //!    figures are drawn from exactly what the runs wrote) and writes the report
 //!    figures into `DIR/`, `DIR/results.json`, `DIR/sweep.json`,
-//!    `DIR/encoder_study.json`, `DIR/report.md` and, beside `DIR`, a copy of the
+//!    `DIR/encoder_study.json`, `DIR/realism_study.json`, `DIR/report.md` and, beside `DIR`, a copy of the
 //!    report named after it (`--out docs/results` also writes `docs/results.md`)
 //!    whose links are relative to the parent folder.
 //!
@@ -40,7 +42,7 @@ use crate::metrics::ContourMetrics;
 use crate::output;
 use crate::plot::{self, PlotSpec, Series};
 use crate::run::{self, RunError, RunOptions};
-use crate::summary::{MetricsJson, Summary};
+use crate::summary::{FaultJson, MetricsJson, Summary};
 
 /// Motor scheme names in report order (the `scheme` values of `results.json`).
 pub const MOTOR_SCHEMES: [&str; 4] = ["pi", "pi+dob", "pi+eso", "pi+proposed"];
@@ -204,6 +206,205 @@ pub struct EncoderPoint {
     pub metrics: MetricsJson,
 }
 
+/// Command-path latencies of the realism study, ticks (`card.transport_delay_ticks`).
+pub const REALISM_LATENCY_TICKS: [u32; 2] = [1, 2];
+/// Encoder noise of the realism study, standard deviation in counts
+/// (`card.faults.encoder_noise_counts`, seeded by the scenario seed).
+pub const REALISM_NOISE_COUNTS: f64 = 1.0;
+/// Random torque levels of the realism study on each joint, standard deviation N m
+/// (joint side; 2 N m is 0.04 N m at the motor through the 50:1 gear, about 1 % of
+/// the larger motor's peak torque). Two levels, because a run may trip the
+/// supervisor's following-error limit; the report says which runs, if any, did.
+pub const REALISM_TORQUE_STD_NM: [f64; 2] = [1.0, 2.0];
+/// Bandwidth of the realism study's random torque, Hz.
+pub const REALISM_TORQUE_BANDWIDTH_HZ: f64 = 20.0;
+
+/// One way the rig-realism study makes the circle less ideal. Each is applied alone
+/// to an in-memory copy of every bundled circle config (no config file changes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Realism {
+    /// The bundled configs as they are (the paper runs themselves).
+    Ideal,
+    /// `card.transport_delay_ticks` set to this many ticks.
+    Latency(u32),
+    /// `card.faults.encoder_noise_counts` set to this standard deviation, counts.
+    EncoderNoise(f64),
+    /// Both `circle.disturbance` entries set to a band-limited random torque.
+    RandomTorque {
+        /// Standard deviation, N m (joint side).
+        std_nm: f64,
+        /// First-order filter bandwidth, Hz.
+        bandwidth_hz: f64,
+    },
+}
+
+impl Realism {
+    /// The study's conditions, the idealised baseline first.
+    pub fn all() -> Vec<Realism> {
+        let mut v = vec![Realism::Ideal];
+        v.extend(REALISM_LATENCY_TICKS.iter().map(|&n| Realism::Latency(n)));
+        v.push(Realism::EncoderNoise(REALISM_NOISE_COUNTS));
+        v.extend(
+            REALISM_TORQUE_STD_NM
+                .iter()
+                .map(|&std_nm| Realism::RandomTorque {
+                    std_nm,
+                    bandwidth_hz: REALISM_TORQUE_BANDWIDTH_HZ,
+                }),
+        );
+        v
+    }
+
+    /// Stable identifier (the `condition` of `realism_study.json`).
+    pub fn name(&self) -> String {
+        match *self {
+            Realism::Ideal => "ideal".into(),
+            Realism::Latency(n) => format!("latency_{n}_ticks"),
+            Realism::EncoderNoise(c) => format!("encoder_noise_{}_counts", hz_tag(c)),
+            Realism::RandomTorque {
+                std_nm,
+                bandwidth_hz,
+            } => format!(
+                "random_torque_{}nm_{}hz",
+                hz_tag(std_nm),
+                hz_tag(bandwidth_hz)
+            ),
+        }
+    }
+
+    /// The config change, in the configs' own keys.
+    pub fn change(&self) -> String {
+        match *self {
+            Realism::Ideal => "none (bundled configs)".into(),
+            Realism::Latency(n) => format!("card.transport_delay_ticks = {n}"),
+            Realism::EncoderNoise(c) => format!("card.faults.encoder_noise_counts = {c:?}"),
+            Realism::RandomTorque {
+                std_nm,
+                bandwidth_hz,
+            } => format!(
+                "circle.disturbance = [random {{ std_nm = {std_nm:?}, bandwidth_hz = {bandwidth_hz:?} }}] x 2 joints"
+            ),
+        }
+    }
+
+    /// Apply the change to a circle config (a motor config only gets the card changes).
+    pub fn apply(&self, cfg: &mut Config) {
+        match *self {
+            Realism::Ideal => {}
+            Realism::Latency(n) => cfg.card.transport_delay_ticks = n,
+            Realism::EncoderNoise(c) => cfg.card.faults.encoder_noise_counts = Some(c),
+            Realism::RandomTorque {
+                std_nm,
+                bandwidth_hz,
+            } => {
+                if let Some(ci) = cfg.circle.as_mut() {
+                    // Each joint's stream is seeded separately (seed, seed + 1) by the run.
+                    ci.disturbance = std::array::from_fn(|_| DisturbanceSection::Random {
+                        std_nm,
+                        bandwidth_hz,
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// One circle run of the realism study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealismRun {
+    /// Circle scheme (one of [`CIRCLE_SCHEMES`]).
+    pub scheme: String,
+    /// The bundled scenario the run was derived from.
+    pub scenario: String,
+    /// Run status: "completed" or "faulted" (a supervisor trip is reported, not hidden).
+    pub status: String,
+    /// The trip, when `status` is "faulted".
+    pub fault: Option<FaultJson>,
+    /// Contour error from the encoder-measured joints, um (what the rig measures).
+    pub contour_error_um: Option<ContourMetrics>,
+    /// Contour error from the true joint state, um (simulation only).
+    pub contour_error_true_um: Option<ContourMetrics>,
+    /// Largest following error per joint, rad (the supervisor's trip quantity).
+    pub max_following_error_rad: Vec<f64>,
+    /// Ticks with a saturated torque command.
+    pub saturated_ticks: u64,
+}
+
+/// One condition of the realism study: the four circle schemes and the steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealismEntry {
+    /// Identifier, see [`Realism::name`].
+    pub condition: String,
+    /// The config change, see [`Realism::change`].
+    pub change: String,
+    /// One run per circle scheme, in [`CIRCLE_SCHEMES`] order.
+    pub runs: Vec<RealismRun>,
+    /// Encoder contour RMS change PI -> PI + friction, percent (`null` if either faulted).
+    pub friction_rms_change_percent: Option<f64>,
+    /// Encoder contour RMS change PI + friction -> PI + friction + proposed, percent.
+    pub proposed_rms_change_percent: Option<f64>,
+    /// Encoder contour RMS change PI + friction -> PI + friction + ESO, percent.
+    pub eso_rms_change_percent: Option<f64>,
+}
+
+/// `realism_study.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealismStudy {
+    /// The paper's Table 3 RMS change PI -> PI + friction, percent.
+    pub paper_friction_rms_change_percent: f64,
+    /// The paper's Table 3 RMS change PI + friction -> PI + friction + proposed, percent.
+    pub paper_proposed_rms_change_percent: f64,
+    /// Every condition, the idealised baseline first.
+    pub conditions: Vec<RealismEntry>,
+}
+
+impl RealismStudy {
+    fn from_runs(conditions: Vec<(Realism, Vec<RealismRun>)>) -> RealismStudy {
+        let p = &PAPER_TABLE3_UM;
+        let conditions = conditions
+            .into_iter()
+            .map(|(cond, runs)| {
+                let rms = |sc: &str| {
+                    runs.iter()
+                        .find(|r| r.scheme == sc && r.status == "completed")
+                        .and_then(|r| r.contour_error_um)
+                        .map(|m| m.rms)
+                };
+                let step = |a: &str, b: &str| match (rms(a), rms(b)) {
+                    (Some(x), Some(y)) => Some(percent_change(x, y)).filter(|v| v.is_finite()),
+                    _ => None,
+                };
+                RealismEntry {
+                    condition: cond.name(),
+                    change: cond.change(),
+                    friction_rms_change_percent: step("pi", "pi+friction"),
+                    proposed_rms_change_percent: step("pi+friction", "pi+friction+proposed"),
+                    eso_rms_change_percent: step("pi+friction", "pi+friction+eso"),
+                    runs,
+                }
+            })
+            .collect();
+        RealismStudy {
+            paper_friction_rms_change_percent: percent_change(p[0].1.rms, p[1].1.rms),
+            paper_proposed_rms_change_percent: percent_change(p[1].1.rms, p[2].1.rms),
+            conditions,
+        }
+    }
+}
+
+fn realism_run(s: &Scenario, summary: &Summary) -> RealismRun {
+    RealismRun {
+        scheme: s.scheme().to_string(),
+        scenario: s.name.clone(),
+        status: summary.status.clone(),
+        fault: summary.fault.clone(),
+        contour_error_um: summary.metrics.contour_error_um,
+        contour_error_true_um: summary.metrics.contour_error_true_um,
+        max_following_error_rad: summary.max_following_error_rad.clone(),
+        saturated_ticks: summary.loop_stats.saturated_ticks,
+    }
+}
+
 /// Whether one of the paper's claims holds here.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Claim {
@@ -224,6 +425,8 @@ pub struct Reproduction {
     pub sweep: Vec<SweepPoint>,
     /// The encoder study, as in `encoder_study.json`.
     pub encoder: Vec<EncoderPoint>,
+    /// The rig-realism study, as in `realism_study.json`.
+    pub realism: RealismStudy,
     /// The paper's claims and whether they hold.
     pub claims: Vec<Claim>,
     /// Report files written (`DIR/report.md` and, when written, its copy beside DIR).
@@ -637,6 +840,31 @@ pub fn reproduce(
         }
     }
 
+    let n_sweep_end = jobs.len();
+
+    // Rig realism: every circle scheme with one idealisation removed at a time, in
+    // memory; metrics only. The idealised baseline is the paper runs themselves.
+    let circle_idx: Vec<usize> = (0..scenarios.len())
+        .filter(|&i| scenarios[i].circle().is_some())
+        .collect();
+    let realism_conds = Realism::all();
+    let mut realism_meta = Vec::new();
+    for cond in realism_conds.iter().filter(|c| **c != Realism::Ideal) {
+        for &i in &circle_idx {
+            let s = &scenarios[i];
+            let mut cfg = s.cfg.clone();
+            cond.apply(&mut cfg);
+            realism_meta.push((*cond, i));
+            jobs.push(Job {
+                name: format!("realism {} {}", cond.name(), s.name),
+                cfg,
+                label: format!("{} ({})", s.label, cond.change()),
+                out_dir: None,
+                columns: &[],
+            });
+        }
+    }
+
     // ---- run ----
     let threads = opts.threads.max(1);
     let done = par_map(&jobs, threads, |j| run_job(j, interrupted));
@@ -679,7 +907,7 @@ pub fn reproduce(
         .collect();
     let sweep: Vec<SweepPoint> = sweep_meta
         .iter()
-        .zip(&outs[n_enc_end..])
+        .zip(&outs[n_enc_end..n_sweep_end])
         .map(|((scheme, f), d)| {
             let t = d.summary.metrics.velocity_error_true_rad_s;
             let m = d.summary.metrics.velocity_error_rad_s;
@@ -694,6 +922,22 @@ pub fn reproduce(
         })
         .collect();
 
+    let mut realism_groups: Vec<(Realism, Vec<RealismRun>)> = vec![(
+        Realism::Ideal,
+        circle_idx
+            .iter()
+            .map(|&i| realism_run(&scenarios[i], &outs[i].summary))
+            .collect(),
+    )];
+    for ((cond, i), d) in realism_meta.iter().zip(&outs[n_sweep_end..]) {
+        let run = realism_run(&scenarios[*i], &d.summary);
+        match realism_groups.iter_mut().find(|(c, _)| c == cond) {
+            Some((_, runs)) => runs.push(run),
+            None => realism_groups.push((*cond, vec![run])),
+        }
+    }
+    let realism = RealismStudy::from_runs(realism_groups);
+
     // ---- write ----
     let claims = evaluate_claims(&results);
     let ctx = Ctx {
@@ -704,6 +948,7 @@ pub fn reproduce(
         sweep: &sweep,
         encoder: &encoder,
         enc_outs: &outs[n_paper..n_enc_end],
+        realism: &realism,
         claims: &claims,
         sweep_freqs: &freqs,
     };
@@ -711,6 +956,7 @@ pub fn reproduce(
     write_json(dir, "results.json", &results)?;
     write_json(dir, "sweep.json", &sweep)?;
     write_json(dir, "encoder_study.json", &encoder)?;
+    write_json(dir, "realism_study.json", &realism)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\
@@ -747,6 +993,7 @@ pub fn reproduce(
         results,
         sweep,
         encoder,
+        realism,
         claims,
         reports,
         incomplete,
@@ -926,6 +1173,7 @@ struct Ctx<'a> {
     sweep: &'a [SweepPoint],
     encoder: &'a [EncoderPoint],
     enc_outs: &'a [Done],
+    realism: &'a RealismStudy,
     claims: &'a [Claim],
     sweep_freqs: &'a [f64],
 }
@@ -1478,7 +1726,7 @@ fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunInfo) -> Str
          ({} runs; the text and figures are deterministic, so re-running changes nothing). Every number and figure below comes from those runs; \
          the only numbers typed in are the paper's Table 3. Machine-readable: \
          [`results.json`]({prefix}results.json) (one object per paper scenario, `metrics` as in its `summary.json`), \
-         [`sweep.json`]({prefix}sweep.json), [`encoder_study.json`]({prefix}encoder_study.json). \
+         [`sweep.json`]({prefix}sweep.json), [`encoder_study.json`]({prefix}encoder_study.json), [`realism_study.json`]({prefix}realism_study.json). \
          Each paper scenario has its own folder with `summary.json`, its SVG plots and `timeseries.csv` \
          (the CSVs are not committed: they are tens of MB; re-run the command to get them).\n",
         env!("CARGO_PKG_VERSION"),
@@ -1844,6 +2092,7 @@ fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunInfo) -> Str
         s.push('\n');
     }
     circle_discussion(&mut s, c);
+    realism_discussion(&mut s, c, prefix);
 
     // ---- beyond ----
     let _ = writeln!(s, "## 3. Beyond the paper\n");
@@ -2164,12 +2413,14 @@ fn circle_discussion(s: &mut String, c: &Ctx) {
          - torque ripple and cogging of the AC servomotors, and the current-loop dynamics of the drives (modelled as an ideal torque source);\n\
          - the transmission: backlash, compliance and kinematic error of a harmonic-drive-like gear (the model is a rigid, \
            lossless ratio N, itself an assumption: the paper names no transmission);\n\
-         - encoder noise, line-count interpolation error and mounting eccentricity (the simulated encoder is an ideal quantiser);\n\
+         - encoder noise, line-count interpolation error and mounting eccentricity (the simulated encoder is an ideal quantiser; \
+           noise is tried in the rig-realism study below);\n\
          - identification error beyond the friction: link masses and inertias, rotor inertias (assumed from the motor class) and \
            friction that varies with temperature, position and load (the model's friction is a fixed LuGre per motor);\n\
          - cable and hose forces, base vibration, and kinematic calibration error (link lengths, encoder zero offsets), which \
            appear directly as contour error;\n\
-         - card I/O latency beyond one sample (the simulated card applies each command at the next tick).\n\n\
+         - card I/O latency beyond one sample (the simulated card applies each command at the next tick; extra latency and a \
+           random joint torque are tried in the rig-realism study below).\n\n\
          No parameter was tuned to match the paper's numbers; the configs hold physically plausible choices for everything the \
          paper leaves open (listed below).\n",
         dist = if c.scenarios.iter().filter_map(|s| s.circle()).all(|ci| ci
@@ -2181,6 +2432,277 @@ fn circle_discussion(s: &mut String, c: &Ctx) {
         } else {
             " beyond the configured `circle.disturbance`"
         }
+    );
+}
+
+/// The realism condition in words (report text).
+fn realism_words(name: &str) -> String {
+    match Realism::all().into_iter().find(|c| c.name() == name) {
+        Some(Realism::Ideal) => "idealised (bundled)".into(),
+        Some(Realism::Latency(1)) => "1 tick of command latency".into(),
+        Some(Realism::Latency(n)) => format!("{n} ticks of command latency"),
+        Some(Realism::EncoderNoise(c)) => format!("encoder noise {c} count RMS"),
+        Some(Realism::RandomTorque {
+            std_nm,
+            bandwidth_hz,
+        }) => format!("random joint torque {std_nm} N m RMS, {bandwidth_hz} Hz"),
+        None => name.to_string(),
+    }
+}
+
+/// How a step (percent change of the RMS) moved from the idealised value, judged
+/// against the paper's step: a step that stays an improvement and comes closer to the
+/// paper's by more than `EPS_PP` percentage points moves "toward" it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum StepMove {
+    Toward,
+    Away,
+    Unchanged,
+    Reversed,
+}
+
+/// Percentage points below which a step counts as unchanged.
+const STEP_EPS_PP: f64 = 2.0;
+
+fn step_move(ideal: f64, now: f64, paper: f64) -> StepMove {
+    if now >= 0.0 {
+        StepMove::Reversed
+    } else if (now - ideal).abs() < STEP_EPS_PP {
+        StepMove::Unchanged
+    } else if (now - paper).abs() < (ideal - paper).abs() {
+        StepMove::Toward
+    } else {
+        StepMove::Away
+    }
+}
+
+fn realism_discussion(s: &mut String, c: &Ctx, prefix: &str) {
+    let st = c.realism;
+    let Some(ideal) = st.conditions.first() else {
+        return;
+    };
+    let (p1, p2) = (
+        st.paper_friction_rms_change_percent,
+        st.paper_proposed_rms_change_percent,
+    );
+    let rate_hz = c
+        .scenarios
+        .iter()
+        .find(|s| s.circle().is_some())
+        .map_or(f64::NAN, |s| s.cfg.scenario.rate_hz);
+    let _ = writeln!(
+        s,
+        "### Rig realism: which idealisations the improvements rest on\n"
+    );
+    let _ = writeln!(
+        s,
+        "Each circle scenario re-run with one idealisation of the simulation removed at a time, on in-memory copies of \
+         the bundled configs (same seed, gains and friction mismatch; nothing re-tuned): {}. Contour-error RMS from the \
+         encoders, um; Δ friction is PI → PI + friction, Δ proposed is PI + friction → PI + friction + proposed, \
+         Δ ESO is PI + friction → PI + friction + ESO (percent, negative = better). Per-run metrics, true-state \
+         contour error and following errors: [`realism_study.json`]({}realism_study.json).\n",
+        st.conditions
+            .iter()
+            .skip(1)
+            .map(|e| format!("`{}`", e.change))
+            .collect::<Vec<_>>()
+            .join("; "),
+        prefix,
+    );
+    let _ = writeln!(
+        s,
+        "| condition | {} | Δ friction | Δ proposed | Δ ESO |\n|---|{}---:|---:|---:|",
+        CIRCLE_SCHEMES
+            .iter()
+            .map(|x| pretty_scheme(x))
+            .collect::<Vec<_>>()
+            .join(" | "),
+        "---:|".repeat(CIRCLE_SCHEMES.len())
+    );
+    let opt_pct = |v: Option<f64>| v.map_or("–".into(), pct);
+    for e in &st.conditions {
+        let cells: Vec<String> = CIRCLE_SCHEMES
+            .iter()
+            .map(|sc| match e.runs.iter().find(|r| r.scheme == *sc) {
+                None => "–".into(),
+                Some(r) if r.status == "completed" => {
+                    r.contour_error_um.map_or("–".into(), |m| sig(m.rms, 3))
+                }
+                Some(r) => match &r.fault {
+                    Some(f) => format!(
+                        "**{}** ({} at t = {} s)",
+                        r.status,
+                        f.kind,
+                        sig(f.tick as f64 / rate_hz, 3)
+                    ),
+                    None => format!("**{}**", r.status),
+                },
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            realism_words(&e.condition),
+            cells.join(" | "),
+            opt_pct(e.friction_rms_change_percent),
+            opt_pct(e.proposed_rms_change_percent),
+            opt_pct(e.eso_rms_change_percent)
+        );
+    }
+    let paper_cells: Vec<String> = CIRCLE_SCHEMES
+        .iter()
+        .map(|sc| {
+            PAPER_TABLE3_UM
+                .iter()
+                .find(|(n, _)| n == sc)
+                .map_or("–".into(), |(_, m)| format!("{}", m.rms))
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "| the paper's rig (Table 3) | {} | {} | {} | – |\n",
+        paper_cells.join(" | "),
+        pct(p1),
+        pct(p2)
+    );
+
+    // Supervisor: trips, or the margin to them.
+    let runs: Vec<(&RealismEntry, &RealismRun)> = st
+        .conditions
+        .iter()
+        .flat_map(|e| e.runs.iter().map(move |r| (e, r)))
+        .collect();
+    let trips: Vec<String> = runs
+        .iter()
+        .filter(|(_, r)| r.status != "completed")
+        .map(|(e, r)| {
+            format!(
+                "{} under {} ({})",
+                pretty_scheme(&r.scheme),
+                realism_words(&e.condition),
+                r.fault
+                    .as_ref()
+                    .map_or(r.status.clone(), |f| f.message.clone())
+            )
+        })
+        .collect();
+    let worst = runs
+        .iter()
+        .flat_map(|(e, r)| {
+            r.max_following_error_rad
+                .iter()
+                .enumerate()
+                .map(move |(j, v)| (*v, j, *e, *r))
+        })
+        .filter(|(v, ..)| v.is_finite())
+        .max_by(|a, b| a.0.total_cmp(&b.0));
+    let sup = c
+        .scenarios
+        .iter()
+        .find(|s| s.circle().is_some())
+        .map(|s| &s.cfg.supervisor);
+    if trips.is_empty() {
+        let _ = write!(s, "No run tripped the supervisor");
+    } else {
+        let _ = write!(
+            s,
+            "**{} run(s) tripped the supervisor**: {}",
+            trips.len(),
+            trips.join("; ")
+        );
+    }
+    if let (Some((v, j, e, r)), Some(sup)) = (worst, sup) {
+        let _ = write!(
+            s,
+            "; the largest following error of any study run is {} mrad ({}, joint {} = the supervisor's axis {}, {}), against the supervisor's \
+             limit of {} mrad at standstill growing to {} mrad at {} rad/s",
+            sig(v * 1e3, 3),
+            pretty_scheme(&r.scheme),
+            j + 1,
+            j,
+            realism_words(&e.condition),
+            sig(sup.following_error_min_rad * 1e3, 3),
+            sig(sup.following_error_max_rad * 1e3, 3),
+            sup.following_error_speed_rad_s
+        );
+    }
+    let saturated: usize = runs.iter().filter(|(_, r)| r.saturated_ticks > 0).count();
+    let _ = writeln!(
+        s,
+        ". {}\n",
+        if saturated == 0 {
+            "No run saturated a torque command.".to_string()
+        } else {
+            format!("{saturated} run(s) saturated the torque command on some ticks.")
+        }
+    );
+
+    // Which conditions move the two steps toward the paper's.
+    let (Some(f0), Some(q0)) = (
+        ideal.friction_rms_change_percent,
+        ideal.proposed_rms_change_percent,
+    ) else {
+        return;
+    };
+    let mut clauses = Vec::new();
+    let mut both = Vec::new();
+    let mut friction_only = Vec::new();
+    let mut proposed_only = Vec::new();
+    let mut neither = Vec::new();
+    for e in st.conditions.iter().skip(1) {
+        let w = realism_words(&e.condition);
+        let (Some(f), Some(q)) = (e.friction_rms_change_percent, e.proposed_rms_change_percent)
+        else {
+            clauses.push(format!(
+                "{w}: a step cannot be computed (a run did not complete)"
+            ));
+            neither.push(w);
+            continue;
+        };
+        let (mf, mq) = (step_move(f0, f, p1), step_move(q0, q, p2));
+        let words = |m: StepMove| match m {
+            StepMove::Toward => "toward the paper's",
+            StepMove::Away => "away from the paper's",
+            StepMove::Unchanged => "about unchanged",
+            StepMove::Reversed => "no longer an improvement",
+        };
+        clauses.push(format!(
+            "{w}: friction {} ({}), proposed {} ({})",
+            pct(f),
+            words(mf),
+            pct(q),
+            words(mq)
+        ));
+        match (mf == StepMove::Toward, mq == StepMove::Toward) {
+            (true, true) => both.push(w),
+            (true, false) => friction_only.push(w),
+            (false, true) => proposed_only.push(w),
+            (false, false) => neither.push(w),
+        }
+    }
+    let list = |v: &[String]| {
+        if v.is_empty() {
+            "none".to_string()
+        } else {
+            v.join(", ")
+        }
+    };
+    let _ = writeln!(
+        s,
+        "Against the idealised steps (friction {}, proposed {}) and the paper's ({}, {}): {}. Moving both steps toward \
+         the paper's: {}; the friction step only: {}; the proposed step only: {}; neither: {}. (\"Toward\" means the step \
+         stays an improvement and comes more than {STEP_EPS_PP} percentage points closer to the paper's; these are \
+         single conditions at one setting each, read from the numbers, not fitted to the paper.) With encoder noise the \
+         encoder-measured contour error also contains the noise itself, as a rig's measurement does.\n",
+        pct(f0),
+        pct(q0),
+        pct(p1),
+        pct(p2),
+        clauses.join("; "),
+        list(&both),
+        list(&friction_only),
+        list(&proposed_only),
+        list(&neither)
     );
 }
 
@@ -2648,6 +3170,68 @@ mod tests {
         assert_eq!(p, Path::new("docs/results.md"));
         assert_eq!(pre, "results/");
         assert!(sibling_report(Path::new(".")).is_none());
+    }
+
+    /// Each realism condition changes exactly the config key it names (the rest of the
+    /// config stays as bundled), the baseline changes nothing, and names are unique.
+    #[test]
+    fn realism_conditions_change_one_key() {
+        let base = paper_scenarios()
+            .unwrap()
+            .into_iter()
+            .find(|s| s.circle().is_some())
+            .unwrap()
+            .cfg;
+        let all = Realism::all();
+        assert_eq!(all[0], Realism::Ideal);
+        let mut names: Vec<String> = all.iter().map(Realism::name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), all.len());
+        for cond in &all {
+            let mut cfg = base.clone();
+            cond.apply(&mut cfg);
+            let mut back = cfg.clone();
+            back.card.transport_delay_ticks = base.card.transport_delay_ticks;
+            back.card.faults = base.card.faults.clone();
+            back.circle = base.circle.clone();
+            assert_eq!(back, base, "{}: changed more than it names", cond.name());
+            match *cond {
+                Realism::Ideal => assert_eq!(cfg, base),
+                Realism::Latency(n) => assert_eq!(cfg.card.transport_delay_ticks, n),
+                Realism::EncoderNoise(c) => {
+                    assert_eq!(cfg.card.faults.encoder_noise_counts, Some(c));
+                    assert_eq!(cfg.circle, base.circle);
+                }
+                Realism::RandomTorque {
+                    std_nm,
+                    bandwidth_hz,
+                } => {
+                    let want = DisturbanceSection::Random {
+                        std_nm,
+                        bandwidth_hz,
+                    };
+                    let ci = cfg.circle.as_ref().unwrap();
+                    assert!(ci.disturbance.iter().all(|d| *d == want));
+                    let mut rest = ci.clone();
+                    rest.disturbance = base.circle.as_ref().unwrap().disturbance.clone();
+                    assert_eq!(Some(rest), base.circle);
+                    assert_eq!(cfg.card, base.card);
+                }
+            }
+        }
+    }
+
+    /// A step moves "toward" the paper's only if it stays an improvement and gets
+    /// closer by more than the tolerance.
+    #[test]
+    fn step_classification() {
+        assert_eq!(step_move(-80.0, -50.0, -28.0), StepMove::Toward);
+        assert_eq!(step_move(-80.0, -79.0, -28.0), StepMove::Unchanged);
+        assert_eq!(step_move(-60.0, -80.0, -28.0), StepMove::Away);
+        assert_eq!(step_move(-60.0, 5.0, -28.0), StepMove::Reversed);
+        // Overshooting past the paper's value is only "toward" if it ends up closer.
+        assert_eq!(step_move(-40.0, -10.0, -28.0), StepMove::Away);
     }
 
     /// Every bundled config is found and ordered motor (by frequency, scheme) then circle.
