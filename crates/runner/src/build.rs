@@ -20,7 +20,9 @@ use servolab_plant::{
 };
 
 use crate::config::*;
-use crate::controller::{ArmCompensation, ArmController, MotorCompensation, MotorController};
+use crate::controller::{
+    ArmCompensation, ArmController, DelayLine, MotorCompensation, MotorController,
+};
 
 /// An error while building, naming the config field.
 #[derive(Debug, Clone, PartialEq)]
@@ -347,9 +349,14 @@ pub fn arm_controller(
             ArmCompensation::Eso([mk(0)?, mk(1)?])
         }
     };
+    let delay = c
+        .observer
+        .as_ref()
+        .map_or(0, |o| o.nominal_input_delay_ticks as usize);
     Ok(ArmController {
         cascade,
         friction,
         comp,
+        nominal_delay: DelayLine::new(delay),
     })
 }

@@ -714,6 +714,11 @@ pub struct ArmObserverSection {
     pub gamma_max: [Vec<f64>; 2],
     /// Initial gains per joint.
     pub gamma_init: [Vec<f64>; 2],
+    /// Known command-path latency, ticks, by which the feedback output is delayed on its
+    /// way into the nominal model (so the nominal arm sees the torque the real one gets).
+    /// Optional; default 0 (the paper's structure). At most 16.
+    #[serde(default)]
+    pub nominal_input_delay_ticks: u32,
     /// Adaptation rate eta (paper: 100).
     pub adaptation_rate: f64,
     /// Backstepping constant c1, 1/s (paper: 0.3).

@@ -156,6 +156,43 @@ pub enum ArmCompensation {
     Eso([Eso; 2]),
 }
 
+/// Most ticks of known command latency the observer's nominal model can be delayed by.
+pub const MAX_NOMINAL_DELAY_TICKS: usize = 16;
+
+/// A fixed-length delay line of joint torques (no allocation): `push(u_k)` returns
+/// `u_{k-d}`, zero before the first `d` pushes (the plant got no torque before start).
+#[derive(Debug, Clone, Copy)]
+pub struct DelayLine {
+    buf: [[f64; AXES]; MAX_NOMINAL_DELAY_TICKS + 1],
+    delay: usize,
+    head: usize,
+}
+
+impl DelayLine {
+    /// A line of `delay_ticks` (clamped to [`MAX_NOMINAL_DELAY_TICKS`]).
+    pub fn new(delay_ticks: usize) -> Self {
+        DelayLine {
+            buf: [[0.0; AXES]; MAX_NOMINAL_DELAY_TICKS + 1],
+            delay: delay_ticks.min(MAX_NOMINAL_DELAY_TICKS),
+            head: 0,
+        }
+    }
+
+    /// Forget the history (all zero).
+    pub fn reset(&mut self) {
+        *self = DelayLine::new(self.delay);
+    }
+
+    /// Store `x` and return the value pushed `delay` ticks ago.
+    pub fn push(&mut self, x: [f64; AXES]) -> [f64; AXES] {
+        let n = self.buf.len();
+        self.buf[self.head] = x;
+        let out = self.buf[(self.head + n - self.delay) % n];
+        self.head = (self.head + 1) % n;
+        out
+    }
+}
+
 /// The industrial cascade per joint, optional LuGre friction feed-forward, and an
 /// optional disturbance compensation.
 #[derive(Debug)]
@@ -166,6 +203,10 @@ pub struct ArmController {
     pub friction: Option<[FrictionCompensator; 2]>,
     /// Compensation.
     pub comp: ArmCompensation,
+    /// Delays the feedback output `u` on its way into the observer's nominal model by the
+    /// command path's known latency, so that the nominal arm is driven by the torque the
+    /// real arm is receiving now (0 ticks: `u_k` drives the nominal over `[k, k+1]`).
+    pub nominal_delay: DelayLine,
 }
 
 impl ServoController for ArmController {
@@ -184,7 +225,10 @@ impl ServoController for ArmController {
         }
         match &mut self.comp {
             ArmCompensation::None => {}
-            ArmCompensation::Proposed(o) => o.reset(meas.pos_rad, [0.0; 2]),
+            ArmCompensation::Proposed(o) => {
+                o.reset(meas.pos_rad, [0.0; 2]);
+                self.nominal_delay.reset();
+            }
             ArmCompensation::Eso(e) => {
                 for (eso, &q) in e.iter_mut().zip(meas.pos_rad.iter()) {
                     eso.reset(q, 0.0);
@@ -224,7 +268,8 @@ impl ServoController for ArmController {
         let comp = match &mut self.comp {
             ArmCompensation::None => [0.0; 2],
             ArmCompensation::Proposed(o) => {
-                let r = o.step(meas.pos_rad, vel, u)?;
+                let u_nominal = self.nominal_delay.push(u);
+                let r = o.step(meas.pos_rad, vel, u_nominal)?;
                 gains = o.gains();
                 r.compensation_nm
             }
@@ -244,5 +289,38 @@ impl ServoController for ArmController {
             gains,
         };
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `push(u_k)` returns `u_{k-d}`: zero for the first `d` ticks (no torque before the
+    /// start), then the input exactly `d` ticks late; `d = 0` passes the input through.
+    #[test]
+    fn delay_line_delays_by_exactly_d_ticks() {
+        for d in [0usize, 1, 2, 5, MAX_NOMINAL_DELAY_TICKS] {
+            let mut line = DelayLine::new(d);
+            for k in 0..40usize {
+                let x = [k as f64 + 1.0, -(k as f64) - 1.0];
+                let y = line.push(x);
+                if k < d {
+                    assert_eq!(y, [0.0, 0.0], "d={d} k={k}");
+                } else {
+                    assert_eq!(y, [(k - d) as f64 + 1.0, -((k - d) as f64) - 1.0]);
+                }
+            }
+            line.reset();
+            assert_eq!(
+                line.push([7.0, 7.0]),
+                if d == 0 { [7.0, 7.0] } else { [0.0; 2] }
+            );
+        }
+        assert_eq!(
+            DelayLine::new(1000).delay,
+            MAX_NOMINAL_DELAY_TICKS,
+            "clamped"
+        );
     }
 }

@@ -227,6 +227,10 @@ pub enum Realism {
     Ideal,
     /// `card.transport_delay_ticks` set to this many ticks.
     Latency(u32),
+    /// The same latency, with the observer told of it
+    /// (`circle.observer.nominal_input_delay_ticks` = the same ticks): an extension of
+    /// the paper's structure, see docs/algorithm.md.
+    LatencyAware(u32),
     /// `card.faults.encoder_noise_counts` set to this standard deviation, counts.
     EncoderNoise(f64),
     /// Both `circle.disturbance` entries set to a band-limited random torque.
@@ -243,6 +247,11 @@ impl Realism {
     pub fn all() -> Vec<Realism> {
         let mut v = vec![Realism::Ideal];
         v.extend(REALISM_LATENCY_TICKS.iter().map(|&n| Realism::Latency(n)));
+        v.extend(
+            REALISM_LATENCY_TICKS
+                .iter()
+                .map(|&n| Realism::LatencyAware(n)),
+        );
         v.push(Realism::EncoderNoise(REALISM_NOISE_COUNTS));
         v.extend(
             REALISM_TORQUE_STD_NM
@@ -260,6 +269,7 @@ impl Realism {
         match *self {
             Realism::Ideal => "ideal".into(),
             Realism::Latency(n) => format!("latency_{n}_ticks"),
+            Realism::LatencyAware(n) => format!("latency_{n}_ticks_aware_nominal"),
             Realism::EncoderNoise(c) => format!("encoder_noise_{}_counts", hz_tag(c)),
             Realism::RandomTorque {
                 std_nm,
@@ -277,6 +287,9 @@ impl Realism {
         match *self {
             Realism::Ideal => "none (bundled configs)".into(),
             Realism::Latency(n) => format!("card.transport_delay_ticks = {n}"),
+            Realism::LatencyAware(n) => format!(
+                "card.transport_delay_ticks = {n}, circle.observer.nominal_input_delay_ticks = {n}"
+            ),
             Realism::EncoderNoise(c) => format!("card.faults.encoder_noise_counts = {c:?}"),
             Realism::RandomTorque {
                 std_nm,
@@ -292,6 +305,12 @@ impl Realism {
         match *self {
             Realism::Ideal => {}
             Realism::Latency(n) => cfg.card.transport_delay_ticks = n,
+            Realism::LatencyAware(n) => {
+                cfg.card.transport_delay_ticks = n;
+                if let Some(o) = cfg.circle.as_mut().and_then(|c| c.observer.as_mut()) {
+                    o.nominal_input_delay_ticks = n;
+                }
+            }
             Realism::EncoderNoise(c) => cfg.card.faults.encoder_noise_counts = Some(c),
             Realism::RandomTorque {
                 std_nm,
@@ -2441,6 +2460,12 @@ fn realism_words(name: &str) -> String {
         Some(Realism::Ideal) => "idealised (bundled)".into(),
         Some(Realism::Latency(1)) => "1 tick of command latency".into(),
         Some(Realism::Latency(n)) => format!("{n} ticks of command latency"),
+        Some(Realism::LatencyAware(1)) => {
+            "1 tick of command latency, latency-aware nominal model".into()
+        }
+        Some(Realism::LatencyAware(n)) => {
+            format!("{n} ticks of command latency, latency-aware nominal model")
+        }
         Some(Realism::EncoderNoise(c)) => format!("encoder noise {c} count RMS"),
         Some(Realism::RandomTorque {
             std_nm,
@@ -3199,6 +3224,14 @@ mod tests {
             match *cond {
                 Realism::Ideal => assert_eq!(cfg, base),
                 Realism::Latency(n) => assert_eq!(cfg.card.transport_delay_ticks, n),
+                Realism::LatencyAware(n) => {
+                    assert_eq!(cfg.card.transport_delay_ticks, n);
+                    let o = cfg.circle.as_ref().and_then(|c| c.observer.as_ref());
+                    assert_eq!(o.map(|o| o.nominal_input_delay_ticks), Some(n));
+                    let mut rest = cfg.circle.clone().unwrap();
+                    rest.observer.as_mut().unwrap().nominal_input_delay_ticks = 0;
+                    assert_eq!(Some(rest), base.circle);
+                }
                 Realism::EncoderNoise(c) => {
                     assert_eq!(cfg.card.faults.encoder_noise_counts, Some(c));
                     assert_eq!(cfg.circle, base.circle);
