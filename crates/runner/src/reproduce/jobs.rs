@@ -1,0 +1,197 @@
+//! Running jobs: one run per job on a small pool of threads, and reading the
+//! recorded series back from `timeseries.csv`.
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use crate::config::Config;
+use crate::run::{self, RunError, RunOptions};
+use crate::summary::Summary;
+
+use super::ReproduceError;
+
+pub(super) const MOTOR_COLUMNS: &[&str] = &[
+    "time_s",
+    "vel_true_rad_s",
+    "vel_err_true_rad_s",
+    "gamma_p",
+    "gamma_i",
+];
+pub(super) const CIRCLE_COLUMNS: &[&str] = &[
+    "time_s",
+    "x_true_m",
+    "y_true_m",
+    "contour_err_meas_um",
+    "contour_err_true_um",
+    "gamma_p1",
+    "gamma_i1",
+    "gamma_d1",
+    "gamma_p2",
+    "gamma_i2",
+    "gamma_d2",
+];
+
+/// One run to execute.
+pub(super) struct Job {
+    /// Run name (folder name, error messages).
+    pub(super) name: String,
+    pub(super) cfg: Config,
+    pub(super) label: String,
+    /// Output folder; `None` runs without files.
+    pub(super) out_dir: Option<PathBuf>,
+    /// Columns to read back from `timeseries.csv` (empty: none).
+    pub(super) columns: &'static [&'static str],
+}
+
+/// What a job returns.
+pub(super) struct Done {
+    pub(super) summary: Summary,
+    /// The requested columns, in the requested order.
+    pub(super) columns: Vec<Vec<f64>>,
+}
+
+pub(super) fn run_job(
+    job: &Job,
+    interrupted: &(dyn Fn() -> bool + Sync),
+) -> Result<Done, ReproduceError> {
+    if interrupted() {
+        return Err(ReproduceError::Interrupted);
+    }
+    let opts = RunOptions {
+        out_dir: job.out_dir.clone().unwrap_or_default(),
+        realtime: false,
+        duration_s: None,
+        seed: None,
+        write_files: job.out_dir.is_some(),
+    };
+    tracing::info!(run = %job.name, "reproduce: running");
+    let r = run::run(&job.cfg, &job.label, &opts, interrupted).map_err(|e| match e {
+        RunError::Output { path, problem } | RunError::SummaryLost { path, problem } => {
+            ReproduceError::Output { path, problem }
+        }
+        RunError::Config(c) => ReproduceError::Config {
+            name: job.name.clone(),
+            source: c,
+        },
+    })?;
+    if r.summary.status == "interrupted" {
+        return Err(ReproduceError::Interrupted);
+    }
+    let columns =
+        match (&job.out_dir, job.columns.is_empty()) {
+            (Some(dir), false) => read_csv_columns(&dir.join("timeseries.csv"), job.columns)
+                .map_err(|problem| ReproduceError::Run {
+                    name: job.name.clone(),
+                    problem,
+                })?,
+            _ => Vec::new(),
+        };
+    Ok(Done {
+        summary: r.summary,
+        columns,
+    })
+}
+
+/// Map `f` over `items` on up to `threads` scoped threads; results in item order.
+pub(super) fn par_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<R>>> = items.iter().map(|_| Mutex::new(None)).collect();
+    let workers = threads.clamp(1, items.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(item) = items.get(i) else { break };
+                    let r = f(item);
+                    *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+                }
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .filter_map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
+        .collect()
+}
+
+/// Read the named columns of a CSV file with a header row (values as `f64`; `NaN`
+/// and `inf` as Rust prints them).
+pub fn read_csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
+    let f =
+        std::fs::File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    let mut lines = std::io::BufReader::with_capacity(1 << 20, f).lines();
+    let header = match lines.next() {
+        Some(Ok(h)) => h,
+        Some(Err(e)) => return Err(format!("cannot read {}: {e}", path.display())),
+        None => return Err(format!("{} is empty", path.display())),
+    };
+    let head: Vec<&str> = header.split(',').collect();
+    let mut idx = Vec::with_capacity(names.len());
+    for n in names {
+        match head.iter().position(|h| h == n) {
+            Some(i) => idx.push(i),
+            None => return Err(format!("{} has no column {n:?}", path.display())),
+        }
+    }
+    let mut out: Vec<Vec<f64>> = names.iter().map(|_| Vec::new()).collect();
+    for (row, line) in lines.enumerate() {
+        let line = line.map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let fields: Vec<&str> = line.split(',').collect();
+        for (k, &i) in idx.iter().enumerate() {
+            let v = fields
+                .get(i)
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .ok_or_else(|| {
+                    format!(
+                        "{} row {}: column {:?} is missing or not a number",
+                        path.display(),
+                        row + 2,
+                        names[k]
+                    )
+                })?;
+            out[k].push(v);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The CSV reader returns the named columns, in the requested order, and names a
+    /// missing column.
+    #[test]
+    fn csv_columns() {
+        let dir = std::env::temp_dir().join(format!("servolab-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("t.csv");
+        std::fs::write(&p, "a,b,c\n1,2,3\n4,NaN,6\n").unwrap();
+        let c = read_csv_columns(&p, &["c", "a"]).unwrap();
+        assert_eq!(c, vec![vec![3.0, 6.0], vec![1.0, 4.0]]);
+        let b = read_csv_columns(&p, &["b"]).unwrap();
+        assert!(b[0][1].is_nan());
+        let e = read_csv_columns(&p, &["z"]).unwrap_err();
+        assert!(e.contains("\"z\""), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Results come back in item order whatever the thread count.
+    #[test]
+    fn par_map_keeps_order() {
+        let items: Vec<u64> = (0..50).collect();
+        for t in [1, 2, 7] {
+            assert_eq!(
+                par_map(&items, t, |x| x * x),
+                items.iter().map(|x| x * x).collect::<Vec<_>>()
+            );
+        }
+    }
+}
