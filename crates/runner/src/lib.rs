@@ -7,7 +7,7 @@
 //!
 //! * [`config`]: the TOML schema, loading with file/field/line errors;
 //!   [`validate`]: range checks and derived quantities (P, sampled-loop margins).
-//! * [`reference`]: velocity set-point and circle trajectories.
+//! * [`reference`](mod@reference): velocity set-point and circle trajectories.
 //! * [`controller`]: the schemes (PI, cascade, + friction, + DOB/ESO/proposed observer).
 //! * [`servo_loop`]: the tick (`wait_tick -> read -> control -> supervise -> write`),
 //!   [`supervisor`]: safety limits, [`pacer`]: wall-clock pacing.
