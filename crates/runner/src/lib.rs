@@ -12,7 +12,10 @@
 //! * [`servo_loop`]: the tick (`wait_tick -> read -> control -> supervise -> write`),
 //!   [`supervisor`]: safety limits, [`pacer`]: wall-clock pacing.
 //! * [`record`], [`summary`], [`output`], [`plot`]: what a run writes.
-//! * [`run`]: one run end to end; [`bundled`]: the configs shipped in the binary.
+//! * [`run`]: one run end to end (with [`build`] and [`faults`] turning a config into
+//!   objects); [`bundled`]: the configs shipped in the binary; [`rt`]: real-time set-up
+//!   for `--realtime`.
+//! * [`reproduce`]: every paper scenario, the studies beyond it, and the report.
 //!
 //! ```no_run
 //! let (cfg, file) = servolab::bundled::default_config();
