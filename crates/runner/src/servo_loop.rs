@@ -321,24 +321,36 @@ where
                 });
             }
         }
-        let tick = match card.wait_tick() {
+        // A card error in this period: a fault latched during `wait_tick` (watchdog,
+        // drive alarm, broken encoder line) or a failed `read`.
+        let card_step = match card.wait_tick() {
+            Ok(t) => card.read(&mut fb).map(|()| t).map_err(|e| (e, Some(t))),
+            Err(e) => Err((e, None)),
+        };
+        let tick = match card_step {
             Ok(t) => t,
-            Err(e) => {
-                // The card latched a fault during this period (watchdog, drive alarm,
-                // broken encoder line). Safe state first, then log what the card still
-                // shows, so the faulting tick has its row like every other trip.
+            Err((e, read_failed_after)) => {
+                // Safe state first, then log the faulting tick's row like every other trip.
                 let _ = card.safe_state();
-                let read_ok = card.read(&mut fb).is_ok();
-                let seq = if read_ok && fb.tick.seq > last_seq {
-                    fb.tick.seq
-                } else {
-                    last_seq + 1
+                let (seq, missed_ticks, fb_ok) = match read_failed_after {
+                    // the read itself failed: no feedback to log, and it is not retried
+                    Some(t) => (t.seq, t.missed_ticks, false),
+                    // wait_tick failed: log what the card still shows
+                    None => {
+                        let read_ok = card.read(&mut fb).is_ok();
+                        let seq = if read_ok && fb.tick.seq > last_seq {
+                            fb.tick.seq
+                        } else {
+                            last_seq + 1
+                        };
+                        let missed = if read_ok { fb.tick.missed_ticks } else { 0 };
+                        (seq, missed, read_ok)
+                    }
                 };
                 let f = card_fault(&e, seq);
-                let fault_fb = read_ok.then_some(&fb);
                 let ctx = FaultRow {
                     seq,
-                    missed_ticks: fault_fb.map_or(0, |f| f.tick.missed_ticks),
+                    missed_ticks,
                     last_out: &last_out,
                 };
                 record_fault_row(
@@ -351,37 +363,13 @@ where
                     &mut counts,
                     &mut meas,
                     motor_pos_ref,
-                    fault_fb,
+                    fb_ok.then_some(&fb),
                     &ctx,
                     outcome,
                 );
                 return LoopEnd::Faulted(f);
             }
         };
-        if let Err(e) = card.read(&mut fb) {
-            let _ = card.safe_state();
-            let f = card_fault(&e, tick.seq);
-            let ctx = FaultRow {
-                seq: tick.seq,
-                missed_ticks: tick.missed_ticks,
-                last_out: &last_out,
-            };
-            record_fault_row(
-                card,
-                recorder,
-                reference,
-                plan,
-                &mut rec,
-                &mut unwrap,
-                &mut counts,
-                &mut meas,
-                motor_pos_ref,
-                None,
-                &ctx,
-                outcome,
-            );
-            return LoopEnd::Faulted(f);
-        }
         last_seq = tick.seq;
         outcome.ticks += 1;
         outcome.missed_ticks += tick.missed_ticks;
