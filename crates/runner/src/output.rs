@@ -36,6 +36,25 @@ fn plot_err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
+/// One plot of `(label, y)` series against time into `dir/name`; records `name`.
+fn time_plot(
+    dir: &Path,
+    files: &mut Vec<String>,
+    name: &str,
+    title: &str,
+    y_label: &str,
+    t_s: &[f64],
+    ys: &[(&str, &[f64])],
+) -> Result<(), String> {
+    let series: Vec<Series> = ys
+        .iter()
+        .map(|&(label, y)| Series { label, x: t_s, y })
+        .collect();
+    line_plot(&dir.join(name), &spec(title, "time (s)", y_label), &series).map_err(plot_err)?;
+    files.push(name.to_string());
+    Ok(())
+}
+
 /// Write the plots of a run; returns the file names written.
 pub fn write_plots(
     dir: &Path,
@@ -45,64 +64,43 @@ pub fn write_plots(
     with_gains: bool,
 ) -> Result<Vec<String>, String> {
     let mut files = Vec::new();
+    let t = &s.t_s;
     match layout {
         Layout::Motor => {
-            line_plot(
-                &dir.join("velocity.svg"),
-                &spec("Motor velocity", "time (s)", "velocity (rad/s)"),
+            time_plot(
+                dir,
+                &mut files,
+                "velocity.svg",
+                "Motor velocity",
+                "velocity (rad/s)",
+                t,
                 &[
-                    Series {
-                        label: "reference",
-                        x: &s.t_s,
-                        y: &s.a,
-                    },
-                    Series {
-                        label: "true",
-                        x: &s.t_s,
-                        y: &s.b,
-                    },
-                    Series {
-                        label: "encoder estimate",
-                        x: &s.t_s,
-                        y: &s.c,
-                    },
+                    ("reference", &s.a),
+                    ("true", &s.b),
+                    ("encoder estimate", &s.c),
                 ],
-            )
-            .map_err(plot_err)?;
-            files.push("velocity.svg".to_string());
-            line_plot(
-                &dir.join("velocity_error.svg"),
-                &spec("Velocity error (true)", "time (s)", "error (rad/s)"),
-                &[Series {
-                    label: "w_ref - w",
-                    x: &s.t_s,
-                    y: &s.f,
-                }],
-            )
-            .map_err(plot_err)?;
-            files.push("velocity_error.svg".to_string());
-            line_plot(
-                &dir.join("compensation.svg"),
-                &spec("Disturbance and compensation", "time (s)", "torque (N m)"),
-                &[
-                    Series {
-                        label: "disturbance d(t)",
-                        x: &s.t_s,
-                        y: &s.d,
-                    },
-                    Series {
-                        label: "compensation c",
-                        x: &s.t_s,
-                        y: &s.e,
-                    },
-                ],
-            )
-            .map_err(plot_err)?;
-            files.push("compensation.svg".to_string());
+            )?;
+            time_plot(
+                dir,
+                &mut files,
+                "velocity_error.svg",
+                "Velocity error (true)",
+                "error (rad/s)",
+                t,
+                &[("w_ref - w", &s.f)],
+            )?;
+            time_plot(
+                dir,
+                &mut files,
+                "compensation.svg",
+                "Disturbance and compensation",
+                "torque (N m)",
+                t,
+                &[("disturbance d(t)", &s.d), ("compensation c", &s.e)],
+            )?;
         }
         Layout::Circle => {
             if let ReferenceSource::Circle(c) = reference {
-                let k = 100.0;
                 path_error_plot(
                     &dir.join("path.svg"),
                     &PlotSpec {
@@ -116,29 +114,20 @@ pub fn write_plots(
                         x: &s.c,
                         y: &s.d,
                     }],
-                    k,
+                    100.0,
                 )
                 .map_err(plot_err)?;
                 files.push("path.svg".to_string());
             }
-            line_plot(
-                &dir.join("contour_error.svg"),
-                &spec("Contour error", "time (s)", "contour error (um)"),
-                &[
-                    Series {
-                        label: "from encoders",
-                        x: &s.t_s,
-                        y: &s.e,
-                    },
-                    Series {
-                        label: "true",
-                        x: &s.t_s,
-                        y: &s.f,
-                    },
-                ],
-            )
-            .map_err(plot_err)?;
-            files.push("contour_error.svg".to_string());
+            time_plot(
+                dir,
+                &mut files,
+                "contour_error.svg",
+                "Contour error",
+                "contour error (um)",
+                t,
+                &[("from encoders", &s.e), ("true", &s.f)],
+            )?;
         }
     }
     if with_gains {
@@ -149,20 +138,16 @@ pub fn write_plots(
             Layout::Motor => 3,
             Layout::Circle => 6,
         };
-        let series: Vec<Series> = (0..n)
-            .map(|i| Series {
-                label: names[i],
-                x: &s.t_s,
-                y: &s.gains[i],
-            })
-            .collect();
-        line_plot(
-            &dir.join("gains.svg"),
-            &spec("Adaptive observer gains", "time (s)", "gain"),
-            &series,
-        )
-        .map_err(plot_err)?;
-        files.push("gains.svg".to_string());
+        let ys: Vec<(&str, &[f64])> = (0..n).map(|i| (names[i], &s.gains[i][..])).collect();
+        time_plot(
+            dir,
+            &mut files,
+            "gains.svg",
+            "Adaptive observer gains",
+            "gain",
+            t,
+            &ys,
+        )?;
     }
     Ok(files)
 }
