@@ -1,7 +1,7 @@
 //! Properties of the two-joint adaptive open-loop observer (`ArmObserver`).
 
 use servolab_control::ControlError;
-use servolab_control::observer::{ArmObserver, ArmObserverConfig, GammaType};
+use servolab_control::observer::{AdaptiveLawConfig, ArmObserver, ArmObserverConfig, GammaType};
 use servolab_plant::{ArmParams, Disturbance, Plant, TwoLinkArm};
 
 const T: f64 = 1e-3;
@@ -85,11 +85,14 @@ fn exact_nominal_plant_keeps_error_zero() {
 fn step_disturbance_error_follows_a_k() {
     let d = [2e-3, -1e-3];
     let cfg = ArmObserverConfig {
-        gamma_type: GammaType::P,
         gamma_init: [[0.0; 3]; 2],
         gamma_min: [[0.0; 3]; 2],
         gamma_max: [[0.0; 3]; 2],
-        adaptive: false,
+        law: AdaptiveLawConfig {
+            gamma_type: GammaType::P,
+            adaptive: false,
+            ..ArmObserverConfig::paper(nominal()).law
+        },
         ..ArmObserverConfig::paper(nominal())
     };
     let q0 = [0.2, 1.2];
@@ -118,7 +121,7 @@ fn step_disturbance_error_follows_a_k() {
         (m[0][0] * d[1] - m[1][0] * d[0]) / det,
     ];
     // Reference: x' = A_k x + [0; b] per joint, fine RK4 (10 sub-steps per tick).
-    let (a21, a22) = (cfg.a_k_lower_row[0], cfg.a_k_lower_row[1]);
+    let (a21, a22) = (cfg.law.a_k_lower_row[0], cfg.law.a_k_lower_row[1]);
     let mut x = [[0.0; 2]; 2];
     let scale = b[0].abs().max(b[1].abs()) / a21.abs();
     let mut peak: f64 = 0.0;
@@ -225,7 +228,10 @@ fn reset_is_bumpless() {
 #[test]
 fn compensation_terms_match_the_definition() {
     let cfg = ArmObserverConfig {
-        adaptive: false,
+        law: AdaptiveLawConfig {
+            adaptive: false,
+            ..ArmObserverConfig::paper(nominal()).law
+        },
         ..ArmObserverConfig::paper(nominal())
     };
     let mut obs = ArmObserver::new(cfg).unwrap();
@@ -270,7 +276,7 @@ fn one_adaptation_step_matches_the_law() {
     for j in 0..2 {
         let big_e = [e[j], T * e[j], ed[j]];
         for i in 0..3 {
-            let want = cfg.gamma_init[j][i] + T * cfg.adaptation_rate * s[j] * big_e[i];
+            let want = cfg.gamma_init[j][i] + T * cfg.law.adaptation_rate * s[j] * big_e[i];
             assert!((g[j][i] - want).abs() < 1e-9, "{g:?}");
         }
     }
@@ -302,21 +308,30 @@ fn validate_names_fields() {
         (bad_init, "gamma_init[1][2]"),
         (
             ArmObserverConfig {
-                adaptation_rate: f64::NAN,
+                law: AdaptiveLawConfig {
+                    adaptation_rate: f64::NAN,
+                    ..base.law
+                },
                 ..base
             },
             "adaptation_rate",
         ),
         (
             ArmObserverConfig {
-                a_k_lower_row: [-0.5, 0.7],
+                law: AdaptiveLawConfig {
+                    a_k_lower_row: [-0.5, 0.7],
+                    ..base.law
+                },
                 ..base
             },
             "a_k_lower_row",
         ),
         (
             ArmObserverConfig {
-                q_lyapunov: [[50.0, 60.0], [60.0, 50.0]],
+                law: AdaptiveLawConfig {
+                    q_lyapunov: [[50.0, 60.0], [60.0, 50.0]],
+                    ..base.law
+                },
                 ..base
             },
             "q_lyapunov",

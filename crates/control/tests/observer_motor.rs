@@ -2,7 +2,7 @@
 
 use servolab_control::ControlError;
 use servolab_control::observer::{
-    AdaptationSign, GammaType, MotorObserver, MotorObserverConfig, MotorOutput,
+    AdaptationSign, AdaptiveLawConfig, GammaType, MotorObserver, MotorObserverConfig, MotorOutput,
 };
 use servolab_plant::{Disturbance, Motor, MotorParams, Plant};
 
@@ -50,10 +50,13 @@ fn paper_config_gives_paper_p() {
 #[test]
 fn exact_nominal_plant_keeps_error_zero() {
     let cfg = MotorObserverConfig {
-        gamma_type: GammaType::Pid,
         gamma_init: [0.5, 0.2, 1e-6],
         gamma_min: [0.1, 0.05, 0.0],
         gamma_max: [1.0, 0.5, 1e-5],
+        law: AdaptiveLawConfig {
+            gamma_type: GammaType::Pid,
+            ..slow_config().law
+        },
         ..slow_config()
     };
     let (j, b, t) = (
@@ -128,11 +131,14 @@ fn step_disturbance_error_follows_a_k() {
     let cfg = MotorObserverConfig {
         period_s: 1e-4,
         nominal_viscous_nm_s_per_rad: 0.0,
-        gamma_type: GammaType::P,
         gamma_init: [0.0; 3],
         gamma_min: [0.0; 3],
         gamma_max: [0.0; 3],
-        adaptive: false,
+        law: AdaptiveLawConfig {
+            gamma_type: GammaType::P,
+            adaptive: false,
+            ..MotorObserverConfig::paper().law
+        },
         ..MotorObserverConfig::paper()
     };
     let j = cfg.nominal_inertia_kg_m2;
@@ -182,7 +188,10 @@ fn step_disturbance_error_follows_a_k() {
 fn step_disturbance_output_error_converges_adaptive() {
     let cfg = MotorObserverConfig {
         gamma_max: [1.0, 50.0, 0.0],
-        adaptation_rate: 1e4,
+        law: AdaptiveLawConfig {
+            adaptation_rate: 1e4,
+            ..slow_config().law
+        },
         ..slow_config()
     };
     let mut plant = Motor::new(
@@ -245,7 +254,10 @@ fn one_adaptation_step_matches_the_law() {
             gamma_init: [1.0, 2.0, 0.0],
             gamma_min: [-1e9, -1e9, 0.0],
             gamma_max: [1e9, 1e9, 0.0],
-            adaptation_sign: sign,
+            law: AdaptiveLawConfig {
+                adaptation_sign: sign,
+                ..MotorObserverConfig::paper().law
+            },
             ..MotorObserverConfig::paper()
         };
         let mut obs = MotorObserver::new(cfg).unwrap();
@@ -253,7 +265,7 @@ fn one_adaptation_step_matches_the_law() {
         let (e, ev) = (1e-3, -0.02);
         obs.step(e, ev, 0.0).unwrap();
         let s = (1.0 * e + 0.3 * ev) / cfg.nominal_inertia_kg_m2;
-        let k = sign.factor() * cfg.adaptation_rate * s * cfg.period_s;
+        let k = sign.factor() * cfg.law.adaptation_rate * s * cfg.period_s;
         let g = obs.gains();
         assert!((g[0] - (1.0 + k * ev)).abs() < 1e-12, "{g:?}");
         assert!((g[1] - (2.0 + k * e)).abs() < 1e-12, "{g:?}");
@@ -268,11 +280,14 @@ fn compensation_terms_match_the_definition() {
     for output in [MotorOutput::Velocity, MotorOutput::Position] {
         let cfg = MotorObserverConfig {
             output,
-            gamma_type: GammaType::Pid,
             gamma_init: [3.0, 4.0, 5.0],
             gamma_min: [0.0; 3],
             gamma_max: [10.0; 3],
-            adaptive: false,
+            law: AdaptiveLawConfig {
+                gamma_type: GammaType::Pid,
+                adaptive: false,
+                ..MotorObserverConfig::paper().law
+            },
             ..MotorObserverConfig::paper()
         };
         let mut obs = MotorObserver::new(cfg).unwrap();
@@ -302,7 +317,10 @@ fn compensation_terms_match_the_definition() {
 fn backstepping_c1_cancels() {
     let mk = |c1| {
         let mut o = MotorObserver::new(MotorObserverConfig {
-            backstepping_c1_per_s: c1,
+            law: AdaptiveLawConfig {
+                backstepping_c1_per_s: c1,
+                ..slow_config().law
+            },
             ..slow_config()
         })
         .unwrap();
@@ -360,7 +378,10 @@ fn reset_is_bumpless() {
 #[test]
 fn fixed_gain_does_not_adapt() {
     let cfg = MotorObserverConfig {
-        adaptive: false,
+        law: AdaptiveLawConfig {
+            adaptive: false,
+            ..slow_config().law
+        },
         ..slow_config()
     };
     let mut obs = MotorObserver::new(cfg).unwrap();
@@ -414,28 +435,40 @@ fn validate_names_fields() {
         ),
         (
             MotorObserverConfig {
-                adaptation_rate: -1.0,
+                law: AdaptiveLawConfig {
+                    adaptation_rate: -1.0,
+                    ..base.law
+                },
                 ..base
             },
             "adaptation_rate",
         ),
         (
             MotorObserverConfig {
-                a_k_lower_row: [2.0, -10.0],
+                law: AdaptiveLawConfig {
+                    a_k_lower_row: [2.0, -10.0],
+                    ..base.law
+                },
                 ..base
             },
             "a_k_lower_row",
         ),
         (
             MotorObserverConfig {
-                q_lyapunov: [[4.0, 0.0], [0.0, -4.0]],
+                law: AdaptiveLawConfig {
+                    q_lyapunov: [[4.0, 0.0], [0.0, -4.0]],
+                    ..base.law
+                },
                 ..base
             },
             "q_lyapunov",
         ),
         (
             MotorObserverConfig {
-                backstepping_c1_per_s: 0.0,
+                law: AdaptiveLawConfig {
+                    backstepping_c1_per_s: 0.0,
+                    ..base.law
+                },
                 ..base
             },
             "backstepping_c1_per_s",
@@ -479,10 +512,13 @@ fn sampled_loop_ratio_numbers() {
 #[test]
 fn extreme_finite_inputs_never_panic_or_leak_non_finite() {
     let cfg = MotorObserverConfig {
-        gamma_type: GammaType::Pid,
         gamma_init: [1.0, 1.0, 1.0],
         gamma_min: [0.0; 3],
         gamma_max: [60.0; 3],
+        law: AdaptiveLawConfig {
+            gamma_type: GammaType::Pid,
+            ..MotorObserverConfig::paper().law
+        },
         ..MotorObserverConfig::paper()
     };
     let vals = [0.0, 1e-300, -1.0, 1e300, f64::MAX, -f64::MAX];

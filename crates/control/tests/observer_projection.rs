@@ -2,8 +2,8 @@
 
 use proptest::prelude::*;
 use servolab_control::observer::{
-    AdaptationSign, ArmObserver, ArmObserverConfig, GammaType, MotorObserver, MotorObserverConfig,
-    MotorOutput, projection_step,
+    AdaptationSign, AdaptiveLawConfig, ArmObserver, ArmObserverConfig, GammaType, MotorObserver,
+    MotorObserverConfig, MotorOutput, projection_step,
 };
 use servolab_plant::ArmParams;
 
@@ -49,13 +49,16 @@ proptest! {
         inputs in proptest::collection::vec((input(), input(), input()), 1..300),
     ) {
         let cfg = MotorObserverConfig {
-            gamma_type: gt,
             gamma_min: boxes.map(|b| b.0),
             gamma_init: boxes.map(|b| b.1),
             gamma_max: boxes.map(|b| b.2),
-            adaptation_rate: eta,
-            adaptation_sign: sg,
             output: if pos_out { MotorOutput::Position } else { MotorOutput::Velocity },
+            law: AdaptiveLawConfig {
+                gamma_type: gt,
+                adaptation_rate: eta,
+                adaptation_sign: sg,
+                ..MotorObserverConfig::paper().law
+            },
             ..MotorObserverConfig::paper()
         };
         let mut obs = MotorObserver::new(cfg).unwrap();
@@ -86,12 +89,15 @@ proptest! {
             (input(), input(), input(), input(), input(), input()), 1..200),
     ) {
         let cfg = ArmObserverConfig {
-            gamma_type: gt,
             gamma_min: [b0.map(|b| b.0), b1.map(|b| b.0)],
             gamma_init: [b0.map(|b| b.1), b1.map(|b| b.1)],
             gamma_max: [b0.map(|b| b.2), b1.map(|b| b.2)],
-            adaptation_rate: eta,
-            adaptation_sign: sg,
+            law: AdaptiveLawConfig {
+                gamma_type: gt,
+                adaptation_rate: eta,
+                adaptation_sign: sg,
+                ..ArmObserverConfig::paper(ArmParams::paper()).law
+            },
             ..ArmObserverConfig::paper(ArmParams::paper())
         };
         let mut obs = ArmObserver::new(cfg).unwrap();
@@ -173,8 +179,11 @@ fn gains_ride_the_bound_when_pushed() {
     ] {
         let cfg = MotorObserverConfig {
             gamma_init: [30.0, 20.0, 0.0],
-            adaptation_sign: sign,
-            robust_term: false,
+            law: AdaptiveLawConfig {
+                adaptation_sign: sign,
+                robust_term: false,
+                ..MotorObserverConfig::paper().law
+            },
             ..MotorObserverConfig::paper()
         };
         let bound = if want_max {

@@ -179,14 +179,17 @@ fn paper_sign_is_worse_and_position_output_loses_to_dob() {
     for f in [10.0, 80.0] {
         let dob = run(Scheme::Dob, f);
         let corrected = run(proposed(|_| {}), f);
-        let paper_sign = run(proposed(|c| c.adaptation_sign = AdaptationSign::Paper), f);
+        let paper_sign = run(
+            proposed(|c| c.law.adaptation_sign = AdaptationSign::Paper),
+            f,
+        );
         let position = run(
             proposed(|c| {
                 c.output = MotorOutput::Position;
             }),
             f,
         );
-        let fixed = run(proposed(|c| c.adaptive = false), f);
+        let fixed = run(proposed(|c| c.law.adaptive = false), f);
         eprintln!(
             "f = {f} Hz: corrected {:.5}, paper sign {:.5} (gains {:?}), fixed at init {:.5}, \
              y = position {:.4} (gains {:?}), DOB {:.4} rad/s RMS",

@@ -11,8 +11,8 @@ use servolab_control::eso::{Eso, EsoConfig};
 use servolab_control::filter::VelocityEstimator;
 use servolab_control::friction::{FrictionCompConfig, FrictionCompMode, FrictionCompensator};
 use servolab_control::observer::{
-    AdaptationSign, ArmObserver, ArmObserverConfig, GammaType, MotorObserver, MotorObserverConfig,
-    MotorOutput,
+    AdaptationSign, AdaptiveLawConfig, ArmObserver, ArmObserverConfig, GammaType, MotorObserver,
+    MotorObserverConfig, MotorOutput,
 };
 use servolab_control::pi::{VelocityPi, VelocityPiConfig};
 use servolab_plant::{
@@ -159,22 +159,47 @@ pub fn gamma3(v: &[f64]) -> [f64; 3] {
     g
 }
 
+#[allow(clippy::too_many_arguments)]
+fn law(
+    gt: GammaTypeSection,
+    adaptive: bool,
+    rate: f64,
+    s: AdaptationSignSection,
+    robust_term: bool,
+    a_k_lower_row: [f64; 2],
+    q_diag: [f64; 2],
+    c1: f64,
+) -> AdaptiveLawConfig {
+    AdaptiveLawConfig {
+        gamma_type: gamma_type(gt),
+        adaptive,
+        adaptation_rate: rate,
+        adaptation_sign: sign(s),
+        robust_term,
+        a_k_lower_row,
+        q_lyapunov: diag(q_diag),
+        backstepping_c1_per_s: c1,
+    }
+}
+
 /// The motor observer config of a section.
 pub fn motor_observer_config(o: &MotorObserverSection, period_s: f64) -> MotorObserverConfig {
     MotorObserverConfig {
         nominal_inertia_kg_m2: o.nominal_inertia_kg_m2,
         nominal_viscous_nm_s_per_rad: o.nominal_viscous_nm_s_per_rad,
-        a_k_lower_row: o.a_k_lower_row,
-        q_lyapunov: diag(o.q_lyapunov_diag),
-        gamma_type: gamma_type(o.gamma_type),
+        law: law(
+            o.gamma_type,
+            o.adaptive,
+            o.adaptation_rate,
+            o.adaptation_sign,
+            o.robust_term,
+            o.a_k_lower_row,
+            o.q_lyapunov_diag,
+            o.backstepping_c1_per_s,
+        ),
         gamma_min: gamma3(&o.gamma_min),
         gamma_max: gamma3(&o.gamma_max),
         gamma_init: gamma3(&o.gamma_init),
-        adaptation_rate: o.adaptation_rate,
-        backstepping_c1_per_s: o.backstepping_c1_per_s,
-        adaptive: o.adaptive,
-        robust_term: o.robust_term,
-        adaptation_sign: sign(o.adaptation_sign),
         output: match o.output {
             ObserverOutputSection::Velocity => MotorOutput::Velocity,
             ObserverOutputSection::Position => MotorOutput::Position,
@@ -191,17 +216,19 @@ pub fn arm_observer_config(
 ) -> ArmObserverConfig {
     ArmObserverConfig {
         nominal,
-        a_k_lower_row: o.a_k_lower_row,
-        q_lyapunov: diag(o.q_lyapunov_diag),
-        gamma_type: gamma_type(o.gamma_type),
+        law: law(
+            o.gamma_type,
+            o.adaptive,
+            o.adaptation_rate,
+            o.adaptation_sign,
+            o.robust_term,
+            o.a_k_lower_row,
+            o.q_lyapunov_diag,
+            o.backstepping_c1_per_s,
+        ),
         gamma_min: [gamma3(&o.gamma_min[0]), gamma3(&o.gamma_min[1])],
         gamma_max: [gamma3(&o.gamma_max[0]), gamma3(&o.gamma_max[1])],
         gamma_init: [gamma3(&o.gamma_init[0]), gamma3(&o.gamma_init[1])],
-        adaptation_rate: o.adaptation_rate,
-        backstepping_c1_per_s: o.backstepping_c1_per_s,
-        adaptive: o.adaptive,
-        robust_term: o.robust_term,
-        adaptation_sign: sign(o.adaptation_sign),
         period_s,
     }
 }

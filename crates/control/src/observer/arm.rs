@@ -11,7 +11,8 @@
 use servolab_plant::ArmParams;
 
 use super::{
-    AdaptationSign, GammaType, check_gain_box, check_scalar, masked, projection_step, solve_p,
+    AdaptationSign, AdaptiveLawConfig, GammaType, check_gain_box, check_scalar, masked,
+    projection_step,
 };
 use crate::ControlError;
 
@@ -24,8 +25,6 @@ pub struct ArmObserverConfig {
     /// The nominal arm `M_r`, `C_r` (joint side, reflected rotor inertia included). Its
     /// friction fields are ignored: the nominal model is the rigid body only.
     pub nominal: ArmParams,
-    /// Which entries of `E_j` are used. Paper: [`GammaType::Pid`].
-    pub gamma_type: GammaType,
     /// Initial (or, with `adaptive = false`, fixed) gains per joint; within the box.
     /// Paper: not given; `paper()` starts at `gamma_min`.
     pub gamma_init: [[f64; 3]; 2],
@@ -33,24 +32,8 @@ pub struct ArmObserverConfig {
     pub gamma_min: [[f64; 3]; 2],
     /// Upper bounds per joint. Paper: `[[60, 30, 50], [50, 20, 40]]`.
     pub gamma_max: [[f64; 3]; 2],
-    /// `true`: adapt (Eqs. 18-19); `false`: fixed gains `gamma_init` (Eq. 4).
-    pub adaptive: bool,
-    /// Adaptation rate `eta` (`>= 0`). Paper: 100.
-    pub adaptation_rate: f64,
-    /// Sign of the adaptive law; [`AdaptationSign::Corrected`] unless reproducing the
-    /// paper's slip.
-    pub adaptation_sign: AdaptationSign,
-    /// Add the robust term `u_rc = -M_r(q) (K1 e + K2 e')` (Eq. 33 read consistently).
-    pub robust_term: bool,
-    /// `[a21, a22]`: the diagonal values of `K1`, `K2` in `A_k = [[0, I], [K1, K2]]`,
-    /// 1/s^2 and 1/s (same for both joints); must make `[[0, 1], [a21, a22]]` Hurwitz.
-    /// Paper: `[-0.5, -0.7]` (`K1 = -0.5 I`, `K2 = -0.7 I`).
-    pub a_k_lower_row: [f64; 2],
-    /// Per-joint `Q` (the 4x4 `Q` is its block form). Paper: `50 I`.
-    pub q_lyapunov: [[f64; 2]; 2],
-    /// Backstepping constant `c1`, 1/s (`> 0`). Paper: 0.3. Cancels out of `u_rc` in the
-    /// consistent reading (see `docs/algorithm.md`).
-    pub backstepping_c1_per_s: f64,
+    /// The adaptive law and robust term (shared with the other observer).
+    pub law: AdaptiveLawConfig,
 }
 
 const GAIN_NAMES: [[(&str, &str, &str); 3]; 2] = [
@@ -76,17 +59,19 @@ impl ArmObserverConfig {
         Self {
             period_s: 1e-3,
             nominal,
-            gamma_type: GammaType::Pid,
             gamma_init: gamma_min,
             gamma_min,
             gamma_max: [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]],
-            adaptive: true,
-            adaptation_rate: 100.0,
-            adaptation_sign: AdaptationSign::Corrected,
-            robust_term: true,
-            a_k_lower_row: [-0.5, -0.7],
-            q_lyapunov: [[50.0, 0.0], [0.0, 50.0]],
-            backstepping_c1_per_s: 0.3,
+            law: AdaptiveLawConfig {
+                gamma_type: GammaType::Pid,
+                adaptive: true,
+                adaptation_rate: 100.0,
+                adaptation_sign: AdaptationSign::Corrected,
+                robust_term: true,
+                a_k_lower_row: [-0.5, -0.7],
+                q_lyapunov: [[50.0, 0.0], [0.0, 50.0]],
+                backstepping_c1_per_s: 0.3,
+            },
         }
     }
 
@@ -106,7 +91,7 @@ impl ArmObserverConfig {
                 field: "nominal",
                 problem: e.to_string(),
             })?;
-        let active = self.gamma_type.active();
+        let active = self.law.gamma_type.active();
         for (j, names) in GAIN_NAMES.iter().enumerate() {
             check_gain_box(
                 active,
@@ -116,9 +101,7 @@ impl ArmObserverConfig {
                 names,
             )?;
         }
-        check_scalar("adaptation_rate", self.adaptation_rate, false)?;
-        check_scalar("backstepping_c1_per_s", self.backstepping_c1_per_s, true)?;
-        solve_p(self.a_k_lower_row, self.q_lyapunov)
+        self.law.validated_p()
     }
 
     /// Smallest effective inertia `1 / (M_r^-1)_jj` of each joint over the elbow angle,
@@ -140,12 +123,12 @@ impl ArmObserverConfig {
     /// velocity error: the `Gamma_d` bound plus `|a22| M_jj` of the robust term (at the
     /// pose where `M_jj` is largest).
     pub fn velocity_gain_nm_s_per_rad(&self) -> [f64; 2] {
-        let d_active = self.gamma_type.active()[2];
+        let d_active = self.law.gamma_type.active()[2];
         let mut out = [0.0; 2];
         for (j, o) in out.iter_mut().enumerate() {
             let gd = if !d_active {
                 0.0
-            } else if self.adaptive {
+            } else if self.law.adaptive {
                 self.gamma_min[j][2]
                     .abs()
                     .max(self.gamma_max[j][2].abs())
@@ -157,8 +140,8 @@ impl ArmObserverConfig {
                 .iter()
                 .map(|&q2| self.nominal.mass_matrix([0.0, q2])[j][j])
                 .fold(0.0_f64, f64::max);
-            let robust = if self.robust_term {
-                self.a_k_lower_row[1].abs() * m_jj_max
+            let robust = if self.law.robust_term {
+                self.law.a_k_lower_row[1].abs() * m_jj_max
             } else {
                 0.0
             };
@@ -222,7 +205,7 @@ impl ArmObserver {
     /// [`ArmObserver::reset`] with the measured state before the first step).
     pub fn new(cfg: ArmObserverConfig) -> Result<Self, ControlError> {
         let p = cfg.validated_p()?;
-        let active = cfg.gamma_type.active();
+        let active = cfg.law.gamma_type.active();
         let mut obs = Self {
             cfg,
             active,
@@ -308,12 +291,12 @@ impl ArmObserver {
         // Z1 = e, alpha1 = -c1 Z1, Z2 = x_e2 - alpha1 (so Z2 + alpha1 = e' and c1 cancels).
         // The minus sign goes with A_k = [[0, I], [K1, K2]] (K negative definite); the
         // paper's printed "+M_r" pairs with the opposite convention of Eq. 34.
-        if cfg.robust_term {
-            let (k1, k2) = (cfg.a_k_lower_row[0], cfg.a_k_lower_row[1]);
+        if cfg.law.robust_term {
+            let (k1, k2) = (cfg.law.a_k_lower_row[0], cfg.law.a_k_lower_row[1]);
             let mut v = [0.0; 2];
             for j in 0..2 {
                 let z1 = e[j];
-                let alpha1 = -cfg.backstepping_c1_per_s * z1;
+                let alpha1 = -cfg.law.backstepping_c1_per_s * z1;
                 let z2 = ed[j] - alpha1;
                 v[j] = k1 * z1 + k2 * (z2 + alpha1);
             }
@@ -339,8 +322,8 @@ impl ArmObserver {
             let g = s0.gamma[j];
             out.u_hat_d_nm[j] = g[0] * big_e[0] + g[1] * big_e[1] + g[2] * big_e[2];
             out.compensation_nm[j] = out.u_hat_d_nm[j] + out.u_rc_nm[j];
-            if cfg.adaptive {
-                let k = cfg.adaptation_sign.factor() * cfg.adaptation_rate * s[j];
+            if cfg.law.adaptive {
+                let k = cfg.law.adaptation_sign.factor() * cfg.law.adaptation_rate * s[j];
                 for i in 0..3 {
                     if self.active[i] {
                         next.gamma[j][i] = projection_step(

@@ -115,6 +115,51 @@ pub fn projection_step(
         .min(gamma_max)
 }
 
+/// The adaptive law and backstepping robust term, shared by [`MotorObserver`] and
+/// [`ArmObserver`]: one per-axis target error dynamics `A_k`, one `Q` (hence one `P`),
+/// one adaptation rate, sign and structure for every axis. The gain boxes are per axis
+/// and live in each observer's config.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveLawConfig {
+    /// Which entries of `E` are used. Paper: [`GammaType::Pi`] (motor),
+    /// [`GammaType::Pid`] (arm).
+    pub gamma_type: GammaType,
+    /// `true`: adapt the gains (Eqs. 18-19); `false`: the fixed-gain observer of Eq. 4
+    /// with `Gamma = gamma_init`.
+    pub adaptive: bool,
+    /// Adaptation rate `eta` (`>= 0`), in units that make `eta (B_r^T P x_e) E_i` a gain
+    /// rate of entry `i`. Paper: 10 (motor), 100 (arm).
+    pub adaptation_rate: f64,
+    /// Sign of the adaptive law; [`AdaptationSign::Corrected`] unless reproducing the
+    /// paper's slip.
+    pub adaptation_sign: AdaptationSign,
+    /// Add the backstepping robust term `u_rc` (Eq. 34 for the motor, 33 for the arm,
+    /// read with `Z2 = x_e2 - alpha1`).
+    pub robust_term: bool,
+    /// Lower row `[a21, a22]` of the per-axis target error dynamics
+    /// `A_k = [[0, 1], [a21, a22]]` (for the arm, the diagonals of `K1`, `K2`), 1/s^2
+    /// and 1/s; must make `A_k` Hurwitz. Paper: `[-2, -10]` (motor), `[-0.5, -0.7]` (arm).
+    pub a_k_lower_row: [f64; 2],
+    /// Per-axis `Q` of `A_k^T P + P A_k = -Q` (symmetric positive definite). Paper:
+    /// `diag(4, 4)` (motor), `50 I` (arm).
+    pub q_lyapunov: [[f64; 2]; 2],
+    /// Backstepping constant `c1`, 1/s (`> 0`). Paper: 10 (motor), 0.3 (arm). With the
+    /// consistent reading `Z2 = x_e2 - alpha1`, `alpha1 = -c1 Z1`, it cancels out of
+    /// `u_rc` (kept so the code follows the paper term by term; see `docs/algorithm.md`).
+    pub backstepping_c1_per_s: f64,
+}
+
+impl AdaptiveLawConfig {
+    /// Check the law's fields and solve for the per-axis Lyapunov matrix `P`; the error
+    /// names the offending field. The one place the observers' `P` is computed.
+    pub fn validated_p(&self) -> Result<[[f64; 2]; 2], ControlError> {
+        check_scalar("adaptation_rate", self.adaptation_rate, false)?;
+        check_scalar("backstepping_c1_per_s", self.backstepping_c1_per_s, true)?;
+        solve_p(self.a_k_lower_row, self.q_lyapunov)
+    }
+}
+
 /// The lower row `[a21, a22]` of the per-axis `A_k = [[0, 1], [a21, a22]]` as a matrix.
 pub(crate) fn a_k_matrix(lower_row: [f64; 2]) -> [[f64; 2]; 2] {
     [[0.0, 1.0], lower_row]

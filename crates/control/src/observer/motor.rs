@@ -3,7 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::{
-    AdaptationSign, GammaType, check_gain_box, check_scalar, masked, projection_step, solve_p,
+    AdaptationSign, AdaptiveLawConfig, GammaType, check_gain_box, check_scalar, masked,
+    projection_step,
 };
 use crate::ControlError;
 
@@ -38,8 +39,6 @@ pub struct MotorObserverConfig {
     pub nominal_viscous_nm_s_per_rad: f64,
     /// The output `y` the error vector is built from. Paper: [`MotorOutput::Velocity`].
     pub output: MotorOutput,
-    /// Which entries of `E` are used. Paper: [`GammaType::Pi`].
-    pub gamma_type: GammaType,
     /// Initial gains `[Gamma_p, Gamma_i, Gamma_d]` (also the fixed gains when
     /// `adaptive` is false). Units follow `E`: with `y = w`, N m s/rad, N m/rad,
     /// N m s^2/rad; with `y = theta`, N m/rad, N m/(rad s), N m s/rad. Must lie in
@@ -50,27 +49,8 @@ pub struct MotorObserverConfig {
     pub gamma_min: [f64; 3],
     /// Upper bounds of the projection box (active entries). Paper: `[60, 40, -]`.
     pub gamma_max: [f64; 3],
-    /// `true`: adapt the gains (Eqs. 18-19); `false`: the fixed-gain observer of Eq. 4
-    /// with `Gamma = gamma_init`.
-    pub adaptive: bool,
-    /// Adaptation rate `eta` (`>= 0`), in units that make `eta (B_r^T P x_e) E_i` a gain
-    /// rate of entry `i`. Paper: 10.
-    pub adaptation_rate: f64,
-    /// Sign of the adaptive law; [`AdaptationSign::Corrected`] unless reproducing the
-    /// paper's slip.
-    pub adaptation_sign: AdaptationSign,
-    /// Add the backstepping robust term `u_rc = J_n (k1 e + k2 e')` (Eq. 34, read with
-    /// `Z2 = x_e2 - alpha1`).
-    pub robust_term: bool,
-    /// Lower row `[a21, a22]` of the target error dynamics `A_k = [[0, 1], [a21, a22]]`,
-    /// 1/s^2 and 1/s; must make `A_k` Hurwitz. Paper: `[-2, -10]` (`k1 = 2`, `k2 = 10`).
-    pub a_k_lower_row: [f64; 2],
-    /// `Q` of `A_k^T P + P A_k = -Q` (symmetric positive definite). Paper: `diag(4, 4)`.
-    pub q_lyapunov: [[f64; 2]; 2],
-    /// Backstepping constant `c1`, 1/s (`> 0`). Paper: 10. With the consistent reading
-    /// `Z2 = x_e2 - alpha1`, `alpha1 = -c1 Z1`, it cancels out of `u_rc` (kept so the code
-    /// follows Eq. 34 term by term; see `docs/algorithm.md`).
-    pub backstepping_c1_per_s: f64,
+    /// The adaptive law and robust term (shared with the other observer).
+    pub law: AdaptiveLawConfig,
 }
 
 impl MotorObserverConfig {
@@ -84,17 +64,19 @@ impl MotorObserverConfig {
             nominal_inertia_kg_m2: 2.747e-4,
             nominal_viscous_nm_s_per_rad: 2.7312e-4,
             output: MotorOutput::Velocity,
-            gamma_type: GammaType::Pi,
             gamma_init: [10.0, 5.0, 0.0],
             gamma_min: [10.0, 5.0, 0.0],
             gamma_max: [60.0, 40.0, 0.0],
-            adaptive: true,
-            adaptation_rate: 10.0,
-            adaptation_sign: AdaptationSign::Corrected,
-            robust_term: true,
-            a_k_lower_row: [-2.0, -10.0],
-            q_lyapunov: [[4.0, 0.0], [0.0, 4.0]],
-            backstepping_c1_per_s: 10.0,
+            law: AdaptiveLawConfig {
+                gamma_type: GammaType::Pi,
+                adaptive: true,
+                adaptation_rate: 10.0,
+                adaptation_sign: AdaptationSign::Corrected,
+                robust_term: true,
+                a_k_lower_row: [-2.0, -10.0],
+                q_lyapunov: [[4.0, 0.0], [0.0, 4.0]],
+                backstepping_c1_per_s: 10.0,
+            },
         }
     }
 
@@ -115,7 +97,7 @@ impl MotorObserverConfig {
             false,
         )?;
         check_gain_box(
-            self.gamma_type.active(),
+            self.law.gamma_type.active(),
             self.gamma_min,
             self.gamma_init,
             self.gamma_max,
@@ -125,9 +107,7 @@ impl MotorObserverConfig {
                 ("gamma_min[2]", "gamma_init[2]", "gamma_max[2]"),
             ],
         )?;
-        check_scalar("adaptation_rate", self.adaptation_rate, false)?;
-        check_scalar("backstepping_c1_per_s", self.backstepping_c1_per_s, true)?;
-        solve_p(self.a_k_lower_row, self.q_lyapunov)
+        self.law.validated_p()
     }
 
     /// The largest gain, N m s/rad, the observer can put on the velocity error at the
@@ -135,11 +115,11 @@ impl MotorObserverConfig {
     /// `Gamma_d` for `y = theta`), `2 Gamma_d / T` for the differenced velocity error
     /// (`y = w` with PID), and `J_n k2` of the robust term.
     pub fn velocity_gain_nm_s_per_rad(&self) -> f64 {
-        let active = self.gamma_type.active();
+        let active = self.law.gamma_type.active();
         let bound = |i: usize| {
             if active[i] {
                 let init = self.gamma_init[i].abs();
-                if self.adaptive {
+                if self.law.adaptive {
                     init.max(self.gamma_min[i].abs())
                         .max(self.gamma_max[i].abs())
                 } else {
@@ -153,8 +133,8 @@ impl MotorObserverConfig {
             MotorOutput::Velocity => bound(0) + 2.0 * bound(2) / self.period_s,
             MotorOutput::Position => bound(2),
         };
-        let robust = if self.robust_term {
-            (self.nominal_inertia_kg_m2 * self.a_k_lower_row[1]).abs()
+        let robust = if self.law.robust_term {
+            (self.nominal_inertia_kg_m2 * self.law.a_k_lower_row[1]).abs()
         } else {
             0.0
         };
@@ -258,7 +238,7 @@ impl MotorObserver {
     /// [`MotorObserver::reset`] with the measured state before the first step).
     pub fn new(cfg: MotorObserverConfig) -> Result<Self, ControlError> {
         let p = cfg.validated_p()?;
-        let active = cfg.gamma_type.active();
+        let active = cfg.law.gamma_type.active();
         let j = cfg.nominal_inertia_kg_m2;
         let mut obs = Self {
             cfg,
@@ -341,11 +321,11 @@ impl MotorObserver {
 
         // Robust term, Eq. 34 read with Z2 = x_e2 - alpha1: u_rc = J_n [k1 Z1 + k2 (Z2 + alpha1)]
         // with k1 = -a21, k2 = -a22. Z2 + alpha1 = x_e2, so c1 cancels.
-        let u_rc = if cfg.robust_term {
+        let u_rc = if cfg.law.robust_term {
             let z1 = e;
-            let alpha1 = -cfg.backstepping_c1_per_s * z1;
+            let alpha1 = -cfg.law.backstepping_c1_per_s * z1;
             let z2 = ev - alpha1;
-            let (k1, k2) = (-cfg.a_k_lower_row[0], -cfg.a_k_lower_row[1]);
+            let (k1, k2) = (-cfg.law.a_k_lower_row[0], -cfg.law.a_k_lower_row[1]);
             cfg.nominal_inertia_kg_m2 * (k1 * z1 + k2 * (z2 + alpha1))
         } else {
             0.0
@@ -353,9 +333,9 @@ impl MotorObserver {
 
         // Adaptive law Gamma' = sign eta (B_r^T P x_e) E, B_r = [0; 1/J_n], then the
         // discrete projection.
-        if cfg.adaptive {
+        if cfg.law.adaptive {
             let s = self.s_coef[0] * e + self.s_coef[1] * ev;
-            let k = cfg.adaptation_sign.factor() * cfg.adaptation_rate * s;
+            let k = cfg.law.adaptation_sign.factor() * cfg.law.adaptation_rate * s;
             for i in 0..3 {
                 if self.active[i] {
                     next.gamma[i] =
