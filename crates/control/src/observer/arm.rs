@@ -8,7 +8,7 @@
 //! so `B_r^T P x_e = M_r(q)^-1 (p12 e + p22 e')` with `B_r = [0; M_r(q)^-1]` evaluated at
 //! the MEASURED `q` (the nominal model's inertia where the plant actually is).
 
-use servolab_plant::ArmParams;
+use servolab_plant::{ArmParams, rk4_step};
 
 use super::{
     AdaptationSign, AdaptiveLawConfig, GammaType, check_gain_box, check_scalar, masked,
@@ -381,7 +381,9 @@ impl ArmObserver {
     }
 }
 
-/// One RK4 step of `q' = qd`, `qd' = M^-1 (u - C qd)` with `u` held.
+/// One step of the plant crate's RK4 ([`servolab_plant::rk4_step`]) on the state
+/// `[q1, q2, q1', q2']` of `q'' = M^-1 (u - C q')` with `u` held: the nominal arm is
+/// integrated by the same integrator as the true one.
 fn rk4_arm(
     arm: &ArmParams,
     q: [f64; 2],
@@ -389,19 +391,10 @@ fn rk4_arm(
     u: [f64; 2],
     h: f64,
 ) -> ([f64; 2], [f64; 2]) {
-    let add = |x: [f64; 2], k: [f64; 2], c: f64| [x[0] + c * k[0], x[1] + c * k[1]];
-    let a1 = arm.forward_dynamics(q, qd, u);
-    let (q2, v2) = (add(q, qd, h / 2.0), add(qd, a1, h / 2.0));
-    let a2 = arm.forward_dynamics(q2, v2, u);
-    let (q3, v3) = (add(q, v2, h / 2.0), add(qd, a2, h / 2.0));
-    let a3 = arm.forward_dynamics(q3, v3, u);
-    let (q4, v4) = (add(q, v3, h), add(qd, a3, h));
-    let a4 = arm.forward_dynamics(q4, v4, u);
-    let mut q_next = q;
-    let mut qd_next = qd;
-    for i in 0..2 {
-        q_next[i] = q[i] + h / 6.0 * (qd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]);
-        qd_next[i] = qd[i] + h / 6.0 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]);
-    }
-    (q_next, qd_next)
+    let f = |_t: f64, x: &[f64; 4]| {
+        let a = arm.forward_dynamics([x[0], x[1]], [x[2], x[3]], u);
+        [x[2], x[3], a[0], a[1]]
+    };
+    let x = rk4_step(f, 0.0, &[q[0], q[1], qd[0], qd[1]], h);
+    ([x[0], x[1]], [x[2], x[3]])
 }
