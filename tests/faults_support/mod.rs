@@ -197,7 +197,7 @@ pub struct CircleRig {
     /// The simulated card with the arm inside.
     pub card: SimCard<TwoLinkArm>,
     /// The controller.
-    pub controller: servolab::controller::ArmController,
+    pub controller: servolab::controller::Scheme,
     /// The circle.
     pub reference: ReferenceSource,
     /// The supervisor.

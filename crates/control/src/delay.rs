@@ -70,6 +70,10 @@ mod tests {
                 if d == 0 { [7.0, 7.0] } else { [0.0; 2] }
             );
         }
-        assert_eq!(DelayLine::new(1000).delay_ticks(), MAX_DELAY_TICKS, "clamped");
+        assert_eq!(
+            DelayLine::new(1000).delay_ticks(),
+            MAX_DELAY_TICKS,
+            "clamped"
+        );
     }
 }

@@ -64,6 +64,7 @@ const TWO_PI: f64 = 2.0 * core::f64::consts::PI;
 
 /// Order of the DOB's low-pass `Q(s)` (unity DC gain).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum QOrder {
     /// `w_q / (s + w_q)` (the paper's filter; its order is not stated there).
@@ -75,6 +76,7 @@ pub enum QOrder {
 
 /// Configuration of a [`Dob`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct DobConfig {
     /// Nominal inertia `J_n` (the paper's `J_DOB` = 2e-4), kg m^2 (> 0).

@@ -51,6 +51,7 @@ use crate::filter::positive;
 
 /// Which velocity drives the friction model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum FrictionCompMode {
     /// LuGre driven by the desired (reference) velocity.
@@ -63,6 +64,7 @@ pub enum FrictionCompMode {
 
 /// Configuration of a [`FrictionCompensator`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct FrictionCompConfig {
     /// Identified LuGre parameters on the motor shaft (motor rad, motor N m), e.g.

@@ -13,6 +13,7 @@
 #![deny(missing_docs)]
 
 pub mod cascade;
+pub mod delay;
 pub mod dob;
 pub mod error;
 pub mod eso;
@@ -21,5 +22,8 @@ pub mod friction;
 pub mod lyapunov;
 pub mod observer;
 pub mod pi;
+pub mod scheme;
+pub mod servo;
 
 pub use error::ControlError;
+pub use servo::{AXES, ControlOutput, Measurement, ServoController, Setpoint};

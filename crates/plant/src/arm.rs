@@ -53,6 +53,7 @@ use crate::rk4::rk4_step_with_k1;
 
 /// Geometry and mass of one link.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct LinkParams {
     /// Joint-to-joint (or joint-to-tool) length, m. `> 0`.
@@ -97,6 +98,7 @@ impl LinkParams {
 
 /// The drive of one joint: motor rotor and transmission (and the motor-side friction).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct DriveParams {
     /// Gear ratio `N`, motor rad per joint rad. `> 0` (1 = direct drive).
@@ -146,6 +148,7 @@ impl DriveParams {
 
 /// Which of the two inverse-kinematics solutions to take.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Elbow {
     /// `q2 <= 0`: reaching along +x, the elbow lies above the base-tool line.
@@ -184,6 +187,7 @@ pub enum KinematicsError {
 
 /// Parameters of the whole arm.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct ArmParams {
     /// Links 1 (base) and 2 (tool).

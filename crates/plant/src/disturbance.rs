@@ -23,6 +23,7 @@ pub const MAX_DISTURBANCE_TERMS: usize = 4;
 
 /// One elementary disturbance term (the building block of [`Disturbance::Sum`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum DisturbanceTerm {
     /// No torque.
@@ -57,6 +58,7 @@ pub enum DisturbanceTerm {
 
 /// External torque acting at a joint, N m. Configuration only; see [`DisturbanceSource`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Disturbance {
     /// No torque.
@@ -92,6 +94,7 @@ pub enum Disturbance {
     Sum {
         /// The terms.
         #[serde(with = "terms_serde")]
+        #[cfg_attr(feature = "schema", schemars(with = "Vec<DisturbanceTerm>"))]
         terms: [DisturbanceTerm; MAX_DISTURBANCE_TERMS],
     },
 }

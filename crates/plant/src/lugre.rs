@@ -38,6 +38,7 @@ use crate::error::{PlantError, check_non_negative, check_positive};
 
 /// Shape of the Stribeck curve `s(v)` between stiction `Fs` (at rest) and Coulomb `Fc`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Stribeck {
     /// The paper's form `s(v) = Fc + (Fs - Fc) exp(-alpha |v|)`.
@@ -55,6 +56,7 @@ pub enum Stribeck {
 /// LuGre parameters for one friction surface (Table 2 of the paper gives them per joint
 /// drive, in motor-shaft units).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct LuGreParams {
     /// Bristle stiffness `sigma0`, N m/rad. `> 0`.

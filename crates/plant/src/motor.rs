@@ -15,6 +15,7 @@ use crate::rk4::rk4_step_with_k1;
 
 /// Motor parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct MotorParams {
     /// Rotor + load inertia `J`, kg m^2. `> 0`. Paper: 3.2964e-4.

@@ -4,25 +4,21 @@
 //! errors here (from the constructors of the plant and control crates) are mapped to
 //! config errors naming the field, as a second line of defence.
 
-use servolab_control::ControlError;
-use servolab_control::cascade::{Cascade, CascadeConfig};
-use servolab_control::dob::{Dob, DobConfig, QOrder};
-use servolab_control::eso::{Eso, EsoConfig};
-use servolab_control::filter::VelocityEstimator;
-use servolab_control::friction::{FrictionCompConfig, FrictionCompMode, FrictionCompensator};
+use servolab_control::dob::QOrder;
+use servolab_control::friction::FrictionCompMode;
 use servolab_control::observer::{
-    AdaptationSign, AdaptiveLawConfig, ArmObserver, ArmObserverConfig, GammaType, MotorObserver,
-    MotorObserverConfig, MotorOutput,
+    AdaptationSign, AdaptiveLawConfig, ArmObserverConfig, GammaType, MotorObserverConfig,
+    MotorOutput,
 };
-use servolab_control::pi::{VelocityPi, VelocityPiConfig};
+use servolab_control::scheme::{
+    BuildContext, CascadeSpec, CompensatorSpec, DobSpec, EsoSpec, FeedbackSpec, FrictionSpec,
+    ObserverSpec, RigModel, Scheme, SchemeSpec, SpecError, VelocityPiSpec,
+};
 use servolab_plant::{
     ArmParams, Disturbance, DriveParams, Elbow, LinkParams, LuGreParams, MotorParams, Stribeck,
 };
 
 use crate::config::*;
-use crate::controller::{
-    ArmCompensation, ArmController, DelayLine, MotorCompensation, MotorController,
-};
 
 /// An error while building, naming the config field.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,16 +27,6 @@ pub struct BuildError {
     pub field: String,
     /// Problem.
     pub problem: String,
-}
-
-fn ctl(prefix: &str) -> impl Fn(ControlError) -> BuildError + '_ {
-    move |e| BuildError {
-        field: match &e {
-            ControlError::InvalidParameter { field, .. } => format!("{prefix}.{field}"),
-            _ => prefix.to_string(),
-        },
-        problem: e.to_string(),
-    }
 }
 
 /// LuGre parameters of a config section (paper's exponential Stribeck curve).
@@ -233,66 +219,100 @@ pub fn arm_observer_config(
     }
 }
 
-/// The motor controller of an experiment.
+fn spec_errors(prefix: impl Fn(&str) -> String, errors: Vec<SpecError>) -> BuildError {
+    // The first error (the old shape reported one); the config path keeps the section
+    // names of this config format.
+    let e = errors
+        .into_iter()
+        .next()
+        .unwrap_or_else(|| SpecError::new("", "invalid"));
+    let (head, rest) = e.field.split_once('.').unwrap_or((e.field.as_str(), ""));
+    let base = prefix(head);
+    let field = if rest.is_empty() {
+        base
+    } else {
+        format!("{base}.{}", rest.strip_prefix("law.").unwrap_or(rest))
+    };
+    BuildError {
+        field,
+        problem: e.problem,
+    }
+}
+
+/// The motor controller of an experiment: velocity PI plus the scheme's compensator.
 pub fn motor_controller(
     m: &MotorExperiment,
     torque_limit_nm: f64,
     period_s: f64,
-) -> Result<MotorController, BuildError> {
-    let estimator = VelocityEstimator::new(m.pi.velocity_filter_hz, period_s)
-        .map_err(ctl("motor.pi.velocity_filter_hz"))?;
-    let pi = VelocityPi::new(VelocityPiConfig {
-        kp_nm_s_per_rad: m.pi.kp_nm_s_per_rad,
-        ki_nm_per_rad: m.pi.ki_nm_per_rad,
-        torque_limit_nm,
-        period_s,
-    })
-    .map_err(ctl("motor.pi"))?;
+) -> Result<Scheme, BuildError> {
     let missing = |s: &str| BuildError {
         field: format!("motor.{s}"),
         problem: format!("scheme `{}` needs a [motor.{s}] section", m.scheme.as_str()),
     };
-    let comp = match m.scheme {
-        MotorScheme::Pi => MotorCompensation::None,
+    let compensator = match m.scheme {
+        MotorScheme::Pi => None,
         MotorScheme::PiDob => {
             let d = m.dob.as_ref().ok_or_else(|| missing("dob"))?;
-            MotorCompensation::Dob(
-                Dob::new(DobConfig {
-                    nominal_inertia_kg_m2: d.nominal_inertia_kg_m2,
-                    nominal_viscous_nm_s_per_rad: d.nominal_viscous_nm_s_per_rad,
-                    bandwidth_hz: d.bandwidth_hz,
-                    order: match d.order {
-                        QOrderSection::First => QOrder::First,
-                        QOrderSection::Second => QOrder::Second,
-                    },
-                    period_s,
-                })
-                .map_err(ctl("motor.dob"))?,
-            )
+            Some(CompensatorSpec::Dob(DobSpec {
+                nominal_inertia_kg_m2: vec![d.nominal_inertia_kg_m2],
+                nominal_viscous_nm_s_per_rad: vec![d.nominal_viscous_nm_s_per_rad],
+                bandwidth_hz: d.bandwidth_hz,
+                order: match d.order {
+                    QOrderSection::First => QOrder::First,
+                    QOrderSection::Second => QOrder::Second,
+                },
+            }))
         }
         MotorScheme::PiEso => {
             let e = m.eso.as_ref().ok_or_else(|| missing("eso"))?;
-            MotorCompensation::Eso(
-                Eso::new(EsoConfig {
-                    b0_per_kg_m2: 1.0 / e.nominal_inertia_kg_m2,
-                    observer_bandwidth_hz: e.observer_bandwidth_hz,
-                    period_s,
-                })
-                .map_err(ctl("motor.eso"))?,
-            )
+            Some(CompensatorSpec::Eso(EsoSpec {
+                observer_bandwidth_hz: e.observer_bandwidth_hz,
+                nominal_inertia_kg_m2: Some(vec![e.nominal_inertia_kg_m2]),
+            }))
         }
         MotorScheme::PiProposed => {
             let o = m.observer.as_ref().ok_or_else(|| missing("observer"))?;
-            MotorCompensation::Proposed(
-                MotorObserver::new(motor_observer_config(o, period_s))
-                    .map_err(ctl("motor.observer"))?,
-            )
+            let c = motor_observer_config(o, period_s);
+            Some(CompensatorSpec::Observer(ObserverSpec {
+                gamma_min: vec![o.gamma_min.clone()],
+                gamma_max: vec![o.gamma_max.clone()],
+                gamma_init: vec![o.gamma_init.clone()],
+                nominal_input_delay_ticks: 0,
+                nominal_inertia_kg_m2: Some(c.nominal_inertia_kg_m2),
+                nominal_viscous_nm_s_per_rad: Some(c.nominal_viscous_nm_s_per_rad),
+                output: Some(c.output),
+                law: c.law,
+            }))
         }
     };
-    Ok(MotorController {
-        estimator,
-        pi,
-        comp,
+    let spec = SchemeSpec {
+        feedback: FeedbackSpec::VelocityPi(VelocityPiSpec {
+            kp_nm_s_per_rad: m.pi.kp_nm_s_per_rad,
+            ki_nm_per_rad: m.pi.ki_nm_per_rad,
+            velocity_filter_hz: m.pi.velocity_filter_hz,
+        }),
+        friction: None,
+        compensator,
+    };
+    let ctx = BuildContext {
+        axes: 1,
+        period_s,
+        torque_limit_nm: [torque_limit_nm, 0.0],
+        rig: RigModel::Motor,
+    };
+    let section = match m.scheme {
+        MotorScheme::PiDob => "dob",
+        MotorScheme::PiEso => "eso",
+        _ => "observer",
+    };
+    spec.build(&ctx).map_err(|e| {
+        spec_errors(
+            |head| match head {
+                "feedback" => "motor.pi".to_string(),
+                _ => format!("motor.{section}"),
+            },
+            e,
+        )
     })
 }
 
@@ -303,29 +323,15 @@ pub fn tuning_inertia(nominal: &ArmParams, q_start_rad: [f64; 2]) -> [f64; 2] {
     [m[0][0], m[1][1]]
 }
 
-/// The arm controller of an experiment.
+/// The arm controller of an experiment: the cascade, the friction compensation and the
+/// scheme's compensator.
 pub fn arm_controller(
     c: &CircleExperiment,
     q_start_rad: [f64; 2],
     torque_limit_nm: [f64; 2],
     period_s: f64,
-) -> Result<ArmController, BuildError> {
+) -> Result<Scheme, BuildError> {
     let nominal = nominal_arm(&c.arm);
-    let inertia = tuning_inertia(&nominal, q_start_rad);
-    let mk_cascade = |j: usize| {
-        let mut cfg = CascadeConfig::from_bandwidths(
-            inertia[j],
-            c.cascade.position_bandwidth_hz[j],
-            c.cascade.velocity_bandwidth_hz[j],
-            c.cascade.velocity_filter_hz,
-            torque_limit_nm[j],
-            period_s,
-        );
-        cfg.ki_pos_per_s2 = c.cascade.ki_pos_per_s2[j];
-        cfg.velocity_limit_rad_s = c.cascade.velocity_limit_rad_s[j];
-        Cascade::new(cfg).map_err(ctl("circle.cascade"))
-    };
-    let cascade = [mk_cascade(0)?, mk_cascade(1)?];
     let missing = |s: &str| BuildError {
         field: format!("circle.{s}"),
         problem: format!(
@@ -338,52 +344,74 @@ pub fn arm_controller(
             .friction_comp
             .as_ref()
             .ok_or_else(|| missing("friction_comp"))?;
-        let mk = |j: usize| {
-            FrictionCompensator::new(FrictionCompConfig {
-                lugre: lugre(&f.identified[j]),
-                gear_ratio: c.arm.gear_ratio[j],
-                mode: match f.mode {
-                    FrictionModeSection::FeedForward => FrictionCompMode::FeedForward,
-                    FrictionModeSection::Observer => FrictionCompMode::Observer,
-                },
-                period_s,
-            })
-            .map_err(ctl("circle.friction_comp"))
-        };
-        Some([mk(0)?, mk(1)?])
+        Some(FrictionSpec {
+            mode: match f.mode {
+                FrictionModeSection::FeedForward => FrictionCompMode::FeedForward,
+                FrictionModeSection::Observer => FrictionCompMode::Observer,
+            },
+            identified: vec![lugre(&f.identified[0]), lugre(&f.identified[1])],
+        })
     } else {
         None
     };
-    let comp = match c.scheme {
-        CircleScheme::Pi | CircleScheme::PiFriction => ArmCompensation::None,
+    let compensator = match c.scheme {
+        CircleScheme::Pi | CircleScheme::PiFriction => None,
         CircleScheme::PiFrictionProposed => {
             let o = c.observer.as_ref().ok_or_else(|| missing("observer"))?;
-            ArmCompensation::Proposed(Box::new(
-                ArmObserver::new(arm_observer_config(o, nominal, period_s))
-                    .map_err(ctl("circle.observer"))?,
-            ))
+            let cfg = arm_observer_config(o, nominal, period_s);
+            Some(CompensatorSpec::Observer(ObserverSpec {
+                gamma_min: o.gamma_min.to_vec(),
+                gamma_max: o.gamma_max.to_vec(),
+                gamma_init: o.gamma_init.to_vec(),
+                nominal_input_delay_ticks: o.nominal_input_delay_ticks,
+                nominal_inertia_kg_m2: None,
+                nominal_viscous_nm_s_per_rad: None,
+                output: None,
+                law: cfg.law,
+            }))
         }
         CircleScheme::PiFrictionEso => {
             let e = c.eso.as_ref().ok_or_else(|| missing("eso"))?;
-            let mk = |j: usize| {
-                Eso::new(EsoConfig {
-                    b0_per_kg_m2: 1.0 / inertia[j],
-                    observer_bandwidth_hz: e.observer_bandwidth_hz,
-                    period_s,
-                })
-                .map_err(ctl("circle.eso"))
-            };
-            ArmCompensation::Eso([mk(0)?, mk(1)?])
+            Some(CompensatorSpec::Eso(EsoSpec {
+                observer_bandwidth_hz: e.observer_bandwidth_hz,
+                nominal_inertia_kg_m2: None,
+            }))
         }
     };
-    let delay = c
-        .observer
-        .as_ref()
-        .map_or(0, |o| o.nominal_input_delay_ticks as usize);
-    Ok(ArmController {
-        cascade,
+    let cs = &c.cascade;
+    let spec = SchemeSpec {
+        feedback: FeedbackSpec::Cascade(CascadeSpec {
+            position_bandwidth_hz: cs.position_bandwidth_hz.to_vec(),
+            ki_pos_per_s2: cs.ki_pos_per_s2.to_vec(),
+            velocity_bandwidth_hz: cs.velocity_bandwidth_hz.to_vec(),
+            velocity_filter_hz: cs.velocity_filter_hz,
+            velocity_limit_rad_s: cs.velocity_limit_rad_s.to_vec(),
+            inertia_kg_m2: None,
+        }),
         friction,
-        comp,
-        nominal_delay: DelayLine::new(delay),
+        compensator,
+    };
+    let ctx = BuildContext {
+        axes: 2,
+        period_s,
+        torque_limit_nm,
+        rig: RigModel::Arm {
+            nominal,
+            tuning_pose_rad: q_start_rad,
+        },
+    };
+    let section = match c.scheme {
+        CircleScheme::PiFrictionEso => "eso",
+        _ => "observer",
+    };
+    spec.build(&ctx).map_err(|e| {
+        spec_errors(
+            |head| match head {
+                "feedback" => "circle.cascade".to_string(),
+                "friction" => "circle.friction_comp".to_string(),
+                _ => format!("circle.{section}"),
+            },
+            e,
+        )
     })
 }

@@ -8,7 +8,7 @@
 
 use servolab_hal::{CardConfig, Command, Feedback, MotionCard};
 
-use crate::controller::{AXES, ControlOutput, Measurement, Reference, ServoController};
+use crate::controller::{AXES, ControlOutput, Measurement, ServoController, Setpoint};
 use crate::metrics::ErrorStats;
 use crate::pacer::WallPacer;
 use crate::reference::{CircleTrajectory, VelocitySetpoint};
@@ -51,7 +51,7 @@ pub struct TickRecord {
     /// Time of the tick, s (`seq * period`).
     pub time_s: f64,
     /// Reference.
-    pub reference: Reference,
+    pub reference: Setpoint,
     /// Tool reference (circle), m.
     pub tool_ref_m: [f64; 2],
     /// Measured joint angles, rad.
@@ -385,7 +385,7 @@ where
         }
 
         // Reference at this tick.
-        let mut r = Reference::default();
+        let mut r = Setpoint::default();
         let mut tool_ref = [0.0; 2];
         match reference {
             ReferenceSource::Velocity(v) => {
@@ -588,7 +588,7 @@ fn record_fault_row<C: MotionCard + TruthProbe, R: Recorder>(
             None => meas.pos_rad[a] = f64::NAN,
         }
     }
-    let mut r = Reference::default();
+    let mut r = Setpoint::default();
     let mut tool_ref = [f64::NAN; 2];
     match reference {
         ReferenceSource::Velocity(v) => {

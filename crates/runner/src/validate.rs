@@ -890,12 +890,12 @@ fn validate_circle(
     }
     if let Some(o) = &ci.observer {
         let pre = "circle.observer";
-        if o.nominal_input_delay_ticks as usize > crate::controller::MAX_NOMINAL_DELAY_TICKS {
+        if o.nominal_input_delay_ticks as usize > servolab_control::delay::MAX_DELAY_TICKS {
             v.err(
                 &format!("{pre}.nominal_input_delay_ticks"),
                 format!(
                     "at most {} ticks (the delay line's length), got {}",
-                    crate::controller::MAX_NOMINAL_DELAY_TICKS,
+                    servolab_control::delay::MAX_DELAY_TICKS,
                     o.nominal_input_delay_ticks
                 ),
             );

@@ -238,11 +238,9 @@ fn circle_loop_allocates_nothing_per_tick() {
         cfg.supervisor.torque_limit_nm[1],
     ];
     let ctrl = build::arm_controller(ci, start.q_rad, limit, d.period_s).unwrap();
-    assert!(
-        matches!(
-            ctrl.comp,
-            servolab::controller::ArmCompensation::Proposed(_)
-        ),
+    assert_eq!(
+        ctrl.label(),
+        "pi+friction+proposed",
         "the default circle runs the proposed observer"
     );
     let card = SimCard::new(plant, sim_card_config(&cfg.card, kt(&cfg), seed)).unwrap();
@@ -280,10 +278,7 @@ fn motor_loop_allocates_nothing_per_tick() {
     )
     .unwrap();
     let ctrl = build::motor_controller(m, cfg.supervisor.torque_limit_nm[0], d.period_s).unwrap();
-    assert!(matches!(
-        ctrl.comp,
-        servolab::controller::MotorCompensation::Proposed(_)
-    ));
+    assert_eq!(ctrl.label(), "pi+proposed");
     let card = SimCard::new(plant, sim_card_config(&cfg.card, kt(&cfg), seed)).unwrap();
     let reference = ReferenceSource::Velocity(VelocitySetpoint {
         velocity_rad_s: m.velocity_setpoint_rad_s,

@@ -46,6 +46,7 @@ use crate::lyapunov::solve_continuous_lyapunov;
 ///
 /// Inactive entries have their gain held at zero (and their bounds are ignored).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum GammaType {
     /// Proportional only: `u_hat_d = Gamma_p E_p`.
@@ -69,6 +70,7 @@ impl GammaType {
 
 /// Sign of the adaptive law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum AdaptationSign {
     /// `Gamma' = +eta (B_r^T P x_e) E`: the sign for which the cross terms of the
@@ -120,6 +122,7 @@ pub fn projection_step(
 /// one adaptation rate, sign and structure for every axis. The gain boxes are per axis
 /// and live in each observer's config.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct AdaptiveLawConfig {
     /// Which entries of `E` are used. Paper: [`GammaType::Pi`] (motor),

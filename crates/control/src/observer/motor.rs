@@ -10,6 +10,7 @@ use crate::ControlError;
 
 /// Which output `y` of the motor the error vector `E(y_e)` is built from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum MotorOutput {
     /// `y = w` (velocity control, the paper's case): `E = [w - w_n, int(w - w_n),
