@@ -284,6 +284,7 @@ fn run_rejects_a_bad_config_before_creating_outputs() {
     let out = scratch_path("bad-input-not-created");
     let _ = std::fs::remove_dir_all(&out);
     let opts = RunOptions {
+        backend: None,
         out_dir: out.clone(),
         realtime: false,
         duration_s: None,
@@ -306,6 +307,7 @@ fn unwritable_output_folder_is_an_error_before_running() {
     let parent = dir.join("a-file");
     std::fs::write(&parent, b"x").unwrap();
     let opts = RunOptions {
+        backend: None,
         out_dir: parent.join("sub"),
         realtime: false,
         duration_s: None,
@@ -326,6 +328,7 @@ fn unwritable_output_folder_is_an_error_before_running() {
     }
     assert_eq!(calls.get(), 0, "the loop ran");
     let opts = RunOptions {
+        backend: None,
         out_dir: dir.join("out"),
         duration_s: Some(1.0e12),
         ..opts

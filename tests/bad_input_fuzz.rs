@@ -218,6 +218,7 @@ fn judge(text: String) -> Verdict {
     let out =
         faults_support::scratch_path(&format!("fuzz-{}", CASE.fetch_add(1, Ordering::Relaxed)));
     let opts = RunOptions {
+        backend: None,
         out_dir: out.clone(),
         realtime: false,
         duration_s: duration,

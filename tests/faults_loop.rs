@@ -10,8 +10,13 @@
 mod faults_support;
 
 use faults_support::*;
-use servolab::servo_loop::{LoopEnd, Recorder, TickRecord, TrueState, TruthProbe, run_loop};
+use servolab::backend::SimTruth;
 use servolab_hal::{Capabilities, CardConfig, CardState, Command, Feedback, MotionCard, TickInfo};
+use servolab_hal_sim::SimCard;
+use servolab_loop::LoopEnd;
+use servolab_loop::sink::{Sink, TickRecord};
+use servolab_loop::truth::{TrueState, TruthProbe};
+use servolab_plant::TwoLinkArm;
 
 /// A card call, as logged by [`Spy`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -80,9 +85,12 @@ impl<C: MotionCard> MotionCard for Spy<C> {
     }
 }
 
-impl<C: TruthProbe> TruthProbe for Spy<C> {
-    fn true_state(&self, out: &mut TrueState) -> bool {
-        self.inner.true_state(out)
+/// The spied card's truth is the simulated card's inside it.
+struct SpyTruth;
+
+impl TruthProbe<Spy<SimCard<TwoLinkArm>>> for SpyTruth {
+    fn true_state(&self, card: &Spy<SimCard<TwoLinkArm>>, out: &mut TrueState) -> bool {
+        SimTruth.true_state(&card.inner, out)
     }
 }
 
@@ -90,7 +98,7 @@ impl<C: TruthProbe> TruthProbe for Spy<C> {
 #[derive(Default)]
 struct Keep(Vec<TickRecord>);
 
-impl Recorder for Keep {
+impl Sink for Keep {
     fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
         self.0.push(*rec);
         Ok(())
@@ -107,16 +115,9 @@ fn spy_run(name: &str) -> (LoopEnd, Vec<Call>, Vec<TickRecord>, CardState) {
         calls: Vec::new(),
     };
     let mut keep = Keep::default();
-    let outcome = run_loop(
-        &mut card,
-        &mut rig.controller,
-        &rig.reference,
-        &mut rig.supervisor,
-        &rig.plan,
-        &mut keep,
-        None,
-        &|| false,
-    );
+    let outcome = rig
+        .exp
+        .run_loop(&mut card, Some(&SpyTruth), &mut keep, None, &|| false);
     assert_eq!(
         outcome.ticks as usize,
         keep.0.len(),
@@ -223,16 +224,9 @@ fn start_is_bumpless() {
     cfg.scenario.duration_s = 1.0;
     let mut rig = CircleRig::new(&cfg, &file);
     let mut keep = Keep::default();
-    let out = run_loop(
-        &mut rig.card,
-        &mut rig.controller,
-        &rig.reference,
-        &mut rig.supervisor,
-        &rig.plan,
-        &mut keep,
-        None,
-        &|| false,
-    );
+    let out = rig
+        .exp
+        .run_loop(&mut rig.card, Some(&SimTruth), &mut keep, None, &|| false);
     assert_eq!(out.end, LoopEnd::Completed);
     let first = &keep.0[0];
     assert_eq!(first.seq, 1);

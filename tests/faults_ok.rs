@@ -16,8 +16,11 @@ fn run_ok(name: &str) -> serde_json::Value {
     let s = read_summary(&out);
     assert_summary_complete(&s);
     assert_eq!(s["status"], "completed", "{name}: {s}");
+    // The run ends by card time: the ticks executed and the ticks the card missed
+    // cover exactly the planned periods (a late host does not stretch the duration).
     let ticks = s["loop"]["ticks"].as_u64().unwrap();
-    assert_eq!(ticks, s["loop"]["ticks_planned"].as_u64().unwrap());
+    let missed = s["loop"]["missed_ticks"].as_u64().unwrap();
+    assert_eq!(ticks + missed, s["loop"]["ticks_planned"].as_u64().unwrap());
     assert_eq!(Csv::read(&out).rows.len() as u64, ticks, "{name}: rows");
     s
 }
@@ -78,5 +81,13 @@ fn brief_dac_saturation_completes_and_is_counted() {
 fn tolerated_missed_tick_completes_and_is_counted() {
     let s = run_ok("ok-missed-tick");
     assert_eq!(s["loop"]["missed_ticks"], 1);
-    assert_eq!(clean_summary("ok-missed-tick")["loop"]["missed_ticks"], 0);
+    let clean = clean_summary("ok-missed-tick");
+    assert_eq!(clean["loop"]["missed_ticks"], 0);
+    // Both runs cover the same card time (3 s): the one with the missed tick has one
+    // row fewer, not a period more.
+    assert_eq!(s["metrics"]["window_s"], clean["metrics"]["window_s"]);
+    assert_eq!(
+        s["loop"]["ticks"].as_u64().unwrap() + 1,
+        clean["loop"]["ticks"].as_u64().unwrap()
+    );
 }

@@ -18,6 +18,7 @@ fn interrupted_run(realtime: bool, stop: &dyn Fn() -> bool) -> (serde_json::Valu
     cfg.card.faults = Default::default();
     let out = scratch(&format!("interrupt-{realtime}"));
     let opts = RunOptions {
+        backend: None,
         out_dir: out.clone(),
         realtime,
         duration_s: None,

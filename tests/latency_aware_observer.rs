@@ -20,6 +20,7 @@ fn contour_rms_um(nominal_delay: u32) -> f64 {
         .unwrap()
         .nominal_input_delay_ticks = nominal_delay;
     let opts = RunOptions {
+        backend: None,
         out_dir: std::env::temp_dir(),
         realtime: false,
         duration_s: None,

@@ -22,6 +22,7 @@ fn run_bundled(name: &str) -> Summary {
         None => panic!("no bundled config {name}"),
     };
     let opts = RunOptions {
+        backend: None,
         out_dir: PathBuf::new(),
         realtime: false,
         duration_s: None,

@@ -14,6 +14,7 @@ fn tmp_dir(name: &str) -> PathBuf {
 
 fn opts(out: &Path) -> RunOptions {
     RunOptions {
+        backend: None,
         out_dir: out.to_path_buf(),
         realtime: false,
         duration_s: None,

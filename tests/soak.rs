@@ -20,9 +20,13 @@
 mod faults_support;
 
 use faults_support::*;
+use servolab::backend::SimTruth;
 use servolab::config::{Config, parse};
 use servolab::run::RunOptions;
-use servolab::servo_loop::{LoopEnd, Recorder, TickRecord, run_loop};
+use servolab_loop::eval::Evaluator;
+use servolab_loop::metrics::ErrorStats;
+use servolab_loop::sink::{Sink, TickRecord};
+use servolab_loop::{LoopEnd, LoopOutcome};
 
 /// The soak scenario: the bundled proposed-observer circle, one hour, random torque.
 fn soak_config(duration_s: f64) -> (Config, String) {
@@ -95,7 +99,7 @@ impl SoakCheck {
     }
 }
 
-impl Recorder for SoakCheck {
+impl Sink for SoakCheck {
     fn record(&mut self, r: &TickRecord) -> std::io::Result<()> {
         self.ticks += 1;
         if r.seq != self.last_seq + 1 {
@@ -105,8 +109,8 @@ impl Recorder for SoakCheck {
         let t = &r.truth;
         let o = &r.out;
         let groups: [(&str, &[f64]); 18] = [
-            ("reference.pos_rad", &r.reference.pos_rad),
-            ("reference.vel_rad_s", &r.reference.vel_rad_s),
+            ("setpoint.pos_rad", &r.setpoint.pos_rad),
+            ("setpoint.vel_rad_s", &r.setpoint.vel_rad_s),
             ("tool_ref_m", &r.tool_ref_m),
             ("meas_pos_rad", &r.meas_pos_rad),
             ("out.u_nm", &o.u_nm),
@@ -120,9 +124,12 @@ impl Recorder for SoakCheck {
             ("truth.qd_rad_s", &t.qd_rad_s),
             ("truth.friction_nm", &t.friction_nm),
             ("truth.disturbance_nm", &t.disturbance_nm),
-            ("tool_meas_m", &r.tool_meas_m),
-            ("tool_true_m", &r.tool_true_m),
-            ("contour", &[r.contour_meas_m, r.contour_true_m, r.time_s]),
+            ("tool_meas_m", &r.eval.tool_meas_m),
+            ("tool_true_m", &r.eval.tool_true_m),
+            (
+                "contour",
+                &[r.eval.contour_meas_m, r.eval.contour_true_m, r.time_s],
+            ),
         ];
         for (name, vals) in groups {
             if vals.iter().any(|x| !x.is_finite()) {
@@ -144,7 +151,7 @@ impl Recorder for SoakCheck {
             }
             self.max_torque_nm[j] = self.max_torque_nm[j].max(r.torque_cmd_nm[j].abs());
         }
-        self.max_contour_um = self.max_contour_um.max(r.contour_true_m.abs() * 1e6);
+        self.max_contour_um = self.max_contour_um.max(r.eval.contour_true_m.abs() * 1e6);
         if self.ticks == 10_000 {
             self.rss_warm = rss_bytes();
         }
@@ -153,12 +160,12 @@ impl Recorder for SoakCheck {
 }
 
 /// Run the soak scenario for `duration_s` through the rig with the checking recorder.
-fn soak(duration_s: f64) -> (servolab::servo_loop::LoopOutcome, SoakCheck, Option<u64>) {
+fn soak(duration_s: f64) -> (LoopOutcome, SoakCheck, Option<u64>, ErrorStats) {
     let (cfg, file) = soak_config(duration_s);
     let mut rig = CircleRig::new(&cfg, &file);
     let obs = cfg.circle.as_ref().unwrap().observer.as_ref().unwrap();
     let g3 = |v: &[f64]| [v[0], v[1], v[2]];
-    let mut check = SoakCheck {
+    let check = SoakCheck {
         gamma_min: [g3(&obs.gamma_min[0]), g3(&obs.gamma_min[1])],
         gamma_max: [g3(&obs.gamma_max[0]), g3(&obs.gamma_max[1])],
         gains_used: 3,
@@ -170,18 +177,15 @@ fn soak(duration_s: f64) -> (servolab::servo_loop::LoopOutcome, SoakCheck, Optio
         max_torque_nm: [0.0; 2],
         gain_range: [[(f64::INFINITY, f64::NEG_INFINITY); 3]; 2],
     };
-    let outcome = run_loop(
-        &mut rig.card,
-        &mut rig.controller,
-        &rig.reference,
-        &mut rig.supervisor,
-        &rig.plan,
-        &mut check,
-        None,
-        &|| false,
-    );
+    let start = cfg.scenario.metrics_start_s;
+    let mut sink = Evaluator::new(rig.exp.eval_mode(), start, check);
+    let outcome = rig
+        .exp
+        .run_loop(&mut rig.card, Some(&SimTruth), &mut sink, None, &|| false);
+    let truth = sink.from_truth;
+    let check = sink.into_inner();
     let rss_end = rss_bytes();
-    (outcome, check, rss_end)
+    (outcome, check, rss_end, truth)
 }
 
 /// The rig the soak drives is the production run: same config and seed, `run::run`
@@ -190,6 +194,7 @@ fn soak(duration_s: f64) -> (servolab::servo_loop::LoopOutcome, SoakCheck, Optio
 fn soak_rig_is_the_production_run() {
     let (cfg, file) = soak_config(20.0);
     let opts = RunOptions {
+        backend: None,
         out_dir: scratch_path("soak-unused"),
         realtime: false,
         duration_s: None,
@@ -199,13 +204,14 @@ fn soak_rig_is_the_production_run() {
     let prod = servolab::run::run(&cfg, &file, &opts, &|| false)
         .unwrap()
         .summary;
-    let (outcome, check, _) = soak(20.0);
+    let (outcome, check, _, truth) = soak(20.0);
     assert_eq!(outcome.end, LoopEnd::Completed);
     assert_eq!(prod.status, "completed");
     assert_eq!(prod.loop_stats.ticks, outcome.ticks);
     assert_eq!(prod.gains_final.as_deref(), Some(&outcome.gains_final[..]));
-    let c = outcome.contour_true.contour(1e6);
-    assert_eq!(prod.metrics.contour_error_true_um, Some(c));
+    let c = servolab::metrics::contour(&truth, 1e6);
+    assert!(c.is_some());
+    assert_eq!(prod.metrics.contour_error_true_um, c);
     assert_eq!(check.ticks, outcome.ticks);
 }
 
@@ -214,7 +220,7 @@ fn soak_rig_is_the_production_run() {
 fn one_hour_soak_keeps_gains_bounded_values_finite_and_memory_flat() {
     let duration_s = soak_seconds();
     let t0 = std::time::Instant::now();
-    let (outcome, check, rss_end) = soak(duration_s);
+    let (outcome, check, rss_end, _) = soak(duration_s);
     let wall = t0.elapsed().as_secs_f64();
     eprintln!(
         "soak: {duration_s} s simulated, {} ticks in {wall:.1} s wall ({:.0} ns/tick); \

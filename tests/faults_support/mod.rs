@@ -1,7 +1,7 @@
 //! Shared helpers for the reliability tests (`faults_*.rs`, `bad_input*.rs`, `soak.rs`,
 //! `interrupt.rs`): loading the configs under `configs/faults/`, scratch folders, reading
 //! a run's `timeseries.csv` and `summary.json`, the built `servolab` binary, and the
-//! circle experiment assembled around `servo_loop::run_loop` for tests that need their
+//! circle experiment built through the runner's public API for tests that need their
 //! own recorder or a spy card.
 //!
 //! Every test binary includes this module and uses a different subset of it.
@@ -10,10 +10,8 @@
 use std::path::{Path, PathBuf};
 
 use servolab::config::{Config, parse};
+use servolab::experiment::{Experiment, SimBackendCard};
 use servolab::run::{RunOptions, RunResult};
-use servolab::servo_loop::{LoopPlan, ReferenceSource};
-use servolab::supervisor::Supervisor;
-use servolab_hal::{CardConfig, DacSpec, MAX_AXES};
 use servolab_hal_sim::SimCard;
 use servolab_plant::TwoLinkArm;
 
@@ -54,6 +52,7 @@ pub fn scratch(name: &str) -> PathBuf {
 /// Run a config in-process, writing files to `out`.
 pub fn run_to(cfg: &Config, file: &str, out: &Path) -> RunResult {
     let opts = RunOptions {
+        backend: None,
         out_dir: out.to_path_buf(),
         realtime: false,
         duration_s: None,
@@ -190,93 +189,25 @@ pub fn servolab_binary() -> Option<PathBuf> {
     }
 }
 
-/// The circle experiment of a config, assembled as `run::run` assembles it, for tests
-/// that drive `servo_loop::run_loop` themselves (own recorder, spy card). `soak.rs`
-/// checks that this assembly reproduces `run::run` bit for bit.
+/// The circle experiment of a config, built by the runner's public API
+/// ([`Experiment::from_config`]) with its simulated card, for tests that need their own
+/// sink or a spy around the card. `soak.rs` checks that running it through
+/// [`Experiment::run_loop`] reproduces `run::run` bit for bit.
 pub struct CircleRig {
+    /// The experiment (controller, reference, limits, plan).
+    pub exp: Experiment,
     /// The simulated card with the arm inside.
     pub card: SimCard<TwoLinkArm>,
-    /// The controller.
-    pub controller: servolab::controller::Scheme,
-    /// The circle.
-    pub reference: ReferenceSource,
-    /// The supervisor.
-    pub supervisor: Supervisor,
-    /// The loop plan.
-    pub plan: LoopPlan,
 }
 
 impl CircleRig {
     /// Build the rig of a (valid) circle config.
     pub fn new(cfg: &Config, file: &str) -> CircleRig {
-        use servolab::build;
-        use servolab::reference::CircleTrajectory;
-        let derived = servolab::validate::validate(cfg, file).unwrap_or_else(|e| panic!("{e}"));
-        let ci = cfg.circle.as_ref().expect("a circle config");
-        let seed = cfg.scenario.seed;
-        let arm = build::true_arm(&ci.arm);
-        let traj = CircleTrajectory::new(arm, &ci.path);
-        let start = traj.at(0.0).unwrap();
-        let mut plant = TwoLinkArm::new(
-            arm,
-            [
-                build::disturbance(&ci.disturbance[0], seed),
-                build::disturbance(&ci.disturbance[1], seed.wrapping_add(1)),
-            ],
-            ci.arm.substeps,
-        )
-        .unwrap();
-        plant.set_state(start.q_rad, [0.0; 2]);
-        let sv = &cfg.supervisor;
-        let controller = build::arm_controller(
-            ci,
-            start.q_rad,
-            [sv.torque_limit_nm[0], sv.torque_limit_nm[1]],
-            derived.period_s,
-        )
-        .unwrap();
-        let c = &cfg.card;
-        let mut kt = [1.0; MAX_AXES];
-        kt[..2].copy_from_slice(&c.torque_constant_nm_per_v[..2]);
-        let card = SimCard::new(plant, servolab::faults::sim_card_config(c, kt, seed)).unwrap();
-        let mut counts_per_rev = [0u32; MAX_AXES];
-        counts_per_rev[..2].fill(c.counts_per_rev);
-        let card_cfg = CardConfig {
-            axes: 2,
-            period_ns: (1e9 / cfg.scenario.rate_hz).round() as u64,
-            counts_per_rev,
-            dac: DacSpec {
-                bits: c.dac_bits,
-                range_v: c.dac_range_v,
-            },
-            watchdog_ticks: c.watchdog_ticks,
+        let exp = Experiment::from_config(cfg, file).unwrap_or_else(|e| panic!("{e}"));
+        let card = match exp.sim_card().unwrap_or_else(|e| panic!("{e}")) {
+            SimBackendCard::Arm(card) => card,
+            SimBackendCard::Motor(_) => panic!("{file}: not a circle config"),
         };
-        let mut rad_per_count = [0.0; 2];
-        let mut volts_per_nm = [0.0; 2];
-        for a in 0..2 {
-            let n = ci.arm.gear_ratio[a];
-            rad_per_count[a] = std::f64::consts::TAU / (f64::from(c.counts_per_rev) * n);
-            volts_per_nm[a] = 1.0 / (n * c.torque_constant_nm_per_v[a]);
-        }
-        let plan = LoopPlan {
-            card: card_cfg,
-            counter_bits: c.encoder_counter_bits,
-            ticks: derived.ticks,
-            period_s: derived.period_s,
-            axes: 2,
-            rad_per_count,
-            volts_per_nm,
-            check_following: true,
-            metrics_start_s: cfg.scenario.metrics_start_s,
-            stop_writing_at_tick: c.faults.stop_writing_at_tick,
-            max_missed_ticks: sv.max_missed_ticks,
-        };
-        CircleRig {
-            card,
-            controller,
-            reference: ReferenceSource::Circle(Box::new(traj)),
-            supervisor: Supervisor::new(sv, 2),
-            plan,
-        }
+        CircleRig { exp, card }
     }
 }

@@ -14,6 +14,7 @@ use std::time::Duration;
 fn bench(c: &mut Criterion) {
     let (cfg, file) = bundled::default_config();
     let opts = RunOptions {
+        backend: None,
         out_dir: std::env::temp_dir().join("servolab-bench-unused"),
         realtime: false,
         duration_s: None,

@@ -15,6 +15,7 @@ fn bench(c: &mut Criterion) {
     let cfg = bundled::load(name).unwrap().unwrap();
     let file = bundled::label(name);
     let opts = RunOptions {
+        backend: None,
         out_dir: std::env::temp_dir().join("servolab-bench-unused"),
         realtime: false,
         duration_s: Some(1.0),

@@ -15,7 +15,7 @@ use servolab_control::scheme::{
     ObserverSpec, RigModel, Scheme, SchemeSpec, SpecError, VelocityPiSpec,
 };
 use servolab_plant::{
-    ArmParams, Disturbance, DriveParams, Elbow, LinkParams, LuGreParams, MotorParams, Stribeck,
+    ArmParams, Disturbance, DriveParams, LinkParams, LuGreParams, MotorParams, Stribeck,
 };
 
 use crate::config::*;
@@ -68,14 +68,6 @@ pub fn true_arm(a: &ArmSection) -> ArmParams {
 /// inertia, no friction (friction is handled by the compensation, if any).
 pub fn nominal_arm(a: &ArmSection) -> ArmParams {
     true_arm(a).without_friction()
-}
-
-/// The elbow branch of a config.
-pub fn elbow(e: ElbowSection) -> Elbow {
-    match e {
-        ElbowSection::Up => Elbow::Up,
-        ElbowSection::Down => Elbow::Down,
-    }
 }
 
 /// The plant-side disturbance of a config section; `seed` feeds the random kind.

@@ -64,7 +64,8 @@ pub struct Scenario {
     pub realtime: RealtimeSection,
 }
 
-/// What the pacer does when a tick starts later than one period after its deadline.
+/// What the pacer does when a tick starts later than one period after its deadline
+/// (the config-file form of [`servolab_loop::pacer::OverrunPolicy`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum OverrunPolicy {
@@ -91,6 +92,16 @@ pub struct RealtimeSection {
     pub spin_us: u32,
 }
 
+impl From<OverrunPolicy> for servolab_loop::pacer::OverrunPolicy {
+    fn from(p: OverrunPolicy) -> Self {
+        match p {
+            OverrunPolicy::Skip => Self::Skip,
+            OverrunPolicy::CatchUp => Self::CatchUp,
+            OverrunPolicy::Fault => Self::Fault,
+        }
+    }
+}
+
 fn default_overrun_policy() -> OverrunPolicy {
     OverrunPolicy::Skip
 }
@@ -115,6 +126,11 @@ impl Default for RealtimeSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CardSection {
+    /// The card backend: `sim` (the simulated card in this process). Optional; default
+    /// `sim`. The command line's `--card` overrides it.
+    #[serde(default)]
+    #[schemars(with = "String")]
+    pub backend: crate::backend::Backend,
     /// Encoder counts per MOTOR revolution after quadrature (paper rig: 2500 x 4 = 10000).
     pub counts_per_rev: u32,
     /// Width of the card's position counters, bits (1..=32); counts wrap modulo 2^bits.
@@ -552,7 +568,7 @@ pub struct CircleExperiment {
     /// Compensation scheme.
     pub scheme: CircleScheme,
     /// The reference circle.
-    pub path: CirclePathSection,
+    pub path: servolab_reference::CirclePath,
     /// The true arm and its drives.
     pub arm: ArmSection,
     /// External disturbance per joint, N m (joint side).
@@ -578,36 +594,6 @@ pub struct CircleExperiment {
 pub struct ArmEsoSection {
     /// Observer bandwidth (all three poles at -2 pi f), Hz.
     pub observer_bandwidth_hz: f64,
-}
-
-/// Elbow configuration of the inverse kinematics.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum ElbowSection {
-    /// Elbow up (q2 < 0).
-    Up,
-    /// Elbow down (q2 > 0).
-    Down,
-}
-
-/// The reference circle, tool-point coordinates in the arm's base frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct CirclePathSection {
-    /// Centre, m.
-    pub centre_m: [f64; 2],
-    /// Radius, m.
-    pub radius_m: f64,
-    /// Time per revolution at full speed, s.
-    pub period_s: f64,
-    /// Number of revolutions at full speed after the ramp.
-    pub revolutions: f64,
-    /// Duration of the smooth speed ramp from rest (and back to rest at the end), s.
-    pub ramp_s: f64,
-    /// Angle of the start point on the circle, rad (0 = +x side of the centre).
-    pub start_angle_rad: f64,
-    /// Inverse-kinematics branch.
-    pub elbow: ElbowSection,
 }
 
 /// One link (paper Table 1).

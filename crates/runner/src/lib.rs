@@ -20,6 +20,7 @@
 //! ```no_run
 //! let (cfg, file) = servolab::bundled::default_config();
 //! let opts = servolab::run::RunOptions {
+//!     backend: None,
 //!     out_dir: "out/example".into(),
 //!     realtime: false,
 //!     duration_s: Some(1.0),
@@ -31,21 +32,19 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod backend;
 pub mod build;
 pub mod bundled;
 pub mod config;
 pub mod controller;
+pub mod experiment;
 pub mod faults;
 pub mod metrics;
 pub mod output;
-pub mod pacer;
 pub mod plot;
 pub mod record;
-pub mod reference;
 pub mod reproduce;
-pub mod rt;
 pub mod run;
-pub mod servo_loop;
+pub mod signal;
 pub mod summary;
-pub mod supervisor;
 pub mod validate;

@@ -42,6 +42,9 @@ enum Command {
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// The card backend, overriding the config's `[card] backend` (known: sim).
+        #[arg(long, value_name = "BACKEND")]
+        card: Option<servolab::backend::Backend>,
     },
     /// Check a config and print derived quantities (P, sampled-loop margins).
     Validate {
@@ -115,6 +118,7 @@ fn main() -> ExitCode {
             realtime,
             duration,
             seed,
+            card,
         } => {
             let loaded = match &config {
                 Some(arg) => load(arg),
@@ -134,13 +138,14 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             let opts = run::RunOptions {
+                backend: card,
                 out_dir: out.unwrap_or_else(|| run::default_out_dir(&cfg)),
                 realtime,
                 duration_s: duration,
                 seed,
                 write_files: true,
             };
-            let interrupted = servolab::rt::interrupt_flag();
+            let interrupted = servolab::signal::interrupt_flag();
             match run::run(&cfg, &file, &opts, &interrupted) {
                 Ok(r) => {
                     out!("{}", r.summary.human());
@@ -199,7 +204,7 @@ fn main() -> ExitCode {
                 out_dir: out.unwrap_or_else(|| PathBuf::from("out/reproduce")),
                 threads: reproduce::default_threads(),
             };
-            let interrupted = servolab::rt::interrupt_flag();
+            let interrupted = servolab::signal::interrupt_flag();
             match reproduce::reproduce(&opts, &interrupted) {
                 Ok(r) => {
                     out!("{}", r.human());

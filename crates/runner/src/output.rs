@@ -4,8 +4,8 @@ use std::path::Path;
 
 use crate::plot::{PlotSpec, Series, line_plot, path_error_plot};
 use crate::record::{Layout, Series as Recorded};
-use crate::servo_loop::ReferenceSource;
 use crate::summary::Summary;
+use servolab_reference::CircleToolPath;
 
 /// Create the folder if needed and prove it is writable, before anything runs.
 pub fn prepare_dir(dir: &Path) -> Result<(), String> {
@@ -60,7 +60,7 @@ pub fn write_plots(
     dir: &Path,
     layout: Layout,
     s: &Recorded,
-    reference: &ReferenceSource,
+    circle: Option<&CircleToolPath>,
     with_gains: bool,
 ) -> Result<Vec<String>, String> {
     let mut files = Vec::new();
@@ -100,7 +100,7 @@ pub fn write_plots(
             )?;
         }
         Layout::Circle => {
-            if let ReferenceSource::Circle(c) = reference {
+            if let Some(c) = circle {
                 path_error_plot(
                     &dir.join("path.svg"),
                     &PlotSpec {

@@ -8,7 +8,7 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 
-use crate::servo_loop::{Recorder, TickRecord};
+use servolab_loop::sink::{Sink, TickRecord};
 
 /// Which columns a run records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -145,7 +145,7 @@ fn row(w: &mut impl Write, vals: &[f64], saturated: bool) -> std::io::Result<()>
     w.write_all(if saturated { b"1\n" } else { b"0\n" })
 }
 
-impl Recorder for RunRecorder {
+impl Sink for RunRecorder {
     fn record(&mut self, r: &TickRecord) -> std::io::Result<()> {
         self.rows += 1;
         let tr = &r.truth;
@@ -161,14 +161,14 @@ impl Recorder for RunRecorder {
                 let pos_true = if r.has_truth { tr.q_rad[0] } else { f64::NAN };
                 let vals = [
                     r.time_s,
-                    r.reference.vel_rad_s[0],
+                    r.setpoint.vel_rad_s[0],
                     r.out.vel_est_rad_s[0],
                     vel_true,
-                    r.reference.pos_rad[0],
+                    r.setpoint.pos_rad[0],
                     r.meas_pos_rad[0],
                     pos_true,
-                    r.reference.vel_rad_s[0] - r.out.vel_est_rad_s[0],
-                    r.reference.vel_rad_s[0] - vel_true,
+                    r.setpoint.vel_rad_s[0] - r.out.vel_est_rad_s[0],
+                    r.setpoint.vel_rad_s[0] - vel_true,
                     r.out.u_nm[0],
                     r.out.comp_nm[0],
                     r.torque_cmd_nm[0],
@@ -184,37 +184,37 @@ impl Recorder for RunRecorder {
                 if keep {
                     let s = &mut self.series;
                     s.t_s.push(r.time_s);
-                    s.a.push(r.reference.vel_rad_s[0]);
+                    s.a.push(r.setpoint.vel_rad_s[0]);
                     s.b.push(vel_true);
                     s.c.push(r.out.vel_est_rad_s[0]);
                     s.d.push(tr.disturbance_nm[0]);
                     s.e.push(r.out.comp_nm[0]);
-                    s.f.push(r.reference.vel_rad_s[0] - vel_true);
+                    s.f.push(r.setpoint.vel_rad_s[0] - vel_true);
                 }
             }
             Layout::Circle => {
                 let vals = [
                     r.time_s,
-                    r.reference.pos_rad[0],
-                    r.reference.pos_rad[1],
+                    r.setpoint.pos_rad[0],
+                    r.setpoint.pos_rad[1],
                     r.meas_pos_rad[0],
                     r.meas_pos_rad[1],
                     tr.q_rad[0],
                     tr.q_rad[1],
-                    r.reference.vel_rad_s[0],
-                    r.reference.vel_rad_s[1],
+                    r.setpoint.vel_rad_s[0],
+                    r.setpoint.vel_rad_s[1],
                     r.out.vel_est_rad_s[0],
                     r.out.vel_est_rad_s[1],
                     tr.qd_rad_s[0],
                     tr.qd_rad_s[1],
                     r.tool_ref_m[0],
                     r.tool_ref_m[1],
-                    r.tool_meas_m[0],
-                    r.tool_meas_m[1],
-                    r.tool_true_m[0],
-                    r.tool_true_m[1],
-                    r.contour_meas_m * 1e6,
-                    r.contour_true_m * 1e6,
+                    r.eval.tool_meas_m[0],
+                    r.eval.tool_meas_m[1],
+                    r.eval.tool_true_m[0],
+                    r.eval.tool_true_m[1],
+                    r.eval.contour_meas_m * 1e6,
+                    r.eval.contour_true_m * 1e6,
                     r.out.u_nm[0],
                     r.out.u_nm[1],
                     r.out.ff_nm[0],
@@ -242,10 +242,10 @@ impl Recorder for RunRecorder {
                     s.t_s.push(r.time_s);
                     s.a.push(r.tool_ref_m[0]);
                     s.b.push(r.tool_ref_m[1]);
-                    s.c.push(r.tool_true_m[0]);
-                    s.d.push(r.tool_true_m[1]);
-                    s.e.push(r.contour_meas_m * 1e6);
-                    s.f.push(r.contour_true_m * 1e6);
+                    s.c.push(r.eval.tool_true_m[0]);
+                    s.d.push(r.eval.tool_true_m[1]);
+                    s.e.push(r.eval.contour_meas_m * 1e6);
+                    s.f.push(r.eval.contour_true_m * 1e6);
                 }
             }
         }

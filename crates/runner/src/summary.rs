@@ -103,6 +103,11 @@ pub struct Summary {
     pub seed: u64,
     /// Config file (or `<embedded default>`).
     pub config: String,
+    /// The card backend the run used (`sim`, ...).
+    pub backend: String,
+    /// Where the true-state metrics come from (the simulator's backend), or `null` when
+    /// the card knows nothing beyond its encoders: then only encoder-based metrics exist.
+    pub truth: Option<String>,
     /// Largest following error per axis, rad.
     pub max_following_error_rad: Vec<f64>,
     /// Files written, relative to the output folder.

@@ -12,7 +12,7 @@ use servolab_control::lyapunov::solve_continuous_lyapunov;
 
 use crate::build;
 use crate::config::*;
-use crate::reference::CircleTrajectory;
+use servolab_reference::CircleTrajectory;
 
 /// What validation derived from a good config.
 #[derive(Debug, Clone, Default)]

@@ -1,7 +1,7 @@
 //! The servo loop allocates nothing per tick after start-up.
 //!
 //! A counting global allocator (per thread, so the test harness's other threads do not
-//! count) wraps the system one. The loop runs through `servo_loop::run_loop` exactly as
+//! count) wraps the system one. The loop runs through `Experiment::run_loop` exactly as
 //! `servolab run` builds it (simulated card, controller, supervisor, the real
 //! `RunRecorder` writing `timeseries.csv` and keeping the plot series), with a recorder
 //! wrapper that reads the counter at every tick: every allocation between the first
@@ -17,21 +17,15 @@ use std::cell::Cell;
 use std::fs::File;
 use std::path::PathBuf;
 
-use servolab::build;
+use servolab::backend::SimTruth;
 use servolab::bundled;
-use servolab::config::Config;
-use servolab::controller::{AXES, ServoController};
-use servolab::faults::sim_card_config;
-use servolab::record::{Layout as CsvLayout, RunRecorder};
-use servolab::reference::{CircleTrajectory, VelocitySetpoint};
-use servolab::servo_loop::{
-    LoopEnd, LoopPlan, Recorder, ReferenceSource, TickRecord, TruthProbe, run_loop,
-};
-use servolab::supervisor::Supervisor;
-use servolab::validate::validate;
-use servolab_hal::{CardConfig, DacSpec, MAX_AXES, MotionCard};
-use servolab_hal_sim::SimCard;
-use servolab_plant::{Motor, TwoLinkArm};
+use servolab::experiment::{Experiment, SimBackendCard};
+use servolab::record::RunRecorder;
+use servolab_hal::MotionCard;
+use servolab_loop::LoopEnd;
+use servolab_loop::eval::Evaluator;
+use servolab_loop::sink::{Sink, TickRecord};
+use servolab_loop::truth::TruthProbe;
 
 thread_local! {
     /// Allocation calls (alloc, alloc_zeroed, realloc) made by this thread.
@@ -88,7 +82,7 @@ struct CountingRecorder {
     worst: (u64, u64),
 }
 
-impl Recorder for CountingRecorder {
+impl Sink for CountingRecorder {
     fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
         let r = self.inner.record(rec);
         let now = allocs();
@@ -113,101 +107,41 @@ fn tmp_csv(name: &str) -> (PathBuf, File) {
     (dir, f)
 }
 
-fn card_config(cfg: &Config, axes: usize) -> CardConfig {
-    let c = &cfg.card;
-    let mut cpr = [0u32; MAX_AXES];
-    for v in cpr.iter_mut().take(axes) {
-        *v = c.counts_per_rev;
-    }
-    CardConfig {
-        axes,
-        period_ns: (1e9 / cfg.scenario.rate_hz).round() as u64,
-        counts_per_rev: cpr,
-        dac: DacSpec {
-            bits: c.dac_bits,
-            range_v: c.dac_range_v,
-        },
-        watchdog_ticks: c.watchdog_ticks,
-    }
-}
-
-fn kt(cfg: &Config) -> [f64; MAX_AXES] {
-    let mut kt = [1.0; MAX_AXES];
-    for (k, v) in cfg
-        .card
-        .torque_constant_nm_per_v
-        .iter()
-        .enumerate()
-        .take(MAX_AXES)
-    {
-        kt[k] = *v;
-    }
-    kt
-}
-
-fn plan(cfg: &Config, ticks: u64, period_s: f64, axes: usize, gear: [f64; 2]) -> LoopPlan {
-    let cpr = f64::from(cfg.card.counts_per_rev);
-    let mut rad_per_count = [0.0; AXES];
-    let mut volts_per_nm = [0.0; AXES];
-    for a in 0..axes {
-        rad_per_count[a] = std::f64::consts::TAU / (cpr * gear[a]);
-        volts_per_nm[a] = 1.0 / (gear[a] * cfg.card.torque_constant_nm_per_v[a]);
-    }
-    LoopPlan {
-        card: card_config(cfg, axes),
-        counter_bits: cfg.card.encoder_counter_bits,
-        ticks,
-        period_s,
-        axes,
-        rad_per_count,
-        volts_per_nm,
-        check_following: axes == 2,
-        metrics_start_s: cfg.scenario.metrics_start_s,
-        stop_writing_at_tick: None,
-        max_missed_ticks: cfg.supervisor.max_missed_ticks,
-    }
-}
-
-/// Run the loop with a counting recorder (CSV + plot series + gains) and return it.
-#[allow(clippy::too_many_arguments)]
-fn counted_run<C, K>(
-    name: &str,
-    cfg: &Config,
-    mut card: C,
-    mut ctrl: K,
-    reference: ReferenceSource,
-    plan: LoopPlan,
-    layout: CsvLayout,
-) -> CountingRecorder
+/// Run the experiment with a counting recorder (the run's evaluator in front of the
+/// real `RunRecorder`: CSV + plot series + gains) for `ticks` ticks and return it.
+fn counted_run<C: MotionCard>(name: &str, mut exp: Experiment, mut card: C, ticks: u64) -> u64
 where
-    C: MotionCard + TruthProbe,
-    K: ServoController,
+    SimTruth: TruthProbe<C>,
 {
+    exp.plan.end_seq = ticks;
     let (dir, csv) = tmp_csv(name);
-    let inner = RunRecorder::new(layout, Some(csv), plan.ticks, true, true).unwrap();
-    let mut rec = CountingRecorder {
+    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true).unwrap();
+    let counting = CountingRecorder {
         inner,
         last: None,
         ticks: 0,
         total: 0,
         worst: (0, 0),
     };
-    let mut sup = Supervisor::new(&cfg.supervisor, plan.axes);
-    let out = run_loop(
-        &mut card,
-        &mut ctrl,
-        &reference,
-        &mut sup,
-        &plan,
-        &mut rec,
-        None,
-        &|| false,
-    );
+    let start = exp.cfg.scenario.metrics_start_s;
+    let mut sink = Evaluator::new(exp.eval_mode(), start, counting);
+    let out = exp.run_loop(&mut card, Some(&SimTruth), &mut sink, None, &|| false);
+    let mut rec = sink.into_inner();
     rec.inner.finish().unwrap();
     let _ = std::fs::remove_dir_all(dir);
     assert_eq!(out.end, LoopEnd::Completed, "{name}");
-    assert_eq!(rec.ticks, plan.ticks);
-    rec
+    assert_eq!(rec.ticks, ticks);
+    assert_eq!(rec.inner.rows, ticks);
+    assert_eq!(
+        rec.total,
+        0,
+        "{name}: {} allocations over {} ticks; worst tick {} with {}",
+        rec.total,
+        ticks - 1,
+        rec.worst.1,
+        rec.worst.0
+    );
+    rec.ticks
 }
 
 /// The default experiment (circle, cascade + LuGre feed-forward + the adaptive
@@ -216,50 +150,17 @@ where
 #[test]
 fn circle_loop_allocates_nothing_per_tick() {
     let (cfg, file) = bundled::default_config();
-    let d = validate(&cfg, &file).unwrap();
-    assert_eq!(d.ticks, 10_000, "the default run is 10 000 ticks");
-    let ci = cfg.circle.as_ref().unwrap();
-    let seed = cfg.scenario.seed;
-    let arm = build::true_arm(&ci.arm);
-    let traj = CircleTrajectory::new(arm, &ci.path);
-    let start = traj.at(0.0).unwrap();
-    let mut plant = TwoLinkArm::new(
-        arm,
-        [
-            build::disturbance(&ci.disturbance[0], seed),
-            build::disturbance(&ci.disturbance[1], seed.wrapping_add(1)),
-        ],
-        ci.arm.substeps,
-    )
-    .unwrap();
-    plant.set_state(start.q_rad, [0.0; 2]);
-    let limit = [
-        cfg.supervisor.torque_limit_nm[0],
-        cfg.supervisor.torque_limit_nm[1],
-    ];
-    let ctrl = build::arm_controller(ci, start.q_rad, limit, d.period_s).unwrap();
+    let exp = Experiment::from_config(&cfg, &file).unwrap();
+    assert_eq!(exp.derived.ticks, 10_000, "the default run is 10 000 ticks");
     assert_eq!(
-        ctrl.label(),
+        exp.scheme(),
         "pi+friction+proposed",
         "the default circle runs the proposed observer"
     );
-    let card = SimCard::new(plant, sim_card_config(&cfg.card, kt(&cfg), seed)).unwrap();
-    let plan = plan(&cfg, d.ticks, d.period_s, 2, ci.arm.gear_ratio);
-    let rec = counted_run(
-        "circle",
-        &cfg,
-        card,
-        ctrl,
-        ReferenceSource::Circle(Box::new(traj)),
-        plan,
-        CsvLayout::Circle,
-    );
-    assert!(rec.inner.rows == 10_000);
-    assert_eq!(
-        rec.total, 0,
-        "{} allocations over 9 999 ticks; worst tick {} with {}",
-        rec.total, rec.worst.1, rec.worst.0
-    );
+    let SimBackendCard::Arm(card) = exp.sim_card().unwrap() else {
+        panic!("the default is a circle")
+    };
+    assert_eq!(counted_run("circle", exp, card, 10_000), 10_000);
 }
 
 /// The motor experiment (PI + the adaptive observer, 100 kHz): 10 000 ticks recorded,
@@ -268,30 +169,12 @@ fn circle_loop_allocates_nothing_per_tick() {
 fn motor_loop_allocates_nothing_per_tick() {
     let name = "motor-pi-proposed-80hz";
     let cfg = bundled::load(name).unwrap().unwrap();
-    let d = validate(&cfg, &bundled::label(name)).unwrap();
-    let m = cfg.motor.as_ref().unwrap();
-    let seed = cfg.scenario.seed;
-    let plant = Motor::new(
-        build::motor_params(&m.plant),
-        build::disturbance(&m.disturbance, seed),
-        m.plant.substeps,
-    )
-    .unwrap();
-    let ctrl = build::motor_controller(m, cfg.supervisor.torque_limit_nm[0], d.period_s).unwrap();
-    assert_eq!(ctrl.label(), "pi+proposed");
-    let card = SimCard::new(plant, sim_card_config(&cfg.card, kt(&cfg), seed)).unwrap();
-    let reference = ReferenceSource::Velocity(VelocitySetpoint {
-        velocity_rad_s: m.velocity_setpoint_rad_s,
-        ramp_s: m.setpoint_ramp_s,
-    });
-    let ticks = 10_000;
-    let plan = plan(&cfg, ticks, d.period_s, 1, [1.0; 2]);
-    let rec = counted_run("motor", &cfg, card, ctrl, reference, plan, CsvLayout::Motor);
-    assert_eq!(
-        rec.total, 0,
-        "{} allocations over 9 999 ticks; worst tick {} with {}",
-        rec.total, rec.worst.1, rec.worst.0
-    );
+    let exp = Experiment::from_config(&cfg, &bundled::label(name)).unwrap();
+    assert_eq!(exp.scheme(), "pi+proposed");
+    let SimBackendCard::Motor(card) = exp.sim_card().unwrap() else {
+        panic!("a motor config")
+    };
+    assert_eq!(counted_run("motor", exp, card, 10_000), 10_000);
 }
 
 /// The counter works: the test would see an allocating tick (guards against a counter

@@ -12,6 +12,7 @@ use servolab::run::{RunOptions, run};
 fn realtime_run_fills_the_wall_clock_stats() {
     let (cfg, file) = bundled::default_config();
     let opts = RunOptions {
+        backend: None,
         out_dir: std::env::temp_dir().join("servolab-realtime-unused"),
         realtime: true,
         duration_s: Some(0.2),
@@ -37,6 +38,7 @@ fn realtime_run_fills_the_wall_clock_stats() {
 fn realtime_run_stops_on_interrupt() {
     let (cfg, file) = bundled::default_config();
     let opts = RunOptions {
+        backend: None,
         out_dir: std::env::temp_dir().join("servolab-realtime-unused"),
         realtime: true,
         duration_s: Some(10.0),

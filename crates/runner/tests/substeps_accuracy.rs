@@ -23,6 +23,7 @@ fn run_with_substeps(cfg: &Config, name: &str, substeps: u32) -> Metrics {
     let mut cfg = cfg.clone();
     cfg.circle.as_mut().unwrap().arm.substeps = substeps;
     let opts = RunOptions {
+        backend: None,
         out_dir: std::env::temp_dir().join("servolab-substeps-unused"),
         realtime: false,
         duration_s: None,

@@ -3,8 +3,8 @@
 use std::fmt::Write as _;
 
 use crate::config::{
-    CircleExperiment, Config, DisturbanceSection, ElbowSection, FrictionModeSection,
-    MotorExperiment, QOrderSection,
+    CircleExperiment, Config, DisturbanceSection, FrictionModeSection, MotorExperiment,
+    QOrderSection,
 };
 
 use super::Ctx;
@@ -231,8 +231,8 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
                 "{}, {}",
                 ci.path.start_angle_rad,
                 match ci.path.elbow {
-                    ElbowSection::Up => "up",
-                    ElbowSection::Down => "down",
+                    servolab_plant::Elbow::Up => "up",
+                    servolab_plant::Elbow::Down => "down",
                 }
             )
         },

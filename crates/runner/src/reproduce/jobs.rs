@@ -60,6 +60,7 @@ pub(super) fn run_job(
         return Err(ReproduceError::Interrupted);
     }
     let opts = RunOptions {
+        backend: None,
         out_dir: job.out_dir.clone().unwrap_or_default(),
         realtime: false,
         duration_s: None,

@@ -1,12 +1,20 @@
-//! Reference generation: the motor's velocity set-point and the arm's circle, mapped to
-//! joint space through the arm's inverse kinematics.
+//! # servolab-reference
 //!
-//! Both are pure functions of time (no state), so a tick can be evaluated at any `t`
-//! without history and the reference is bit-identical across runs.
+//! References for servolab, each behind the loop's [`Reference`] trait: the motor's
+//! velocity set-point and the arm's circle, mapped to joint space through the arm's
+//! inverse kinematics.
+//!
+//! Both are pure functions of time (the set-point's position is the exact integral of
+//! its velocity from the measured start), so a tick can be evaluated at any `t` without
+//! history and the reference is bit-identical across runs.
+#![deny(missing_docs)]
 
-use servolab_plant::{ArmParams, Elbow};
+use std::sync::Arc;
 
-use crate::config::{CirclePathSection, ElbowSection};
+use serde::{Deserialize, Serialize};
+use servolab_control::AXES;
+use servolab_loop::reference::{PathLocation, RefSample, Reference, ReferenceError, ToolPath};
+use servolab_plant::{ArmParams, Elbow, KinematicsError};
 
 /// A smooth 0 -> 1 blend with zero slope at both ends: `3x^2 - 2x^3` (smoothstep), and its
 /// integral. Used as the speed profile so that acceleration starts and ends at zero
@@ -22,16 +30,28 @@ fn smoothstep_integral(x: f64) -> f64 {
     x * x * x - 0.5 * x * x * x * x
 }
 
-/// Velocity set-point with an optional smooth ramp from zero.
+/// Velocity set-point with an optional smooth ramp from zero, on axis 0. Its position
+/// reference is the exact integral of the velocity from the measured start position.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VelocitySetpoint {
     /// Final velocity, rad/s.
     pub velocity_rad_s: f64,
     /// Ramp duration, s (0 = a step at t = 0).
     pub ramp_s: f64,
+    /// Position at `t = 0`, rad (set by [`Reference::start`]).
+    pub start_pos_rad: f64,
 }
 
 impl VelocitySetpoint {
+    /// A set-point of `velocity_rad_s` reached by a smooth ramp of `ramp_s`.
+    pub fn new(velocity_rad_s: f64, ramp_s: f64) -> Self {
+        VelocitySetpoint {
+            velocity_rad_s,
+            ramp_s,
+            start_pos_rad: 0.0,
+        }
+    }
+
     /// Reference velocity at `t_s`, rad/s.
     pub fn velocity_rad_s(&self, t_s: f64) -> f64 {
         if self.ramp_s <= 0.0 {
@@ -40,6 +60,76 @@ impl VelocitySetpoint {
             self.velocity_rad_s * smoothstep(t_s / self.ramp_s)
         }
     }
+
+    /// Reference acceleration at `t_s`, rad/s^2 (`v 6x(1-x)/T_r` on the ramp).
+    pub fn acceleration_rad_s2(&self, t_s: f64) -> f64 {
+        if self.ramp_s <= 0.0 || !(0.0..self.ramp_s).contains(&t_s) {
+            0.0
+        } else {
+            let x = t_s / self.ramp_s;
+            self.velocity_rad_s * 6.0 * x * (1.0 - x) / self.ramp_s
+        }
+    }
+
+    /// Position reference at `t_s`: the exact integral of the velocity, rad.
+    pub fn position_rad(&self, t_s: f64) -> f64 {
+        let t = t_s.max(0.0);
+        let v = self.velocity_rad_s;
+        let moved = if self.ramp_s <= 0.0 {
+            v * t
+        } else if t < self.ramp_s {
+            v * self.ramp_s * smoothstep_integral(t / self.ramp_s)
+        } else {
+            v * (0.5 * self.ramp_s + (t - self.ramp_s))
+        };
+        self.start_pos_rad + moved
+    }
+}
+
+impl Reference for VelocitySetpoint {
+    fn axes(&self) -> usize {
+        1
+    }
+
+    fn start(&mut self, measured_pos_rad: &[f64; AXES]) -> Result<(), ReferenceError> {
+        self.start_pos_rad = measured_pos_rad[0];
+        Ok(())
+    }
+
+    fn sample(&mut self, t_s: f64, out: &mut RefSample) -> Result<(), ReferenceError> {
+        out.setpoint.pos_rad[0] = self.position_rad(t_s);
+        out.setpoint.vel_rad_s[0] = self.velocity_rad_s(t_s);
+        out.setpoint.acc_rad_s2[0] = self.acceleration_rad_s2(t_s);
+        out.tool_m = [f64::NAN; 2];
+        out.segment = 0;
+        Ok(())
+    }
+
+    fn motion_end_s(&self) -> f64 {
+        f64::INFINITY
+    }
+}
+
+/// A circle for the tool, in the arm's base frame, traversed with a smooth start from
+/// rest, a cruise and a smooth stop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct CirclePath {
+    /// Centre, m.
+    pub centre_m: [f64; 2],
+    /// Radius, m.
+    pub radius_m: f64,
+    /// Time per revolution at full speed, s.
+    pub period_s: f64,
+    /// Number of revolutions at full speed after the ramp.
+    pub revolutions: f64,
+    /// Duration of the smooth speed ramp from rest (and back to rest at the end), s.
+    pub ramp_s: f64,
+    /// Angle of the start point on the circle, rad (0 = +x side of the centre).
+    pub start_angle_rad: f64,
+    /// Inverse-kinematics branch.
+    pub elbow: Elbow,
 }
 
 /// A point of the circle reference at one instant.
@@ -76,14 +166,11 @@ pub struct CircleTrajectory {
 }
 
 impl CircleTrajectory {
-    /// The circle described by a config's `path` section, for `arm`.
-    pub fn new(arm: ArmParams, path: &CirclePathSection) -> Self {
+    /// The circle `path` for `arm`.
+    pub fn new(arm: ArmParams, path: &CirclePath) -> Self {
         CircleTrajectory {
             arm,
-            elbow: match path.elbow {
-                ElbowSection::Up => Elbow::Up,
-                ElbowSection::Down => Elbow::Down,
-            },
+            elbow: path.elbow,
             centre_m: path.centre_m,
             radius_m: path.radius_m,
             omega_rad_s: 2.0 * std::f64::consts::PI / path.period_s,
@@ -128,7 +215,7 @@ impl CircleTrajectory {
 
     /// The reference at `t_s`. Fails only if the circle leaves the workspace (checked at
     /// validation for every point, so a validated trajectory never fails here).
-    pub fn at(&self, t_s: f64) -> Result<CirclePoint, servolab_plant::KinematicsError> {
+    pub fn at(&self, t_s: f64) -> Result<CirclePoint, KinematicsError> {
         let (phi, phid) = self.phase(t_s);
         let a = self.start_angle_rad + phi;
         let (s, c) = a.sin_cos();
@@ -163,9 +250,91 @@ impl CircleTrajectory {
 
     /// Contour error of a tool point: distance from the circle, m (`| |p - c| - R |`).
     pub fn contour_error_m(&self, p_m: [f64; 2]) -> f64 {
+        self.circle().contour_error_m(p_m, 0)
+    }
+
+    /// The commanded circle as a tool path.
+    pub fn circle(&self) -> CircleToolPath {
+        CircleToolPath {
+            centre_m: self.centre_m,
+            radius_m: self.radius_m,
+            start_angle_rad: self.start_angle_rad,
+        }
+    }
+}
+
+/// The commanded circle as a tool path: the contour error is `| |p - c| - R |`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CircleToolPath {
+    /// Centre, m.
+    pub centre_m: [f64; 2],
+    /// Radius, m.
+    pub radius_m: f64,
+    /// Angle of the path's start on the circle, rad.
+    pub start_angle_rad: f64,
+}
+
+impl ToolPath for CircleToolPath {
+    fn segments(&self) -> u32 {
+        1
+    }
+
+    fn locate(&self, p_m: [f64; 2], hint: u32) -> PathLocation {
+        let dx = p_m[0] - self.centre_m[0];
+        let dy = p_m[1] - self.centre_m[1];
+        let angle = (dy.atan2(dx) - self.start_angle_rad).rem_euclid(std::f64::consts::TAU);
+        PathLocation {
+            contour_m: self.contour_error_m(p_m, hint),
+            segment: 0,
+            along_m: angle * self.radius_m,
+        }
+    }
+
+    fn contour_error_m(&self, p_m: [f64; 2], _hint: u32) -> f64 {
         let dx = p_m[0] - self.centre_m[0];
         let dy = p_m[1] - self.centre_m[1];
         ((dx * dx + dy * dy).sqrt() - self.radius_m).abs()
+    }
+}
+
+/// A [`KinematicsError`] at `t_s` as the loop's reference error.
+pub fn kinematics_error(t_s: f64, e: KinematicsError) -> ReferenceError {
+    match e {
+        KinematicsError::Unreachable {
+            distance_m,
+            min_reach_m,
+            max_reach_m,
+        } => ReferenceError::Unreachable {
+            t_s,
+            distance_m,
+            min_reach_m,
+            max_reach_m,
+        },
+        _ => ReferenceError::NonFinite { t_s },
+    }
+}
+
+impl Reference for CircleTrajectory {
+    fn axes(&self) -> usize {
+        2
+    }
+
+    fn sample(&mut self, t_s: f64, out: &mut RefSample) -> Result<(), ReferenceError> {
+        let p = self.at(t_s).map_err(|e| kinematics_error(t_s, e))?;
+        out.setpoint.pos_rad = p.q_rad;
+        out.setpoint.vel_rad_s = p.qd_rad_s;
+        out.setpoint.acc_rad_s2 = [0.0; AXES];
+        out.tool_m = p.tool_m;
+        out.segment = 0;
+        Ok(())
+    }
+
+    fn motion_end_s(&self) -> f64 {
+        CircleTrajectory::motion_end_s(self)
+    }
+
+    fn tool_path(&self) -> Option<Arc<dyn ToolPath>> {
+        Some(Arc::new(self.circle()))
     }
 }
 
@@ -179,15 +348,15 @@ mod tests {
         revolutions: f64,
         ramp_s: f64,
         start: f64,
-    ) -> CirclePathSection {
-        CirclePathSection {
+    ) -> CirclePath {
+        CirclePath {
             centre_m,
             radius_m: 0.05,
             period_s,
             revolutions,
             ramp_s,
             start_angle_rad: start,
-            elbow: ElbowSection::Down,
+            elbow: Elbow::Down,
         }
     }
 
@@ -232,10 +401,7 @@ mod tests {
     /// The set-point ramp starts at zero, ends at the set-point and never overshoots.
     #[test]
     fn setpoint_ramp_monotone() {
-        let s = VelocitySetpoint {
-            velocity_rad_s: 100.0,
-            ramp_s: 0.1,
-        };
+        let s = VelocitySetpoint::new(100.0, 0.1);
         assert_eq!(s.velocity_rad_s(0.0), 0.0);
         assert_eq!(s.velocity_rad_s(0.2), 100.0);
         let mut last = 0.0;

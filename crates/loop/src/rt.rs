@@ -19,9 +19,6 @@
 //! Each has a `SAFETY` note; none hands Rust memory to the kernel beyond the call.
 #![allow(unsafe_code)]
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-
 /// `SCHED_FIFO` priority of the loop thread (1..=99). Above the kernel's threaded
 /// interrupt handlers (50) so a device interrupt's bottom half does not delay a tick,
 /// below the kernel's own watchdog/migration threads (99).
@@ -260,19 +257,6 @@ impl Drop for RealtimeGuard {
             unsafe { libc::munlockall() };
         }
     }
-}
-
-/// Install a Ctrl-C (SIGINT/SIGTERM) handler and return a check the loop polls once per
-/// tick: the first signal asks for an orderly stop (safe state, files complete, status
-/// "interrupted", exit 130). If the handler cannot be installed the run goes on and a
-/// warning says so.
-pub fn interrupt_flag() -> impl Fn() -> bool {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    if let Err(e) = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst)) {
-        tracing::warn!("cannot install the Ctrl-C handler ({e}); an interrupt will kill the run");
-    }
-    move || flag.load(Ordering::Relaxed)
 }
 
 #[cfg(test)]

@@ -23,8 +23,117 @@
 //! is the one reported. A trip is latched: every later check returns it again until
 //! [`Supervisor::reset`], as a drive's fault latch does.
 
-use crate::config::SupervisorSection;
-use crate::controller::AXES;
+use servolab_control::AXES;
+
+/// The supervisor's limits (plain data; [`Supervisor::new`] checks them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupervisorLimits {
+    /// Joint-side torque limit per axis, N m; commands are saturated to it (not a trip).
+    pub torque_limit_nm: [f64; AXES],
+    /// Joint position limits per axis, rad: `[min, max]`, finite.
+    pub position_limit_rad: [[f64; 2]; AXES],
+    /// Joint velocity limit per axis (absolute), rad/s.
+    pub velocity_limit_rad_s: [f64; AXES],
+    /// Following-error limit at standstill, rad (LinuxCNC's MIN_FERROR); also the
+    /// stuck-encoder distance.
+    pub following_error_min_rad: f64,
+    /// Following-error limit at `following_error_speed_rad_s`, rad (LinuxCNC's FERROR).
+    pub following_error_max_rad: f64,
+    /// Commanded speed at which the limit reaches `following_error_max_rad`, rad/s.
+    pub following_error_speed_rad_s: f64,
+    /// Largest plausible encoder jump between two ticks, counts.
+    pub max_encoder_step_counts: u64,
+}
+
+/// A limit that cannot be used: the field (with the axis index for per-axis limits) and
+/// the problem.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {problem}")]
+pub struct LimitError {
+    /// Field name, e.g. `torque_limit_nm[1]`.
+    pub field: String,
+    /// What is wrong.
+    pub problem: String,
+}
+
+fn limit_err(field: impl Into<String>, problem: impl Into<String>) -> LimitError {
+    LimitError {
+        field: field.into(),
+        problem: problem.into(),
+    }
+}
+
+impl SupervisorLimits {
+    /// Check the limits of the first `axes` axes; every problem found, in field order.
+    pub fn check(&self, axes: usize) -> Vec<LimitError> {
+        let mut errs = Vec::new();
+        let positive = |errs: &mut Vec<LimitError>, field: String, x: f64| {
+            if !(x.is_finite() && x > 0.0) {
+                errs.push(limit_err(field, format!("must be finite and > 0, got {x}")));
+            }
+        };
+        for a in 0..axes.min(AXES) {
+            positive(
+                &mut errs,
+                format!("torque_limit_nm[{a}]"),
+                self.torque_limit_nm[a],
+            );
+        }
+        for a in 0..axes.min(AXES) {
+            let [lo, hi] = self.position_limit_rad[a];
+            if !(lo.is_finite() && hi.is_finite()) {
+                errs.push(limit_err(
+                    format!("position_limit_rad[{a}]"),
+                    format!(
+                        "limits must be finite numbers (use a wide range to allow free rotation), got [{lo}, {hi}]"
+                    ),
+                ));
+            } else if lo >= hi {
+                errs.push(limit_err(
+                    format!("position_limit_rad[{a}]"),
+                    format!("needs min < max, got [{lo}, {hi}]"),
+                ));
+            }
+        }
+        for a in 0..axes.min(AXES) {
+            positive(
+                &mut errs,
+                format!("velocity_limit_rad_s[{a}]"),
+                self.velocity_limit_rad_s[a],
+            );
+        }
+        positive(
+            &mut errs,
+            "following_error_min_rad".into(),
+            self.following_error_min_rad,
+        );
+        positive(
+            &mut errs,
+            "following_error_max_rad".into(),
+            self.following_error_max_rad,
+        );
+        let v = self.following_error_speed_rad_s;
+        if !(v.is_finite() && v >= 0.0) {
+            errs.push(limit_err(
+                "following_error_speed_rad_s",
+                format!("must be finite and >= 0, got {v}"),
+            ));
+        }
+        if self.following_error_min_rad > self.following_error_max_rad {
+            errs.push(limit_err(
+                "following_error_min_rad",
+                format!(
+                    "must be <= following_error_max_rad ({}), got {}",
+                    self.following_error_max_rad, self.following_error_min_rad
+                ),
+            ));
+        }
+        if self.max_encoder_step_counts == 0 {
+            errs.push(limit_err("max_encoder_step_counts", "must be >= 1"));
+        }
+        errs
+    }
+}
 
 /// `x` is over `limit`, or not a number: a NaN measurement must trip, not pass a `>` test.
 fn exceeds(x: f64, limit: f64) -> bool {
@@ -145,8 +254,16 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
-    /// A supervisor for `axes` axes from a validated config section.
-    pub fn new(cfg: &SupervisorSection, axes: usize) -> Self {
+    /// A supervisor for `axes` axes. Refuses limits that [`SupervisorLimits::check`]
+    /// rejects (the first problem).
+    pub fn new(cfg: &SupervisorLimits, axes: usize) -> Result<Self, LimitError> {
+        if let Some(e) = cfg.check(axes).into_iter().next() {
+            return Err(e);
+        }
+        Ok(Self::new_unchecked(cfg, axes))
+    }
+
+    fn new_unchecked(cfg: &SupervisorLimits, axes: usize) -> Self {
         let mut s = Supervisor {
             axes,
             torque_limit_nm: [0.0; AXES],
@@ -289,24 +406,47 @@ impl Supervisor {
 mod tests {
     use super::*;
 
-    fn cfg() -> SupervisorSection {
-        SupervisorSection {
-            torque_limit_nm: vec![10.0, 5.0],
-            position_limit_rad: vec![[-1.0, 1.0], [-2.0, 2.0]],
-            velocity_limit_rad_s: vec![3.0, 3.0],
+    fn cfg() -> SupervisorLimits {
+        SupervisorLimits {
+            torque_limit_nm: [10.0, 5.0],
+            position_limit_rad: [[-1.0, 1.0], [-2.0, 2.0]],
+            velocity_limit_rad_s: [3.0, 3.0],
             following_error_min_rad: 0.01,
             following_error_max_rad: 0.05,
             following_error_speed_rad_s: 2.0,
             max_encoder_step_counts: 100,
-            max_missed_ticks: 0,
         }
+    }
+
+    /// Unusable limits are refused with the field named, all of them at once.
+    #[test]
+    fn bad_limits_are_named() {
+        let mut c = cfg();
+        c.torque_limit_nm[1] = 0.0;
+        c.position_limit_rad[0] = [1.0, -1.0];
+        c.following_error_min_rad = 0.1;
+        let fields: Vec<String> = c.check(2).into_iter().map(|e| e.field).collect();
+        assert_eq!(
+            fields,
+            [
+                "torque_limit_nm[1]",
+                "position_limit_rad[0]",
+                "following_error_min_rad"
+            ]
+        );
+        assert_eq!(
+            Supervisor::new(&c, 2).unwrap_err().field,
+            "torque_limit_nm[1]"
+        );
+        // only the axes in use are checked
+        assert!(cfg().check(1).is_empty() && Supervisor::new(&cfg(), 2).is_ok());
     }
 
     /// The following-error limit grows linearly with speed from MIN_FERROR to FERROR and
     /// stays at FERROR above the scaling speed.
     #[test]
     fn following_error_limit_scales_with_speed() {
-        let s = Supervisor::new(&cfg(), 2);
+        let s = Supervisor::new(&cfg(), 2).unwrap();
         assert_eq!(s.following_error_limit_rad(0.0), 0.01);
         assert!((s.following_error_limit_rad(1.0) - 0.03).abs() < 1e-15);
         assert_eq!(s.following_error_limit_rad(-5.0), 0.05);
@@ -315,7 +455,7 @@ mod tests {
     /// Saturation clamps to the per-axis limit and counts the tick; NaN trips.
     #[test]
     fn saturation_and_nan() {
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         let mut t = [20.0, -7.0];
         assert!(s.limit_command(&mut t).unwrap());
         assert_eq!(t, [10.0, -5.0]);
@@ -333,7 +473,7 @@ mod tests {
         let z = [0.0; 2];
         let kind = |step: [i64; 2], pos: [f64; 2], vel: [f64; 2], pos_ref: [f64; 2]| {
             // a fresh supervisor each time: trips are latched
-            let mut s = Supervisor::new(&cfg(), 2);
+            let mut s = Supervisor::new(&cfg(), 2).unwrap();
             s.check_feedback(&step, &pos, &vel, &pos_ref, &z, true)
                 .err()
                 .map(|t| t.kind())
@@ -348,7 +488,7 @@ mod tests {
         // (the first tick only anchors the stuck-encoder check, so it cannot trip here)
         assert_eq!(kind([0, 0], z, z, [0.02, 0.0]), Some("following_error"));
         // not checked when disabled (the motor's velocity loop has no position reference)
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         assert!(
             s.check_feedback(&[0, 0], &z, &z, &[0.02, 0.0], &z, false)
                 .is_ok()
@@ -358,7 +498,7 @@ mod tests {
     /// A trip is latched: later checks return it even on good data, until `reset`.
     #[test]
     fn trips_are_latched_until_reset() {
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         let z = [0.0; 2];
         let first = s
             .check_feedback(&[0, 0], &z, &[0.0, -4.0], &z, &z, true)
@@ -377,7 +517,7 @@ mod tests {
     /// loop too; any count change re-arms the check from the current reference.
     #[test]
     fn stuck_encoder_trips_after_min_ferror_of_reference_travel() {
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         let z = [0.0; 2];
         // Tick 1 anchors the reference; the counter then stays frozen.
         let mut q_ref = 0.0;
@@ -397,7 +537,7 @@ mod tests {
         // (11/1024 > 0.01 >= 10/1024).
         assert_eq!(k, 11);
         // A moving counter never trips it, however far the reference goes.
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         for k in 0..100 {
             let q = 0.001 * k as f64;
             assert!(
@@ -411,17 +551,17 @@ mod tests {
     #[test]
     fn nan_feedback_trips() {
         let z = [0.0; 2];
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         assert!(
             s.check_feedback(&[0, 0], &z, &[f64::NAN, 0.0], &z, &z, false)
                 .is_err()
         );
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         assert!(
             s.check_feedback(&[0, 0], &[f64::NAN, 0.0], &z, &z, &z, false)
                 .is_err()
         );
-        let mut s = Supervisor::new(&cfg(), 2);
+        let mut s = Supervisor::new(&cfg(), 2).unwrap();
         assert!(
             s.check_feedback(&[0, 0], &z, &z, &[f64::NAN, 0.0], &z, true)
                 .is_err()

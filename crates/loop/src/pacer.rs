@@ -18,7 +18,16 @@
 //! with a fake clock; [`MonotonicClock`] is the real one. This is the only module of the
 //! loop that reads a clock.
 
-use crate::config::OverrunPolicy;
+/// What the pacer does when a tick starts later than one period after its deadline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverrunPolicy {
+    /// Drop the missed deadlines and re-align to the next future one.
+    Skip,
+    /// Keep the deadline grid and run late ticks back to back until caught up.
+    CatchUp,
+    /// As `skip`, but stop with a fault after `fault_after` overruns in a row.
+    Fault,
+}
 
 /// Histogram bins, 1 us each; the last bin collects everything later.
 const BINS: usize = 100_000;

@@ -1,0 +1,642 @@
+//! The servo loop: one tick is `wait_tick -> read -> reference -> controller ->
+//! supervisor -> write -> sink`, through the [`MotionCard`] trait only.
+//!
+//! [`ServoLoop::run`] is the one entry point: it runs an experiment on any card with any
+//! controller, reference and sink. It allocates nothing per tick and reads the wall
+//! clock only through the optional [`WallPacer`]. The true state of a simulated card
+//! reaches the sink through an optional [`TruthProbe`], never the controller.
+//!
+//! # Loop semantics for real cards
+//! * The run ends by **card time**: at the first tick whose sequence number reaches
+//!   [`LoopPlan::end_seq`] (missed ticks advance the sequence, so a late host does not
+//!   make the run overrun its duration).
+//! * A [`ErrorKind::Timeout`] from `wait_tick` is retried: each is counted
+//!   ([`LoopOutcome::timeouts`]); only more than [`LoopPlan::timeout_retries`] in a row
+//!   fault the run (kind `timeout`). Nothing is written during a timeout: the card holds
+//!   its last command and its watchdog covers a host that stays away.
+//! * Missed ticks follow [`MissedTickPolicy`]: counted and reported, a fault only past
+//!   the per-event or the per-second budget.
+//! * Every exit path, a panic included, leaves the card in its safe state: the card is
+//!   held by a guard whose `Drop` calls `safe_state`.
+
+use servolab_control::{AXES, ControlOutput, Measurement, ServoController, Setpoint};
+use servolab_hal::{
+    CardConfig, Command, EncoderUnwrapper, Error as _, ErrorKind, Feedback, MotionCard,
+};
+
+use crate::pacer::WallPacer;
+use crate::reference::{RefSample, Reference};
+use crate::sink::{Sink, TickRecord};
+use crate::supervisor::Supervisor;
+use crate::truth::TruthProbe;
+
+/// How many missed ticks the loop tolerates before it faults (kind `missed_ticks`).
+///
+/// A wall-clock card on a host without a real-time kernel misses a period now and then;
+/// the simulated card never does unless a fault is injected, so it is run strict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MissedTickPolicy {
+    /// Most ticks the card may miss at once (0: any missed tick faults).
+    pub max_per_event: u64,
+    /// Most ticks the card may miss within one second of card time.
+    pub max_per_second: u64,
+}
+
+impl MissedTickPolicy {
+    /// No missed tick at all (the simulated card's default).
+    pub const STRICT: MissedTickPolicy = MissedTickPolicy {
+        max_per_event: 0,
+        max_per_second: 0,
+    };
+    /// What a wall-clock card on a non-real-time host survives: isolated misses of up
+    /// to 5 periods, at most 1 % of the periods of any second.
+    pub fn tolerant(rate_hz: f64) -> MissedTickPolicy {
+        MissedTickPolicy {
+            max_per_event: 5,
+            max_per_second: ((rate_hz / 100.0).ceil() as u64).max(5),
+        }
+    }
+}
+
+/// Fixed parameters of one loop run (plain data).
+#[derive(Debug, Clone)]
+pub struct LoopPlan {
+    /// Card configuration to apply.
+    pub card: CardConfig,
+    /// Encoder counter width, bits.
+    pub counter_bits: u8,
+    /// The run ends after the tick whose sequence number reaches this (`duration x
+    /// rate`): card time, not an iteration count.
+    pub end_seq: u64,
+    /// Period, s.
+    pub period_s: f64,
+    /// Axes.
+    pub axes: usize,
+    /// Joint rad per encoder count, per axis (`2 pi / (counts_per_rev N)`).
+    pub rad_per_count: [f64; AXES],
+    /// DAC volts per joint N m, per axis (`1 / (N k_t)`).
+    pub volts_per_nm: [f64; AXES],
+    /// Check the following error (position loops only).
+    pub check_following: bool,
+    /// Simulate a hung controller: stop writing from this tick on (watchdog tests).
+    pub stop_writing_at_tick: Option<u64>,
+    /// Missed-tick budget.
+    pub missed: MissedTickPolicy,
+    /// Consecutive `Timeout`s from `wait_tick` tolerated (retried) before the run faults.
+    pub timeout_retries: u32,
+}
+
+/// A fault that stopped the loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopFault {
+    /// Stable kind: a card error kind (`watchdog`, `amplifier_fault`, ...), a supervisor
+    /// trip (`following_error`, `encoder_jump`, ...) or a loop fault (`missed_ticks`,
+    /// `timeout`, `overrun`, `trajectory`, `controller`, `output`, `internal`).
+    pub kind: String,
+    /// Tick sequence number at which it was detected (0 = during start-up).
+    pub tick: u64,
+    /// What happened.
+    pub message: String,
+}
+
+/// How the loop ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LoopEnd {
+    /// The run reached its end by card time.
+    Completed,
+    /// A fault stopped the loop; outputs were zeroed the same tick.
+    Faulted(LoopFault),
+    /// An interrupt (Ctrl-C) asked for an orderly stop.
+    Interrupted,
+}
+
+/// What the loop measured.
+#[derive(Debug, Clone)]
+pub struct LoopOutcome {
+    /// How it ended.
+    pub end: LoopEnd,
+    /// Ticks executed (= rows recorded).
+    pub ticks: u64,
+    /// Card time covered, s (sequence number of the last tick x period).
+    pub sim_time_s: f64,
+    /// Final adaptive gains.
+    pub gains_final: [[f64; 3]; AXES],
+    /// Ticks with a saturated command.
+    pub saturated_ticks: u64,
+    /// Ticks the card reported missed.
+    pub missed_ticks: u64,
+    /// `Timeout`s from `wait_tick`, retried.
+    pub timeouts: u64,
+    /// Largest following error per axis, rad.
+    pub max_following_error_rad: [f64; AXES],
+}
+
+/// One experiment on one card: the parts the loop closes, borrowed for the run.
+pub struct ServoLoop<'a, C: MotionCard, K: ?Sized, R: ?Sized, S: ?Sized> {
+    /// The card.
+    pub card: &'a mut C,
+    /// The controller.
+    pub controller: &'a mut K,
+    /// The reference.
+    pub reference: &'a mut R,
+    /// Where each tick's record goes.
+    pub sink: &'a mut S,
+    /// The true plant state, for simulated cards (`None` on a real card).
+    pub truth: Option<&'a dyn TruthProbe<C>>,
+    /// The supervisor.
+    pub supervisor: &'a mut Supervisor,
+    /// Wall-clock pacing (`None`: as fast as the card ticks).
+    pub pacer: Option<&'a mut WallPacer>,
+    /// Polled once per tick: `true` asks for an orderly stop.
+    pub interrupted: &'a dyn Fn() -> bool,
+}
+
+/// Holds the card for the run and puts it into its safe state when dropped, on every
+/// exit path: normal return, early return and panic unwinding.
+struct SafeOnDrop<'a, C: MotionCard> {
+    card: &'a mut C,
+    armed: bool,
+}
+
+impl<C: MotionCard> SafeOnDrop<'_, C> {
+    /// The safe state now, with its result; the guard is then disarmed.
+    fn finish(mut self) -> Result<(), C::Error> {
+        self.armed = false;
+        self.card.safe_state()
+    }
+}
+
+impl<C: MotionCard> Drop for SafeOnDrop<'_, C> {
+    fn drop(&mut self) {
+        if self.armed {
+            let _ = self.card.safe_state();
+        }
+    }
+}
+
+fn card_fault<E: servolab_hal::Error>(e: &E, tick: u64) -> LoopFault {
+    LoopFault {
+        kind: e.kind().as_str().to_string(),
+        tick,
+        message: e.to_string(),
+    }
+}
+
+impl<C, K, R, S> ServoLoop<'_, C, K, R, S>
+where
+    C: MotionCard,
+    K: ServoController + ?Sized,
+    R: Reference + ?Sized,
+    S: Sink + ?Sized,
+{
+    /// Run the loop to its end by card time, to the first fault, or to an interrupt. On
+    /// every exit path the card is put into its safe state before this returns (and if
+    /// it unwinds).
+    pub fn run(self, plan: &LoopPlan) -> LoopOutcome {
+        let mut outcome = LoopOutcome {
+            end: LoopEnd::Completed,
+            ticks: 0,
+            sim_time_s: 0.0,
+            gains_final: [[0.0; 3]; AXES],
+            saturated_ticks: 0,
+            missed_ticks: 0,
+            timeouts: 0,
+            max_following_error_rad: [0.0; AXES],
+        };
+        let ServoLoop {
+            card,
+            controller,
+            reference,
+            sink,
+            truth,
+            supervisor,
+            pacer,
+            interrupted,
+        } = self;
+        let mut guard = SafeOnDrop { card, armed: true };
+        let mut ticker = Ticker {
+            plan,
+            controller,
+            reference,
+            sink,
+            truth,
+            supervisor,
+            pacer,
+            interrupted,
+            outcome: &mut outcome,
+        };
+        let end = ticker.run(&mut guard);
+        // Every exit path: outputs to zero, amplifiers off. A failure here is reported
+        // but cannot be acted on further.
+        let safe = guard.finish();
+        outcome.end = match (end, safe) {
+            (LoopEnd::Completed, Err(e)) => LoopEnd::Faulted(card_fault(&e, outcome.ticks)),
+            (end, _) => end,
+        };
+        outcome
+    }
+}
+
+/// The loop's working state for one run.
+struct Ticker<'a, 'o, C: MotionCard, K: ?Sized, R: ?Sized, S: ?Sized> {
+    plan: &'a LoopPlan,
+    controller: &'a mut K,
+    reference: &'a mut R,
+    sink: &'a mut S,
+    truth: Option<&'a dyn TruthProbe<C>>,
+    supervisor: &'a mut Supervisor,
+    pacer: Option<&'a mut WallPacer>,
+    interrupted: &'a dyn Fn() -> bool,
+    outcome: &'o mut LoopOutcome,
+}
+
+/// Feedback state carried from tick to tick.
+struct Track {
+    fb: Feedback,
+    unwrap: [EncoderUnwrapper; AXES],
+    counts: [i64; AXES],
+    meas: Measurement,
+    last_seq: u64,
+    last_out: ControlOutput,
+}
+
+impl<C, K, R, S> Ticker<'_, '_, C, K, R, S>
+where
+    C: MotionCard,
+    K: ServoController + ?Sized,
+    R: Reference + ?Sized,
+    S: Sink + ?Sized,
+{
+    fn run(&mut self, guard: &mut SafeOnDrop<'_, C>) -> LoopEnd {
+        let end = self.ticks(guard);
+        let sup = &*self.supervisor;
+        self.outcome.saturated_ticks = sup.saturated_ticks;
+        self.outcome.max_following_error_rad = sup.max_following_error_rad;
+        if self.outcome.saturated_ticks > 0 {
+            tracing::warn!(
+                saturated_ticks = self.outcome.saturated_ticks,
+                ticks = self.outcome.ticks,
+                "the torque command was saturated during part of the run"
+            );
+        }
+        if self.outcome.missed_ticks > 0 {
+            tracing::warn!(
+                missed_ticks = self.outcome.missed_ticks,
+                "the card missed servo ticks during the run"
+            );
+        }
+        if self.outcome.timeouts > 0 {
+            tracing::warn!(
+                timeouts = self.outcome.timeouts,
+                "the card timed out waiting for a tick during the run (retried)"
+            );
+        }
+        if let LoopEnd::Faulted(f) = &end {
+            tracing::error!(kind = %f.kind, tick = f.tick, "safe stop: {}", f.message);
+        }
+        end
+    }
+
+    fn ticks(&mut self, guard: &mut SafeOnDrop<'_, C>) -> LoopEnd {
+        let plan = self.plan;
+        let axes = plan.axes.min(AXES);
+        let card = &mut *guard.card;
+        // Bumpless start, in the order a drive is brought up: configure, then read the
+        // encoders and prime the unwrappers, the reference and the controller (filters
+        // at the measured position, integrators and adaptive gains at their initial
+        // values) while the amplifiers are still off, then enable with a zero command
+        // latched, then start the timer. The command therefore tracks the feedback
+        // before power is applied.
+        if let Err(e) = card.configure(&plan.card) {
+            return LoopEnd::Faulted(card_fault(&e, 0));
+        }
+        let mut tr = Track {
+            fb: Feedback::default(),
+            unwrap: [EncoderUnwrapper::new(plan.counter_bits); AXES],
+            counts: [0; AXES],
+            meas: Measurement::default(),
+            last_seq: 0,
+            last_out: ControlOutput::default(),
+        };
+        if let Err(e) = card.read(&mut tr.fb) {
+            return LoopEnd::Faulted(card_fault(&e, 0));
+        }
+        for a in 0..axes {
+            tr.counts[a] = tr.unwrap[a].update(tr.fb.raw_counts[a]);
+            tr.meas.pos_rad[a] = tr.counts[a] as f64 * plan.rad_per_count[a];
+        }
+        if let Err(e) = self.reference.start(&tr.meas.pos_rad) {
+            return LoopEnd::Faulted(LoopFault {
+                kind: "trajectory".into(),
+                tick: 0,
+                message: format!("the reference cannot start: {e}"),
+            });
+        }
+        self.controller.reset(&tr.meas);
+        let mut cmd = Command::zero(axes);
+        let start = (|| {
+            card.enable()?;
+            card.write(&cmd)?;
+            card.start()
+        })();
+        if let Err(e) = start {
+            return LoopEnd::Faulted(card_fault(&e, 0));
+        }
+        if let Some(p) = self.pacer.as_deref_mut() {
+            p.restart();
+        }
+
+        let mut rec = TickRecord::default();
+        let mut applied = [0.0; AXES];
+        let mut warned_saturation = false;
+        let mut warned_missed = false;
+        let mut consecutive_timeouts = 0u32;
+        let ticks_per_second = ((1.0 / plan.period_s).round() as u64).max(1);
+        let mut missed_window = (0u64, 0u64); // (second of card time, ticks missed in it)
+        let dac = plan.card.dac;
+
+        while tr.last_seq < plan.end_seq {
+            if (self.interrupted)() {
+                return LoopEnd::Interrupted;
+            }
+            rec.late_ns = 0;
+            if let Some(p) = self.pacer.as_deref_mut() {
+                let ev = p.wait();
+                rec.late_ns = ev.late_ns;
+                if ev.fault {
+                    return LoopEnd::Faulted(LoopFault {
+                        kind: "overrun".into(),
+                        tick: tr.last_seq + 1,
+                        message: "too many consecutive overruns of the servo period".into(),
+                    });
+                }
+            }
+            // A card error in this period: a fault latched during `wait_tick` (watchdog,
+            // drive alarm, broken encoder line), a timeout, or a failed `read`.
+            let tick = match card.wait_tick() {
+                Ok(t) => match card.read(&mut tr.fb) {
+                    Ok(()) => t,
+                    Err(e) => {
+                        // the read itself failed: no feedback to log, and it is not retried
+                        let f = card_fault(&e, t.seq);
+                        self.fault_row(card, &mut rec, &mut tr, t.seq, t.missed_ticks, false);
+                        return LoopEnd::Faulted(f);
+                    }
+                },
+                Err(e) if e.kind() == ErrorKind::Timeout => {
+                    self.outcome.timeouts += 1;
+                    consecutive_timeouts += 1;
+                    if consecutive_timeouts > plan.timeout_retries {
+                        let seq = tr.last_seq + 1;
+                        let _ = card.safe_state();
+                        return LoopEnd::Faulted(LoopFault {
+                            kind: "timeout".into(),
+                            tick: seq,
+                            message: format!(
+                                "{consecutive_timeouts} consecutive timeouts waiting for a tick (retry limit {}): {e}",
+                                plan.timeout_retries
+                            ),
+                        });
+                    }
+                    if consecutive_timeouts == 1 {
+                        tracing::warn!(
+                            after_tick = tr.last_seq,
+                            limit = plan.timeout_retries,
+                            "the card timed out waiting for a tick; retrying: {e}"
+                        );
+                    }
+                    continue;
+                }
+                Err(e) => {
+                    // Safe state first, then log the faulting tick's row like every other
+                    // trip, with what the card still shows.
+                    let _ = card.safe_state();
+                    let read_ok = card.read(&mut tr.fb).is_ok();
+                    let seq = if read_ok && tr.fb.tick.seq > tr.last_seq {
+                        tr.fb.tick.seq
+                    } else {
+                        tr.last_seq + 1
+                    };
+                    let missed = if read_ok { tr.fb.tick.missed_ticks } else { 0 };
+                    let f = card_fault(&e, seq);
+                    self.fault_row(card, &mut rec, &mut tr, seq, missed, read_ok);
+                    return LoopEnd::Faulted(f);
+                }
+            };
+            consecutive_timeouts = 0;
+            tr.last_seq = tick.seq;
+            self.outcome.ticks += 1;
+            self.outcome.missed_ticks += tick.missed_ticks;
+            let t = tick.seq as f64 * plan.period_s;
+            self.outcome.sim_time_s = t;
+
+            let mut step_counts = [0i64; AXES];
+            for (a, step) in step_counts.iter_mut().enumerate().take(axes) {
+                let c = tr.unwrap[a].update(tr.fb.raw_counts[a]);
+                *step = c - tr.counts[a];
+                tr.counts[a] = c;
+                tr.meas.pos_rad[a] = c as f64 * plan.rad_per_count[a];
+            }
+
+            // Reference at this tick.
+            let mut sample = RefSample::default();
+            let ref_result = self.reference.sample(t, &mut sample);
+            let r = sample.setpoint;
+
+            let mut out = ControlOutput::default();
+            let ctrl_result = if ref_result.is_ok() {
+                self.controller.step(&tr.meas, &r, &applied, &mut out)
+            } else {
+                Ok(())
+            };
+            tr.last_out = out;
+
+            // Fill the record before any trip so a faulting tick is logged too.
+            rec.seq = tick.seq;
+            rec.time_s = t;
+            rec.setpoint = r;
+            rec.tool_ref_m = sample.tool_m;
+            rec.segment = sample.segment;
+            rec.meas_pos_rad = tr.meas.pos_rad;
+            rec.counts = tr.counts;
+            rec.out = out;
+            rec.missed_ticks = tick.missed_ticks;
+            rec.has_truth = self.read_truth(&*card, &mut rec);
+            rec.fault = false;
+
+            if let Err(e) = ref_result {
+                return self.fault_tick(
+                    card,
+                    &mut rec,
+                    "trajectory",
+                    format!("reference left the workspace: {e}"),
+                );
+            }
+            if let Err(e) = ctrl_result {
+                return self.fault_tick(card, &mut rec, "controller", e.to_string());
+            }
+            if tick.missed_ticks > 0 {
+                let second = tick.seq / ticks_per_second;
+                if second != missed_window.0 {
+                    missed_window = (second, 0);
+                }
+                missed_window.1 += tick.missed_ticks;
+                if tick.missed_ticks > plan.missed.max_per_event {
+                    let msg = format!(
+                        "the card missed {} servo ticks at once (limit {})",
+                        tick.missed_ticks, plan.missed.max_per_event
+                    );
+                    return self.fault_tick(card, &mut rec, "missed_ticks", msg);
+                }
+                if missed_window.1 > plan.missed.max_per_second {
+                    let msg = format!(
+                        "the card missed {} servo ticks within one second (limit {})",
+                        missed_window.1, plan.missed.max_per_second
+                    );
+                    return self.fault_tick(card, &mut rec, "missed_ticks", msg);
+                }
+                if !warned_missed {
+                    warned_missed = true;
+                    tracing::warn!(
+                        tick = tick.seq,
+                        missed = tick.missed_ticks,
+                        limit = plan.missed.max_per_event,
+                        "the card missed servo ticks (tolerated; the total is in summary loop.missed_ticks)"
+                    );
+                }
+            }
+            if let Err(trip) = self.supervisor.check_feedback(
+                &step_counts,
+                &tr.meas.pos_rad,
+                &out.vel_est_rad_s,
+                &r.pos_rad,
+                &r.vel_rad_s,
+                plan.check_following,
+            ) {
+                return self.fault_tick(card, &mut rec, trip.kind(), trip.message());
+            }
+            let mut torque = out.torque_nm;
+            rec.saturated = match self.supervisor.limit_command(&mut torque) {
+                Ok(s) => s,
+                Err(trip) => {
+                    return self.fault_tick(card, &mut rec, trip.kind(), trip.message());
+                }
+            };
+            for a in 0..axes {
+                let v = torque[a] * plan.volts_per_nm[a];
+                cmd.dac_v[a] = v;
+                // What the drive will really apply: the DAC's quantised, saturated output.
+                applied[a] = dac.quantise_v(v) / plan.volts_per_nm[a];
+            }
+            if rec.saturated && !warned_saturation {
+                warned_saturation = true;
+                tracing::warn!(
+                    tick = tick.seq,
+                    torque_nm = ?&out.torque_nm[..axes],
+                    "torque command saturated at the supervisor's limit (a degradation, not a trip; the count is in summary loop.saturated_ticks)"
+                );
+            }
+            rec.torque_cmd_nm = torque;
+            rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
+            let hung = plan.stop_writing_at_tick.is_some_and(|k| tick.seq >= k);
+            if !hung && let Err(e) = card.write(&cmd) {
+                let f = card_fault(&e, tick.seq);
+                return self.fault_tick(card, &mut rec, &f.kind, f.message);
+            }
+            self.outcome.gains_final = out.gains;
+            if let Err(e) = self.sink.record(&rec) {
+                return LoopEnd::Faulted(LoopFault {
+                    kind: "output".into(),
+                    tick: tick.seq,
+                    message: format!("cannot write outputs: {e}"),
+                });
+            }
+        }
+        LoopEnd::Completed
+    }
+
+    fn read_truth(&self, card: &C, rec: &mut TickRecord) -> bool {
+        match self.truth {
+            Some(p) => p.true_state(card, &mut rec.truth),
+            None => false,
+        }
+    }
+
+    /// Log the row of a tick in which the card reported a fault: the feedback it still
+    /// shows (`fb_ok = false`: none, the measurement columns are NaN), the reference, the
+    /// controller's last estimates and gains, and a zero command (the outputs are off).
+    fn fault_row(
+        &mut self,
+        card: &mut C,
+        rec: &mut TickRecord,
+        tr: &mut Track,
+        seq: u64,
+        missed_ticks: u64,
+        fb_ok: bool,
+    ) {
+        let plan = self.plan;
+        let axes = plan.axes.min(AXES);
+        let t = seq as f64 * plan.period_s;
+        for a in 0..axes {
+            if fb_ok {
+                tr.counts[a] = tr.unwrap[a].update(tr.fb.raw_counts[a]);
+                tr.meas.pos_rad[a] = tr.counts[a] as f64 * plan.rad_per_count[a];
+            } else {
+                tr.meas.pos_rad[a] = f64::NAN;
+            }
+        }
+        let mut sample = RefSample::default();
+        if self.reference.sample(t, &mut sample).is_err() {
+            sample.setpoint = Setpoint {
+                pos_rad: [f64::NAN; AXES],
+                vel_rad_s: [f64::NAN; AXES],
+                acc_rad_s2: [f64::NAN; AXES],
+            };
+        }
+        rec.seq = seq;
+        rec.time_s = t;
+        rec.setpoint = sample.setpoint;
+        rec.tool_ref_m = sample.tool_m;
+        rec.segment = sample.segment;
+        rec.meas_pos_rad = tr.meas.pos_rad;
+        rec.counts = tr.counts;
+        rec.out = ControlOutput {
+            vel_est_rad_s: tr.last_out.vel_est_rad_s,
+            gains: tr.last_out.gains,
+            ..ControlOutput::default()
+        };
+        rec.missed_ticks = missed_ticks;
+        rec.saturated = false;
+        rec.late_ns = 0;
+        rec.has_truth = self.read_truth(&*card, rec);
+        rec.fault = true;
+        self.outcome.ticks += 1;
+        self.outcome.missed_ticks += missed_ticks;
+        self.outcome.sim_time_s = t;
+        self.outcome.gains_final = tr.last_out.gains;
+        rec.torque_cmd_nm = [0.0; AXES];
+        rec.dac_v = [0.0; AXES];
+        let _ = self.sink.record(rec);
+    }
+
+    /// Stop on a fault detected in the current tick: outputs to zero in this tick, log
+    /// the row with a zero command, report.
+    fn fault_tick(
+        &mut self,
+        card: &mut C,
+        rec: &mut TickRecord,
+        kind: &str,
+        message: String,
+    ) -> LoopEnd {
+        let _ = card.safe_state();
+        rec.torque_cmd_nm = [0.0; AXES];
+        rec.dac_v = [0.0; AXES];
+        rec.fault = true;
+        let _ = self.sink.record(rec);
+        LoopEnd::Faulted(LoopFault {
+            kind: kind.to_string(),
+            tick: rec.seq,
+            message,
+        })
+    }
+}
