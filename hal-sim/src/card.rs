@@ -3,8 +3,8 @@
 use core::f64::consts::TAU;
 
 use servolab_hal::{
-    Capabilities, CardConfig, CardState, Command, DacSpec, Feedback, MAX_AXES, MotionCard,
-    TickInfo, wrap_count,
+    Capabilities, CardConfig, CardState, Command, DacSpec, Feedback, Lifecycle, MAX_AXES,
+    MotionCard, Operation, TickInfo, wrap_count,
 };
 use servolab_plant::Plant;
 
@@ -53,7 +53,8 @@ pub struct SimCard<P: ?Sized> {
     plant_axes: usize,
     card_cfg: Option<CardConfig>,
     period_s: f64,
-    state: CardState,
+    /// The lifecycle state; every transition goes through it.
+    life: Lifecycle,
     latched: Option<SimError>,
 
     // command path
@@ -119,7 +120,7 @@ impl<P: Plant> SimCard<P> {
             plant_axes,
             card_cfg: None,
             period_s: 0.0,
-            state: CardState::Unconfigured,
+            life: Lifecycle::new(),
             latched: None,
             latched_code: [0; MAX_AXES],
             written_since_tick: false,
@@ -185,13 +186,6 @@ impl<P: Plant + ?Sized> SimCard<P> {
         self.lifetime_ticks
     }
 
-    fn invalid_state(&self, operation: &'static str) -> SimError {
-        SimError::InvalidState {
-            operation,
-            state: self.state,
-        }
-    }
-
     /// Outputs to zero and amplifiers off, delay line flushed (the amplifier is off, so
     /// nothing in flight reaches the motor).
     fn outputs_off(&mut self) {
@@ -202,9 +196,11 @@ impl<P: Plant + ?Sized> SimCard<P> {
         }
     }
 
+    /// Latches a fault detected during a tick (so in Running, or Faulted by an earlier
+    /// fault of the same tick).
     fn latch_fault(&mut self, fault: SimError) {
         self.outputs_off();
-        self.state = CardState::Faulted;
+        self.life.latch_fault();
         // keep the first fault: it is the cause
         if self.latched.is_none() {
             self.latched = Some(fault);
@@ -354,27 +350,23 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
     }
 
     fn state(&self) -> CardState {
-        self.state
+        self.life.state()
     }
 
     fn configure(&mut self, config: &CardConfig) -> Result<(), SimError> {
-        if !matches!(self.state, CardState::Unconfigured | CardState::Configured) {
-            return Err(self.invalid_state("configure"));
-        }
+        self.life.check(Operation::Configure)?;
         if let Some(field) = config.mismatch(&self.caps) {
             return Err(SimError::CapabilityMismatch { field });
         }
         self.card_cfg = Some(*config);
         // Exact for every period the timer accepts: period_ns < 2^53.
         self.period_s = config.period_ns as f64 * 1e-9;
-        self.state = CardState::Configured;
+        self.life.commit(Operation::Configure)?;
         Ok(())
     }
 
     fn enable(&mut self) -> Result<(), SimError> {
-        if self.state != CardState::Configured {
-            return Err(self.invalid_state("enable"));
-        }
+        self.life.check(Operation::Enable)?;
         if let Some(axis) = self.amp_fault_input[..self.plant_axes]
             .iter()
             .position(|f| *f)
@@ -387,31 +379,32 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
         self.outputs_off();
         self.amps_on = true;
         self.written_since_tick = false;
-        self.state = CardState::Enabled;
+        self.life.commit(Operation::Enable)?;
         Ok(())
     }
 
     fn start(&mut self) -> Result<(), SimError> {
-        if self.state != CardState::Enabled {
-            return Err(self.invalid_state("start"));
-        }
+        self.life.check(Operation::Start)?;
         self.seq = 0;
         self.silent_ticks = 0;
         self.last_tick = TickInfo::default();
-        self.state = CardState::Running;
+        self.life.commit(Operation::Start)?;
         Ok(())
     }
 
     fn wait_tick(&mut self) -> Result<TickInfo, SimError> {
-        match self.state {
-            CardState::Running => {}
-            CardState::Faulted => {
-                return Err(self.latched.unwrap_or(self.invalid_state("wait_tick")));
-            }
-            _ => return Err(self.invalid_state("wait_tick")),
+        if let Err(refusal) = self.life.check(Operation::WaitTick) {
+            return Err(match self.latched {
+                Some(fault) if refusal.fault_latched() => fault,
+                _ => refusal.into(),
+            });
         }
+        // Running implies configured.
         let Some(cfg) = self.card_cfg else {
-            return Err(self.invalid_state("wait_tick"));
+            return Err(SimError::InvalidState {
+                operation: Operation::WaitTick.as_str(),
+                state: self.state(),
+            });
         };
         let missed = self
             .config
@@ -442,8 +435,13 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
     }
 
     fn read(&mut self, feedback: &mut Feedback) -> Result<(), SimError> {
+        self.life.check(Operation::Read)?;
+        // Every state read allows has been configured.
         let Some(cfg) = self.card_cfg else {
-            return Err(self.invalid_state("read"));
+            return Err(SimError::InvalidState {
+                operation: Operation::Read.as_str(),
+                state: self.state(),
+            });
         };
         feedback.axes = cfg.axes;
         feedback.raw_counts = [0; MAX_AXES];
@@ -455,11 +453,12 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
     }
 
     fn write(&mut self, command: &Command) -> Result<(), SimError> {
-        if !matches!(self.state, CardState::Enabled | CardState::Running) {
-            return Err(SimError::NotEnabled { state: self.state });
-        }
+        self.life.check(Operation::Write)?;
+        // Enabled and Running imply configured.
         let Some(cfg) = self.card_cfg else {
-            return Err(SimError::NotEnabled { state: self.state });
+            return Err(SimError::NotEnabled {
+                state: self.state(),
+            });
         };
         if command.axes != cfg.axes {
             return Err(SimError::AxisCount {
@@ -483,26 +482,20 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
     }
 
     fn disable(&mut self) -> Result<(), SimError> {
-        if !matches!(self.state, CardState::Enabled | CardState::Running) {
-            return Err(self.invalid_state("disable"));
-        }
+        self.life.check(Operation::Disable)?;
         self.outputs_off();
-        self.state = CardState::Configured;
+        self.life.commit(Operation::Disable)?;
         Ok(())
     }
 
     fn safe_state(&mut self) -> Result<(), SimError> {
         self.outputs_off();
-        if matches!(self.state, CardState::Enabled | CardState::Running) {
-            self.state = CardState::Configured;
-        }
+        self.life.safe_state();
         Ok(())
     }
 
     fn reset_fault(&mut self) -> Result<(), SimError> {
-        if self.state != CardState::Faulted {
-            return Err(self.invalid_state("reset_fault"));
-        }
+        self.life.check(Operation::ResetFault)?;
         if let Some(d) = self.diverged {
             return Err(d);
         }
@@ -517,7 +510,7 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
         self.amp_fault_input = [false; MAX_AXES];
         self.latched = None;
         self.silent_ticks = 0;
-        self.state = CardState::Configured;
+        self.life.commit(Operation::ResetFault)?;
         Ok(())
     }
 }
@@ -525,7 +518,7 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
 impl<P: ?Sized> core::fmt::Debug for SimCard<P> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("SimCard")
-            .field("state", &self.state)
+            .field("state", &self.life.state())
             .field("seq", &self.seq)
             .field("lifetime_ticks", &self.lifetime_ticks)
             .field("latched", &self.latched)

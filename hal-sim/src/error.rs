@@ -1,6 +1,6 @@
 //! The simulated card's error type.
 
-use servolab_hal::{CardState, ErrorKind};
+use servolab_hal::{CardState, ErrorKind, Refusal, RefusalKind};
 
 /// Everything the simulated card can refuse or report. Generic code asks
 /// [`servolab_hal::Error::kind`]; [`SimError::tick`] and [`SimError::axis`] give the
@@ -91,6 +91,22 @@ pub enum SimError {
         /// Tick at which it was sampled.
         tick: u64,
     },
+}
+
+/// A call the card's [`servolab_hal::Lifecycle`] refused: [`SimError::NotEnabled`] for a
+/// `write`, [`SimError::InvalidState`] naming the call for everything else.
+impl From<Refusal> for SimError {
+    fn from(refusal: Refusal) -> Self {
+        match refusal.refusal_kind() {
+            RefusalKind::InvalidState => SimError::InvalidState {
+                operation: refusal.operation().as_str(),
+                state: refusal.state(),
+            },
+            RefusalKind::NotEnabled => SimError::NotEnabled {
+                state: refusal.state(),
+            },
+        }
+    }
 }
 
 impl servolab_hal::Error for SimError {

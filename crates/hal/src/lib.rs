@@ -29,11 +29,16 @@
 //! ## For driver authors
 //! See `docs/drivers.md` in the repository: what each method must guarantee, the timing
 //! contract of [`MotionCard::wait_tick`], error mapping, and how to run the
-//! [`conformance`] kit against real hardware.
+//! [`conformance`] kit against real hardware. [`Lifecycle`] is the state machine of the
+//! documented model: keep one in the backend and ask it whether each call is allowed,
+//! rather than writing the state guards again.
 
 #![deny(missing_docs)]
 
 pub mod conformance;
+mod lifecycle;
+
+pub use lifecycle::{Lifecycle, Operation, Refusal, RefusalKind};
 
 /// The most axes one card may expose through this trait.
 pub const MAX_AXES: usize = 8;
@@ -108,7 +113,8 @@ pub trait Error: core::error::Error {
 /// ```
 /// Every transition method accepts exactly the source states drawn above; from any
 /// other state it returns [`ErrorKind::InvalidState`] and changes nothing.
-/// [`MotionCard::safe_state`] is the one call accepted everywhere.
+/// [`MotionCard::safe_state`] is the one call accepted everywhere. [`Lifecycle`]
+/// implements exactly this model for backends to reuse.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CardState {

@@ -290,6 +290,171 @@ fn card_config_mismatch_names_the_field() {
 }
 
 // ---------------------------------------------------------------------------------
+// Lifecycle
+
+/// The documented model, written out independently of `Lifecycle::transition`: every
+/// allowed (operation, from, to). Everything not listed is refused.
+const MODEL: [(Operation, CardState, CardState); 19] = {
+    use CardState::*;
+    use Operation as Op;
+    [
+        (Op::Configure, Unconfigured, Configured),
+        (Op::Configure, Configured, Configured),
+        (Op::Enable, Configured, Enabled),
+        (Op::Start, Enabled, Running),
+        (Op::WaitTick, Running, Running),
+        (Op::Read, Configured, Configured),
+        (Op::Read, Enabled, Enabled),
+        (Op::Read, Running, Running),
+        (Op::Read, Faulted, Faulted),
+        (Op::Write, Enabled, Enabled),
+        (Op::Write, Running, Running),
+        (Op::Disable, Enabled, Configured),
+        (Op::Disable, Running, Configured),
+        (Op::SafeState, Unconfigured, Unconfigured),
+        (Op::SafeState, Configured, Configured),
+        (Op::SafeState, Enabled, Configured),
+        (Op::SafeState, Running, Configured),
+        (Op::SafeState, Faulted, Faulted),
+        (Op::ResetFault, Faulted, Configured),
+    ]
+};
+
+const STATES: [CardState; 5] = [
+    CardState::Unconfigured,
+    CardState::Configured,
+    CardState::Enabled,
+    CardState::Running,
+    CardState::Faulted,
+];
+
+/// A lifecycle brought to `state` along the documented path.
+fn lifecycle_in(state: CardState) -> Lifecycle {
+    let mut life = Lifecycle::new();
+    let path: &[Operation] = match state {
+        CardState::Unconfigured => &[],
+        CardState::Configured => &[Operation::Configure],
+        CardState::Enabled => &[Operation::Configure, Operation::Enable],
+        CardState::Running | CardState::Faulted => {
+            &[Operation::Configure, Operation::Enable, Operation::Start]
+        }
+    };
+    for op in path {
+        life.commit(*op).unwrap();
+    }
+    if state == CardState::Faulted {
+        assert!(life.latch_fault());
+    }
+    assert_eq!(life.state(), state);
+    life
+}
+
+/// For every state and every operation, `check` and `commit` agree with the documented
+/// model: an allowed call leads to the listed state; any other call is refused with the
+/// operation and state it was refused in, `NotEnabled` for `write` and `InvalidState`
+/// otherwise, and changes nothing.
+#[test]
+fn lifecycle_follows_the_documented_model_exhaustively() {
+    for from in STATES {
+        for op in Operation::ALL {
+            let expected = MODEL
+                .iter()
+                .find(|(o, f, _)| *o == op && *f == from)
+                .map(|(_, _, to)| *to);
+            let mut life = lifecycle_in(from);
+            match expected {
+                Some(to) => {
+                    assert_eq!(life.check(op), Ok(to), "{op} from {from:?}");
+                    assert_eq!(life.state(), from, "check({op}) changed the state");
+                    assert_eq!(life.commit(op), Ok(to), "{op} from {from:?}");
+                    assert_eq!(life.state(), to);
+                }
+                None => {
+                    let refusal = life.check(op).expect_err("refused");
+                    assert_eq!(life.commit(op), Err(refusal));
+                    assert_eq!(life.state(), from, "refused {op} changed the state");
+                    assert_eq!(refusal.operation(), op);
+                    assert_eq!(refusal.state(), from);
+                    let (kind, refusal_kind) = if op == Operation::Write {
+                        (ErrorKind::NotEnabled, RefusalKind::NotEnabled)
+                    } else {
+                        (ErrorKind::InvalidState, RefusalKind::InvalidState)
+                    };
+                    assert_eq!(refusal.kind(), kind);
+                    assert_eq!(refusal.refusal_kind(), refusal_kind);
+                    assert_eq!(
+                        refusal.fault_latched(),
+                        op == Operation::WaitTick && from == CardState::Faulted
+                    );
+                    let text = refusal.to_string();
+                    assert!(text.contains(op.as_str()), "{text}");
+                }
+            }
+        }
+    }
+}
+
+/// `safe_state` is never refused and lands where the model says; a latched fault
+/// survives it.
+#[test]
+fn lifecycle_safe_state_is_total() {
+    for from in STATES {
+        let mut life = lifecycle_in(from);
+        let to = life.safe_state();
+        let expected = match from {
+            CardState::Enabled | CardState::Running => CardState::Configured,
+            s => s,
+        };
+        assert_eq!((to, life.state()), (expected, expected), "from {from:?}");
+        assert_eq!(
+            life.safe_state(),
+            expected,
+            "second safe_state from {from:?}"
+        );
+    }
+}
+
+/// A fault latches from Enabled and Running (and keeps a Faulted card Faulted); from
+/// Unconfigured or Configured nothing is latched.
+#[test]
+fn lifecycle_latches_faults_only_with_outputs_on() {
+    for from in STATES {
+        let mut life = lifecycle_in(from);
+        let latched = life.latch_fault();
+        let on = matches!(
+            from,
+            CardState::Enabled | CardState::Running | CardState::Faulted
+        );
+        assert_eq!(latched, on, "from {from:?}");
+        let expected = if on { CardState::Faulted } else { from };
+        assert_eq!(life.state(), expected, "from {from:?}");
+    }
+}
+
+/// `commit` re-checks: a fault latched between `check` and `commit` is not overwritten
+/// by the transition that was checked.
+#[test]
+fn lifecycle_commit_does_not_overwrite_a_fault_latched_meanwhile() {
+    let mut life = lifecycle_in(CardState::Running);
+    assert_eq!(life.check(Operation::Disable), Ok(CardState::Configured));
+    assert!(life.latch_fault());
+    let refusal = life.commit(Operation::Disable).unwrap_err();
+    assert_eq!(refusal.state(), CardState::Faulted);
+    assert_eq!(life.state(), CardState::Faulted);
+}
+
+/// The guard is plain data, as cheap as the state it holds.
+#[test]
+fn lifecycle_and_refusal_are_small_copy_values() {
+    fn copy<T: Copy>() {}
+    copy::<Lifecycle>();
+    copy::<Refusal>();
+    assert_eq!(core::mem::size_of::<Lifecycle>(), 1);
+    assert!(core::mem::size_of::<Refusal>() <= 2);
+    assert_eq!(Lifecycle::default().state(), CardState::Unconfigured);
+}
+
+// ---------------------------------------------------------------------------------
 // The conformance kit against an in-memory card, correct and broken.
 
 /// Deliberate contract violations for [`MockCard`].
@@ -319,13 +484,19 @@ impl Error for MockError {
         self.0
     }
 }
+impl From<Refusal> for MockError {
+    fn from(refusal: Refusal) -> Self {
+        MockError(refusal.kind())
+    }
+}
 
 /// A card with no plant: the DAC voltage accelerates a counter (1 count/tick^2 per
-/// volt). Follows the contract unless `bugs` says otherwise.
+/// volt). Follows the contract unless `bugs` says otherwise; its state guards are the
+/// shared [`Lifecycle`], bypassed only where a bug needs it.
 struct MockCard {
     bugs: Bugs,
     cfg: Option<CardConfig>,
-    state: CardState,
+    life: Lifecycle,
     latched: Option<ErrorKind>,
     written: bool,
     silent: u32,
@@ -341,7 +512,7 @@ impl MockCard {
         MockCard {
             bugs,
             cfg: None,
-            state: CardState::Unconfigured,
+            life: Lifecycle::new(),
             latched: None,
             written: false,
             silent: 0,
@@ -368,13 +539,11 @@ impl MotionCard for MockCard {
     }
 
     fn state(&self) -> CardState {
-        self.state
+        self.life.state()
     }
 
     fn configure(&mut self, config: &CardConfig) -> Result<(), MockError> {
-        if !matches!(self.state, CardState::Unconfigured | CardState::Configured) {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::Configure)?;
         let mut checked = *config;
         if self.bugs.configure_ignores_dac {
             checked.dac = caps().dac;
@@ -383,39 +552,39 @@ impl MotionCard for MockCard {
             return Self::err(ErrorKind::Config);
         }
         self.cfg = Some(*config);
-        self.state = CardState::Configured;
+        self.life.commit(Operation::Configure)?;
         Ok(())
     }
 
     fn enable(&mut self) -> Result<(), MockError> {
-        let ok = self.state == CardState::Configured
-            || (self.bugs.enable_twice_ok && self.state == CardState::Enabled);
-        if !ok {
-            return Self::err(ErrorKind::InvalidState);
+        // The bug: a second enable is accepted (and leaves the card Enabled).
+        let again = self.bugs.enable_twice_ok && self.state() == CardState::Enabled;
+        if !again {
+            self.life.check(Operation::Enable)?;
         }
         self.outputs_off();
         self.written = false;
-        self.state = CardState::Enabled;
+        if !again {
+            self.life.commit(Operation::Enable)?;
+        }
         Ok(())
     }
 
     fn start(&mut self) -> Result<(), MockError> {
-        if self.state != CardState::Enabled {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::Start)?;
         self.seq = 0;
         self.silent = 0;
         self.tick = TickInfo::default();
-        self.state = CardState::Running;
+        self.life.commit(Operation::Start)?;
         Ok(())
     }
 
     fn wait_tick(&mut self) -> Result<TickInfo, MockError> {
-        if let (CardState::Faulted, Some(k)) = (self.state, self.latched) {
-            return Self::err(k);
-        }
-        if self.state != CardState::Running {
-            return Self::err(ErrorKind::InvalidState);
+        if let Err(refusal) = self.life.check(Operation::WaitTick) {
+            return Err(match self.latched {
+                Some(k) if refusal.fault_latched() => MockError(k),
+                _ => refusal.into(),
+            });
         }
         let cfg = self
             .cfg
@@ -436,7 +605,7 @@ impl MotionCard for MockCard {
         if self.silent >= limit {
             self.outputs_off();
             self.latched = Some(ErrorKind::Watchdog);
-            self.state = CardState::Faulted;
+            self.life.latch_fault();
         }
         for a in 0..cfg.axes {
             self.vel[a] += self.volts[a];
@@ -456,6 +625,7 @@ impl MotionCard for MockCard {
     }
 
     fn read(&mut self, feedback: &mut Feedback) -> Result<(), MockError> {
+        self.life.check(Operation::Read)?;
         let Some(cfg) = self.cfg else {
             return Self::err(ErrorKind::InvalidState);
         };
@@ -472,10 +642,13 @@ impl MotionCard for MockCard {
     }
 
     fn write(&mut self, command: &Command) -> Result<(), MockError> {
-        let enabled = matches!(self.state, CardState::Enabled | CardState::Running)
-            || (self.bugs.write_accepted_when_configured && self.state == CardState::Configured);
-        if !enabled {
-            return Self::err(ErrorKind::NotEnabled);
+        if let Err(refusal) = self.life.check(Operation::Write) {
+            // The bug: a write in Configured is accepted.
+            let bug = self.bugs.write_accepted_when_configured
+                && refusal.state() == CardState::Configured;
+            if !bug {
+                return Err(refusal.into());
+            }
         }
         let axes = self.cfg.map_or(0, |c| c.axes);
         if command.axes != axes {
@@ -490,33 +663,26 @@ impl MotionCard for MockCard {
     }
 
     fn disable(&mut self) -> Result<(), MockError> {
-        if !matches!(self.state, CardState::Enabled | CardState::Running) {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::Disable)?;
         self.outputs_off();
-        self.state = CardState::Configured;
+        self.life.commit(Operation::Disable)?;
         Ok(())
     }
 
     fn safe_state(&mut self) -> Result<(), MockError> {
         self.outputs_off();
-        self.state = match self.state {
-            CardState::Enabled | CardState::Running => CardState::Configured,
-            CardState::Faulted if self.bugs.safe_state_clears_fault => {
-                self.latched = None;
-                CardState::Configured
-            }
-            s => s,
-        };
+        if self.life.safe_state() == CardState::Faulted && self.bugs.safe_state_clears_fault {
+            // The bug: safe_state also does what only reset_fault may.
+            self.latched = None;
+            self.life.commit(Operation::ResetFault)?;
+        }
         Ok(())
     }
 
     fn reset_fault(&mut self) -> Result<(), MockError> {
-        if self.state != CardState::Faulted {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::ResetFault)?;
         self.latched = None;
-        self.state = CardState::Configured;
+        self.life.commit(Operation::ResetFault)?;
         Ok(())
     }
 }
