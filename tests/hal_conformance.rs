@@ -1,11 +1,13 @@
 //! The simulated card passes the driver conformance kit (`servolab_hal::conformance`),
-//! hosting the paper's motor, the two-link arm, and a plant chosen at run time.
+//! hosting the paper's motor, the two-link arm, and a plant chosen at run time; and the
+//! HAL's running guard (`servolab_hal::SafeStop`) safes a running sim card on every exit
+//! path.
 
 mod hal_common;
 
 use servolab_hal::conformance::{self, ConstantVoltage, Outcome};
-use servolab_hal::{CardConfig, MAX_AXES, MotionCard};
-use servolab_hal_sim::{SimCard, SimCardConfig};
+use servolab_hal::{CardConfig, CardState, Command, MAX_AXES, MotionCard, SafeStop};
+use servolab_hal_sim::{SimCard, SimCardConfig, SimError};
 use servolab_plant::{ArmParams, Disturbance, Motor, MotorParams, Plant, TwoLinkArm};
 
 fn motor() -> Motor {
@@ -156,4 +158,87 @@ fn kit_detects_a_watchdog_mismatch_on_the_sim_card() {
     }
     let outcome = conformance::check_watchdog(&mut Sticky(&mut card), &cfg);
     assert!(outcome.is_failed(), "{outcome:?}");
+}
+
+// ---------------------------------------------------------------------------------
+// SafeStop on the sim card
+
+/// Brings `card` up and runs ten ticks at 0.5 V, leaving the command latched.
+fn run_at_half_volt<C: MotionCard>(card: &mut C) -> Result<(), C::Error> {
+    let cfg = CardConfig::matching(&card.capabilities(), 1_000_000, 5);
+    card.configure(&cfg)?;
+    card.enable()?;
+    card.start()?;
+    let cmd = hal_common::command(cfg.axes, &[0.5]);
+    for _ in 0..10 {
+        card.write(&cmd)?;
+        card.wait_tick()?;
+    }
+    Ok(())
+}
+
+/// Outputs on: Running, 0.5 V latched, amplifiers on.
+fn assert_running_with_outputs_on<P: servolab_plant::Plant>(card: &SimCard<P>) {
+    assert_eq!(card.state(), CardState::Running);
+    assert!(card.amplifiers_enabled());
+    assert!((card.latched_dac_v(0) - 0.5).abs() < 1e-3);
+}
+
+/// Safe: Configured, DAC zero, amplifiers off.
+fn assert_safe<P: servolab_plant::Plant>(card: &SimCard<P>) {
+    assert_eq!(card.state(), CardState::Configured);
+    assert!(!card.amplifiers_enabled());
+    assert_eq!(card.latched_dac_v(0), 0.0);
+}
+
+/// A panic inside a scope holding the guard (caught with `catch_unwind`) leaves a
+/// Running sim card in Configured with its DAC at zero and amplifiers off.
+#[test]
+fn safe_stop_safes_a_running_sim_card_when_a_panic_unwinds() {
+    let mut card = SimCard::new(motor(), SimCardConfig::default()).unwrap();
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut guard = SafeStop::new(&mut card);
+        run_at_half_volt(&mut *guard).unwrap();
+        assert_running_with_outputs_on(&guard);
+        panic!("a bug in the controller");
+    }));
+    assert!(unwound.is_err());
+    assert_safe(&card);
+}
+
+/// Control for the test above: without the guard the same panic leaves the card
+/// Running with its outputs on.
+#[test]
+fn without_safe_stop_a_panic_leaves_the_sim_card_running() {
+    let mut card = SimCard::new(motor(), SimCardConfig::default()).unwrap();
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_at_half_volt(&mut card).unwrap();
+        panic!("a bug in the controller");
+    }));
+    assert!(unwound.is_err());
+    assert_running_with_outputs_on(&card);
+}
+
+/// An early `?` return out of a scope holding the guard leaves the card safe too, and
+/// the error reaches the caller; the normal path reports the final `safe_state`
+/// through `finish`.
+#[test]
+fn safe_stop_safes_a_running_sim_card_on_an_early_return() {
+    fn servo<P: servolab_plant::Plant>(card: &mut SimCard<P>, volts: f64) -> Result<(), SimError> {
+        let mut card = SafeStop::new(card);
+        run_at_half_volt(&mut *card)?;
+        assert_running_with_outputs_on(&card);
+        card.write(&hal_common::command(1, &[volts]))?;
+        card.wait_tick()?;
+        card.finish()
+    }
+    let mut card = SimCard::new(motor(), SimCardConfig::default()).unwrap();
+    let err = servo(&mut card, f64::NAN).unwrap_err();
+    assert_eq!(err, SimError::NonFiniteCommand { axis: 0 });
+    assert_safe(&card);
+
+    let mut card = SimCard::new(motor(), SimCardConfig::default()).unwrap();
+    servo(&mut card, 0.25).unwrap();
+    assert_safe(&card);
+    assert!(card.write(&Command::zero(1)).is_err());
 }

@@ -175,6 +175,21 @@ impl<P: Plant + ?Sized> SimCard<P> {
             .map_or(0.0, |code| self.caps.dac.volts_for(*code))
     }
 
+    /// SIM-ONLY: whether the amplifier-enable outputs are on (from `enable` until
+    /// `disable`, `safe_state` or a fault).
+    pub fn amplifiers_enabled(&self) -> bool {
+        self.amps_on
+    }
+
+    /// SIM-ONLY: the DAC voltage latched on `axis` now, V: what the DAC register holds
+    /// for the next period (0 after `enable`, `disable`, `safe_state` or a fault, and
+    /// for axes the plant does not have).
+    pub fn latched_dac_v(&self, axis: usize) -> f64 {
+        self.latched_code
+            .get(axis)
+            .map_or(0.0, |code| self.caps.dac.volts_for(*code))
+    }
+
     /// The configuration the card was built with.
     pub fn config(&self) -> &SimCardConfig {
         &self.config

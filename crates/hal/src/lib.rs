@@ -23,6 +23,10 @@
 //! }
 //! card.safe_state()?;      // always, on every exit path
 //! ```
+//! [`SafeStop`] makes the last line automatic: it holds the card, derefs to it, and
+//! calls `safe_state` when it goes out of scope, on an early `?` return or a panic as
+//! much as on the normal path ([`SafeStop::finish`] reports the final result).
+//!
 //! Errors report a [`ErrorKind`] through [`Error::kind`]; match on it to decide whether to
 //! stop (`Watchdog`, `AmplifierFault`, `EncoderFault`) or retry (`Timeout`).
 //!
@@ -37,8 +41,10 @@
 
 pub mod conformance;
 mod lifecycle;
+mod safe_stop;
 
 pub use lifecycle::{Lifecycle, Operation, Refusal, RefusalKind};
+pub use safe_stop::SafeStop;
 
 /// The most axes one card may expose through this trait.
 pub const MAX_AXES: usize = 8;

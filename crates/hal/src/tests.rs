@@ -5,6 +5,8 @@
 use super::*;
 use crate::conformance::{self, ConstantVoltage, Outcome};
 use proptest::prelude::*;
+use std::cell::Cell;
+use std::rc::Rc;
 
 // ---------------------------------------------------------------------------------
 // DacSpec
@@ -468,6 +470,9 @@ struct Bugs {
     enable_twice_ok: bool,
     nan_accepted: bool,
     seq_skips: bool,
+    /// `Drop` does not call `safe_state`: a card dropped while running keeps its
+    /// amplifiers on and its last command latched.
+    drop_leaves_outputs_on: bool,
 }
 
 #[derive(Debug)]
@@ -505,6 +510,14 @@ struct MockCard {
     pos: [f64; MAX_AXES],
     vel: [f64; MAX_AXES],
     tick: TickInfo,
+    /// Amplifier-enable outputs.
+    amps_on: bool,
+    /// How many times `safe_state` was called.
+    safe_calls: u32,
+    /// `safe_state` does its work but reports a failure (a step that failed).
+    fail_safe_state: bool,
+    /// Where `Drop` reports whether it left the outputs off (zero and amplifiers off).
+    drop_probe: Option<Rc<Cell<Option<bool>>>>,
 }
 
 impl MockCard {
@@ -521,6 +534,10 @@ impl MockCard {
             pos: [0.0; MAX_AXES],
             vel: [0.0; MAX_AXES],
             tick: TickInfo::default(),
+            amps_on: false,
+            safe_calls: 0,
+            fail_safe_state: false,
+            drop_probe: None,
         }
     }
     fn err<T>(kind: ErrorKind) -> Result<T, MockError> {
@@ -528,6 +545,39 @@ impl MockCard {
     }
     fn outputs_off(&mut self) {
         self.volts = [0.0; MAX_AXES];
+        self.amps_on = false;
+    }
+    /// Zero outputs and amplifiers off: what the device must show after a safe stop.
+    fn outputs_are_off(&self) -> bool {
+        !self.amps_on && self.volts.iter().all(|v| *v == 0.0)
+    }
+    /// Brought up and ticking, with a non-zero command latched.
+    fn running(bugs: Bugs) -> Self {
+        let mut card = MockCard::new(bugs);
+        let cfg = mock_cfg();
+        card.configure(&cfg).unwrap();
+        card.enable().unwrap();
+        card.start().unwrap();
+        let mut cmd = Command::zero(cfg.axes);
+        cmd.dac_v[0] = 0.5;
+        for _ in 0..3 {
+            card.write(&cmd).unwrap();
+            card.wait_tick().unwrap();
+        }
+        assert!(!card.outputs_are_off());
+        card
+    }
+}
+
+impl Drop for MockCard {
+    /// A real driver's `Drop`: outputs to their safe state (unless the bug says not).
+    fn drop(&mut self) {
+        if !self.bugs.drop_leaves_outputs_on {
+            let _ = self.safe_state();
+        }
+        if let Some(probe) = &self.drop_probe {
+            probe.set(Some(self.outputs_are_off()));
+        }
     }
 }
 
@@ -563,6 +613,7 @@ impl MotionCard for MockCard {
             self.life.check(Operation::Enable)?;
         }
         self.outputs_off();
+        self.amps_on = true;
         self.written = false;
         if !again {
             self.life.commit(Operation::Enable)?;
@@ -670,11 +721,15 @@ impl MotionCard for MockCard {
     }
 
     fn safe_state(&mut self) -> Result<(), MockError> {
+        self.safe_calls += 1;
         self.outputs_off();
         if self.life.safe_state() == CardState::Faulted && self.bugs.safe_state_clears_fault {
             // The bug: safe_state also does what only reset_fault may.
             self.latched = None;
             self.life.commit(Operation::ResetFault)?;
+        }
+        if self.fail_safe_state {
+            return Self::err(ErrorKind::Communication);
         }
         Ok(())
     }
@@ -811,4 +866,99 @@ fn kit_catches_each_bug() {
             "{bugs:?} should fail {check}:\n{report}"
         );
     }
+}
+
+// ---------------------------------------------------------------------------------
+// SafeStop
+
+/// A panic that unwinds through a scope holding the guard leaves the card safe: state
+/// Configured, outputs zero, amplifiers off, `safe_state` called exactly once.
+#[test]
+fn safe_stop_safes_the_card_when_a_panic_unwinds() {
+    let mut card = MockCard::running(Bugs::default());
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut guard = SafeStop::new(&mut card);
+        guard.write(&Command::zero(2)).unwrap();
+        guard.wait_tick().unwrap();
+        panic!("a bug in the controller");
+    }));
+    assert!(unwound.is_err());
+    assert_eq!(card.state(), CardState::Configured);
+    assert!(card.outputs_are_off());
+    assert_eq!(card.safe_calls, 1);
+}
+
+/// The same card without the guard stays Running with its outputs on after the panic:
+/// the test above observes the guard, not something the card does by itself.
+#[test]
+fn without_safe_stop_a_panic_leaves_the_card_running() {
+    let mut card = MockCard::running(Bugs::default());
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        card.wait_tick().unwrap();
+        panic!("a bug in the controller");
+    }));
+    assert!(unwound.is_err());
+    assert_eq!(card.state(), CardState::Running);
+    assert!(!card.outputs_are_off());
+    assert_eq!(card.safe_calls, 0);
+}
+
+/// An early return through `?` leaves the card safe, and the caller gets the error.
+#[test]
+fn safe_stop_safes_the_card_on_an_early_return() {
+    fn servo(card: &mut MockCard) -> Result<u64, MockError> {
+        let mut card = SafeStop::new(card);
+        let tick = card.wait_tick()?;
+        let mut nan = Command::zero(2);
+        nan.dac_v[1] = f64::NAN;
+        card.write(&nan)?; // refused: leaves through `?`
+        card.finish()?;
+        Ok(tick.seq)
+    }
+    let mut card = MockCard::running(Bugs::default());
+    let err = servo(&mut card).unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::InvalidCommand);
+    assert_eq!(card.state(), CardState::Configured);
+    assert!(card.outputs_are_off());
+    assert_eq!(card.safe_calls, 1);
+}
+
+/// `finish` runs the final `safe_state` once (the guard's `Drop` does not repeat it)
+/// and returns its result, a failure included.
+#[test]
+fn safe_stop_finish_reports_the_final_safe_state_once() {
+    let mut card = MockCard::running(Bugs::default());
+    assert!(SafeStop::new(&mut card).finish().is_ok());
+    assert_eq!(card.state(), CardState::Configured);
+    assert_eq!(card.safe_calls, 1);
+
+    let mut card = MockCard::running(Bugs::default());
+    card.fail_safe_state = true;
+    let err = SafeStop::new(&mut card).finish().unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::Communication);
+    assert!(card.outputs_are_off());
+    assert_eq!(card.safe_calls, 1);
+}
+
+/// An owned card: the guard safes it before the card itself is dropped, even when the
+/// card's own `Drop` would not (and without the guard, that card is dropped unsafe).
+#[test]
+fn safe_stop_owning_the_card_safes_it_before_it_drops() {
+    let bugs = Bugs {
+        drop_leaves_outputs_on: true,
+        ..Bugs::default()
+    };
+    let probe = Rc::new(Cell::new(None));
+    let mut card = MockCard::running(bugs);
+    card.drop_probe = Some(probe.clone());
+    let mut guard = SafeStop::new(card);
+    guard.wait_tick().unwrap();
+    assert_eq!(guard.state(), CardState::Running);
+    drop(guard);
+    assert_eq!(probe.get(), Some(true));
+
+    let mut card = MockCard::running(bugs);
+    card.drop_probe = Some(probe.clone());
+    drop(card);
+    assert_eq!(probe.get(), Some(false));
 }
