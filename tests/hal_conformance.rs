@@ -5,7 +5,7 @@
 
 mod hal_common;
 
-use servolab_hal::conformance::{self, ConstantVoltage, Outcome};
+use servolab_hal::conformance::{self, CheckId, ConstantVoltage, Outcome};
 use servolab_hal::{CardConfig, CardState, Command, MAX_AXES, MotionCard, SafeStop};
 use servolab_hal_sim::{SimCard, SimCardConfig, SimError};
 use servolab_plant::{ArmParams, Disturbance, Motor, MotorParams, Plant, TwoLinkArm};
@@ -39,7 +39,7 @@ fn sim_card_with_motor_passes_the_kit_including_wrap() {
     let report = conformance::run_all_with_motion(make, &cfg, &mut motion);
     assert!(report.all_passed(), "{report}");
     assert_eq!(
-        report.outcome("counter_wrap"),
+        report.outcome(CheckId::CounterWrap),
         Some(&Outcome::Passed),
         "{report}"
     );
@@ -62,7 +62,7 @@ fn sim_card_wraps_backwards_on_a_12_bit_counter() {
     let report = conformance::run_all_with_motion(make, &cfg, &mut motion);
     assert!(report.all_passed(), "{report}");
     assert_eq!(
-        report.outcome("counter_wrap"),
+        report.outcome(CheckId::CounterWrap),
         Some(&Outcome::Passed),
         "{report}"
     );
@@ -86,7 +86,7 @@ fn sim_card_with_arm_passes_the_kit() {
     let report = conformance::run_all(make, &cfg);
     assert!(report.all_passed(), "{report}");
     assert!(matches!(
-        report.outcome("counter_wrap"),
+        report.outcome(CheckId::CounterWrap),
         Some(Outcome::Skipped(_))
     ));
 }

@@ -4,9 +4,10 @@
 //! card on the bench. Each check takes a freshly opened, unconfigured card, exercises
 //! one part of the contract through the trait only, leaves the card in its safe state,
 //! and returns an [`Outcome`]. [`run_all`] runs every check, each on a new card from
-//! the `make` closure, and collects a [`ConformanceReport`].
+//! the `make` closure, and collects a [`ConformanceReport`], in which each result is
+//! keyed by its [`CheckId`].
 //!
-//! What is checked (names as in [`CHECKS`]):
+//! What is checked (in run order; the names are [`CheckResult::name`]):
 //! * `capabilities`: the capabilities are self-consistent and the given config fits them.
 //! * `configure_rejects_mismatch`: a config that does not fit (axes, period, counts per
 //!   rev, DAC, watchdog) is refused with [`ErrorKind::Config`] and changes nothing.
@@ -53,18 +54,93 @@ use crate::{
 };
 use core::fmt;
 
-/// Names of all checks, in the order [`run_all`] runs them.
-pub const CHECKS: [&str; 9] = [
-    "capabilities",
-    "configure_rejects_mismatch",
-    "lifecycle_order",
-    "write_refused_when_not_enabled",
-    "invalid_command_refused",
-    "safe_state_idempotent",
-    "watchdog",
-    "tick_sequence",
-    "counter_wrap",
-];
+/// Identifies one check of the kit (see the [module docs](self) for what each checks).
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CheckId {
+    /// [`check_capabilities`].
+    Capabilities,
+    /// [`check_configure_rejects_mismatch`].
+    ConfigureRejectsMismatch,
+    /// [`check_lifecycle_order`].
+    LifecycleOrder,
+    /// [`check_write_refused_when_not_enabled`].
+    WriteRefusedWhenNotEnabled,
+    /// [`check_invalid_command_refused`].
+    InvalidCommandRefused,
+    /// [`check_safe_state_idempotent`].
+    SafeStateIdempotent,
+    /// [`check_watchdog`].
+    Watchdog,
+    /// [`check_tick_sequence`].
+    TickSequence,
+    /// [`check_counter_wrap`].
+    CounterWrap,
+}
+
+/// How many checks [`run_all`] runs (the length of every [`ConformanceReport`]).
+pub const CHECK_COUNT: usize = 9;
+
+/// One check run on a card the runner made for it, with what the caller supplied.
+type RunCheck<C> = fn(C, &CardConfig, Option<&mut dyn MotionProvider>) -> Outcome;
+
+/// A row of the kit's table.
+struct Row<C> {
+    id: CheckId,
+    name: &'static str,
+    run: RunCheck<C>,
+}
+
+/// The kit: every check with its id and stable name, in run order.
+fn table<C: MotionCard>() -> [Row<C>; CHECK_COUNT] {
+    [
+        Row {
+            id: CheckId::Capabilities,
+            name: "capabilities",
+            run: |mut card, cfg, _| check_capabilities(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::ConfigureRejectsMismatch,
+            name: "configure_rejects_mismatch",
+            run: |mut card, cfg, _| check_configure_rejects_mismatch(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::LifecycleOrder,
+            name: "lifecycle_order",
+            run: |mut card, cfg, _| check_lifecycle_order(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::WriteRefusedWhenNotEnabled,
+            name: "write_refused_when_not_enabled",
+            run: |mut card, cfg, _| check_write_refused_when_not_enabled(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::InvalidCommandRefused,
+            name: "invalid_command_refused",
+            run: |mut card, cfg, _| check_invalid_command_refused(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::SafeStateIdempotent,
+            name: "safe_state_idempotent",
+            run: |mut card, cfg, _| check_safe_state_idempotent(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::Watchdog,
+            name: "watchdog",
+            run: |mut card, cfg, _| check_watchdog(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::TickSequence,
+            name: "tick_sequence",
+            run: |mut card, cfg, _| check_tick_sequence(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::CounterWrap,
+            name: "counter_wrap",
+            run: |mut card, cfg, motion| check_counter_wrap(&mut card, cfg, motion),
+        },
+    ]
+}
 
 /// Result of one check.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -84,10 +160,12 @@ impl Outcome {
     }
 }
 
-/// One named check and its outcome.
+/// One check and its outcome.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct CheckResult {
-    /// The check's name (one of [`CHECKS`]).
+    /// Which check.
+    pub id: CheckId,
+    /// The check's stable name, e.g. `"watchdog"` (what the report prints).
     pub name: &'static str,
     /// What happened.
     pub outcome: Outcome,
@@ -111,8 +189,13 @@ impl ConformanceReport {
         self.results.iter().filter(|r| r.outcome.is_failed())
     }
 
-    /// The outcome of the check called `name`, if it ran.
-    pub fn outcome(&self, name: &str) -> Option<&Outcome> {
+    /// The outcome of check `id`, if it ran.
+    pub fn outcome(&self, id: CheckId) -> Option<&Outcome> {
+        self.results.iter().find(|r| r.id == id).map(|r| &r.outcome)
+    }
+
+    /// The outcome of the check whose [`CheckResult::name`] is `name`, if it ran.
+    pub fn outcome_named(&self, name: &str) -> Option<&Outcome> {
         self.results
             .iter()
             .find(|r| r.name == name)
@@ -206,23 +289,17 @@ fn run_checks<C: MotionCard>(
     cfg: &CardConfig,
     mut motion: Option<&mut dyn MotionProvider>,
 ) -> ConformanceReport {
-    let mut results = Vec::with_capacity(CHECKS.len());
-    for name in CHECKS {
-        let mut card = make();
-        let outcome = match name {
-            "capabilities" => check_capabilities(&mut card, cfg),
-            "configure_rejects_mismatch" => check_configure_rejects_mismatch(&mut card, cfg),
-            "lifecycle_order" => check_lifecycle_order(&mut card, cfg),
-            "write_refused_when_not_enabled" => {
-                check_write_refused_when_not_enabled(&mut card, cfg)
-            }
-            "invalid_command_refused" => check_invalid_command_refused(&mut card, cfg),
-            "safe_state_idempotent" => check_safe_state_idempotent(&mut card, cfg),
-            "watchdog" => check_watchdog(&mut card, cfg),
-            "tick_sequence" => check_tick_sequence(&mut card, cfg),
-            _ => check_counter_wrap(&mut card, cfg, motion.as_deref_mut()),
+    let mut results = Vec::with_capacity(CHECK_COUNT);
+    for row in table::<C>() {
+        let motion: Option<&mut dyn MotionProvider> = match &mut motion {
+            Some(m) => Some(&mut **m),
+            None => None,
         };
-        results.push(CheckResult { name, outcome });
+        results.push(CheckResult {
+            id: row.id,
+            name: row.name,
+            outcome: (row.run)(make(), cfg, motion),
+        });
     }
     ConformanceReport { results }
 }

@@ -3,7 +3,7 @@
 //! variant fails exactly the check aimed at that part of the contract.
 
 use super::*;
-use crate::conformance::{self, ConstantVoltage, Outcome};
+use crate::conformance::{self, CheckId, ConstantVoltage, Outcome};
 use proptest::prelude::*;
 use std::cell::Cell;
 use std::rc::Rc;
@@ -767,8 +767,25 @@ fn kit_passes_a_conforming_card() {
         &mut motion(),
     );
     assert!(report.all_passed(), "{report}");
-    assert_eq!(report.results.len(), conformance::CHECKS.len());
-    assert_eq!(report.outcome("counter_wrap"), Some(&Outcome::Passed));
+    assert_eq!(report.results.len(), conformance::CHECK_COUNT);
+    assert_eq!(report.outcome(CheckId::CounterWrap), Some(&Outcome::Passed));
+}
+
+/// The report has one result per check, each id and each name once, and the by-name
+/// lookup agrees with the typed one.
+#[test]
+fn kit_reports_each_check_once_by_id_and_name() {
+    let report = conformance::run_all(|| MockCard::new(Bugs::default()), &mock_cfg());
+    assert_eq!(report.results.len(), conformance::CHECK_COUNT);
+    for (i, a) in report.results.iter().enumerate() {
+        for b in &report.results[i + 1..] {
+            assert_ne!(a.id, b.id);
+            assert_ne!(a.name, b.name);
+        }
+        assert_eq!(report.outcome_named(a.name), report.outcome(a.id));
+        assert!(!a.name.is_empty() && a.name.bytes().all(|c| c.is_ascii_lowercase() || c == b'_'));
+    }
+    assert_eq!(report.outcome_named("no_such_check"), None);
 }
 
 /// Without a motion provider the wrap check is skipped, not passed.
@@ -777,7 +794,7 @@ fn kit_skips_wrap_without_motion() {
     let report = conformance::run_all(|| MockCard::new(Bugs::default()), &mock_cfg());
     assert!(report.all_passed(), "{report}");
     assert!(matches!(
-        report.outcome("counter_wrap"),
+        report.outcome(CheckId::CounterWrap),
         Some(Outcome::Skipped(_))
     ));
 }
@@ -791,7 +808,7 @@ fn kit_fails_wrap_that_was_not_exercised() {
     let report =
         conformance::run_all_with_motion(|| MockCard::new(Bugs::default()), &mock_cfg(), &mut m);
     assert!(
-        report.outcome("counter_wrap").unwrap().is_failed(),
+        report.outcome(CheckId::CounterWrap).unwrap().is_failed(),
         "{report}"
     );
 }
@@ -799,58 +816,58 @@ fn kit_fails_wrap_that_was_not_exercised() {
 /// Each broken card fails the check aimed at its bug.
 #[test]
 fn kit_catches_each_bug() {
-    let cases: [(&str, Bugs); 8] = [
+    let cases: [(CheckId, Bugs); 8] = [
         (
-            "write_refused_when_not_enabled",
+            CheckId::WriteRefusedWhenNotEnabled,
             Bugs {
                 write_accepted_when_configured: true,
                 ..Bugs::default()
             },
         ),
         (
-            "watchdog",
+            CheckId::Watchdog,
             Bugs {
                 watchdog_one_tick_late: true,
                 ..Bugs::default()
             },
         ),
         (
-            "counter_wrap",
+            CheckId::CounterWrap,
             Bugs {
                 counter_modulus: Some(60_000),
                 ..Bugs::default()
             },
         ),
         (
-            "safe_state_idempotent",
+            CheckId::SafeStateIdempotent,
             Bugs {
                 safe_state_clears_fault: true,
                 ..Bugs::default()
             },
         ),
         (
-            "configure_rejects_mismatch",
+            CheckId::ConfigureRejectsMismatch,
             Bugs {
                 configure_ignores_dac: true,
                 ..Bugs::default()
             },
         ),
         (
-            "lifecycle_order",
+            CheckId::LifecycleOrder,
             Bugs {
                 enable_twice_ok: true,
                 ..Bugs::default()
             },
         ),
         (
-            "invalid_command_refused",
+            CheckId::InvalidCommandRefused,
             Bugs {
                 nan_accepted: true,
                 ..Bugs::default()
             },
         ),
         (
-            "tick_sequence",
+            CheckId::TickSequence,
             Bugs {
                 seq_skips: true,
                 ..Bugs::default()
@@ -863,7 +880,7 @@ fn kit_catches_each_bug() {
         let outcome = report.outcome(check).unwrap();
         assert!(
             outcome.is_failed(),
-            "{bugs:?} should fail {check}:\n{report}"
+            "{bugs:?} should fail {check:?}:\n{report}"
         );
     }
 }
