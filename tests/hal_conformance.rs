@@ -7,7 +7,7 @@ mod hal_common;
 
 use servolab_hal::conformance::{self, CheckId, ConstantVoltage, Outcome};
 use servolab_hal::{CardConfig, CardState, Command, MAX_AXES, MotionCard, SafeStop};
-use servolab_hal_sim::{SimCard, SimCardConfig, SimError};
+use servolab_hal_sim::{FaultPlan, MissedTicks, SimCard, SimCardConfig, SimError};
 use servolab_plant::{ArmParams, Disturbance, Motor, MotorParams, Plant, TwoLinkArm};
 
 fn motor() -> Motor {
@@ -105,6 +105,40 @@ fn boxed_dyn_plant_card_and_partial_axes_pass_the_kit() {
     cfg.axes = 1;
     let report = conformance::run_all(make, &cfg);
     assert!(report.all_passed(), "{report}");
+}
+
+/// A sim card whose loop misses two ticks at tick 4 of every run (as a wall-clock card
+/// on a busy host would): the checks that count ticks exactly are skipped as
+/// inconclusive after their retries, never failed, and the rest pass.
+#[test]
+fn missed_ticks_make_timing_checks_inconclusive_not_failed() {
+    let make = || {
+        let config = SimCardConfig {
+            faults: FaultPlan {
+                missed_ticks: Some(MissedTicks {
+                    at_tick: 4,
+                    count: 2,
+                }),
+                ..FaultPlan::default()
+            },
+            ..SimCardConfig::default()
+        };
+        SimCard::new(motor(), config).unwrap()
+    };
+    let cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 5);
+    let report = conformance::run_all(make, &cfg);
+    assert!(report.all_passed(), "{report}");
+    for id in [CheckId::Watchdog, CheckId::WriteRefusedWhenNotEnabled] {
+        assert!(
+            matches!(report.outcome(id), Some(Outcome::Skipped(why)) if why.contains("inconclusive")),
+            "{id:?}\n{report}"
+        );
+    }
+    assert_eq!(
+        report.outcome(CheckId::TickSequence),
+        Some(&Outcome::Passed),
+        "{report}"
+    );
 }
 
 /// The kit's verdict depends on the card: a watchdog limit the kit is not told about

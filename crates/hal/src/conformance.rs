@@ -29,6 +29,16 @@
 //!   range and, unwrapped by [`EncoderUnwrapper`], are continuous across the wrap.
 //!   Skipped without a provider.
 //!
+//! # Inconclusive results
+//! The watchdog checks count ticks exactly. If the card reports missed ticks where a
+//! check counts them (`missed_ticks > 0`: the host came late, as a wall-clock card on a
+//! non-real-time host sometimes does; missed periods are silent for the watchdog), the
+//! attempt proves nothing either way. [`run_all`] then runs the check again on a fresh
+//! card, up to [`INCONCLUSIVE_ATTEMPTS`] times in all, and reports it as
+//! [`Outcome::Skipped`] with the reason if every attempt was inconclusive; it is never
+//! failed for it. A `check_*` function called directly makes one attempt and reports
+//! an inconclusive one as skipped.
+//!
 //! # Example (any backend)
 //! ```
 //! # use servolab_hal::*;
@@ -81,8 +91,13 @@ pub enum CheckId {
 /// How many checks [`run_all`] runs (the length of every [`ConformanceReport`]).
 pub const CHECK_COUNT: usize = 9;
 
+/// How many times [`run_all`] runs a check whose result was inconclusive (the card
+/// missed ticks where the check counts them exactly), each time on a fresh card, before
+/// it reports the check as skipped.
+pub const INCONCLUSIVE_ATTEMPTS: u32 = 3;
+
 /// One check run on a card the runner made for it, with what the caller supplied.
-type RunCheck<C> = fn(C, &CardConfig, Option<&mut dyn MotionProvider>) -> Outcome;
+type RunCheck<C> = fn(C, &CardConfig, Option<&mut dyn MotionProvider>) -> Verdict;
 
 /// A row of the kit's table.
 struct Row<C> {
@@ -97,47 +112,47 @@ fn table<C: MotionCard>() -> [Row<C>; CHECK_COUNT] {
         Row {
             id: CheckId::Capabilities,
             name: "capabilities",
-            run: |mut card, cfg, _| check_capabilities(&mut card, cfg),
+            run: |mut card, cfg, _| capabilities(&mut card, cfg),
         },
         Row {
             id: CheckId::ConfigureRejectsMismatch,
             name: "configure_rejects_mismatch",
-            run: |mut card, cfg, _| check_configure_rejects_mismatch(&mut card, cfg),
+            run: |mut card, cfg, _| configure_rejects_mismatch(&mut card, cfg),
         },
         Row {
             id: CheckId::LifecycleOrder,
             name: "lifecycle_order",
-            run: |mut card, cfg, _| check_lifecycle_order(&mut card, cfg),
+            run: |mut card, cfg, _| lifecycle_order(&mut card, cfg),
         },
         Row {
             id: CheckId::WriteRefusedWhenNotEnabled,
             name: "write_refused_when_not_enabled",
-            run: |mut card, cfg, _| check_write_refused_when_not_enabled(&mut card, cfg),
+            run: |mut card, cfg, _| write_refused_when_not_enabled(&mut card, cfg),
         },
         Row {
             id: CheckId::InvalidCommandRefused,
             name: "invalid_command_refused",
-            run: |mut card, cfg, _| check_invalid_command_refused(&mut card, cfg),
+            run: |mut card, cfg, _| invalid_command_refused(&mut card, cfg),
         },
         Row {
             id: CheckId::SafeStateIdempotent,
             name: "safe_state_idempotent",
-            run: |mut card, cfg, _| check_safe_state_idempotent(&mut card, cfg),
+            run: |mut card, cfg, _| safe_state_idempotent(&mut card, cfg),
         },
         Row {
             id: CheckId::Watchdog,
             name: "watchdog",
-            run: |mut card, cfg, _| check_watchdog(&mut card, cfg),
+            run: |mut card, cfg, _| watchdog(&mut card, cfg),
         },
         Row {
             id: CheckId::TickSequence,
             name: "tick_sequence",
-            run: |mut card, cfg, _| check_tick_sequence(&mut card, cfg),
+            run: |mut card, cfg, _| tick_sequence(&mut card, cfg),
         },
         Row {
             id: CheckId::CounterWrap,
             name: "counter_wrap",
-            run: |mut card, cfg, motion| check_counter_wrap(&mut card, cfg, motion),
+            run: |mut card, cfg, motion| counter_wrap(&mut card, cfg, motion),
         },
     ]
 }
@@ -291,46 +306,132 @@ fn run_checks<C: MotionCard>(
 ) -> ConformanceReport {
     let mut results = Vec::with_capacity(CHECK_COUNT);
     for row in table::<C>() {
-        let motion: Option<&mut dyn MotionProvider> = match &mut motion {
-            Some(m) => Some(&mut **m),
-            None => None,
+        let mut attempt = 1;
+        let outcome = loop {
+            let motion: Option<&mut dyn MotionProvider> = match &mut motion {
+                Some(m) => Some(&mut **m),
+                None => None,
+            };
+            match (row.run)(make(), cfg, motion) {
+                Verdict::Done(outcome) => break outcome,
+                Verdict::Inconclusive(_) if attempt < INCONCLUSIVE_ATTEMPTS => attempt += 1,
+                Verdict::Inconclusive(why) => {
+                    break Outcome::Skipped(format!(
+                        "inconclusive in {attempt} attempts, the card missing ticks each time (last: {why})"
+                    ));
+                }
+            }
         };
         results.push(CheckResult {
             id: row.id,
             name: row.name,
-            outcome: (row.run)(make(), cfg, motion),
+            outcome,
         });
     }
     ConformanceReport { results }
 }
 
 // ---------------------------------------------------------------------------------
-// helpers: each returns Err(message) on a contract violation
+// helpers: each returns Err(Stop) when the check cannot go on
 
-type Check = Result<(), String>;
+/// Why a check body stopped early.
+enum Stop {
+    /// A contract violation, with where.
+    Fail(String),
+    /// The result would not mean anything: the card reported missed ticks (the host was
+    /// late) where the check counts ticks exactly. Retried, then reported as skipped.
+    Inconclusive(String),
+    /// The check cannot run on this card or bench (e.g. no motion provider), and why.
+    Skip(String),
+}
+
+fn fail(message: String) -> Stop {
+    Stop::Fail(message)
+}
+
+type Check = Result<(), Stop>;
+
+/// What one attempt at a check concluded.
+enum Verdict {
+    Done(Outcome),
+    Inconclusive(String),
+}
+
+impl From<Verdict> for Outcome {
+    /// A single attempt (a `check_*` function called directly) cannot be retried: an
+    /// inconclusive result is reported as skipped, with the reason.
+    fn from(verdict: Verdict) -> Outcome {
+        match verdict {
+            Verdict::Done(outcome) => outcome,
+            Verdict::Inconclusive(why) => Outcome::Skipped(format!("inconclusive: {why}")),
+        }
+    }
+}
 
 fn describe<E: Error>(e: &E) -> String {
     format!("{} ({e})", e.kind())
 }
 
-fn ok<T, E: Error>(res: Result<T, E>, what: &str) -> Result<T, String> {
-    res.map_err(|e| format!("{what}: expected Ok, got Err({})", describe(&e)))
+fn ok<T, E: Error>(res: Result<T, E>, what: &str) -> Result<T, Stop> {
+    res.map_err(|e| fail(format!("{what}: expected Ok, got Err({})", describe(&e))))
+}
+
+/// `wait_tick()` where the check expects a tick. A `Watchdog` error right after the
+/// card missed ticks is inconclusive, not a failure: missed periods count as silent, so
+/// a host that was late long enough trips the watchdog of a loop that writes every tick.
+fn tick<C: MotionCard>(card: &mut C, what: &str) -> Result<TickInfo, Stop> {
+    match card.wait_tick() {
+        Ok(t) => Ok(t),
+        Err(e) => {
+            if e.kind() == ErrorKind::Watchdog
+                && let Some(t) = missed_at_last_tick(card)
+            {
+                return Err(Stop::Inconclusive(format!(
+                    "{what}: the watchdog tripped at seq {} just after the card missed {} ticks",
+                    t.seq, t.missed_ticks
+                )));
+            }
+            Err(fail(format!(
+                "{what}: expected Ok, got Err({})",
+                describe(&e)
+            )))
+        }
+    }
+}
+
+/// The last tick as `read` reports it, if the card missed ticks just before it.
+fn missed_at_last_tick<C: MotionCard>(card: &mut C) -> Option<TickInfo> {
+    let mut fb = Feedback::default();
+    match card.read(&mut fb) {
+        Ok(()) if fb.tick.missed_ticks > 0 => Some(fb.tick),
+        _ => None,
+    }
+}
+
+/// An attempt made inconclusive by missed ticks on tick `t`.
+fn missed(t: &TickInfo, during: &str) -> Stop {
+    Stop::Inconclusive(format!(
+        "seq {} came {} ticks late {during}",
+        t.seq, t.missed_ticks
+    ))
 }
 
 fn refused<T: fmt::Debug, E: Error>(res: Result<T, E>, kind: ErrorKind, what: &str) -> Check {
     match res {
         Err(e) if e.kind() == kind => {
             if e.to_string().is_empty() {
-                Err(format!("{what}: error of kind {kind} has an empty message"))
+                Err(fail(format!(
+                    "{what}: error of kind {kind} has an empty message"
+                )))
             } else {
                 Ok(())
             }
         }
-        Err(e) => Err(format!(
+        Err(e) => Err(fail(format!(
             "{what}: expected Err({kind}), got Err({})",
             describe(&e)
-        )),
-        Ok(v) => Err(format!("{what}: expected Err({kind}), got Ok({v:?})")),
+        ))),
+        Ok(v) => Err(fail(format!("{what}: expected Err({kind}), got Ok({v:?})"))),
     }
 }
 
@@ -339,7 +440,9 @@ fn in_state<C: MotionCard>(card: &C, state: CardState, what: &str) -> Check {
     if got == state {
         Ok(())
     } else {
-        Err(format!("{what}: expected state {state:?}, got {got:?}"))
+        Err(fail(format!(
+            "{what}: expected state {state:?}, got {got:?}"
+        )))
     }
 }
 
@@ -365,16 +468,19 @@ fn bring_up<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Check {
     in_state(card, CardState::Running, "after start()")
 }
 
-/// Runs the check body, then always puts the card in its safe state.
-fn finish<C: MotionCard>(card: &mut C, body: Check) -> Outcome {
+/// Runs the check body, then always puts the card in its safe state (a failing final
+/// `safe_state` fails the check, whatever the body concluded).
+fn finish<C: MotionCard>(card: &mut C, body: Check) -> Verdict {
     let safe = card.safe_state();
     match (body, safe) {
-        (Err(msg), _) => Outcome::Failed(msg),
-        (Ok(()), Err(e)) => Outcome::Failed(format!(
+        (Err(Stop::Fail(msg)), _) => Verdict::Done(Outcome::Failed(msg)),
+        (_, Err(e)) => Verdict::Done(Outcome::Failed(format!(
             "final safe_state(): expected Ok, got Err({})",
             describe(&e)
-        )),
-        (Ok(()), Ok(())) => Outcome::Passed,
+        ))),
+        (Err(Stop::Inconclusive(why)), Ok(())) => Verdict::Inconclusive(why),
+        (Err(Stop::Skip(why)), Ok(())) => Verdict::Done(Outcome::Skipped(why)),
+        (Ok(()), Ok(())) => Verdict::Done(Outcome::Passed),
     }
 }
 
@@ -384,47 +490,54 @@ fn finish<C: MotionCard>(card: &mut C, body: Check) -> Outcome {
 /// Capabilities are self-consistent, the card starts Unconfigured, `cfg` fits the
 /// capabilities, and configuring does not change them.
 pub fn check_capabilities<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    capabilities(card, cfg).into()
+}
+
+fn capabilities<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let caps = card.capabilities();
         in_state(card, CardState::Unconfigured, "freshly opened card")?;
         if caps.axes == 0 || caps.axes > MAX_AXES {
-            return Err(format!(
+            return Err(fail(format!(
                 "capabilities.axes = {} not in 1..={MAX_AXES}",
                 caps.axes
-            ));
+            )));
         }
         if !(1..=32).contains(&caps.encoder_counter_bits) {
-            return Err(format!(
+            return Err(fail(format!(
                 "capabilities.encoder_counter_bits = {} not in 1..=32",
                 caps.encoder_counter_bits
-            ));
+            )));
         }
         if !caps.dac.is_valid() {
-            return Err(format!("capabilities.dac = {:?} is not valid", caps.dac));
+            return Err(fail(format!(
+                "capabilities.dac = {:?} is not valid",
+                caps.dac
+            )));
         }
         if caps.min_period_ns == 0 || caps.min_period_ns > caps.max_period_ns {
-            return Err(format!(
+            return Err(fail(format!(
                 "capabilities period range {}..={} ns is empty or starts at 0",
                 caps.min_period_ns, caps.max_period_ns
-            ));
+            )));
         }
         if caps.max_watchdog_ticks == 0 {
-            return Err("capabilities.max_watchdog_ticks = 0".into());
+            return Err(fail("capabilities.max_watchdog_ticks = 0".into()));
         }
         if let Some(axis) = caps.counts_per_rev[..caps.axes]
             .iter()
             .position(|c| *c == 0)
         {
-            return Err(format!("capabilities.counts_per_rev[{axis}] = 0"));
+            return Err(fail(format!("capabilities.counts_per_rev[{axis}] = 0")));
         }
         if let Some(field) = cfg.mismatch(&caps) {
-            return Err(format!(
+            return Err(fail(format!(
                 "the config given to the kit does not fit the card's capabilities (field `{field}`)"
-            ));
+            )));
         }
         ok(card.configure(cfg), "configure(valid config)")?;
         if card.capabilities() != caps {
-            return Err("capabilities changed after configure()".into());
+            return Err(fail("capabilities changed after configure()".into()));
         }
         Ok(())
     })();
@@ -434,6 +547,10 @@ pub fn check_capabilities<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outc
 /// Every configuration that does not fit is refused with `Config`, from Unconfigured
 /// and from Configured, without changing the state or the applied configuration.
 pub fn check_configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    configure_rejects_mismatch(card, cfg).into()
+}
+
+fn configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let caps = card.capabilities();
         let mut bad: Vec<(&str, CardConfig)> = Vec::new();
@@ -544,15 +661,12 @@ pub fn check_configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardC
             "write(zero) with the retained config",
         )?;
         ok(card.start(), "start() after refused reconfigurations")?;
-        let tick = ok(
-            card.wait_tick(),
-            "wait_tick() after refused reconfigurations",
-        )?;
-        if tick.nominal_period_ns != cfg.period_ns {
-            return Err(format!(
+        let t = tick(card, "wait_tick() after refused reconfigurations")?;
+        if t.nominal_period_ns != cfg.period_ns {
+            return Err(fail(format!(
                 "after refused reconfigurations the nominal period is {} ns, expected the valid config's {} ns",
-                tick.nominal_period_ns, cfg.period_ns
-            ));
+                t.nominal_period_ns, cfg.period_ns
+            )));
         }
         Ok(())
     })();
@@ -562,6 +676,10 @@ pub fn check_configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardC
 /// Out-of-order transitions are refused with `InvalidState` and change nothing; the
 /// documented ones succeed, including a restart after `disable`.
 pub fn check_lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    lifecycle_order(card, cfg).into()
+}
+
+fn lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let mut fb = Feedback::default();
         let s = CardState::Unconfigured;
@@ -686,7 +804,7 @@ pub fn check_lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> O
             "reset_fault() in Running",
         )?;
         in_state(card, s, "after refused reset_fault()")?;
-        ok(card.wait_tick(), "wait_tick() in Running")?;
+        tick(card, "wait_tick() in Running")?;
         ok(card.read(&mut fb), "read() in Running")?;
         ok(card.write(&zero_command(cfg)), "write(zero) in Running")?;
 
@@ -699,7 +817,7 @@ pub fn check_lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> O
         ok(card.enable(), "enable() for a restart")?;
         ok(card.write(&zero_command(cfg)), "write(zero) for a restart")?;
         ok(card.start(), "start() for a restart")?;
-        ok(card.wait_tick(), "wait_tick() after a restart")?;
+        tick(card, "wait_tick() after a restart")?;
         Ok(())
     })();
     finish(card, body)
@@ -713,6 +831,10 @@ pub fn check_write_refused_when_not_enabled<C: MotionCard>(
     card: &mut C,
     cfg: &CardConfig,
 ) -> Outcome {
+    write_refused_when_not_enabled(card, cfg).into()
+}
+
+fn write_refused_when_not_enabled<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let cmd = small_command(cfg);
         refused(
@@ -742,15 +864,12 @@ pub fn check_write_refused_when_not_enabled<C: MotionCard>(
         ok(card.start(), "start()")?;
         let n = u64::from(cfg.watchdog_ticks);
         for k in 1..n {
-            let t = ok(
-                card.wait_tick(),
+            let t = tick(
+                card,
                 &format!("wait_tick() #{k} with no accepted write (watchdog {n})"),
             )?;
             if t.missed_ticks > 0 {
-                return Err(format!(
-                    "tick {} missed {} ticks: result inconclusive",
-                    t.seq, t.missed_ticks
-                ));
+                return Err(missed(&t, "while the kit counted silent ticks"));
             }
         }
         refused(
@@ -773,6 +892,10 @@ pub fn check_write_refused_when_not_enabled<C: MotionCard>(
 /// A command with the wrong axis count or a non-finite value is refused with
 /// `InvalidCommand`, in Enabled and in Running, and the state stays as it was.
 pub fn check_invalid_command_refused<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    invalid_command_refused(card, cfg).into()
+}
+
+fn invalid_command_refused<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         ok(card.configure(cfg), "configure()")?;
         ok(card.enable(), "enable()")?;
@@ -817,6 +940,10 @@ pub fn check_invalid_command_refused<C: MotionCard>(card: &mut C, cfg: &CardConf
 /// Unconfigured and Configured unchanged, Enabled/Running -> Configured, Faulted stays
 /// Faulted (the fault stays latched until `reset_fault`). Afterwards writes are refused.
 pub fn check_safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    safe_state_idempotent(card, cfg).into()
+}
+
+fn safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let cmd = zero_command(cfg);
         let twice = |card: &mut C, from: &str, expect: CardState| -> Check {
@@ -843,7 +970,7 @@ pub fn check_safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig
         ok(card.enable(), "enable()")?;
         twice(card, "Enabled", CardState::Configured)?;
         bring_up_from_configured(card, cfg)?;
-        ok(card.wait_tick(), "wait_tick()")?;
+        tick(card, "wait_tick()")?;
         twice(card, "Running", CardState::Configured)?;
         refused(
             card.wait_tick(),
@@ -864,15 +991,17 @@ pub fn check_safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig
                     break;
                 }
                 Err(e) => {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "wait_tick() while waiting for the watchdog: {}",
                         describe(&e)
-                    ));
+                    )));
                 }
             }
         }
         if !tripped {
-            return Err(format!("watchdog did not trip within {limit} silent ticks"));
+            return Err(fail(format!(
+                "watchdog did not trip within {limit} silent ticks"
+            )));
         }
         in_state(card, CardState::Faulted, "after the watchdog tripped")?;
         twice(card, "Faulted", CardState::Faulted)?;
@@ -898,21 +1027,19 @@ fn bring_up_from_configured<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Ch
 /// `Watchdog`; the fault is latched (further `wait_tick` calls return it, writes are
 /// refused) until `reset_fault`.
 pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    watchdog(card, cfg).into()
+}
+
+fn watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         bring_up(card, cfg)?;
         let n = u64::from(cfg.watchdog_ticks);
         let cmd = zero_command(cfg);
         let mut last = TickInfo::default();
         for _ in 0..(3 * n).max(10) {
-            last = ok(
-                card.wait_tick(),
-                "wait_tick() in a loop that writes every tick",
-            )?;
+            last = tick(card, "wait_tick() in a loop that writes every tick")?;
             if last.missed_ticks > 0 {
-                return Err(format!(
-                    "tick {} missed {} ticks: result inconclusive",
-                    last.seq, last.missed_ticks
-                ));
+                return Err(missed(&last, "in the loop that writes every tick"));
             }
             ok(card.write(&cmd), "write(zero) in Running")?;
         }
@@ -920,30 +1047,36 @@ pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome 
         loop {
             match card.wait_tick() {
                 Ok(t) => {
+                    if t.missed_ticks > 0 {
+                        return Err(missed(&t, "while the kit counted silent ticks"));
+                    }
                     if t.seq - s0 > n {
-                        return Err(format!(
+                        return Err(fail(format!(
                             "watchdog of {n} ticks did not trip: tick {} is {} ticks after the last write",
                             t.seq,
                             t.seq - s0
-                        ));
+                        )));
                     }
                     last = t;
                 }
                 Err(e) if e.kind() == ErrorKind::Watchdog => {
+                    if let Some(t) = missed_at_last_tick(card) {
+                        return Err(missed(&t, "on the tick the watchdog tripped"));
+                    }
                     if last.seq - s0 != n {
-                        return Err(format!(
+                        return Err(fail(format!(
                             "watchdog of {n} ticks tripped after {} silent ticks (expected at tick {} after the last write)",
                             last.seq - s0,
                             n + 1
-                        ));
+                        )));
                     }
                     break;
                 }
                 Err(e) => {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "wait_tick() while waiting for the watchdog: {}",
                         describe(&e)
-                    ));
+                    )));
                 }
             }
         }
@@ -968,10 +1101,7 @@ pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome 
         ok(card.reset_fault(), "reset_fault()")?;
         in_state(card, CardState::Configured, "after reset_fault()")?;
         bring_up_from_configured(card, cfg)?;
-        ok(
-            card.wait_tick(),
-            "wait_tick() after reset_fault() and restart",
-        )?;
+        tick(card, "wait_tick() after reset_fault() and restart")?;
         Ok(())
     })();
     finish(card, body)
@@ -982,6 +1112,10 @@ pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome 
 /// reports the tick just returned, the configured axis count, and raw counts inside the
 /// counter range. A restart begins again at 1.
 pub fn check_tick_sequence<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    tick_sequence(card, cfg).into()
+}
+
+fn tick_sequence<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let bits = card.capabilities().encoder_counter_bits;
         let cmd = zero_command(cfg);
@@ -995,50 +1129,50 @@ pub fn check_tick_sequence<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Out
             }
             let mut prev = TickInfo::default();
             for k in 0..(2 * u64::from(cfg.watchdog_ticks)).max(50) {
-                let t = ok(card.wait_tick(), "wait_tick()")?;
+                let t = tick(card, "wait_tick()")?;
                 let expect_seq = prev.seq + 1 + t.missed_ticks;
                 if t.seq != expect_seq {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "run {run}, call {k}: seq {} after {} with missed_ticks {} (expected {expect_seq})",
                         t.seq, prev.seq, t.missed_ticks
-                    ));
+                    )));
                 }
                 if k > 0 && t.timestamp_ns <= prev.timestamp_ns {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "run {run}: timestamp {} ns at seq {} not after {} ns",
                         t.timestamp_ns, t.seq, prev.timestamp_ns
-                    ));
+                    )));
                 }
                 if t.nominal_period_ns != cfg.period_ns {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "nominal_period_ns = {} (configured {})",
                         t.nominal_period_ns, cfg.period_ns
-                    ));
+                    )));
                 }
                 if t.measured_period_ns == 0 {
-                    return Err(format!("measured_period_ns = 0 at seq {}", t.seq));
+                    return Err(fail(format!("measured_period_ns = 0 at seq {}", t.seq)));
                 }
                 ok(card.read(&mut fb), "read() in Running")?;
                 if fb.tick != t {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "read() reports tick {:?}, wait_tick() returned {t:?}",
                         fb.tick
-                    ));
+                    )));
                 }
                 if fb.axes != cfg.axes {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "feedback.axes = {} (configured {})",
                         fb.axes, cfg.axes
-                    ));
+                    )));
                 }
                 if let Some(axis) = fb.raw_counts[..cfg.axes]
                     .iter()
                     .position(|c| u64::from(*c) >> bits != 0)
                 {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "raw_counts[{axis}] = {} exceeds the {bits}-bit counter",
                         fb.raw_counts[axis]
-                    ));
+                    )));
                 }
                 ok(card.write(&cmd), "write(zero)")?;
                 prev = t;
@@ -1058,17 +1192,30 @@ pub fn check_counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
     cfg: &CardConfig,
     motion: Option<&mut M>,
 ) -> Outcome {
+    counter_wrap(card, cfg, motion).into()
+}
+
+fn counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    motion: Option<&mut M>,
+) -> Verdict {
     let Some(motion) = motion else {
-        return finish(card, Ok(())).and_skip("no MotionProvider given: the card cannot be moved");
+        return finish(
+            card,
+            Err(Stop::Skip(
+                "no MotionProvider given: the card cannot be moved".into(),
+            )),
+        );
     };
     let body = (|| {
         let bits = card.capabilities().encoder_counter_bits;
         let range: u64 = 1u64 << bits;
         let step = motion.max_counts_per_tick();
         if step >= range / 2 {
-            return Err(format!(
+            return Err(fail(format!(
                 "MotionProvider allows {step} counts per tick, not below half the {bits}-bit counter range: wraps would be ambiguous"
-            ));
+            )));
         }
         bring_up(card, cfg)?;
         let mut fb = Feedback::default();
@@ -1082,23 +1229,23 @@ pub fn check_counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
         }
         let mut cmd = Command::zero(cfg.axes);
         for _ in 0..motion.ticks() {
-            let t = ok(card.wait_tick(), "wait_tick() under motion")?;
+            let t = tick(card, "wait_tick() under motion")?;
             ok(card.read(&mut fb), "read() under motion")?;
             for axis in 0..cfg.axes {
                 let raw = fb.raw_counts[axis];
                 if bits < 32 && u64::from(raw) >= range {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "raw_counts[{axis}] = {raw} exceeds the {bits}-bit counter at seq {}",
                         t.seq
-                    ));
+                    )));
                 }
                 let now = unwrap[axis].update(raw);
                 let allowed = step.saturating_mul(1 + t.missed_ticks);
                 if now.abs_diff(prev[axis]) > allowed {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "axis {axis}: unwrapped count jumped {} -> {now} at seq {} (more than {allowed} counts): the counter does not wrap modulo 2^{bits}",
                         prev[axis], t.seq
-                    ));
+                    )));
                 }
                 prev[axis] = now;
             }
@@ -1109,26 +1256,12 @@ pub fn check_counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
         for axis in 0..cfg.axes {
             let travel = prev[axis].abs_diff(first[axis]);
             if motion.moves_axis(axis) && travel <= range {
-                return Err(format!(
+                return Err(fail(format!(
                     "axis {axis} travelled {travel} counts, not more than the counter range {range}: the wrap was not exercised"
-                ));
+                )));
             }
         }
         Ok(())
     })();
     finish(card, body)
-}
-
-trait AndSkip {
-    fn and_skip(self, why: &str) -> Outcome;
-}
-
-impl AndSkip for Outcome {
-    /// Turns a pass into a skip with `why`; keeps a failure (of the final safe state).
-    fn and_skip(self, why: &str) -> Outcome {
-        match self {
-            Outcome::Passed => Outcome::Skipped(why.to_string()),
-            other => other,
-        }
-    }
 }

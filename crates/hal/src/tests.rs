@@ -518,6 +518,17 @@ struct MockCard {
     fail_safe_state: bool,
     /// Where `Drop` reports whether it left the outputs off (zero and amplifiers off).
     drop_probe: Option<Rc<Cell<Option<bool>>>>,
+    /// A host that is late once per run (not a bug of the card).
+    host_stall: Option<Stall>,
+}
+
+/// The `wait_tick` that would return tick `at_seq` returns `missed` periods late, while
+/// `budget` (shared by the cards of a run) lasts.
+#[derive(Debug, Clone)]
+struct Stall {
+    at_seq: u64,
+    missed: u64,
+    budget: Rc<Cell<u32>>,
 }
 
 impl MockCard {
@@ -538,6 +549,7 @@ impl MockCard {
             safe_calls: 0,
             fail_safe_state: false,
             drop_probe: None,
+            host_stall: None,
         }
     }
     fn err<T>(kind: ErrorKind) -> Result<T, MockError> {
@@ -646,28 +658,39 @@ impl MotionCard for MockCard {
             self.silent += 1;
         }
         self.written = false;
+        // A late host: this call returns `missed` periods late; they count as silent.
+        let missed = match &self.host_stall {
+            Some(stall) if self.seq + 1 == stall.at_seq && stall.budget.get() > 0 => {
+                stall.budget.set(stall.budget.get() - 1);
+                stall.missed
+            }
+            _ => 0,
+        };
+        self.silent += missed as u32;
         let limit = cfg.watchdog_ticks + u32::from(self.bugs.watchdog_one_tick_late);
         let step = if self.bugs.seq_skips && self.seq == 3 {
             2
         } else {
             1
         };
-        self.seq += step;
+        self.seq += step + missed;
         if self.silent >= limit {
             self.outputs_off();
             self.latched = Some(ErrorKind::Watchdog);
             self.life.latch_fault();
         }
-        for a in 0..cfg.axes {
-            self.vel[a] += self.volts[a];
-            self.pos[a] += self.vel[a];
+        for _ in 0..=missed {
+            for a in 0..cfg.axes {
+                self.vel[a] += self.volts[a];
+                self.pos[a] += self.vel[a];
+            }
         }
         self.tick = TickInfo {
             seq: self.seq,
             timestamp_ns: self.seq * cfg.period_ns,
             nominal_period_ns: cfg.period_ns,
-            measured_period_ns: cfg.period_ns,
-            missed_ticks: 0,
+            measured_period_ns: (1 + missed) * cfg.period_ns,
+            missed_ticks: missed,
         };
         match self.latched {
             Some(k) => Self::err(k),
@@ -978,4 +1001,119 @@ fn safe_stop_owning_the_card_safes_it_before_it_drops() {
     card.drop_probe = Some(probe.clone());
     drop(card);
     assert_eq!(probe.get(), Some(false));
+}
+
+// ---------------------------------------------------------------------------------
+// Inconclusive results
+
+/// Cards that each miss `missed` ticks at seq 4 of every run, `budget` times in all.
+fn stalling(missed: u64, budget: u32) -> (impl FnMut() -> MockCard, Rc<Cell<usize>>) {
+    let budget = Rc::new(Cell::new(budget));
+    let made = Rc::new(Cell::new(0usize));
+    let make = {
+        let budget = budget.clone();
+        let made = made.clone();
+        move || {
+            made.set(made.get() + 1);
+            let mut card = MockCard::new(Bugs::default());
+            card.host_stall = Some(Stall {
+                at_seq: 4,
+                missed,
+                budget: budget.clone(),
+            });
+            card
+        }
+    };
+    (make, made)
+}
+
+/// A host that is late every time makes the checks that count ticks exactly
+/// inconclusive: each is tried `INCONCLUSIVE_ATTEMPTS` times and reported as skipped
+/// with the reason, never failed; the checks that tolerate missed ticks still pass.
+#[test]
+fn kit_skips_checks_made_inconclusive_by_missed_ticks() {
+    let (make, made) = stalling(2, u32::MAX);
+    let report = conformance::run_all(make, &mock_cfg());
+    assert!(report.all_passed(), "{report}");
+    for id in [CheckId::Watchdog, CheckId::WriteRefusedWhenNotEnabled] {
+        match report.outcome(id) {
+            Some(Outcome::Skipped(why)) => {
+                assert!(why.contains("inconclusive in 3 attempts"), "{why}")
+            }
+            other => panic!("{id:?}: {other:?}\n{report}"),
+        }
+    }
+    assert_eq!(
+        report.outcome(CheckId::TickSequence),
+        Some(&Outcome::Passed)
+    );
+    assert_eq!(
+        made.get(),
+        conformance::CHECK_COUNT + 2 * (conformance::INCONCLUSIVE_ATTEMPTS as usize - 1)
+    );
+
+    // Late by more than the watchdog: a loop that writes every tick trips, after the
+    // card reported the missed ticks; still inconclusive, not a failure.
+    let (make, _) = stalling(7, u32::MAX);
+    let report = conformance::run_all(make, &mock_cfg());
+    assert!(report.all_passed(), "{report}");
+    assert!(
+        matches!(report.outcome(CheckId::TickSequence), Some(Outcome::Skipped(why)) if why.contains("watchdog tripped")),
+        "{report}"
+    );
+}
+
+/// A host that is late once: the check that hit it is retried on a fresh card and
+/// passes; nothing is skipped but the wrap check (no motion given).
+#[test]
+fn kit_retries_an_inconclusive_check_on_a_fresh_card() {
+    let (make, made) = stalling(2, 1);
+    let report = conformance::run_all(make, &mock_cfg());
+    let skipped: Vec<_> = report
+        .results
+        .iter()
+        .filter(|r| !matches!(r.outcome, Outcome::Passed))
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(skipped, [CheckId::CounterWrap], "{report}");
+    assert_eq!(made.get(), conformance::CHECK_COUNT + 1);
+}
+
+/// Called directly, a check cannot retry: an inconclusive attempt is reported as
+/// skipped with the reason.
+#[test]
+fn single_check_reports_inconclusive_as_skipped() {
+    let (mut make, _) = stalling(2, 1);
+    match conformance::check_watchdog(&mut make(), &mock_cfg()) {
+        Outcome::Skipped(why) => assert!(why.starts_with("inconclusive: "), "{why}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Missed ticks do not hide a real bug: with a watchdog that trips one tick late, the
+/// check that met the late host (`write_refused_when_not_enabled`, the first to reach
+/// seq 4) is retried on a fresh card and then fails, as does `watchdog`.
+#[test]
+fn kit_still_fails_a_real_bug_after_an_inconclusive_attempt() {
+    let budget = Rc::new(Cell::new(1));
+    let made = Cell::new(0usize);
+    let make = || {
+        made.set(made.get() + 1);
+        let mut card = MockCard::new(Bugs {
+            watchdog_one_tick_late: true,
+            ..Bugs::default()
+        });
+        card.host_stall = Some(Stall {
+            at_seq: 4,
+            missed: 2,
+            budget: budget.clone(),
+        });
+        card
+    };
+    let report = conformance::run_all(make, &mock_cfg());
+    assert_eq!(budget.get(), 0, "the late tick happened");
+    assert_eq!(made.get(), conformance::CHECK_COUNT + 1, "one retry");
+    for id in [CheckId::WriteRefusedWhenNotEnabled, CheckId::Watchdog] {
+        assert!(report.outcome(id).unwrap().is_failed(), "{id:?}\n{report}");
+    }
 }
