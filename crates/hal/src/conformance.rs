@@ -28,6 +28,17 @@
 //! * `counter_wrap`: with a [`MotionProvider`] moving the axes, the raw counters stay in
 //!   range and, unwrapped by [`EncoderUnwrapper`], are continuous across the wrap.
 //!   Skipped without a provider.
+//! * `timeout_retryable`: a provoked `Timeout` from `wait_tick` latches nothing, the card
+//!   stays Running, and the next tick comes with `seq` advanced by `1 + missed_ticks`.
+//! * `communication_error`: a provoked communication failure is returned with kind
+//!   [`ErrorKind::Communication`] by the call that hit it, and `safe_state` still
+//!   succeeds afterwards and leaves the outputs off.
+//! * `drop_safe_state`: a card dropped while Running leaves the device's outputs at zero
+//!   and its amplifiers off.
+//!
+//! The last three need a bench that can provoke and observe what the trait cannot:
+//! [`FaultHooks`], passed through [`run_all_with`]. Without hooks (or when a hook
+//! declines) they are reported as skipped, so a driver never has to implement them.
 //!
 //! # Inconclusive results
 //! The watchdog checks count ticks exactly. If the card reports missed ticks where a
@@ -56,7 +67,9 @@
 //! amplifiers on but write only zero volts, except `counter_wrap`, which writes what
 //! the [`MotionProvider`] asks: on a rig use a provider that closes a slow velocity
 //! loop on the feedback, with the axes free to turn, or pass no provider (the check is
-//! then reported as skipped). See `docs/drivers.md`.
+//! then reported as skipped); and `drop_safe_state`, which latches 1 % of full scale
+//! just before it drops the card (a card whose `Drop` is right zeroes it at once).
+//! See `docs/drivers.md`.
 
 use crate::{
     CardConfig, CardState, Command, EncoderUnwrapper, Error, ErrorKind, Feedback, MAX_AXES,
@@ -86,10 +99,16 @@ pub enum CheckId {
     TickSequence,
     /// [`check_counter_wrap`].
     CounterWrap,
+    /// [`check_timeout_retryable`].
+    TimeoutRetryable,
+    /// [`check_communication_error`].
+    CommunicationError,
+    /// [`check_drop_safe_state`].
+    DropSafeState,
 }
 
 /// How many checks [`run_all`] runs (the length of every [`ConformanceReport`]).
-pub const CHECK_COUNT: usize = 9;
+pub const CHECK_COUNT: usize = 12;
 
 /// How many times [`run_all`] runs a check whose result was inconclusive (the card
 /// missed ticks where the check counts them exactly), each time on a fresh card, before
@@ -97,7 +116,7 @@ pub const CHECK_COUNT: usize = 9;
 pub const INCONCLUSIVE_ATTEMPTS: u32 = 3;
 
 /// One check run on a card the runner made for it, with what the caller supplied.
-type RunCheck<C> = fn(C, &CardConfig, Option<&mut dyn MotionProvider>) -> Verdict;
+type RunCheck<C> = fn(C, &CardConfig, &mut RunOptions<'_, C>) -> Verdict;
 
 /// A row of the kit's table.
 struct Row<C> {
@@ -152,7 +171,24 @@ fn table<C: MotionCard>() -> [Row<C>; CHECK_COUNT] {
         Row {
             id: CheckId::CounterWrap,
             name: "counter_wrap",
-            run: |mut card, cfg, motion| counter_wrap(&mut card, cfg, motion),
+            run: |mut card, cfg, opts| counter_wrap(&mut card, cfg, opts.motion.as_deref_mut()),
+        },
+        Row {
+            id: CheckId::TimeoutRetryable,
+            name: "timeout_retryable",
+            run: |mut card, cfg, opts| timeout_retryable(&mut card, cfg, opts.hooks.as_deref_mut()),
+        },
+        Row {
+            id: CheckId::CommunicationError,
+            name: "communication_error",
+            run: |mut card, cfg, opts| {
+                communication_error(&mut card, cfg, opts.hooks.as_deref_mut())
+            },
+        },
+        Row {
+            id: CheckId::DropSafeState,
+            name: "drop_safe_state",
+            run: |card, cfg, opts| drop_safe_state(card, cfg, opts.hooks.as_deref_mut()),
         },
     ]
 }
@@ -284,35 +320,113 @@ impl MotionProvider for ConstantVoltage {
     }
 }
 
-/// Runs every check except `counter_wrap` (reported as skipped), each on a fresh card
-/// from `make`, with `cfg` as the valid configuration.
-pub fn run_all<C: MotionCard>(make: impl FnMut() -> C, cfg: &CardConfig) -> ConformanceReport {
-    run_checks(make, cfg, None)
+/// Hooks a test bench may implement so the kit can provoke what it cannot provoke
+/// through the trait (a timeout, a communication error) and observe what the trait
+/// cannot show (the device's outputs once the driver handle is gone).
+///
+/// Every method has a default that declines, and a check whose hook declines is
+/// reported as skipped: a driver needs none of this to pass the kit, and a bench
+/// implements what it can. `C` is the card type the kit runs, so a hook may reach
+/// into a test wrapper around the driver.
+pub trait FaultHooks<C: ?Sized> {
+    /// Arrange for the next `wait_tick` of `card` (Running) to time out: no tick within
+    /// the card's bound, as when an interrupt or a cyclic frame is lost. The tick after
+    /// it must come normally (time that passed meanwhile is reported as missed ticks).
+    /// Return false if you cannot; `timeout_retryable` is then skipped.
+    fn provoke_timeout(&mut self, _card: &mut C) -> bool {
+        false
+    }
+
+    /// Arrange for the next `wait_tick` of `card` (Running) to hit one transient
+    /// communication failure (a lost or corrupt frame, a bus error); the link works
+    /// again afterwards. Return false if you cannot; `communication_error` is then
+    /// skipped.
+    fn provoke_communication_error(&mut self, _card: &mut C) -> bool {
+        false
+    }
+
+    /// Get ready to observe the outputs of the device behind `card`, in a way that
+    /// keeps working after the kit drops `card` (a handle on the amplifier-enable
+    /// lines, on the simulated device behind a driver handle, ...). Return false if
+    /// you cannot; `drop_safe_state` is then skipped.
+    fn watch_outputs(&mut self, _card: &mut C) -> bool {
+        false
+    }
+
+    /// Through what [`FaultHooks::watch_outputs`] set up: `Some(true)` if every DAC
+    /// output of the device is zero and every amplifier disabled, `Some(false)` if not,
+    /// `None` if you cannot tell.
+    fn outputs_safe(&mut self) -> Option<bool> {
+        None
+    }
 }
 
-/// Runs every check, `counter_wrap` driven by `motion`.
+/// What a bench may supply to [`run_all_with`] besides the cards; both are optional.
+pub struct RunOptions<'a, C> {
+    /// Moves the axes for `counter_wrap` (skipped without one).
+    pub motion: Option<&'a mut dyn MotionProvider>,
+    /// Provokes and observes for `timeout_retryable`, `communication_error` and
+    /// `drop_safe_state` (each skipped without them).
+    pub hooks: Option<&'a mut dyn FaultHooks<C>>,
+}
+
+impl<'a, C> RunOptions<'a, C> {
+    /// Neither motion nor hooks: what [`run_all`] uses.
+    pub fn new() -> Self {
+        RunOptions {
+            motion: None,
+            hooks: None,
+        }
+    }
+
+    /// With `motion` driving `counter_wrap`.
+    pub fn motion(mut self, motion: &'a mut dyn MotionProvider) -> Self {
+        self.motion = Some(motion);
+        self
+    }
+
+    /// With `hooks` for the checks that need them.
+    pub fn hooks(mut self, hooks: &'a mut dyn FaultHooks<C>) -> Self {
+        self.hooks = Some(hooks);
+        self
+    }
+}
+
+impl<C> Default for RunOptions<'_, C> {
+    fn default() -> Self {
+        RunOptions::new()
+    }
+}
+
+/// Runs every check, each on a fresh card from `make`, with `cfg` as the valid
+/// configuration; `counter_wrap` and the checks that need [`FaultHooks`] are reported
+/// as skipped.
+pub fn run_all<C: MotionCard>(make: impl FnMut() -> C, cfg: &CardConfig) -> ConformanceReport {
+    run_all_with(make, cfg, RunOptions::new())
+}
+
+/// Runs every check, `counter_wrap` driven by `motion` (the checks that need
+/// [`FaultHooks`] are reported as skipped).
 pub fn run_all_with_motion<C: MotionCard>(
     make: impl FnMut() -> C,
     cfg: &CardConfig,
     motion: &mut dyn MotionProvider,
 ) -> ConformanceReport {
-    run_checks(make, cfg, Some(motion))
+    run_all_with(make, cfg, RunOptions::new().motion(motion))
 }
 
-fn run_checks<C: MotionCard>(
+/// Runs every check with what `options` supplies: each on a fresh card from `make`,
+/// an inconclusive one again up to [`INCONCLUSIVE_ATTEMPTS`] times.
+pub fn run_all_with<C: MotionCard>(
     mut make: impl FnMut() -> C,
     cfg: &CardConfig,
-    mut motion: Option<&mut dyn MotionProvider>,
+    mut options: RunOptions<'_, C>,
 ) -> ConformanceReport {
     let mut results = Vec::with_capacity(CHECK_COUNT);
     for row in table::<C>() {
         let mut attempt = 1;
         let outcome = loop {
-            let motion: Option<&mut dyn MotionProvider> = match &mut motion {
-                Some(m) => Some(&mut **m),
-                None => None,
-            };
-            match (row.run)(make(), cfg, motion) {
+            match (row.run)(make(), cfg, &mut options) {
                 Verdict::Done(outcome) => break outcome,
                 Verdict::Inconclusive(_) if attempt < INCONCLUSIVE_ATTEMPTS => attempt += 1,
                 Verdict::Inconclusive(why) => {
@@ -1264,4 +1378,240 @@ fn counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
         Ok(())
     })();
     finish(card, body)
+}
+
+/// Ticks `count` times in Running, writing zero after each tick; returns the last tick.
+fn ticks_writing_zero<C: MotionCard>(
+    card: &mut C,
+    cfg: &CardConfig,
+    count: u32,
+    what: &str,
+) -> Result<TickInfo, Stop> {
+    let mut last = TickInfo::default();
+    for _ in 0..count {
+        last = tick(card, what)?;
+        ok(card.write(&zero_command(cfg)), "write(zero) in Running")?;
+    }
+    Ok(last)
+}
+
+const NO_HOOKS: &str = "no FaultHooks given";
+
+/// A `Timeout` from `wait_tick` is retryable: it is returned with kind `Timeout` by
+/// the call that timed out, latches no fault (the card stays Running and accepts
+/// writes), and the next `wait_tick` succeeds with `seq` advanced by `1 + missed_ticks`
+/// from the last tick returned, which `read` then reports. The timeout is provoked
+/// through [`FaultHooks::provoke_timeout`]; skipped without hooks or if they decline.
+pub fn check_timeout_retryable<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Outcome {
+    timeout_retryable(card, cfg, hooks).into()
+}
+
+fn timeout_retryable<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Verdict {
+    let Some(hooks) = hooks else {
+        return finish(
+            card,
+            Err(Stop::Skip(format!(
+                "{NO_HOOKS}: the kit cannot provoke a Timeout"
+            ))),
+        );
+    };
+    let body = (|| {
+        bring_up(card, cfg)?;
+        let last = ticks_writing_zero(card, cfg, 3, "wait_tick() before the timeout")?;
+        if !hooks.provoke_timeout(card) {
+            return Err(Stop::Skip(
+                "the FaultHooks cannot provoke a Timeout on this card".into(),
+            ));
+        }
+        refused(
+            card.wait_tick(),
+            ErrorKind::Timeout,
+            "wait_tick() with a timeout provoked",
+        )?;
+        in_state(
+            card,
+            CardState::Running,
+            "after a Timeout (a timeout must not latch a fault)",
+        )?;
+        ok(
+            card.write(&zero_command(cfg)),
+            "write(zero) after a Timeout",
+        )?;
+        let t = tick(card, "wait_tick() retried after a Timeout")?;
+        let expect = last.seq + 1 + t.missed_ticks;
+        if t.seq != expect {
+            return Err(fail(format!(
+                "the tick after a Timeout has seq {} after {} with missed_ticks {} (expected {expect})",
+                t.seq, last.seq, t.missed_ticks
+            )));
+        }
+        let mut fb = Feedback::default();
+        ok(card.read(&mut fb), "read() after the retried tick")?;
+        if fb.tick != t {
+            return Err(fail(format!(
+                "after a Timeout, read() reports tick {:?}, wait_tick() returned {t:?}",
+                fb.tick
+            )));
+        }
+        ok(card.write(&zero_command(cfg)), "write(zero)")?;
+        let next = tick(card, "the second wait_tick() after a Timeout")?;
+        if next.seq != t.seq + 1 + next.missed_ticks {
+            return Err(fail(format!(
+                "seq {} after {} with missed_ticks {} (after a Timeout)",
+                next.seq, t.seq, next.missed_ticks
+            )));
+        }
+        Ok(())
+    })();
+    finish(card, body)
+}
+
+/// A communication error is returned with kind `Communication` by the call that hit
+/// it (not before, not later, not as another kind); the card is then Running (not
+/// latched) or Faulted (latched: the driver's choice), and `safe_state` still succeeds,
+/// lands in the documented state, and (observed through the hooks, when they can)
+/// leaves the outputs zero and the amplifiers off: it tries every step. The error is
+/// provoked through [`FaultHooks::provoke_communication_error`]; skipped without hooks
+/// or if they decline.
+pub fn check_communication_error<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Outcome {
+    communication_error(card, cfg, hooks).into()
+}
+
+fn communication_error<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Verdict {
+    let Some(hooks) = hooks else {
+        return finish(
+            card,
+            Err(Stop::Skip(format!(
+                "{NO_HOOKS}: the kit cannot provoke a communication error"
+            ))),
+        );
+    };
+    let body = (|| {
+        bring_up(card, cfg)?;
+        let watching = hooks.watch_outputs(card);
+        ticks_writing_zero(card, cfg, 3, "wait_tick() before the communication error")?;
+        if !hooks.provoke_communication_error(card) {
+            return Err(Stop::Skip(
+                "the FaultHooks cannot provoke a communication error on this card".into(),
+            ));
+        }
+        refused(
+            card.wait_tick(),
+            ErrorKind::Communication,
+            "wait_tick() with a communication error provoked",
+        )?;
+        let after = card.state();
+        let expect = match after {
+            CardState::Running => CardState::Configured,
+            CardState::Faulted => CardState::Faulted,
+            other => {
+                return Err(fail(format!(
+                    "after a Communication error the state is {other:?}: expected Running (not latched) or Faulted (latched)"
+                )));
+            }
+        };
+        ok(
+            card.safe_state(),
+            &format!("safe_state() after a Communication error (in {after:?})"),
+        )?;
+        in_state(
+            card,
+            expect,
+            "after safe_state() following a Communication error",
+        )?;
+        if watching && hooks.outputs_safe() == Some(false) {
+            return Err(fail(
+                "safe_state() after a Communication error returned Ok but left outputs on or amplifiers enabled: it must try every step".into(),
+            ));
+        }
+        refused(
+            card.write(&small_command(cfg)),
+            ErrorKind::NotEnabled,
+            "write() after safe_state() following a Communication error",
+        )?;
+        ok(
+            card.safe_state(),
+            "second safe_state() after a Communication error",
+        )
+    })();
+    finish(card, body)
+}
+
+/// A card dropped while Running (with amplifiers on and 1 % of full scale latched)
+/// leaves the device with every DAC output at zero and every amplifier off: its `Drop`
+/// puts it in the safe state. Observed through [`FaultHooks::watch_outputs`] and
+/// [`FaultHooks::outputs_safe`], which must first see the outputs on; skipped without
+/// hooks or if they cannot observe the outputs. Takes the card by value: it is dropped.
+pub fn check_drop_safe_state<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Outcome {
+    drop_safe_state(card, cfg, hooks).into()
+}
+
+fn drop_safe_state<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    mut card: C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Verdict {
+    let Some(hooks) = hooks else {
+        return finish(
+            &mut card,
+            Err(Stop::Skip(format!(
+                "{NO_HOOKS}: the kit cannot see the outputs once the card is dropped"
+            ))),
+        );
+    };
+    let body = (|| {
+        bring_up(&mut card, cfg)?;
+        ticks_writing_zero(&mut card, cfg, 2, "wait_tick() before the drop")?;
+        ok(
+            card.write(&small_command(cfg)),
+            "write(1 % of full scale) in Running",
+        )?;
+        if !hooks.watch_outputs(&mut card) {
+            return Err(Stop::Skip(
+                "the FaultHooks cannot observe this card's outputs".into(),
+            ));
+        }
+        match hooks.outputs_safe() {
+            Some(false) => Ok(()),
+            Some(true) => Err(fail(
+                "while Running with 1 % of full scale latched, the FaultHooks report the outputs safe: they do not observe the device".into(),
+            )),
+            None => Err(Stop::Skip(
+                "the FaultHooks cannot tell the state of the outputs".into(),
+            )),
+        }
+    })();
+    if let Err(stop) = body {
+        return finish(&mut card, Err(stop));
+    }
+    drop(card);
+    Verdict::Done(match hooks.outputs_safe() {
+        Some(true) => Outcome::Passed,
+        Some(false) => Outcome::Failed(
+            "a card dropped while Running left outputs on or amplifiers enabled: its Drop must call safe_state()".into(),
+        ),
+        None => Outcome::Skipped(
+            "the FaultHooks cannot tell the state of the outputs after the drop".into(),
+        ),
+    })
 }

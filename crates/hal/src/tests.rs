@@ -3,7 +3,7 @@
 //! variant fails exactly the check aimed at that part of the contract.
 
 use super::*;
-use crate::conformance::{self, CheckId, ConstantVoltage, Outcome};
+use crate::conformance::{self, CheckId, ConstantVoltage, FaultHooks, Outcome, RunOptions};
 use proptest::prelude::*;
 use std::cell::Cell;
 use std::rc::Rc;
@@ -473,6 +473,18 @@ struct Bugs {
     /// `Drop` does not call `safe_state`: a card dropped while running keeps its
     /// amplifiers on and its last command latched.
     drop_leaves_outputs_on: bool,
+    /// A timeout latches a fault (the card goes Faulted).
+    timeout_latches_fault: bool,
+    /// A timeout counts a tick it never returned (`seq` jumps, `missed_ticks` 0).
+    timeout_consumes_a_tick: bool,
+    /// A communication failure is reported with kind `Other`.
+    communication_reported_as_other: bool,
+    /// After a communication failure, the next `safe_state` returns the stale error
+    /// and does nothing.
+    link_error_breaks_safe_state: bool,
+    /// After a communication failure, `safe_state` returns Ok and changes the state
+    /// but leaves the outputs as they were.
+    link_error_skips_safe_steps: bool,
 }
 
 #[derive(Debug)]
@@ -495,6 +507,25 @@ impl From<Refusal> for MockError {
     }
 }
 
+/// The outputs of the device behind a [`MockCard`]: they outlive the card (handle), so a
+/// test can look at them after a drop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Outputs {
+    volts: [f64; MAX_AXES],
+    amps_on: bool,
+}
+
+impl Outputs {
+    const OFF: Outputs = Outputs {
+        volts: [0.0; MAX_AXES],
+        amps_on: false,
+    };
+    /// Zero outputs and amplifiers off: what the device must show after a safe stop.
+    fn are_safe(&self) -> bool {
+        !self.amps_on && self.volts.iter().all(|v| *v == 0.0)
+    }
+}
+
 /// A card with no plant: the DAC voltage accelerates a counter (1 count/tick^2 per
 /// volt). Follows the contract unless `bugs` says otherwise; its state guards are the
 /// shared [`Lifecycle`], bypassed only where a bug needs it.
@@ -506,20 +537,21 @@ struct MockCard {
     written: bool,
     silent: u32,
     seq: u64,
-    volts: [f64; MAX_AXES],
+    /// The device's outputs (shared with whoever watches them).
+    device: Rc<Cell<Outputs>>,
     pos: [f64; MAX_AXES],
     vel: [f64; MAX_AXES],
     tick: TickInfo,
-    /// Amplifier-enable outputs.
-    amps_on: bool,
     /// How many times `safe_state` was called.
     safe_calls: u32,
     /// `safe_state` does its work but reports a failure (a step that failed).
     fail_safe_state: bool,
-    /// Where `Drop` reports whether it left the outputs off (zero and amplifiers off).
-    drop_probe: Option<Rc<Cell<Option<bool>>>>,
     /// A host that is late once per run (not a bug of the card).
     host_stall: Option<Stall>,
+    /// What the next `wait_tick` returns instead of a tick (set by [`MockHooks`]).
+    armed: Option<ErrorKind>,
+    /// A communication failure happened (what the link bugs remember).
+    link_error: bool,
 }
 
 /// The `wait_tick` that would return tick `at_seq` returns `missed` periods late, while
@@ -541,27 +573,25 @@ impl MockCard {
             written: false,
             silent: 0,
             seq: 0,
-            volts: [0.0; MAX_AXES],
+            device: Rc::new(Cell::new(Outputs::OFF)),
             pos: [0.0; MAX_AXES],
             vel: [0.0; MAX_AXES],
             tick: TickInfo::default(),
-            amps_on: false,
             safe_calls: 0,
             fail_safe_state: false,
-            drop_probe: None,
             host_stall: None,
+            armed: None,
+            link_error: false,
         }
     }
     fn err<T>(kind: ErrorKind) -> Result<T, MockError> {
         Err(MockError(kind))
     }
     fn outputs_off(&mut self) {
-        self.volts = [0.0; MAX_AXES];
-        self.amps_on = false;
+        self.device.set(Outputs::OFF);
     }
-    /// Zero outputs and amplifiers off: what the device must show after a safe stop.
     fn outputs_are_off(&self) -> bool {
-        !self.amps_on && self.volts.iter().all(|v| *v == 0.0)
+        self.device.get().are_safe()
     }
     /// Brought up and ticking, with a non-zero command latched.
     fn running(bugs: Bugs) -> Self {
@@ -586,9 +616,6 @@ impl Drop for MockCard {
     fn drop(&mut self) {
         if !self.bugs.drop_leaves_outputs_on {
             let _ = self.safe_state();
-        }
-        if let Some(probe) = &self.drop_probe {
-            probe.set(Some(self.outputs_are_off()));
         }
     }
 }
@@ -624,8 +651,10 @@ impl MotionCard for MockCard {
         if !again {
             self.life.check(Operation::Enable)?;
         }
-        self.outputs_off();
-        self.amps_on = true;
+        self.device.set(Outputs {
+            amps_on: true,
+            ..Outputs::OFF
+        });
         self.written = false;
         if !again {
             self.life.commit(Operation::Enable)?;
@@ -648,6 +677,28 @@ impl MotionCard for MockCard {
                 Some(k) if refusal.fault_latched() => MockError(k),
                 _ => refusal.into(),
             });
+        }
+        match self.armed.take() {
+            Some(ErrorKind::Timeout) => {
+                if self.bugs.timeout_latches_fault {
+                    self.outputs_off();
+                    self.latched = Some(ErrorKind::Timeout);
+                    self.life.latch_fault();
+                }
+                if self.bugs.timeout_consumes_a_tick {
+                    self.seq += 1;
+                }
+                return Self::err(ErrorKind::Timeout);
+            }
+            Some(ErrorKind::Communication) => {
+                self.link_error = true;
+                return Self::err(if self.bugs.communication_reported_as_other {
+                    ErrorKind::Other
+                } else {
+                    ErrorKind::Communication
+                });
+            }
+            _ => {}
         }
         let cfg = self
             .cfg
@@ -679,10 +730,12 @@ impl MotionCard for MockCard {
             self.latched = Some(ErrorKind::Watchdog);
             self.life.latch_fault();
         }
+        let volts = self.device.get().volts;
         for _ in 0..=missed {
-            for a in 0..cfg.axes {
-                self.vel[a] += self.volts[a];
-                self.pos[a] += self.vel[a];
+            let axes = self.vel.iter_mut().zip(&mut self.pos).zip(&volts);
+            for ((vel, pos), v) in axes.take(cfg.axes) {
+                *vel += v;
+                *pos += *vel;
             }
         }
         self.tick = TickInfo {
@@ -731,7 +784,9 @@ impl MotionCard for MockCard {
         if !self.bugs.nan_accepted && command.dac_v[..axes].iter().any(|v| !v.is_finite()) {
             return Self::err(ErrorKind::InvalidCommand);
         }
-        self.volts[..axes].copy_from_slice(&command.dac_v[..axes]);
+        let mut outputs = self.device.get();
+        outputs.volts[..axes].copy_from_slice(&command.dac_v[..axes]);
+        self.device.set(outputs);
         self.written = true;
         Ok(())
     }
@@ -745,6 +800,15 @@ impl MotionCard for MockCard {
 
     fn safe_state(&mut self) -> Result<(), MockError> {
         self.safe_calls += 1;
+        if core::mem::take(&mut self.link_error) {
+            if self.bugs.link_error_breaks_safe_state {
+                return Self::err(ErrorKind::Communication);
+            }
+            if self.bugs.link_error_skips_safe_steps {
+                self.life.safe_state();
+                return Ok(());
+            }
+        }
         self.outputs_off();
         if self.life.safe_state() == CardState::Faulted && self.bugs.safe_state_clears_fault {
             // The bug: safe_state also does what only reset_fault may.
@@ -781,17 +845,116 @@ fn motion() -> ConstantVoltage {
     }
 }
 
-/// A card that follows the contract passes every check, the wrap check included.
+/// The checks that are skipped without a motion provider or fault hooks.
+const NEED_MOTION_OR_HOOKS: [CheckId; 4] = [
+    CheckId::CounterWrap,
+    CheckId::TimeoutRetryable,
+    CheckId::CommunicationError,
+    CheckId::DropSafeState,
+];
+
+/// The bench side for [`MockCard`]: arms the next `wait_tick` with a timeout or a link
+/// error, and watches the device's outputs.
+#[derive(Default)]
+struct MockHooks {
+    device: Option<Rc<Cell<Outputs>>>,
+}
+
+impl FaultHooks<MockCard> for MockHooks {
+    fn provoke_timeout(&mut self, card: &mut MockCard) -> bool {
+        card.armed = Some(ErrorKind::Timeout);
+        true
+    }
+    fn provoke_communication_error(&mut self, card: &mut MockCard) -> bool {
+        card.armed = Some(ErrorKind::Communication);
+        true
+    }
+    fn watch_outputs(&mut self, card: &mut MockCard) -> bool {
+        self.device = Some(card.device.clone());
+        true
+    }
+    fn outputs_safe(&mut self) -> Option<bool> {
+        self.device.as_ref().map(|d| d.get().are_safe())
+    }
+}
+
+/// Every check with motion and hooks, on cards with `bugs`.
+fn full_run(bugs: Bugs) -> conformance::ConformanceReport {
+    let mut motion = motion();
+    let mut hooks = MockHooks::default();
+    conformance::run_all_with(
+        || MockCard::new(bugs),
+        &mock_cfg(),
+        RunOptions::new().motion(&mut motion).hooks(&mut hooks),
+    )
+}
+
+/// A card that follows the contract passes every check when the bench gives motion and
+/// hooks: nothing is skipped.
 #[test]
 fn kit_passes_a_conforming_card() {
-    let report = conformance::run_all_with_motion(
+    let report = full_run(Bugs::default());
+    assert_eq!(report.results.len(), conformance::CHECK_COUNT);
+    for r in &report.results {
+        assert_eq!(r.outcome, Outcome::Passed, "{report}");
+    }
+}
+
+/// Hooks that decline everything (the trait's defaults) skip the three checks that
+/// need them, each with a reason, and fail nothing.
+#[test]
+fn kit_skips_hook_checks_when_the_hooks_decline() {
+    struct Declines;
+    impl FaultHooks<MockCard> for Declines {}
+    let report = conformance::run_all_with(
         || MockCard::new(Bugs::default()),
         &mock_cfg(),
-        &mut motion(),
+        RunOptions::new().hooks(&mut Declines),
     );
     assert!(report.all_passed(), "{report}");
-    assert_eq!(report.results.len(), conformance::CHECK_COUNT);
-    assert_eq!(report.outcome(CheckId::CounterWrap), Some(&Outcome::Passed));
+    for id in &NEED_MOTION_OR_HOOKS[1..] {
+        match report.outcome(*id) {
+            Some(Outcome::Skipped(why)) => assert!(why.contains("FaultHooks cannot"), "{why}"),
+            other => panic!("{id:?}: {other:?}"),
+        }
+    }
+}
+
+/// Hooks that claim the outputs are safe while the card runs with a command latched do
+/// not observe anything: the drop check says so rather than passing.
+#[test]
+fn kit_fails_the_drop_check_with_a_blind_probe() {
+    struct Blind;
+    impl FaultHooks<MockCard> for Blind {
+        fn watch_outputs(&mut self, _card: &mut MockCard) -> bool {
+            true
+        }
+        fn outputs_safe(&mut self) -> Option<bool> {
+            Some(true)
+        }
+    }
+    let outcome = conformance::check_drop_safe_state(
+        MockCard::new(Bugs::default()),
+        &mock_cfg(),
+        Some(&mut Blind),
+    );
+    assert!(
+        matches!(&outcome, Outcome::Failed(why) if why.contains("do not observe")),
+        "{outcome:?}"
+    );
+}
+
+/// Without a motion provider or hooks, those checks are skipped, not passed.
+#[test]
+fn kit_skips_wrap_without_motion() {
+    let report = conformance::run_all(|| MockCard::new(Bugs::default()), &mock_cfg());
+    assert!(report.all_passed(), "{report}");
+    for id in NEED_MOTION_OR_HOOKS {
+        assert!(
+            matches!(report.outcome(id), Some(Outcome::Skipped(_))),
+            "{id:?}\n{report}"
+        );
+    }
 }
 
 /// The report has one result per check, each id and each name once, and the by-name
@@ -811,17 +974,6 @@ fn kit_reports_each_check_once_by_id_and_name() {
     assert_eq!(report.outcome_named("no_such_check"), None);
 }
 
-/// Without a motion provider the wrap check is skipped, not passed.
-#[test]
-fn kit_skips_wrap_without_motion() {
-    let report = conformance::run_all(|| MockCard::new(Bugs::default()), &mock_cfg());
-    assert!(report.all_passed(), "{report}");
-    assert!(matches!(
-        report.outcome(CheckId::CounterWrap),
-        Some(Outcome::Skipped(_))
-    ));
-}
-
 /// A motion too short to wrap the counter fails the wrap check (it is not silently
 /// passed).
 #[test]
@@ -836,10 +988,11 @@ fn kit_fails_wrap_that_was_not_exercised() {
     );
 }
 
-/// Each broken card fails the check aimed at its bug.
+/// Each broken card fails the check aimed at its bug (run with motion and hooks, so
+/// that no check is skipped).
 #[test]
 fn kit_catches_each_bug() {
-    let cases: [(CheckId, Bugs); 8] = [
+    let cases: [(CheckId, Bugs); 14] = [
         (
             CheckId::WriteRefusedWhenNotEnabled,
             Bugs {
@@ -896,10 +1049,51 @@ fn kit_catches_each_bug() {
                 ..Bugs::default()
             },
         ),
+        (
+            CheckId::TimeoutRetryable,
+            Bugs {
+                timeout_latches_fault: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::TimeoutRetryable,
+            Bugs {
+                timeout_consumes_a_tick: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::CommunicationError,
+            Bugs {
+                communication_reported_as_other: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::CommunicationError,
+            Bugs {
+                link_error_breaks_safe_state: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::CommunicationError,
+            Bugs {
+                link_error_skips_safe_steps: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::DropSafeState,
+            Bugs {
+                drop_leaves_outputs_on: true,
+                ..Bugs::default()
+            },
+        ),
     ];
     for (check, bugs) in cases {
-        let report =
-            conformance::run_all_with_motion(|| MockCard::new(bugs), &mock_cfg(), &mut motion());
+        let report = full_run(bugs);
         let outcome = report.outcome(check).unwrap();
         assert!(
             outcome.is_failed(),
@@ -988,19 +1182,18 @@ fn safe_stop_owning_the_card_safes_it_before_it_drops() {
         drop_leaves_outputs_on: true,
         ..Bugs::default()
     };
-    let probe = Rc::new(Cell::new(None));
-    let mut card = MockCard::running(bugs);
-    card.drop_probe = Some(probe.clone());
+    let card = MockCard::running(bugs);
+    let device = card.device.clone();
     let mut guard = SafeStop::new(card);
     guard.wait_tick().unwrap();
     assert_eq!(guard.state(), CardState::Running);
     drop(guard);
-    assert_eq!(probe.get(), Some(true));
+    assert!(device.get().are_safe());
 
-    let mut card = MockCard::running(bugs);
-    card.drop_probe = Some(probe.clone());
+    let card = MockCard::running(bugs);
+    let device = card.device.clone();
     drop(card);
-    assert_eq!(probe.get(), Some(false));
+    assert!(!device.get().are_safe());
 }
 
 // ---------------------------------------------------------------------------------
@@ -1064,7 +1257,7 @@ fn kit_skips_checks_made_inconclusive_by_missed_ticks() {
 }
 
 /// A host that is late once: the check that hit it is retried on a fresh card and
-/// passes; nothing is skipped but the wrap check (no motion given).
+/// passes; nothing is skipped but the checks that need motion or hooks (none given).
 #[test]
 fn kit_retries_an_inconclusive_check_on_a_fresh_card() {
     let (make, made) = stalling(2, 1);
@@ -1075,7 +1268,7 @@ fn kit_retries_an_inconclusive_check_on_a_fresh_card() {
         .filter(|r| !matches!(r.outcome, Outcome::Passed))
         .map(|r| r.id)
         .collect();
-    assert_eq!(skipped, [CheckId::CounterWrap], "{report}");
+    assert_eq!(skipped, NEED_MOTION_OR_HOOKS, "{report}");
     assert_eq!(made.get(), conformance::CHECK_COUNT + 1);
 }
 
