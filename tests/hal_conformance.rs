@@ -1,14 +1,20 @@
 //! The simulated card passes the driver conformance kit (`servolab_hal::conformance`),
-//! hosting the paper's motor, the two-link arm, and a plant chosen at run time; and the
-//! HAL's running guard (`servolab_hal::SafeStop`) safes a running sim card on every exit
-//! path.
+//! hosting the paper's motor, the two-link arm, and a plant chosen at run time; behind a
+//! driver handle with fault hooks it passes the timeout, communication and drop checks
+//! too; and the HAL's running guard (`servolab_hal::SafeStop`) safes a running sim card
+//! on every exit path.
 
 mod hal_common;
 
-use servolab_hal::conformance::{self, CheckId, ConstantVoltage, Outcome};
-use servolab_hal::{CardConfig, CardState, Command, MAX_AXES, MotionCard, SafeStop};
+use servolab_hal::conformance::{self, CheckId, ConstantVoltage, FaultHooks, Outcome, RunOptions};
+use servolab_hal::{
+    Capabilities, CardConfig, CardState, Command, ErrorKind, Feedback, MAX_AXES, MotionCard,
+    SafeStop, TickInfo,
+};
 use servolab_hal_sim::{FaultPlan, MissedTicks, SimCard, SimCardConfig, SimError};
 use servolab_plant::{ArmParams, Disturbance, Motor, MotorParams, Plant, TwoLinkArm};
+use std::cell::RefCell;
+use std::rc::Rc;
 
 fn motor() -> Motor {
     Motor::new(MotorParams::paper(), Disturbance::None, 1).unwrap()
@@ -192,6 +198,209 @@ fn kit_detects_a_watchdog_mismatch_on_the_sim_card() {
     }
     let outcome = conformance::check_watchdog(&mut Sticky(&mut card), &cfg);
     assert!(outcome.is_failed(), "{outcome:?}");
+}
+
+// ---------------------------------------------------------------------------------
+// The sim card behind a driver handle, with fault hooks
+
+/// What the next `wait_tick` of a [`Handle`] returns instead of a tick.
+#[derive(Debug, Clone, Copy)]
+enum Injected {
+    Timeout,
+    LinkError,
+}
+
+/// A [`Handle`]'s error: the device's own, or one the bench injected.
+#[derive(Debug)]
+enum HandleError {
+    Sim(SimError),
+    Timeout,
+    LinkError,
+}
+
+impl std::fmt::Display for HandleError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HandleError::Sim(e) => e.fmt(f),
+            HandleError::Timeout => f.write_str("no tick within the bound"),
+            HandleError::LinkError => f.write_str("frame lost on the link"),
+        }
+    }
+}
+
+impl std::error::Error for HandleError {}
+
+impl servolab_hal::Error for HandleError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            HandleError::Sim(e) => e.kind(),
+            HandleError::Timeout => ErrorKind::Timeout,
+            HandleError::LinkError => ErrorKind::Communication,
+        }
+    }
+}
+
+/// A driver handle over a simulated device, as a real driver is to its hardware: the
+/// device (a `SimCard`) outlives the handle behind an `Rc`, so the bench can look at its
+/// outputs once the handle is dropped. The handle's `Drop` calls `safe_state` (unless
+/// `safe_on_drop` is off, to prove the drop check can fail); an injected error comes
+/// back from the next `wait_tick` without the device ticking.
+struct Handle<P: Plant> {
+    device: Rc<RefCell<SimCard<P>>>,
+    inject: Option<Injected>,
+    safe_on_drop: bool,
+}
+
+impl<P: Plant> Handle<P> {
+    fn new(card: SimCard<P>) -> Self {
+        Handle {
+            device: Rc::new(RefCell::new(card)),
+            inject: None,
+            safe_on_drop: true,
+        }
+    }
+
+    fn with<T>(
+        &self,
+        f: impl FnOnce(&mut SimCard<P>) -> Result<T, SimError>,
+    ) -> Result<T, HandleError> {
+        f(&mut self.device.borrow_mut()).map_err(HandleError::Sim)
+    }
+}
+
+impl<P: Plant> Drop for Handle<P> {
+    fn drop(&mut self) {
+        if self.safe_on_drop {
+            let _ = self.device.borrow_mut().safe_state();
+        }
+    }
+}
+
+impl<P: Plant> MotionCard for Handle<P> {
+    type Error = HandleError;
+    fn capabilities(&self) -> Capabilities {
+        self.device.borrow().capabilities()
+    }
+    fn state(&self) -> CardState {
+        self.device.borrow().state()
+    }
+    fn configure(&mut self, c: &CardConfig) -> Result<(), HandleError> {
+        self.with(|d| d.configure(c))
+    }
+    fn enable(&mut self) -> Result<(), HandleError> {
+        self.with(|d| d.enable())
+    }
+    fn start(&mut self) -> Result<(), HandleError> {
+        self.with(|d| d.start())
+    }
+    fn wait_tick(&mut self) -> Result<TickInfo, HandleError> {
+        match self.inject.take() {
+            Some(Injected::Timeout) => Err(HandleError::Timeout),
+            Some(Injected::LinkError) => Err(HandleError::LinkError),
+            None => self.with(|d| d.wait_tick()),
+        }
+    }
+    fn read(&mut self, f: &mut Feedback) -> Result<(), HandleError> {
+        self.with(|d| d.read(f))
+    }
+    fn write(&mut self, c: &Command) -> Result<(), HandleError> {
+        self.with(|d| d.write(c))
+    }
+    fn disable(&mut self) -> Result<(), HandleError> {
+        self.with(|d| d.disable())
+    }
+    fn safe_state(&mut self) -> Result<(), HandleError> {
+        self.with(|d| d.safe_state())
+    }
+    fn reset_fault(&mut self) -> Result<(), HandleError> {
+        self.with(|d| d.reset_fault())
+    }
+}
+
+/// The bench: injects into the handle, and watches the device's outputs.
+struct Bench<P: Plant> {
+    device: Option<Rc<RefCell<SimCard<P>>>>,
+}
+
+impl<P: Plant> FaultHooks<Handle<P>> for Bench<P> {
+    fn provoke_timeout(&mut self, card: &mut Handle<P>) -> bool {
+        card.inject = Some(Injected::Timeout);
+        true
+    }
+    fn provoke_communication_error(&mut self, card: &mut Handle<P>) -> bool {
+        card.inject = Some(Injected::LinkError);
+        true
+    }
+    fn watch_outputs(&mut self, card: &mut Handle<P>) -> bool {
+        self.device = Some(card.device.clone());
+        true
+    }
+    fn outputs_safe(&mut self) -> Option<bool> {
+        let device = self.device.as_ref()?.borrow();
+        let axes = device.capabilities().axes;
+        Some(!device.amplifiers_enabled() && (0..axes).all(|a| device.latched_dac_v(a) == 0.0))
+    }
+}
+
+/// Behind a driver handle with fault hooks and a motion provider, the sim card passes
+/// every check, none skipped: a Timeout and a link error injected at `wait_tick` are
+/// handled as the contract says, and dropping the handle leaves the device safe.
+#[test]
+fn sim_card_behind_a_handle_with_hooks_passes_every_check() {
+    let make = || Handle::new(SimCard::new(motor(), sim_config(16)).unwrap());
+    let cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 5);
+    let mut dac_v = [0.0; MAX_AXES];
+    dac_v[0] = 0.5;
+    let mut motion = ConstantVoltage {
+        dac_v,
+        ticks: 300,
+        max_counts_per_tick: 1_000,
+    };
+    let mut bench = Bench { device: None };
+    let report = conformance::run_all_with(
+        make,
+        &cfg,
+        RunOptions::new().motion(&mut motion).hooks(&mut bench),
+    );
+    for r in &report.results {
+        assert_eq!(r.outcome, Outcome::Passed, "{report}");
+    }
+}
+
+/// The same with the two-link arm on both axes (no motion: only the wrap is skipped).
+#[test]
+fn arm_sim_card_behind_a_handle_with_hooks_passes() {
+    let make = || {
+        let arm = TwoLinkArm::new(ArmParams::paper(), [Disturbance::None; 2], 4).unwrap();
+        Handle::new(SimCard::new(arm, SimCardConfig::default()).unwrap())
+    };
+    let cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 5);
+    let mut bench = Bench { device: None };
+    let report = conformance::run_all_with(make, &cfg, RunOptions::new().hooks(&mut bench));
+    assert!(report.all_passed(), "{report}");
+    for id in [
+        CheckId::TimeoutRetryable,
+        CheckId::CommunicationError,
+        CheckId::DropSafeState,
+    ] {
+        assert_eq!(report.outcome(id), Some(&Outcome::Passed), "{report}");
+    }
+}
+
+/// A handle whose `Drop` forgets `safe_state` leaves the simulated device with its
+/// amplifiers on: the drop check fails, and only it.
+#[test]
+fn handle_that_does_not_safe_on_drop_fails_the_drop_check() {
+    let make = || {
+        let mut handle = Handle::new(SimCard::new(motor(), SimCardConfig::default()).unwrap());
+        handle.safe_on_drop = false;
+        handle
+    };
+    let cfg = CardConfig::matching(&make().capabilities(), 1_000_000, 5);
+    let mut bench = Bench { device: None };
+    let report = conformance::run_all_with(make, &cfg, RunOptions::new().hooks(&mut bench));
+    let failed: Vec<_> = report.failures().map(|r| r.id).collect();
+    assert_eq!(failed, [CheckId::DropSafeState], "{report}");
 }
 
 // ---------------------------------------------------------------------------------
