@@ -7,53 +7,6 @@
 //! state after the hardware work succeeded. A refusal is a [`Refusal`]: the operation,
 //! the state it was refused in, and whether it is an `InvalidState` or a `NotEnabled`
 //! refusal. The backend maps it into its own error type.
-//!
-//! ```
-//! use servolab_hal::{CardState, Lifecycle, Operation, Refusal, RefusalKind};
-//!
-//! #[derive(Debug)]
-//! enum MyError {
-//!     InvalidState { operation: &'static str, state: CardState },
-//!     NotEnabled { state: CardState },
-//!     // ... the backend's own conditions
-//! }
-//!
-//! impl From<Refusal> for MyError {
-//!     fn from(r: Refusal) -> Self {
-//!         match r.refusal_kind() {
-//!             RefusalKind::InvalidState => MyError::InvalidState {
-//!                 operation: r.operation().as_str(),
-//!                 state: r.state(),
-//!             },
-//!             RefusalKind::NotEnabled => MyError::NotEnabled { state: r.state() },
-//!         }
-//!     }
-//! }
-//!
-//! struct Card {
-//!     life: Lifecycle,
-//! }
-//!
-//! impl Card {
-//!     fn enable(&mut self) -> Result<(), MyError> {
-//!         self.life.check(Operation::Enable)?; // refused: nothing touched
-//!         // ... DACs to zero, then amplifier enable on (may fail: state unchanged)
-//!         self.life.commit(Operation::Enable)?; // now Enabled
-//!         Ok(())
-//!     }
-//!
-//!     fn write(&mut self) -> Result<(), MyError> {
-//!         self.life.check(Operation::Write)?; // NotEnabled outside Enabled/Running
-//!         // ... latch the DAC codes
-//!         Ok(())
-//!     }
-//! }
-//!
-//! let mut card = Card { life: Lifecycle::new() };
-//! assert!(matches!(card.enable(), Err(MyError::InvalidState { operation: "enable", .. })));
-//! assert!(matches!(card.write(), Err(MyError::NotEnabled { state: CardState::Unconfigured })));
-//! assert_eq!(card.life.state(), CardState::Unconfigured);
-//! ```
 
 use crate::{CardState, ErrorKind};
 use core::fmt;
@@ -136,8 +89,8 @@ impl From<RefusalKind> for ErrorKind {
 }
 
 /// A call the lifecycle does not allow: which call, in which state, and which kind of
-/// refusal. `Copy` and allocation-free; a backend maps it into its own error (see the
-/// [module docs](self)), or returns it as is: it implements [`crate::Error`].
+/// refusal. `Copy` and allocation-free; a backend maps it into its own error (see
+/// [`Lifecycle`]), or returns it as is: it implements [`crate::Error`].
 ///
 /// A `write` outside Enabled/Running is refused with [`RefusalKind::NotEnabled`];
 /// every other refusal is [`RefusalKind::InvalidState`].
@@ -232,9 +185,57 @@ impl crate::Error for Refusal {
 ///    fault latched in between (by [`Lifecycle::latch_fault`]) is not overwritten.
 ///
 /// `wait_tick`, `read` and `write` change no state: step 1 is all they need, and it is
-/// two byte compares. `safe_state` is never refused: call [`Lifecycle::safe_state`]
-/// after zeroing the outputs. A fault the card detects while Enabled or Running goes
-/// through [`Lifecycle::latch_fault`].
+/// a `match` on two one-byte enums (cheap enough for the tick path). `safe_state` is
+/// never refused: call [`Lifecycle::safe_state`] after zeroing the outputs. A fault the
+/// card detects while Enabled or Running goes through [`Lifecycle::latch_fault`].
+///
+/// A backend's error type takes a [`Refusal`] through `From`, so `?` maps it:
+/// ```
+/// use servolab_hal::{CardState, Lifecycle, Operation, Refusal, RefusalKind};
+///
+/// #[derive(Debug)]
+/// enum MyError {
+///     InvalidState { operation: &'static str, state: CardState },
+///     NotEnabled { state: CardState },
+///     // ... the backend's own conditions
+/// }
+///
+/// impl From<Refusal> for MyError {
+///     fn from(r: Refusal) -> Self {
+///         match r.refusal_kind() {
+///             RefusalKind::InvalidState => MyError::InvalidState {
+///                 operation: r.operation().as_str(),
+///                 state: r.state(),
+///             },
+///             RefusalKind::NotEnabled => MyError::NotEnabled { state: r.state() },
+///         }
+///     }
+/// }
+///
+/// struct Card {
+///     life: Lifecycle,
+/// }
+///
+/// impl Card {
+///     fn enable(&mut self) -> Result<(), MyError> {
+///         self.life.check(Operation::Enable)?; // refused: nothing touched
+///         // ... DACs to zero, then amplifier enable on (may fail: state unchanged)
+///         self.life.commit(Operation::Enable)?; // now Enabled
+///         Ok(())
+///     }
+///
+///     fn write(&mut self) -> Result<(), MyError> {
+///         self.life.check(Operation::Write)?; // NotEnabled outside Enabled/Running
+///         // ... latch the DAC codes
+///         Ok(())
+///     }
+/// }
+///
+/// let mut card = Card { life: Lifecycle::new() };
+/// assert!(matches!(card.enable(), Err(MyError::InvalidState { operation: "enable", .. })));
+/// assert!(matches!(card.write(), Err(MyError::NotEnabled { state: CardState::Unconfigured })));
+/// assert_eq!(card.life.state(), CardState::Unconfigured);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Lifecycle {
     state: CardState,
