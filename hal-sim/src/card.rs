@@ -409,10 +409,13 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
 
     fn wait_tick(&mut self) -> Result<TickInfo, SimError> {
         if let Err(refusal) = self.life.check(Operation::WaitTick) {
-            return Err(match self.latched {
-                Some(fault) if refusal.fault_latched() => fault,
-                _ => refusal.into(),
-            });
+            // Faulted: the latched fault again, as the contract asks.
+            if refusal.fault_latched()
+                && let Some(fault) = self.latched
+            {
+                return Err(fault);
+            }
+            return Err(refusal.into());
         }
         // Running implies configured.
         let Some(cfg) = self.card_cfg else {

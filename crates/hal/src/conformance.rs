@@ -2,8 +2,8 @@
 //!
 //! Any backend runs the same checks: the simulated card in the workspace tests, a real
 //! card on the bench. Each check takes a freshly opened, unconfigured card, exercises
-//! one part of the contract through the trait only, leaves the card in its safe state,
-//! and returns an [`Outcome`]. [`run_all`] runs every check, each on a new card from
+//! one part of the contract through the trait only, leaves the card in its safe state
+//! (`drop_safe_state` drops it instead), and returns an [`Outcome`]. [`run_all`] runs every check, each on a new card from
 //! the `make` closure, and collects a [`ConformanceReport`], in which each result is
 //! keyed by its [`CheckId`].
 //!
@@ -516,10 +516,8 @@ fn tick<C: MotionCard>(card: &mut C, what: &str) -> Result<TickInfo, Stop> {
 /// The last tick as `read` reports it, if the card missed ticks just before it.
 fn missed_at_last_tick<C: MotionCard>(card: &mut C) -> Option<TickInfo> {
     let mut fb = Feedback::default();
-    match card.read(&mut fb) {
-        Ok(()) if fb.tick.missed_ticks > 0 => Some(fb.tick),
-        _ => None,
-    }
+    let read = card.read(&mut fb).is_ok();
+    (read && fb.tick.missed_ticks > 0).then_some(fb.tick)
 }
 
 /// An attempt made inconclusive by missed ticks on tick `t`.

@@ -673,10 +673,12 @@ impl MotionCard for MockCard {
 
     fn wait_tick(&mut self) -> Result<TickInfo, MockError> {
         if let Err(refusal) = self.life.check(Operation::WaitTick) {
-            return Err(match self.latched {
-                Some(k) if refusal.fault_latched() => MockError(k),
-                _ => refusal.into(),
-            });
+            if refusal.fault_latched()
+                && let Some(k) = self.latched
+            {
+                return Self::err(k);
+            }
+            return Err(refusal.into());
         }
         match self.armed.take() {
             Some(ErrorKind::Timeout) => {
