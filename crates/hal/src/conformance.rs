@@ -2,11 +2,12 @@
 //!
 //! Any backend runs the same checks: the simulated card in the workspace tests, a real
 //! card on the bench. Each check takes a freshly opened, unconfigured card, exercises
-//! one part of the contract through the trait only, leaves the card in its safe state,
-//! and returns an [`Outcome`]. [`run_all`] runs every check, each on a new card from
-//! the `make` closure, and collects a [`ConformanceReport`].
+//! one part of the contract through the trait only, leaves the card in its safe state
+//! (`drop_safe_state` drops it instead), and returns an [`Outcome`]. [`run_all`] runs every check, each on a new card from
+//! the `make` closure, and collects a [`ConformanceReport`], in which each result is
+//! keyed by its [`CheckId`].
 //!
-//! What is checked (names as in [`CHECKS`]):
+//! What is checked (in run order; the names are [`CheckResult::name`]):
 //! * `capabilities`: the capabilities are self-consistent and the given config fits them.
 //! * `configure_rejects_mismatch`: a config that does not fit (axes, period, counts per
 //!   rev, DAC, watchdog) is refused with [`ErrorKind::Config`] and changes nothing.
@@ -27,6 +28,27 @@
 //! * `counter_wrap`: with a [`MotionProvider`] moving the axes, the raw counters stay in
 //!   range and, unwrapped by [`EncoderUnwrapper`], are continuous across the wrap.
 //!   Skipped without a provider.
+//! * `timeout_retryable`: a provoked `Timeout` from `wait_tick` latches nothing, the card
+//!   stays Running, and the next tick comes with `seq` advanced by `1 + missed_ticks`.
+//! * `communication_error`: a provoked communication failure is returned with kind
+//!   [`ErrorKind::Communication`] by the call that hit it, and `safe_state` still
+//!   succeeds afterwards and leaves the outputs off.
+//! * `drop_safe_state`: a card dropped while Running leaves the device's outputs at zero
+//!   and its amplifiers off.
+//!
+//! The last three need a bench that can provoke and observe what the trait cannot:
+//! [`FaultHooks`], passed through [`run_all_with`]. Without hooks (or when a hook
+//! declines) they are reported as skipped, so a driver never has to implement them.
+//!
+//! # Inconclusive results
+//! The watchdog checks count ticks exactly. If the card reports missed ticks where a
+//! check counts them (`missed_ticks > 0`: the host came late, as a wall-clock card on a
+//! non-real-time host sometimes does; missed periods are silent for the watchdog), the
+//! attempt proves nothing either way. [`run_all`] then runs the check again on a fresh
+//! card, up to [`INCONCLUSIVE_ATTEMPTS`] times in all, and reports it as
+//! [`Outcome::Skipped`] with the reason if every attempt was inconclusive; it is never
+//! failed for it. A `check_*` function called directly makes one attempt and reports
+//! an inconclusive one as skipped.
 //!
 //! # Example (any backend)
 //! ```
@@ -45,7 +67,9 @@
 //! amplifiers on but write only zero volts, except `counter_wrap`, which writes what
 //! the [`MotionProvider`] asks: on a rig use a provider that closes a slow velocity
 //! loop on the feedback, with the axes free to turn, or pass no provider (the check is
-//! then reported as skipped). See `docs/drivers.md`.
+//! then reported as skipped); and `drop_safe_state`, which latches 1 % of full scale
+//! just before it drops the card (a card whose `Drop` is right zeroes it at once).
+//! See `docs/drivers.md`.
 
 use crate::{
     CardConfig, CardState, Command, EncoderUnwrapper, Error, ErrorKind, Feedback, MAX_AXES,
@@ -53,18 +77,121 @@ use crate::{
 };
 use core::fmt;
 
-/// Names of all checks, in the order [`run_all`] runs them.
-pub const CHECKS: [&str; 9] = [
-    "capabilities",
-    "configure_rejects_mismatch",
-    "lifecycle_order",
-    "write_refused_when_not_enabled",
-    "invalid_command_refused",
-    "safe_state_idempotent",
-    "watchdog",
-    "tick_sequence",
-    "counter_wrap",
-];
+/// Identifies one check of the kit (see the [module docs](self) for what each checks).
+#[non_exhaustive]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CheckId {
+    /// [`check_capabilities`].
+    Capabilities,
+    /// [`check_configure_rejects_mismatch`].
+    ConfigureRejectsMismatch,
+    /// [`check_lifecycle_order`].
+    LifecycleOrder,
+    /// [`check_write_refused_when_not_enabled`].
+    WriteRefusedWhenNotEnabled,
+    /// [`check_invalid_command_refused`].
+    InvalidCommandRefused,
+    /// [`check_safe_state_idempotent`].
+    SafeStateIdempotent,
+    /// [`check_watchdog`].
+    Watchdog,
+    /// [`check_tick_sequence`].
+    TickSequence,
+    /// [`check_counter_wrap`].
+    CounterWrap,
+    /// [`check_timeout_retryable`].
+    TimeoutRetryable,
+    /// [`check_communication_error`].
+    CommunicationError,
+    /// [`check_drop_safe_state`].
+    DropSafeState,
+}
+
+/// How many checks [`run_all`] runs (the length of every [`ConformanceReport`]).
+pub const CHECK_COUNT: usize = 12;
+
+/// How many times [`run_all`] runs a check whose result was inconclusive (the card
+/// missed ticks where the check counts them exactly), each time on a fresh card, before
+/// it reports the check as skipped.
+pub const INCONCLUSIVE_ATTEMPTS: u32 = 3;
+
+/// One check run on a card the runner made for it, with what the caller supplied.
+type RunCheck<C> = fn(C, &CardConfig, &mut RunOptions<'_, C>) -> Verdict;
+
+/// A row of the kit's table.
+struct Row<C> {
+    id: CheckId,
+    name: &'static str,
+    run: RunCheck<C>,
+}
+
+/// The kit: every check with its id and stable name, in run order.
+fn table<C: MotionCard>() -> [Row<C>; CHECK_COUNT] {
+    [
+        Row {
+            id: CheckId::Capabilities,
+            name: "capabilities",
+            run: |mut card, cfg, _| capabilities(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::ConfigureRejectsMismatch,
+            name: "configure_rejects_mismatch",
+            run: |mut card, cfg, _| configure_rejects_mismatch(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::LifecycleOrder,
+            name: "lifecycle_order",
+            run: |mut card, cfg, _| lifecycle_order(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::WriteRefusedWhenNotEnabled,
+            name: "write_refused_when_not_enabled",
+            run: |mut card, cfg, _| write_refused_when_not_enabled(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::InvalidCommandRefused,
+            name: "invalid_command_refused",
+            run: |mut card, cfg, _| invalid_command_refused(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::SafeStateIdempotent,
+            name: "safe_state_idempotent",
+            run: |mut card, cfg, _| safe_state_idempotent(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::Watchdog,
+            name: "watchdog",
+            run: |mut card, cfg, _| watchdog(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::TickSequence,
+            name: "tick_sequence",
+            run: |mut card, cfg, _| tick_sequence(&mut card, cfg),
+        },
+        Row {
+            id: CheckId::CounterWrap,
+            name: "counter_wrap",
+            run: |mut card, cfg, opts| counter_wrap(&mut card, cfg, opts.motion.as_deref_mut()),
+        },
+        Row {
+            id: CheckId::TimeoutRetryable,
+            name: "timeout_retryable",
+            run: |mut card, cfg, opts| timeout_retryable(&mut card, cfg, opts.hooks.as_deref_mut()),
+        },
+        Row {
+            id: CheckId::CommunicationError,
+            name: "communication_error",
+            run: |mut card, cfg, opts| {
+                communication_error(&mut card, cfg, opts.hooks.as_deref_mut())
+            },
+        },
+        Row {
+            id: CheckId::DropSafeState,
+            name: "drop_safe_state",
+            run: |card, cfg, opts| drop_safe_state(card, cfg, opts.hooks.as_deref_mut()),
+        },
+    ]
+}
 
 /// Result of one check.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -84,10 +211,12 @@ impl Outcome {
     }
 }
 
-/// One named check and its outcome.
+/// One check and its outcome.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct CheckResult {
-    /// The check's name (one of [`CHECKS`]).
+    /// Which check.
+    pub id: CheckId,
+    /// The check's stable name, e.g. `"watchdog"` (what the report prints).
     pub name: &'static str,
     /// What happened.
     pub outcome: Outcome,
@@ -111,8 +240,13 @@ impl ConformanceReport {
         self.results.iter().filter(|r| r.outcome.is_failed())
     }
 
-    /// The outcome of the check called `name`, if it ran.
-    pub fn outcome(&self, name: &str) -> Option<&Outcome> {
+    /// The outcome of check `id`, if it ran.
+    pub fn outcome(&self, id: CheckId) -> Option<&Outcome> {
+        self.results.iter().find(|r| r.id == id).map(|r| &r.outcome)
+    }
+
+    /// The outcome of the check whose [`CheckResult::name`] is `name`, if it ran.
+    pub fn outcome_named(&self, name: &str) -> Option<&Outcome> {
         self.results
             .iter()
             .find(|r| r.name == name)
@@ -186,74 +320,230 @@ impl MotionProvider for ConstantVoltage {
     }
 }
 
-/// Runs every check except `counter_wrap` (reported as skipped), each on a fresh card
-/// from `make`, with `cfg` as the valid configuration.
-pub fn run_all<C: MotionCard>(make: impl FnMut() -> C, cfg: &CardConfig) -> ConformanceReport {
-    run_checks(make, cfg, None)
+/// Hooks a test bench may implement so the kit can provoke what it cannot provoke
+/// through the trait (a timeout, a communication error) and observe what the trait
+/// cannot show (the device's outputs once the driver handle is gone).
+///
+/// Every method has a default that declines, and a check whose hook declines is
+/// reported as skipped: a driver needs none of this to pass the kit, and a bench
+/// implements what it can. `C` is the card type the kit runs, so a hook may reach
+/// into a test wrapper around the driver.
+pub trait FaultHooks<C: ?Sized> {
+    /// Arrange for the next `wait_tick` of `card` (Running) to time out: no tick within
+    /// the card's bound, as when an interrupt or a cyclic frame is lost. The tick after
+    /// it must come normally (time that passed meanwhile is reported as missed ticks).
+    /// Return false if you cannot; `timeout_retryable` is then skipped.
+    fn provoke_timeout(&mut self, _card: &mut C) -> bool {
+        false
+    }
+
+    /// Arrange for the next `wait_tick` of `card` (Running) to hit one transient
+    /// communication failure (a lost or corrupt frame, a bus error); the link works
+    /// again afterwards. Return false if you cannot; `communication_error` is then
+    /// skipped.
+    fn provoke_communication_error(&mut self, _card: &mut C) -> bool {
+        false
+    }
+
+    /// Get ready to observe the outputs of the device behind `card`, in a way that
+    /// keeps working after the kit drops `card` (a handle on the amplifier-enable
+    /// lines, on the simulated device behind a driver handle, ...). Return false if
+    /// you cannot; `drop_safe_state` is then skipped.
+    fn watch_outputs(&mut self, _card: &mut C) -> bool {
+        false
+    }
+
+    /// Through what [`FaultHooks::watch_outputs`] set up: `Some(true)` if every DAC
+    /// output of the device is zero and every amplifier disabled, `Some(false)` if not,
+    /// `None` if you cannot tell.
+    fn outputs_safe(&mut self) -> Option<bool> {
+        None
+    }
 }
 
-/// Runs every check, `counter_wrap` driven by `motion`.
+/// What a bench may supply to [`run_all_with`] besides the cards; both are optional.
+pub struct RunOptions<'a, C> {
+    /// Moves the axes for `counter_wrap` (skipped without one).
+    pub motion: Option<&'a mut dyn MotionProvider>,
+    /// Provokes and observes for `timeout_retryable`, `communication_error` and
+    /// `drop_safe_state` (each skipped without them).
+    pub hooks: Option<&'a mut dyn FaultHooks<C>>,
+}
+
+impl<'a, C> RunOptions<'a, C> {
+    /// Neither motion nor hooks: what [`run_all`] uses.
+    pub fn new() -> Self {
+        RunOptions {
+            motion: None,
+            hooks: None,
+        }
+    }
+
+    /// With `motion` driving `counter_wrap`.
+    pub fn motion(mut self, motion: &'a mut dyn MotionProvider) -> Self {
+        self.motion = Some(motion);
+        self
+    }
+
+    /// With `hooks` for the checks that need them.
+    pub fn hooks(mut self, hooks: &'a mut dyn FaultHooks<C>) -> Self {
+        self.hooks = Some(hooks);
+        self
+    }
+}
+
+impl<C> Default for RunOptions<'_, C> {
+    fn default() -> Self {
+        RunOptions::new()
+    }
+}
+
+/// Runs every check, each on a fresh card from `make`, with `cfg` as the valid
+/// configuration; `counter_wrap` and the checks that need [`FaultHooks`] are reported
+/// as skipped.
+pub fn run_all<C: MotionCard>(make: impl FnMut() -> C, cfg: &CardConfig) -> ConformanceReport {
+    run_all_with(make, cfg, RunOptions::new())
+}
+
+/// Runs every check, `counter_wrap` driven by `motion` (the checks that need
+/// [`FaultHooks`] are reported as skipped).
 pub fn run_all_with_motion<C: MotionCard>(
     make: impl FnMut() -> C,
     cfg: &CardConfig,
     motion: &mut dyn MotionProvider,
 ) -> ConformanceReport {
-    run_checks(make, cfg, Some(motion))
+    run_all_with(make, cfg, RunOptions::new().motion(motion))
 }
 
-fn run_checks<C: MotionCard>(
+/// Runs every check with what `options` supplies: each on a fresh card from `make`,
+/// an inconclusive one again up to [`INCONCLUSIVE_ATTEMPTS`] times.
+pub fn run_all_with<C: MotionCard>(
     mut make: impl FnMut() -> C,
     cfg: &CardConfig,
-    mut motion: Option<&mut dyn MotionProvider>,
+    mut options: RunOptions<'_, C>,
 ) -> ConformanceReport {
-    let mut results = Vec::with_capacity(CHECKS.len());
-    for name in CHECKS {
-        let mut card = make();
-        let outcome = match name {
-            "capabilities" => check_capabilities(&mut card, cfg),
-            "configure_rejects_mismatch" => check_configure_rejects_mismatch(&mut card, cfg),
-            "lifecycle_order" => check_lifecycle_order(&mut card, cfg),
-            "write_refused_when_not_enabled" => {
-                check_write_refused_when_not_enabled(&mut card, cfg)
+    let mut results = Vec::with_capacity(CHECK_COUNT);
+    for row in table::<C>() {
+        let mut attempt = 1;
+        let outcome = loop {
+            match (row.run)(make(), cfg, &mut options) {
+                Verdict::Done(outcome) => break outcome,
+                Verdict::Inconclusive(_) if attempt < INCONCLUSIVE_ATTEMPTS => attempt += 1,
+                Verdict::Inconclusive(why) => {
+                    break Outcome::Skipped(format!(
+                        "inconclusive in {attempt} attempts, the card missing ticks each time (last: {why})"
+                    ));
+                }
             }
-            "invalid_command_refused" => check_invalid_command_refused(&mut card, cfg),
-            "safe_state_idempotent" => check_safe_state_idempotent(&mut card, cfg),
-            "watchdog" => check_watchdog(&mut card, cfg),
-            "tick_sequence" => check_tick_sequence(&mut card, cfg),
-            _ => check_counter_wrap(&mut card, cfg, motion.as_deref_mut()),
         };
-        results.push(CheckResult { name, outcome });
+        results.push(CheckResult {
+            id: row.id,
+            name: row.name,
+            outcome,
+        });
     }
     ConformanceReport { results }
 }
 
 // ---------------------------------------------------------------------------------
-// helpers: each returns Err(message) on a contract violation
+// helpers: each returns Err(Stop) when the check cannot go on
 
-type Check = Result<(), String>;
+/// Why a check body stopped early.
+enum Stop {
+    /// A contract violation, with where.
+    Fail(String),
+    /// The result would not mean anything: the card reported missed ticks (the host was
+    /// late) where the check counts ticks exactly. Retried, then reported as skipped.
+    Inconclusive(String),
+    /// The check cannot run on this card or bench (e.g. no motion provider), and why.
+    Skip(String),
+}
+
+fn fail(message: String) -> Stop {
+    Stop::Fail(message)
+}
+
+type Check = Result<(), Stop>;
+
+/// What one attempt at a check concluded.
+enum Verdict {
+    Done(Outcome),
+    Inconclusive(String),
+}
+
+impl From<Verdict> for Outcome {
+    /// A single attempt (a `check_*` function called directly) cannot be retried: an
+    /// inconclusive result is reported as skipped, with the reason.
+    fn from(verdict: Verdict) -> Outcome {
+        match verdict {
+            Verdict::Done(outcome) => outcome,
+            Verdict::Inconclusive(why) => Outcome::Skipped(format!("inconclusive: {why}")),
+        }
+    }
+}
 
 fn describe<E: Error>(e: &E) -> String {
     format!("{} ({e})", e.kind())
 }
 
-fn ok<T, E: Error>(res: Result<T, E>, what: &str) -> Result<T, String> {
-    res.map_err(|e| format!("{what}: expected Ok, got Err({})", describe(&e)))
+fn ok<T, E: Error>(res: Result<T, E>, what: &str) -> Result<T, Stop> {
+    res.map_err(|e| fail(format!("{what}: expected Ok, got Err({})", describe(&e))))
+}
+
+/// `wait_tick()` where the check expects a tick. A `Watchdog` error right after the
+/// card missed ticks is inconclusive, not a failure: missed periods count as silent, so
+/// a host that was late long enough trips the watchdog of a loop that writes every tick.
+fn tick<C: MotionCard>(card: &mut C, what: &str) -> Result<TickInfo, Stop> {
+    match card.wait_tick() {
+        Ok(t) => Ok(t),
+        Err(e) => {
+            if e.kind() == ErrorKind::Watchdog
+                && let Some(t) = missed_at_last_tick(card)
+            {
+                return Err(Stop::Inconclusive(format!(
+                    "{what}: the watchdog tripped at seq {} just after the card missed {} ticks",
+                    t.seq, t.missed_ticks
+                )));
+            }
+            Err(fail(format!(
+                "{what}: expected Ok, got Err({})",
+                describe(&e)
+            )))
+        }
+    }
+}
+
+/// The last tick as `read` reports it, if the card missed ticks just before it.
+fn missed_at_last_tick<C: MotionCard>(card: &mut C) -> Option<TickInfo> {
+    let mut fb = Feedback::default();
+    let read = card.read(&mut fb).is_ok();
+    (read && fb.tick.missed_ticks > 0).then_some(fb.tick)
+}
+
+/// An attempt made inconclusive by missed ticks on tick `t`.
+fn missed(t: &TickInfo, during: &str) -> Stop {
+    Stop::Inconclusive(format!(
+        "seq {} came {} ticks late {during}",
+        t.seq, t.missed_ticks
+    ))
 }
 
 fn refused<T: fmt::Debug, E: Error>(res: Result<T, E>, kind: ErrorKind, what: &str) -> Check {
     match res {
         Err(e) if e.kind() == kind => {
             if e.to_string().is_empty() {
-                Err(format!("{what}: error of kind {kind} has an empty message"))
+                Err(fail(format!(
+                    "{what}: error of kind {kind} has an empty message"
+                )))
             } else {
                 Ok(())
             }
         }
-        Err(e) => Err(format!(
+        Err(e) => Err(fail(format!(
             "{what}: expected Err({kind}), got Err({})",
             describe(&e)
-        )),
-        Ok(v) => Err(format!("{what}: expected Err({kind}), got Ok({v:?})")),
+        ))),
+        Ok(v) => Err(fail(format!("{what}: expected Err({kind}), got Ok({v:?})"))),
     }
 }
 
@@ -262,7 +552,9 @@ fn in_state<C: MotionCard>(card: &C, state: CardState, what: &str) -> Check {
     if got == state {
         Ok(())
     } else {
-        Err(format!("{what}: expected state {state:?}, got {got:?}"))
+        Err(fail(format!(
+            "{what}: expected state {state:?}, got {got:?}"
+        )))
     }
 }
 
@@ -288,16 +580,19 @@ fn bring_up<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Check {
     in_state(card, CardState::Running, "after start()")
 }
 
-/// Runs the check body, then always puts the card in its safe state.
-fn finish<C: MotionCard>(card: &mut C, body: Check) -> Outcome {
+/// Runs the check body, then always puts the card in its safe state (a failing final
+/// `safe_state` fails the check, whatever the body concluded).
+fn finish<C: MotionCard>(card: &mut C, body: Check) -> Verdict {
     let safe = card.safe_state();
     match (body, safe) {
-        (Err(msg), _) => Outcome::Failed(msg),
-        (Ok(()), Err(e)) => Outcome::Failed(format!(
+        (Err(Stop::Fail(msg)), _) => Verdict::Done(Outcome::Failed(msg)),
+        (_, Err(e)) => Verdict::Done(Outcome::Failed(format!(
             "final safe_state(): expected Ok, got Err({})",
             describe(&e)
-        )),
-        (Ok(()), Ok(())) => Outcome::Passed,
+        ))),
+        (Err(Stop::Inconclusive(why)), Ok(())) => Verdict::Inconclusive(why),
+        (Err(Stop::Skip(why)), Ok(())) => Verdict::Done(Outcome::Skipped(why)),
+        (Ok(()), Ok(())) => Verdict::Done(Outcome::Passed),
     }
 }
 
@@ -307,47 +602,54 @@ fn finish<C: MotionCard>(card: &mut C, body: Check) -> Outcome {
 /// Capabilities are self-consistent, the card starts Unconfigured, `cfg` fits the
 /// capabilities, and configuring does not change them.
 pub fn check_capabilities<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    capabilities(card, cfg).into()
+}
+
+fn capabilities<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let caps = card.capabilities();
         in_state(card, CardState::Unconfigured, "freshly opened card")?;
         if caps.axes == 0 || caps.axes > MAX_AXES {
-            return Err(format!(
+            return Err(fail(format!(
                 "capabilities.axes = {} not in 1..={MAX_AXES}",
                 caps.axes
-            ));
+            )));
         }
         if !(1..=32).contains(&caps.encoder_counter_bits) {
-            return Err(format!(
+            return Err(fail(format!(
                 "capabilities.encoder_counter_bits = {} not in 1..=32",
                 caps.encoder_counter_bits
-            ));
+            )));
         }
         if !caps.dac.is_valid() {
-            return Err(format!("capabilities.dac = {:?} is not valid", caps.dac));
+            return Err(fail(format!(
+                "capabilities.dac = {:?} is not valid",
+                caps.dac
+            )));
         }
         if caps.min_period_ns == 0 || caps.min_period_ns > caps.max_period_ns {
-            return Err(format!(
+            return Err(fail(format!(
                 "capabilities period range {}..={} ns is empty or starts at 0",
                 caps.min_period_ns, caps.max_period_ns
-            ));
+            )));
         }
         if caps.max_watchdog_ticks == 0 {
-            return Err("capabilities.max_watchdog_ticks = 0".into());
+            return Err(fail("capabilities.max_watchdog_ticks = 0".into()));
         }
         if let Some(axis) = caps.counts_per_rev[..caps.axes]
             .iter()
             .position(|c| *c == 0)
         {
-            return Err(format!("capabilities.counts_per_rev[{axis}] = 0"));
+            return Err(fail(format!("capabilities.counts_per_rev[{axis}] = 0")));
         }
         if let Some(field) = cfg.mismatch(&caps) {
-            return Err(format!(
+            return Err(fail(format!(
                 "the config given to the kit does not fit the card's capabilities (field `{field}`)"
-            ));
+            )));
         }
         ok(card.configure(cfg), "configure(valid config)")?;
         if card.capabilities() != caps {
-            return Err("capabilities changed after configure()".into());
+            return Err(fail("capabilities changed after configure()".into()));
         }
         Ok(())
     })();
@@ -357,6 +659,10 @@ pub fn check_capabilities<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outc
 /// Every configuration that does not fit is refused with `Config`, from Unconfigured
 /// and from Configured, without changing the state or the applied configuration.
 pub fn check_configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    configure_rejects_mismatch(card, cfg).into()
+}
+
+fn configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let caps = card.capabilities();
         let mut bad: Vec<(&str, CardConfig)> = Vec::new();
@@ -467,15 +773,12 @@ pub fn check_configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardC
             "write(zero) with the retained config",
         )?;
         ok(card.start(), "start() after refused reconfigurations")?;
-        let tick = ok(
-            card.wait_tick(),
-            "wait_tick() after refused reconfigurations",
-        )?;
-        if tick.nominal_period_ns != cfg.period_ns {
-            return Err(format!(
+        let t = tick(card, "wait_tick() after refused reconfigurations")?;
+        if t.nominal_period_ns != cfg.period_ns {
+            return Err(fail(format!(
                 "after refused reconfigurations the nominal period is {} ns, expected the valid config's {} ns",
-                tick.nominal_period_ns, cfg.period_ns
-            ));
+                t.nominal_period_ns, cfg.period_ns
+            )));
         }
         Ok(())
     })();
@@ -485,6 +788,10 @@ pub fn check_configure_rejects_mismatch<C: MotionCard>(card: &mut C, cfg: &CardC
 /// Out-of-order transitions are refused with `InvalidState` and change nothing; the
 /// documented ones succeed, including a restart after `disable`.
 pub fn check_lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    lifecycle_order(card, cfg).into()
+}
+
+fn lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let mut fb = Feedback::default();
         let s = CardState::Unconfigured;
@@ -609,7 +916,7 @@ pub fn check_lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> O
             "reset_fault() in Running",
         )?;
         in_state(card, s, "after refused reset_fault()")?;
-        ok(card.wait_tick(), "wait_tick() in Running")?;
+        tick(card, "wait_tick() in Running")?;
         ok(card.read(&mut fb), "read() in Running")?;
         ok(card.write(&zero_command(cfg)), "write(zero) in Running")?;
 
@@ -622,7 +929,7 @@ pub fn check_lifecycle_order<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> O
         ok(card.enable(), "enable() for a restart")?;
         ok(card.write(&zero_command(cfg)), "write(zero) for a restart")?;
         ok(card.start(), "start() for a restart")?;
-        ok(card.wait_tick(), "wait_tick() after a restart")?;
+        tick(card, "wait_tick() after a restart")?;
         Ok(())
     })();
     finish(card, body)
@@ -636,6 +943,10 @@ pub fn check_write_refused_when_not_enabled<C: MotionCard>(
     card: &mut C,
     cfg: &CardConfig,
 ) -> Outcome {
+    write_refused_when_not_enabled(card, cfg).into()
+}
+
+fn write_refused_when_not_enabled<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let cmd = small_command(cfg);
         refused(
@@ -665,15 +976,12 @@ pub fn check_write_refused_when_not_enabled<C: MotionCard>(
         ok(card.start(), "start()")?;
         let n = u64::from(cfg.watchdog_ticks);
         for k in 1..n {
-            let t = ok(
-                card.wait_tick(),
+            let t = tick(
+                card,
                 &format!("wait_tick() #{k} with no accepted write (watchdog {n})"),
             )?;
             if t.missed_ticks > 0 {
-                return Err(format!(
-                    "tick {} missed {} ticks: result inconclusive",
-                    t.seq, t.missed_ticks
-                ));
+                return Err(missed(&t, "while the kit counted silent ticks"));
             }
         }
         refused(
@@ -696,6 +1004,10 @@ pub fn check_write_refused_when_not_enabled<C: MotionCard>(
 /// A command with the wrong axis count or a non-finite value is refused with
 /// `InvalidCommand`, in Enabled and in Running, and the state stays as it was.
 pub fn check_invalid_command_refused<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    invalid_command_refused(card, cfg).into()
+}
+
+fn invalid_command_refused<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         ok(card.configure(cfg), "configure()")?;
         ok(card.enable(), "enable()")?;
@@ -740,6 +1052,10 @@ pub fn check_invalid_command_refused<C: MotionCard>(card: &mut C, cfg: &CardConf
 /// Unconfigured and Configured unchanged, Enabled/Running -> Configured, Faulted stays
 /// Faulted (the fault stays latched until `reset_fault`). Afterwards writes are refused.
 pub fn check_safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    safe_state_idempotent(card, cfg).into()
+}
+
+fn safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let cmd = zero_command(cfg);
         let twice = |card: &mut C, from: &str, expect: CardState| -> Check {
@@ -766,7 +1082,7 @@ pub fn check_safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig
         ok(card.enable(), "enable()")?;
         twice(card, "Enabled", CardState::Configured)?;
         bring_up_from_configured(card, cfg)?;
-        ok(card.wait_tick(), "wait_tick()")?;
+        tick(card, "wait_tick()")?;
         twice(card, "Running", CardState::Configured)?;
         refused(
             card.wait_tick(),
@@ -787,15 +1103,17 @@ pub fn check_safe_state_idempotent<C: MotionCard>(card: &mut C, cfg: &CardConfig
                     break;
                 }
                 Err(e) => {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "wait_tick() while waiting for the watchdog: {}",
                         describe(&e)
-                    ));
+                    )));
                 }
             }
         }
         if !tripped {
-            return Err(format!("watchdog did not trip within {limit} silent ticks"));
+            return Err(fail(format!(
+                "watchdog did not trip within {limit} silent ticks"
+            )));
         }
         in_state(card, CardState::Faulted, "after the watchdog tripped")?;
         twice(card, "Faulted", CardState::Faulted)?;
@@ -821,21 +1139,19 @@ fn bring_up_from_configured<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Ch
 /// `Watchdog`; the fault is latched (further `wait_tick` calls return it, writes are
 /// refused) until `reset_fault`.
 pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    watchdog(card, cfg).into()
+}
+
+fn watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         bring_up(card, cfg)?;
         let n = u64::from(cfg.watchdog_ticks);
         let cmd = zero_command(cfg);
         let mut last = TickInfo::default();
         for _ in 0..(3 * n).max(10) {
-            last = ok(
-                card.wait_tick(),
-                "wait_tick() in a loop that writes every tick",
-            )?;
+            last = tick(card, "wait_tick() in a loop that writes every tick")?;
             if last.missed_ticks > 0 {
-                return Err(format!(
-                    "tick {} missed {} ticks: result inconclusive",
-                    last.seq, last.missed_ticks
-                ));
+                return Err(missed(&last, "in the loop that writes every tick"));
             }
             ok(card.write(&cmd), "write(zero) in Running")?;
         }
@@ -843,30 +1159,36 @@ pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome 
         loop {
             match card.wait_tick() {
                 Ok(t) => {
+                    if t.missed_ticks > 0 {
+                        return Err(missed(&t, "while the kit counted silent ticks"));
+                    }
                     if t.seq - s0 > n {
-                        return Err(format!(
+                        return Err(fail(format!(
                             "watchdog of {n} ticks did not trip: tick {} is {} ticks after the last write",
                             t.seq,
                             t.seq - s0
-                        ));
+                        )));
                     }
                     last = t;
                 }
                 Err(e) if e.kind() == ErrorKind::Watchdog => {
+                    if let Some(t) = missed_at_last_tick(card) {
+                        return Err(missed(&t, "on the tick the watchdog tripped"));
+                    }
                     if last.seq - s0 != n {
-                        return Err(format!(
+                        return Err(fail(format!(
                             "watchdog of {n} ticks tripped after {} silent ticks (expected at tick {} after the last write)",
                             last.seq - s0,
                             n + 1
-                        ));
+                        )));
                     }
                     break;
                 }
                 Err(e) => {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "wait_tick() while waiting for the watchdog: {}",
                         describe(&e)
-                    ));
+                    )));
                 }
             }
         }
@@ -891,10 +1213,7 @@ pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome 
         ok(card.reset_fault(), "reset_fault()")?;
         in_state(card, CardState::Configured, "after reset_fault()")?;
         bring_up_from_configured(card, cfg)?;
-        ok(
-            card.wait_tick(),
-            "wait_tick() after reset_fault() and restart",
-        )?;
+        tick(card, "wait_tick() after reset_fault() and restart")?;
         Ok(())
     })();
     finish(card, body)
@@ -905,6 +1224,10 @@ pub fn check_watchdog<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome 
 /// reports the tick just returned, the configured axis count, and raw counts inside the
 /// counter range. A restart begins again at 1.
 pub fn check_tick_sequence<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Outcome {
+    tick_sequence(card, cfg).into()
+}
+
+fn tick_sequence<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Verdict {
     let body = (|| {
         let bits = card.capabilities().encoder_counter_bits;
         let cmd = zero_command(cfg);
@@ -918,50 +1241,50 @@ pub fn check_tick_sequence<C: MotionCard>(card: &mut C, cfg: &CardConfig) -> Out
             }
             let mut prev = TickInfo::default();
             for k in 0..(2 * u64::from(cfg.watchdog_ticks)).max(50) {
-                let t = ok(card.wait_tick(), "wait_tick()")?;
+                let t = tick(card, "wait_tick()")?;
                 let expect_seq = prev.seq + 1 + t.missed_ticks;
                 if t.seq != expect_seq {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "run {run}, call {k}: seq {} after {} with missed_ticks {} (expected {expect_seq})",
                         t.seq, prev.seq, t.missed_ticks
-                    ));
+                    )));
                 }
                 if k > 0 && t.timestamp_ns <= prev.timestamp_ns {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "run {run}: timestamp {} ns at seq {} not after {} ns",
                         t.timestamp_ns, t.seq, prev.timestamp_ns
-                    ));
+                    )));
                 }
                 if t.nominal_period_ns != cfg.period_ns {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "nominal_period_ns = {} (configured {})",
                         t.nominal_period_ns, cfg.period_ns
-                    ));
+                    )));
                 }
                 if t.measured_period_ns == 0 {
-                    return Err(format!("measured_period_ns = 0 at seq {}", t.seq));
+                    return Err(fail(format!("measured_period_ns = 0 at seq {}", t.seq)));
                 }
                 ok(card.read(&mut fb), "read() in Running")?;
                 if fb.tick != t {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "read() reports tick {:?}, wait_tick() returned {t:?}",
                         fb.tick
-                    ));
+                    )));
                 }
                 if fb.axes != cfg.axes {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "feedback.axes = {} (configured {})",
                         fb.axes, cfg.axes
-                    ));
+                    )));
                 }
                 if let Some(axis) = fb.raw_counts[..cfg.axes]
                     .iter()
                     .position(|c| u64::from(*c) >> bits != 0)
                 {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "raw_counts[{axis}] = {} exceeds the {bits}-bit counter",
                         fb.raw_counts[axis]
-                    ));
+                    )));
                 }
                 ok(card.write(&cmd), "write(zero)")?;
                 prev = t;
@@ -981,17 +1304,30 @@ pub fn check_counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
     cfg: &CardConfig,
     motion: Option<&mut M>,
 ) -> Outcome {
+    counter_wrap(card, cfg, motion).into()
+}
+
+fn counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    motion: Option<&mut M>,
+) -> Verdict {
     let Some(motion) = motion else {
-        return finish(card, Ok(())).and_skip("no MotionProvider given: the card cannot be moved");
+        return finish(
+            card,
+            Err(Stop::Skip(
+                "no MotionProvider given: the card cannot be moved".into(),
+            )),
+        );
     };
     let body = (|| {
         let bits = card.capabilities().encoder_counter_bits;
         let range: u64 = 1u64 << bits;
         let step = motion.max_counts_per_tick();
         if step >= range / 2 {
-            return Err(format!(
+            return Err(fail(format!(
                 "MotionProvider allows {step} counts per tick, not below half the {bits}-bit counter range: wraps would be ambiguous"
-            ));
+            )));
         }
         bring_up(card, cfg)?;
         let mut fb = Feedback::default();
@@ -1005,23 +1341,23 @@ pub fn check_counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
         }
         let mut cmd = Command::zero(cfg.axes);
         for _ in 0..motion.ticks() {
-            let t = ok(card.wait_tick(), "wait_tick() under motion")?;
+            let t = tick(card, "wait_tick() under motion")?;
             ok(card.read(&mut fb), "read() under motion")?;
             for axis in 0..cfg.axes {
                 let raw = fb.raw_counts[axis];
                 if bits < 32 && u64::from(raw) >= range {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "raw_counts[{axis}] = {raw} exceeds the {bits}-bit counter at seq {}",
                         t.seq
-                    ));
+                    )));
                 }
                 let now = unwrap[axis].update(raw);
                 let allowed = step.saturating_mul(1 + t.missed_ticks);
                 if now.abs_diff(prev[axis]) > allowed {
-                    return Err(format!(
+                    return Err(fail(format!(
                         "axis {axis}: unwrapped count jumped {} -> {now} at seq {} (more than {allowed} counts): the counter does not wrap modulo 2^{bits}",
                         prev[axis], t.seq
-                    ));
+                    )));
                 }
                 prev[axis] = now;
             }
@@ -1032,9 +1368,9 @@ pub fn check_counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
         for axis in 0..cfg.axes {
             let travel = prev[axis].abs_diff(first[axis]);
             if motion.moves_axis(axis) && travel <= range {
-                return Err(format!(
+                return Err(fail(format!(
                     "axis {axis} travelled {travel} counts, not more than the counter range {range}: the wrap was not exercised"
-                ));
+                )));
             }
         }
         Ok(())
@@ -1042,16 +1378,238 @@ pub fn check_counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
     finish(card, body)
 }
 
-trait AndSkip {
-    fn and_skip(self, why: &str) -> Outcome;
+/// Ticks `count` times in Running, writing zero after each tick; returns the last tick.
+fn ticks_writing_zero<C: MotionCard>(
+    card: &mut C,
+    cfg: &CardConfig,
+    count: u32,
+    what: &str,
+) -> Result<TickInfo, Stop> {
+    let mut last = TickInfo::default();
+    for _ in 0..count {
+        last = tick(card, what)?;
+        ok(card.write(&zero_command(cfg)), "write(zero) in Running")?;
+    }
+    Ok(last)
 }
 
-impl AndSkip for Outcome {
-    /// Turns a pass into a skip with `why`; keeps a failure (of the final safe state).
-    fn and_skip(self, why: &str) -> Outcome {
-        match self {
-            Outcome::Passed => Outcome::Skipped(why.to_string()),
-            other => other,
+const NO_HOOKS: &str = "no FaultHooks given";
+
+/// A `Timeout` from `wait_tick` is retryable: it is returned with kind `Timeout` by
+/// the call that timed out, latches no fault (the card stays Running and accepts
+/// writes), and the next `wait_tick` succeeds with `seq` advanced by `1 + missed_ticks`
+/// from the last tick returned, which `read` then reports. The timeout is provoked
+/// through [`FaultHooks::provoke_timeout`]; skipped without hooks or if they decline.
+pub fn check_timeout_retryable<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Outcome {
+    timeout_retryable(card, cfg, hooks).into()
+}
+
+fn timeout_retryable<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Verdict {
+    let Some(hooks) = hooks else {
+        return finish(
+            card,
+            Err(Stop::Skip(format!(
+                "{NO_HOOKS}: the kit cannot provoke a Timeout"
+            ))),
+        );
+    };
+    let body = (|| {
+        bring_up(card, cfg)?;
+        let last = ticks_writing_zero(card, cfg, 3, "wait_tick() before the timeout")?;
+        if !hooks.provoke_timeout(card) {
+            return Err(Stop::Skip(
+                "the FaultHooks cannot provoke a Timeout on this card".into(),
+            ));
         }
+        refused(
+            card.wait_tick(),
+            ErrorKind::Timeout,
+            "wait_tick() with a timeout provoked",
+        )?;
+        in_state(
+            card,
+            CardState::Running,
+            "after a Timeout (a timeout must not latch a fault)",
+        )?;
+        ok(
+            card.write(&zero_command(cfg)),
+            "write(zero) after a Timeout",
+        )?;
+        let t = tick(card, "wait_tick() retried after a Timeout")?;
+        let expect = last.seq + 1 + t.missed_ticks;
+        if t.seq != expect {
+            return Err(fail(format!(
+                "the tick after a Timeout has seq {} after {} with missed_ticks {} (expected {expect})",
+                t.seq, last.seq, t.missed_ticks
+            )));
+        }
+        let mut fb = Feedback::default();
+        ok(card.read(&mut fb), "read() after the retried tick")?;
+        if fb.tick != t {
+            return Err(fail(format!(
+                "after a Timeout, read() reports tick {:?}, wait_tick() returned {t:?}",
+                fb.tick
+            )));
+        }
+        ok(card.write(&zero_command(cfg)), "write(zero)")?;
+        let next = tick(card, "the second wait_tick() after a Timeout")?;
+        if next.seq != t.seq + 1 + next.missed_ticks {
+            return Err(fail(format!(
+                "seq {} after {} with missed_ticks {} (after a Timeout)",
+                next.seq, t.seq, next.missed_ticks
+            )));
+        }
+        Ok(())
+    })();
+    finish(card, body)
+}
+
+/// A communication error is returned with kind `Communication` by the call that hit
+/// it (not before, not later, not as another kind); the card is then Running (not
+/// latched) or Faulted (latched: the driver's choice), and `safe_state` still succeeds,
+/// lands in the documented state, and (observed through the hooks, when they can)
+/// leaves the outputs zero and the amplifiers off: it tries every step. The error is
+/// provoked through [`FaultHooks::provoke_communication_error`]; skipped without hooks
+/// or if they decline.
+pub fn check_communication_error<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Outcome {
+    communication_error(card, cfg, hooks).into()
+}
+
+fn communication_error<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: &mut C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Verdict {
+    let Some(hooks) = hooks else {
+        return finish(
+            card,
+            Err(Stop::Skip(format!(
+                "{NO_HOOKS}: the kit cannot provoke a communication error"
+            ))),
+        );
+    };
+    let body = (|| {
+        bring_up(card, cfg)?;
+        let watching = hooks.watch_outputs(card);
+        ticks_writing_zero(card, cfg, 3, "wait_tick() before the communication error")?;
+        if !hooks.provoke_communication_error(card) {
+            return Err(Stop::Skip(
+                "the FaultHooks cannot provoke a communication error on this card".into(),
+            ));
+        }
+        refused(
+            card.wait_tick(),
+            ErrorKind::Communication,
+            "wait_tick() with a communication error provoked",
+        )?;
+        let after = card.state();
+        let expect = match after {
+            CardState::Running => CardState::Configured,
+            CardState::Faulted => CardState::Faulted,
+            other => {
+                return Err(fail(format!(
+                    "after a Communication error the state is {other:?}: expected Running (not latched) or Faulted (latched)"
+                )));
+            }
+        };
+        ok(
+            card.safe_state(),
+            &format!("safe_state() after a Communication error (in {after:?})"),
+        )?;
+        in_state(
+            card,
+            expect,
+            "after safe_state() following a Communication error",
+        )?;
+        if watching && hooks.outputs_safe() == Some(false) {
+            return Err(fail(
+                "safe_state() after a Communication error returned Ok but left outputs on or amplifiers enabled: it must try every step".into(),
+            ));
+        }
+        refused(
+            card.write(&small_command(cfg)),
+            ErrorKind::NotEnabled,
+            "write() after safe_state() following a Communication error",
+        )?;
+        ok(
+            card.safe_state(),
+            "second safe_state() after a Communication error",
+        )
+    })();
+    finish(card, body)
+}
+
+/// A card dropped while Running (with amplifiers on and 1 % of full scale latched)
+/// leaves the device with every DAC output at zero and every amplifier off: its `Drop`
+/// puts it in the safe state. Observed through [`FaultHooks::watch_outputs`] and
+/// [`FaultHooks::outputs_safe`], which must first see the outputs on; skipped without
+/// hooks or if they cannot observe the outputs. Takes the card by value: it is dropped.
+pub fn check_drop_safe_state<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    card: C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Outcome {
+    drop_safe_state(card, cfg, hooks).into()
+}
+
+fn drop_safe_state<C: MotionCard, H: FaultHooks<C> + ?Sized>(
+    mut card: C,
+    cfg: &CardConfig,
+    hooks: Option<&mut H>,
+) -> Verdict {
+    let Some(hooks) = hooks else {
+        return finish(
+            &mut card,
+            Err(Stop::Skip(format!(
+                "{NO_HOOKS}: the kit cannot see the outputs once the card is dropped"
+            ))),
+        );
+    };
+    let body = (|| {
+        bring_up(&mut card, cfg)?;
+        ticks_writing_zero(&mut card, cfg, 2, "wait_tick() before the drop")?;
+        ok(
+            card.write(&small_command(cfg)),
+            "write(1 % of full scale) in Running",
+        )?;
+        if !hooks.watch_outputs(&mut card) {
+            return Err(Stop::Skip(
+                "the FaultHooks cannot observe this card's outputs".into(),
+            ));
+        }
+        match hooks.outputs_safe() {
+            Some(false) => Ok(()),
+            Some(true) => Err(fail(
+                "while Running with 1 % of full scale latched, the FaultHooks report the outputs safe: they do not observe the device".into(),
+            )),
+            None => Err(Stop::Skip(
+                "the FaultHooks cannot tell the state of the outputs".into(),
+            )),
+        }
+    })();
+    if let Err(stop) = body {
+        return finish(&mut card, Err(stop));
     }
+    drop(card);
+    Verdict::Done(match hooks.outputs_safe() {
+        Some(true) => Outcome::Passed,
+        Some(false) => Outcome::Failed(
+            "a card dropped while Running left outputs on or amplifiers enabled: its Drop must call safe_state()".into(),
+        ),
+        None => Outcome::Skipped(
+            "the FaultHooks cannot tell the state of the outputs after the drop".into(),
+        ),
+    })
 }

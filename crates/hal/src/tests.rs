@@ -3,8 +3,10 @@
 //! variant fails exactly the check aimed at that part of the contract.
 
 use super::*;
-use crate::conformance::{self, ConstantVoltage, Outcome};
+use crate::conformance::{self, CheckId, ConstantVoltage, FaultHooks, Outcome, RunOptions};
 use proptest::prelude::*;
+use std::cell::Cell;
+use std::rc::Rc;
 
 // ---------------------------------------------------------------------------------
 // DacSpec
@@ -290,6 +292,171 @@ fn card_config_mismatch_names_the_field() {
 }
 
 // ---------------------------------------------------------------------------------
+// Lifecycle
+
+/// The documented model, written out independently of `Lifecycle::transition`: every
+/// allowed (operation, from, to). Everything not listed is refused.
+const MODEL: [(Operation, CardState, CardState); 19] = {
+    use CardState::*;
+    use Operation as Op;
+    [
+        (Op::Configure, Unconfigured, Configured),
+        (Op::Configure, Configured, Configured),
+        (Op::Enable, Configured, Enabled),
+        (Op::Start, Enabled, Running),
+        (Op::WaitTick, Running, Running),
+        (Op::Read, Configured, Configured),
+        (Op::Read, Enabled, Enabled),
+        (Op::Read, Running, Running),
+        (Op::Read, Faulted, Faulted),
+        (Op::Write, Enabled, Enabled),
+        (Op::Write, Running, Running),
+        (Op::Disable, Enabled, Configured),
+        (Op::Disable, Running, Configured),
+        (Op::SafeState, Unconfigured, Unconfigured),
+        (Op::SafeState, Configured, Configured),
+        (Op::SafeState, Enabled, Configured),
+        (Op::SafeState, Running, Configured),
+        (Op::SafeState, Faulted, Faulted),
+        (Op::ResetFault, Faulted, Configured),
+    ]
+};
+
+const STATES: [CardState; 5] = [
+    CardState::Unconfigured,
+    CardState::Configured,
+    CardState::Enabled,
+    CardState::Running,
+    CardState::Faulted,
+];
+
+/// A lifecycle brought to `state` along the documented path.
+fn lifecycle_in(state: CardState) -> Lifecycle {
+    let mut life = Lifecycle::new();
+    let path: &[Operation] = match state {
+        CardState::Unconfigured => &[],
+        CardState::Configured => &[Operation::Configure],
+        CardState::Enabled => &[Operation::Configure, Operation::Enable],
+        CardState::Running | CardState::Faulted => {
+            &[Operation::Configure, Operation::Enable, Operation::Start]
+        }
+    };
+    for op in path {
+        life.commit(*op).unwrap();
+    }
+    if state == CardState::Faulted {
+        assert!(life.latch_fault());
+    }
+    assert_eq!(life.state(), state);
+    life
+}
+
+/// For every state and every operation, `check` and `commit` agree with the documented
+/// model: an allowed call leads to the listed state; any other call is refused with the
+/// operation and state it was refused in, `NotEnabled` for `write` and `InvalidState`
+/// otherwise, and changes nothing.
+#[test]
+fn lifecycle_follows_the_documented_model_exhaustively() {
+    for from in STATES {
+        for op in Operation::ALL {
+            let expected = MODEL
+                .iter()
+                .find(|(o, f, _)| *o == op && *f == from)
+                .map(|(_, _, to)| *to);
+            let mut life = lifecycle_in(from);
+            match expected {
+                Some(to) => {
+                    assert_eq!(life.check(op), Ok(to), "{op} from {from:?}");
+                    assert_eq!(life.state(), from, "check({op}) changed the state");
+                    assert_eq!(life.commit(op), Ok(to), "{op} from {from:?}");
+                    assert_eq!(life.state(), to);
+                }
+                None => {
+                    let refusal = life.check(op).expect_err("refused");
+                    assert_eq!(life.commit(op), Err(refusal));
+                    assert_eq!(life.state(), from, "refused {op} changed the state");
+                    assert_eq!(refusal.operation(), op);
+                    assert_eq!(refusal.state(), from);
+                    let (kind, refusal_kind) = if op == Operation::Write {
+                        (ErrorKind::NotEnabled, RefusalKind::NotEnabled)
+                    } else {
+                        (ErrorKind::InvalidState, RefusalKind::InvalidState)
+                    };
+                    assert_eq!(refusal.kind(), kind);
+                    assert_eq!(refusal.refusal_kind(), refusal_kind);
+                    assert_eq!(
+                        refusal.fault_latched(),
+                        op == Operation::WaitTick && from == CardState::Faulted
+                    );
+                    let text = refusal.to_string();
+                    assert!(text.contains(op.as_str()), "{text}");
+                }
+            }
+        }
+    }
+}
+
+/// `safe_state` is never refused and lands where the model says; a latched fault
+/// survives it.
+#[test]
+fn lifecycle_safe_state_is_total() {
+    for from in STATES {
+        let mut life = lifecycle_in(from);
+        let to = life.safe_state();
+        let expected = match from {
+            CardState::Enabled | CardState::Running => CardState::Configured,
+            s => s,
+        };
+        assert_eq!((to, life.state()), (expected, expected), "from {from:?}");
+        assert_eq!(
+            life.safe_state(),
+            expected,
+            "second safe_state from {from:?}"
+        );
+    }
+}
+
+/// A fault latches from Enabled and Running (and keeps a Faulted card Faulted); from
+/// Unconfigured or Configured nothing is latched.
+#[test]
+fn lifecycle_latches_faults_only_with_outputs_on() {
+    for from in STATES {
+        let mut life = lifecycle_in(from);
+        let latched = life.latch_fault();
+        let on = matches!(
+            from,
+            CardState::Enabled | CardState::Running | CardState::Faulted
+        );
+        assert_eq!(latched, on, "from {from:?}");
+        let expected = if on { CardState::Faulted } else { from };
+        assert_eq!(life.state(), expected, "from {from:?}");
+    }
+}
+
+/// `commit` re-checks: a fault latched between `check` and `commit` is not overwritten
+/// by the transition that was checked.
+#[test]
+fn lifecycle_commit_does_not_overwrite_a_fault_latched_meanwhile() {
+    let mut life = lifecycle_in(CardState::Running);
+    assert_eq!(life.check(Operation::Disable), Ok(CardState::Configured));
+    assert!(life.latch_fault());
+    let refusal = life.commit(Operation::Disable).unwrap_err();
+    assert_eq!(refusal.state(), CardState::Faulted);
+    assert_eq!(life.state(), CardState::Faulted);
+}
+
+/// The guard is plain data, as cheap as the state it holds.
+#[test]
+fn lifecycle_and_refusal_are_small_copy_values() {
+    fn copy<T: Copy>() {}
+    copy::<Lifecycle>();
+    copy::<Refusal>();
+    assert_eq!(core::mem::size_of::<Lifecycle>(), 1);
+    assert!(core::mem::size_of::<Refusal>() <= 2);
+    assert_eq!(Lifecycle::default().state(), CardState::Unconfigured);
+}
+
+// ---------------------------------------------------------------------------------
 // The conformance kit against an in-memory card, correct and broken.
 
 /// Deliberate contract violations for [`MockCard`].
@@ -303,6 +470,21 @@ struct Bugs {
     enable_twice_ok: bool,
     nan_accepted: bool,
     seq_skips: bool,
+    /// `Drop` does not call `safe_state`: a card dropped while running keeps its
+    /// amplifiers on and its last command latched.
+    drop_leaves_outputs_on: bool,
+    /// A timeout latches a fault (the card goes Faulted).
+    timeout_latches_fault: bool,
+    /// A timeout counts a tick it never returned (`seq` jumps, `missed_ticks` 0).
+    timeout_consumes_a_tick: bool,
+    /// A communication failure is reported with kind `Other`.
+    communication_reported_as_other: bool,
+    /// After a communication failure, the next `safe_state` returns the stale error
+    /// and does nothing.
+    link_error_breaks_safe_state: bool,
+    /// After a communication failure, `safe_state` returns Ok and changes the state
+    /// but leaves the outputs as they were.
+    link_error_skips_safe_steps: bool,
 }
 
 #[derive(Debug)]
@@ -319,21 +501,66 @@ impl Error for MockError {
         self.0
     }
 }
+impl From<Refusal> for MockError {
+    fn from(refusal: Refusal) -> Self {
+        MockError(refusal.kind())
+    }
+}
+
+/// The outputs of the device behind a [`MockCard`]: they outlive the card (handle), so a
+/// test can look at them after a drop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Outputs {
+    volts: [f64; MAX_AXES],
+    amps_on: bool,
+}
+
+impl Outputs {
+    const OFF: Outputs = Outputs {
+        volts: [0.0; MAX_AXES],
+        amps_on: false,
+    };
+    /// Zero outputs and amplifiers off: what the device must show after a safe stop.
+    fn are_safe(&self) -> bool {
+        !self.amps_on && self.volts.iter().all(|v| *v == 0.0)
+    }
+}
 
 /// A card with no plant: the DAC voltage accelerates a counter (1 count/tick^2 per
-/// volt). Follows the contract unless `bugs` says otherwise.
+/// volt). Follows the contract unless `bugs` says otherwise; its state guards are the
+/// shared [`Lifecycle`], bypassed only where a bug needs it.
 struct MockCard {
     bugs: Bugs,
     cfg: Option<CardConfig>,
-    state: CardState,
+    life: Lifecycle,
     latched: Option<ErrorKind>,
     written: bool,
     silent: u32,
     seq: u64,
-    volts: [f64; MAX_AXES],
+    /// The device's outputs (shared with whoever watches them).
+    device: Rc<Cell<Outputs>>,
     pos: [f64; MAX_AXES],
     vel: [f64; MAX_AXES],
     tick: TickInfo,
+    /// How many times `safe_state` was called.
+    safe_calls: u32,
+    /// `safe_state` does its work but reports a failure (a step that failed).
+    fail_safe_state: bool,
+    /// A host that is late once per run (not a bug of the card).
+    host_stall: Option<Stall>,
+    /// What the next `wait_tick` returns instead of a tick (set by [`MockHooks`]).
+    armed: Option<ErrorKind>,
+    /// A communication failure happened (what the link bugs remember).
+    link_error: bool,
+}
+
+/// The `wait_tick` that would return tick `at_seq` returns `missed` periods late, while
+/// `budget` (shared by the cards of a run) lasts.
+#[derive(Debug, Clone)]
+struct Stall {
+    at_seq: u64,
+    missed: u64,
+    budget: Rc<Cell<u32>>,
 }
 
 impl MockCard {
@@ -341,22 +568,55 @@ impl MockCard {
         MockCard {
             bugs,
             cfg: None,
-            state: CardState::Unconfigured,
+            life: Lifecycle::new(),
             latched: None,
             written: false,
             silent: 0,
             seq: 0,
-            volts: [0.0; MAX_AXES],
+            device: Rc::new(Cell::new(Outputs::OFF)),
             pos: [0.0; MAX_AXES],
             vel: [0.0; MAX_AXES],
             tick: TickInfo::default(),
+            safe_calls: 0,
+            fail_safe_state: false,
+            host_stall: None,
+            armed: None,
+            link_error: false,
         }
     }
     fn err<T>(kind: ErrorKind) -> Result<T, MockError> {
         Err(MockError(kind))
     }
     fn outputs_off(&mut self) {
-        self.volts = [0.0; MAX_AXES];
+        self.device.set(Outputs::OFF);
+    }
+    fn outputs_are_off(&self) -> bool {
+        self.device.get().are_safe()
+    }
+    /// Brought up and ticking, with a non-zero command latched.
+    fn running(bugs: Bugs) -> Self {
+        let mut card = MockCard::new(bugs);
+        let cfg = mock_cfg();
+        card.configure(&cfg).unwrap();
+        card.enable().unwrap();
+        card.start().unwrap();
+        let mut cmd = Command::zero(cfg.axes);
+        cmd.dac_v[0] = 0.5;
+        for _ in 0..3 {
+            card.write(&cmd).unwrap();
+            card.wait_tick().unwrap();
+        }
+        assert!(!card.outputs_are_off());
+        card
+    }
+}
+
+impl Drop for MockCard {
+    /// A real driver's `Drop`: outputs to their safe state (unless the bug says not).
+    fn drop(&mut self) {
+        if !self.bugs.drop_leaves_outputs_on {
+            let _ = self.safe_state();
+        }
     }
 }
 
@@ -368,13 +628,11 @@ impl MotionCard for MockCard {
     }
 
     fn state(&self) -> CardState {
-        self.state
+        self.life.state()
     }
 
     fn configure(&mut self, config: &CardConfig) -> Result<(), MockError> {
-        if !matches!(self.state, CardState::Unconfigured | CardState::Configured) {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::Configure)?;
         let mut checked = *config;
         if self.bugs.configure_ignores_dac {
             checked.dac = caps().dac;
@@ -383,39 +641,66 @@ impl MotionCard for MockCard {
             return Self::err(ErrorKind::Config);
         }
         self.cfg = Some(*config);
-        self.state = CardState::Configured;
+        self.life.commit(Operation::Configure)?;
         Ok(())
     }
 
     fn enable(&mut self) -> Result<(), MockError> {
-        let ok = self.state == CardState::Configured
-            || (self.bugs.enable_twice_ok && self.state == CardState::Enabled);
-        if !ok {
-            return Self::err(ErrorKind::InvalidState);
+        // The bug: a second enable is accepted (and leaves the card Enabled).
+        let again = self.bugs.enable_twice_ok && self.state() == CardState::Enabled;
+        if !again {
+            self.life.check(Operation::Enable)?;
         }
-        self.outputs_off();
+        self.device.set(Outputs {
+            amps_on: true,
+            ..Outputs::OFF
+        });
         self.written = false;
-        self.state = CardState::Enabled;
+        if !again {
+            self.life.commit(Operation::Enable)?;
+        }
         Ok(())
     }
 
     fn start(&mut self) -> Result<(), MockError> {
-        if self.state != CardState::Enabled {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::Start)?;
         self.seq = 0;
         self.silent = 0;
         self.tick = TickInfo::default();
-        self.state = CardState::Running;
+        self.life.commit(Operation::Start)?;
         Ok(())
     }
 
     fn wait_tick(&mut self) -> Result<TickInfo, MockError> {
-        if let (CardState::Faulted, Some(k)) = (self.state, self.latched) {
-            return Self::err(k);
+        if let Err(refusal) = self.life.check(Operation::WaitTick) {
+            if refusal.fault_latched()
+                && let Some(k) = self.latched
+            {
+                return Self::err(k);
+            }
+            return Err(refusal.into());
         }
-        if self.state != CardState::Running {
-            return Self::err(ErrorKind::InvalidState);
+        match self.armed.take() {
+            Some(ErrorKind::Timeout) => {
+                if self.bugs.timeout_latches_fault {
+                    self.outputs_off();
+                    self.latched = Some(ErrorKind::Timeout);
+                    self.life.latch_fault();
+                }
+                if self.bugs.timeout_consumes_a_tick {
+                    self.seq += 1;
+                }
+                return Self::err(ErrorKind::Timeout);
+            }
+            Some(ErrorKind::Communication) => {
+                self.link_error = true;
+                return Self::err(if self.bugs.communication_reported_as_other {
+                    ErrorKind::Other
+                } else {
+                    ErrorKind::Communication
+                });
+            }
+            _ => {}
         }
         let cfg = self
             .cfg
@@ -426,28 +711,41 @@ impl MotionCard for MockCard {
             self.silent += 1;
         }
         self.written = false;
+        // A late host: this call returns `missed` periods late; they count as silent.
+        let missed = match &self.host_stall {
+            Some(stall) if self.seq + 1 == stall.at_seq && stall.budget.get() > 0 => {
+                stall.budget.set(stall.budget.get() - 1);
+                stall.missed
+            }
+            _ => 0,
+        };
+        self.silent += missed as u32;
         let limit = cfg.watchdog_ticks + u32::from(self.bugs.watchdog_one_tick_late);
         let step = if self.bugs.seq_skips && self.seq == 3 {
             2
         } else {
             1
         };
-        self.seq += step;
+        self.seq += step + missed;
         if self.silent >= limit {
             self.outputs_off();
             self.latched = Some(ErrorKind::Watchdog);
-            self.state = CardState::Faulted;
+            self.life.latch_fault();
         }
-        for a in 0..cfg.axes {
-            self.vel[a] += self.volts[a];
-            self.pos[a] += self.vel[a];
+        let volts = self.device.get().volts;
+        for _ in 0..=missed {
+            let axes = self.vel.iter_mut().zip(&mut self.pos).zip(&volts);
+            for ((vel, pos), v) in axes.take(cfg.axes) {
+                *vel += v;
+                *pos += *vel;
+            }
         }
         self.tick = TickInfo {
             seq: self.seq,
             timestamp_ns: self.seq * cfg.period_ns,
             nominal_period_ns: cfg.period_ns,
-            measured_period_ns: cfg.period_ns,
-            missed_ticks: 0,
+            measured_period_ns: (1 + missed) * cfg.period_ns,
+            missed_ticks: missed,
         };
         match self.latched {
             Some(k) => Self::err(k),
@@ -456,6 +754,7 @@ impl MotionCard for MockCard {
     }
 
     fn read(&mut self, feedback: &mut Feedback) -> Result<(), MockError> {
+        self.life.check(Operation::Read)?;
         let Some(cfg) = self.cfg else {
             return Self::err(ErrorKind::InvalidState);
         };
@@ -472,10 +771,13 @@ impl MotionCard for MockCard {
     }
 
     fn write(&mut self, command: &Command) -> Result<(), MockError> {
-        let enabled = matches!(self.state, CardState::Enabled | CardState::Running)
-            || (self.bugs.write_accepted_when_configured && self.state == CardState::Configured);
-        if !enabled {
-            return Self::err(ErrorKind::NotEnabled);
+        if let Err(refusal) = self.life.check(Operation::Write) {
+            // The bug: a write in Configured is accepted.
+            let bug = self.bugs.write_accepted_when_configured
+                && refusal.state() == CardState::Configured;
+            if !bug {
+                return Err(refusal.into());
+            }
         }
         let axes = self.cfg.map_or(0, |c| c.axes);
         if command.axes != axes {
@@ -484,39 +786,47 @@ impl MotionCard for MockCard {
         if !self.bugs.nan_accepted && command.dac_v[..axes].iter().any(|v| !v.is_finite()) {
             return Self::err(ErrorKind::InvalidCommand);
         }
-        self.volts[..axes].copy_from_slice(&command.dac_v[..axes]);
+        let mut outputs = self.device.get();
+        outputs.volts[..axes].copy_from_slice(&command.dac_v[..axes]);
+        self.device.set(outputs);
         self.written = true;
         Ok(())
     }
 
     fn disable(&mut self) -> Result<(), MockError> {
-        if !matches!(self.state, CardState::Enabled | CardState::Running) {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::Disable)?;
         self.outputs_off();
-        self.state = CardState::Configured;
+        self.life.commit(Operation::Disable)?;
         Ok(())
     }
 
     fn safe_state(&mut self) -> Result<(), MockError> {
-        self.outputs_off();
-        self.state = match self.state {
-            CardState::Enabled | CardState::Running => CardState::Configured,
-            CardState::Faulted if self.bugs.safe_state_clears_fault => {
-                self.latched = None;
-                CardState::Configured
+        self.safe_calls += 1;
+        if core::mem::take(&mut self.link_error) {
+            if self.bugs.link_error_breaks_safe_state {
+                return Self::err(ErrorKind::Communication);
             }
-            s => s,
-        };
+            if self.bugs.link_error_skips_safe_steps {
+                self.life.safe_state();
+                return Ok(());
+            }
+        }
+        self.outputs_off();
+        if self.life.safe_state() == CardState::Faulted && self.bugs.safe_state_clears_fault {
+            // The bug: safe_state also does what only reset_fault may.
+            self.latched = None;
+            self.life.commit(Operation::ResetFault)?;
+        }
+        if self.fail_safe_state {
+            return Self::err(ErrorKind::Communication);
+        }
         Ok(())
     }
 
     fn reset_fault(&mut self) -> Result<(), MockError> {
-        if self.state != CardState::Faulted {
-            return Self::err(ErrorKind::InvalidState);
-        }
+        self.life.check(Operation::ResetFault)?;
         self.latched = None;
-        self.state = CardState::Configured;
+        self.life.commit(Operation::ResetFault)?;
         Ok(())
     }
 }
@@ -537,28 +847,133 @@ fn motion() -> ConstantVoltage {
     }
 }
 
-/// A card that follows the contract passes every check, the wrap check included.
-#[test]
-fn kit_passes_a_conforming_card() {
-    let report = conformance::run_all_with_motion(
-        || MockCard::new(Bugs::default()),
-        &mock_cfg(),
-        &mut motion(),
-    );
-    assert!(report.all_passed(), "{report}");
-    assert_eq!(report.results.len(), conformance::CHECKS.len());
-    assert_eq!(report.outcome("counter_wrap"), Some(&Outcome::Passed));
+/// The checks that are skipped without a motion provider or fault hooks.
+const NEED_MOTION_OR_HOOKS: [CheckId; 4] = [
+    CheckId::CounterWrap,
+    CheckId::TimeoutRetryable,
+    CheckId::CommunicationError,
+    CheckId::DropSafeState,
+];
+
+/// The bench side for [`MockCard`]: arms the next `wait_tick` with a timeout or a link
+/// error, and watches the device's outputs.
+#[derive(Default)]
+struct MockHooks {
+    device: Option<Rc<Cell<Outputs>>>,
 }
 
-/// Without a motion provider the wrap check is skipped, not passed.
+impl FaultHooks<MockCard> for MockHooks {
+    fn provoke_timeout(&mut self, card: &mut MockCard) -> bool {
+        card.armed = Some(ErrorKind::Timeout);
+        true
+    }
+    fn provoke_communication_error(&mut self, card: &mut MockCard) -> bool {
+        card.armed = Some(ErrorKind::Communication);
+        true
+    }
+    fn watch_outputs(&mut self, card: &mut MockCard) -> bool {
+        self.device = Some(card.device.clone());
+        true
+    }
+    fn outputs_safe(&mut self) -> Option<bool> {
+        self.device.as_ref().map(|d| d.get().are_safe())
+    }
+}
+
+/// Every check with motion and hooks, on cards with `bugs`.
+fn full_run(bugs: Bugs) -> conformance::ConformanceReport {
+    let mut motion = motion();
+    let mut hooks = MockHooks::default();
+    conformance::run_all_with(
+        || MockCard::new(bugs),
+        &mock_cfg(),
+        RunOptions::new().motion(&mut motion).hooks(&mut hooks),
+    )
+}
+
+/// A card that follows the contract passes every check when the bench gives motion and
+/// hooks: nothing is skipped.
+#[test]
+fn kit_passes_a_conforming_card() {
+    let report = full_run(Bugs::default());
+    assert_eq!(report.results.len(), conformance::CHECK_COUNT);
+    for r in &report.results {
+        assert_eq!(r.outcome, Outcome::Passed, "{report}");
+    }
+}
+
+/// Hooks that decline everything (the trait's defaults) skip the three checks that
+/// need them, each with a reason, and fail nothing.
+#[test]
+fn kit_skips_hook_checks_when_the_hooks_decline() {
+    struct Declines;
+    impl FaultHooks<MockCard> for Declines {}
+    let report = conformance::run_all_with(
+        || MockCard::new(Bugs::default()),
+        &mock_cfg(),
+        RunOptions::new().hooks(&mut Declines),
+    );
+    assert!(report.all_passed(), "{report}");
+    for id in &NEED_MOTION_OR_HOOKS[1..] {
+        match report.outcome(*id) {
+            Some(Outcome::Skipped(why)) => assert!(why.contains("FaultHooks cannot"), "{why}"),
+            other => panic!("{id:?}: {other:?}"),
+        }
+    }
+}
+
+/// Hooks that claim the outputs are safe while the card runs with a command latched do
+/// not observe anything: the drop check says so rather than passing.
+#[test]
+fn kit_fails_the_drop_check_with_a_blind_probe() {
+    struct Blind;
+    impl FaultHooks<MockCard> for Blind {
+        fn watch_outputs(&mut self, _card: &mut MockCard) -> bool {
+            true
+        }
+        fn outputs_safe(&mut self) -> Option<bool> {
+            Some(true)
+        }
+    }
+    let outcome = conformance::check_drop_safe_state(
+        MockCard::new(Bugs::default()),
+        &mock_cfg(),
+        Some(&mut Blind),
+    );
+    assert!(
+        matches!(&outcome, Outcome::Failed(why) if why.contains("do not observe")),
+        "{outcome:?}"
+    );
+}
+
+/// Without a motion provider or hooks, those checks are skipped, not passed.
 #[test]
 fn kit_skips_wrap_without_motion() {
     let report = conformance::run_all(|| MockCard::new(Bugs::default()), &mock_cfg());
     assert!(report.all_passed(), "{report}");
-    assert!(matches!(
-        report.outcome("counter_wrap"),
-        Some(Outcome::Skipped(_))
-    ));
+    for id in NEED_MOTION_OR_HOOKS {
+        assert!(
+            matches!(report.outcome(id), Some(Outcome::Skipped(_))),
+            "{id:?}\n{report}"
+        );
+    }
+}
+
+/// The report has one result per check, each id and each name once, and the by-name
+/// lookup agrees with the typed one.
+#[test]
+fn kit_reports_each_check_once_by_id_and_name() {
+    let report = conformance::run_all(|| MockCard::new(Bugs::default()), &mock_cfg());
+    assert_eq!(report.results.len(), conformance::CHECK_COUNT);
+    for (i, a) in report.results.iter().enumerate() {
+        for b in &report.results[i + 1..] {
+            assert_ne!(a.id, b.id);
+            assert_ne!(a.name, b.name);
+        }
+        assert_eq!(report.outcome_named(a.name), report.outcome(a.id));
+        assert!(!a.name.is_empty() && a.name.bytes().all(|c| c.is_ascii_lowercase() || c == b'_'));
+    }
+    assert_eq!(report.outcome_named("no_such_check"), None);
 }
 
 /// A motion too short to wrap the counter fails the wrap check (it is not silently
@@ -570,79 +985,330 @@ fn kit_fails_wrap_that_was_not_exercised() {
     let report =
         conformance::run_all_with_motion(|| MockCard::new(Bugs::default()), &mock_cfg(), &mut m);
     assert!(
-        report.outcome("counter_wrap").unwrap().is_failed(),
+        report.outcome(CheckId::CounterWrap).unwrap().is_failed(),
         "{report}"
     );
 }
 
-/// Each broken card fails the check aimed at its bug.
+/// Each broken card fails the check aimed at its bug (run with motion and hooks, so
+/// that no check is skipped).
 #[test]
 fn kit_catches_each_bug() {
-    let cases: [(&str, Bugs); 8] = [
+    let cases: [(CheckId, Bugs); 14] = [
         (
-            "write_refused_when_not_enabled",
+            CheckId::WriteRefusedWhenNotEnabled,
             Bugs {
                 write_accepted_when_configured: true,
                 ..Bugs::default()
             },
         ),
         (
-            "watchdog",
+            CheckId::Watchdog,
             Bugs {
                 watchdog_one_tick_late: true,
                 ..Bugs::default()
             },
         ),
         (
-            "counter_wrap",
+            CheckId::CounterWrap,
             Bugs {
                 counter_modulus: Some(60_000),
                 ..Bugs::default()
             },
         ),
         (
-            "safe_state_idempotent",
+            CheckId::SafeStateIdempotent,
             Bugs {
                 safe_state_clears_fault: true,
                 ..Bugs::default()
             },
         ),
         (
-            "configure_rejects_mismatch",
+            CheckId::ConfigureRejectsMismatch,
             Bugs {
                 configure_ignores_dac: true,
                 ..Bugs::default()
             },
         ),
         (
-            "lifecycle_order",
+            CheckId::LifecycleOrder,
             Bugs {
                 enable_twice_ok: true,
                 ..Bugs::default()
             },
         ),
         (
-            "invalid_command_refused",
+            CheckId::InvalidCommandRefused,
             Bugs {
                 nan_accepted: true,
                 ..Bugs::default()
             },
         ),
         (
-            "tick_sequence",
+            CheckId::TickSequence,
             Bugs {
                 seq_skips: true,
                 ..Bugs::default()
             },
         ),
+        (
+            CheckId::TimeoutRetryable,
+            Bugs {
+                timeout_latches_fault: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::TimeoutRetryable,
+            Bugs {
+                timeout_consumes_a_tick: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::CommunicationError,
+            Bugs {
+                communication_reported_as_other: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::CommunicationError,
+            Bugs {
+                link_error_breaks_safe_state: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::CommunicationError,
+            Bugs {
+                link_error_skips_safe_steps: true,
+                ..Bugs::default()
+            },
+        ),
+        (
+            CheckId::DropSafeState,
+            Bugs {
+                drop_leaves_outputs_on: true,
+                ..Bugs::default()
+            },
+        ),
     ];
     for (check, bugs) in cases {
-        let report =
-            conformance::run_all_with_motion(|| MockCard::new(bugs), &mock_cfg(), &mut motion());
+        let report = full_run(bugs);
         let outcome = report.outcome(check).unwrap();
         assert!(
             outcome.is_failed(),
-            "{bugs:?} should fail {check}:\n{report}"
+            "{bugs:?} should fail {check:?}:\n{report}"
         );
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// SafeStop
+
+/// A panic that unwinds through a scope holding the guard leaves the card safe: state
+/// Configured, outputs zero, amplifiers off, `safe_state` called exactly once.
+#[test]
+fn safe_stop_safes_the_card_when_a_panic_unwinds() {
+    let mut card = MockCard::running(Bugs::default());
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut guard = SafeStop::new(&mut card);
+        guard.write(&Command::zero(2)).unwrap();
+        guard.wait_tick().unwrap();
+        panic!("a bug in the controller");
+    }));
+    assert!(unwound.is_err());
+    assert_eq!(card.state(), CardState::Configured);
+    assert!(card.outputs_are_off());
+    assert_eq!(card.safe_calls, 1);
+}
+
+/// The same card without the guard stays Running with its outputs on after the panic:
+/// the test above observes the guard, not something the card does by itself.
+#[test]
+fn without_safe_stop_a_panic_leaves_the_card_running() {
+    let mut card = MockCard::running(Bugs::default());
+    let unwound = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        card.wait_tick().unwrap();
+        panic!("a bug in the controller");
+    }));
+    assert!(unwound.is_err());
+    assert_eq!(card.state(), CardState::Running);
+    assert!(!card.outputs_are_off());
+    assert_eq!(card.safe_calls, 0);
+}
+
+/// An early return through `?` leaves the card safe, and the caller gets the error.
+#[test]
+fn safe_stop_safes_the_card_on_an_early_return() {
+    fn servo(card: &mut MockCard) -> Result<u64, MockError> {
+        let mut card = SafeStop::new(card);
+        let tick = card.wait_tick()?;
+        let mut nan = Command::zero(2);
+        nan.dac_v[1] = f64::NAN;
+        card.write(&nan)?; // refused: leaves through `?`
+        card.finish()?;
+        Ok(tick.seq)
+    }
+    let mut card = MockCard::running(Bugs::default());
+    let err = servo(&mut card).unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::InvalidCommand);
+    assert_eq!(card.state(), CardState::Configured);
+    assert!(card.outputs_are_off());
+    assert_eq!(card.safe_calls, 1);
+}
+
+/// `finish` runs the final `safe_state` once (the guard's `Drop` does not repeat it)
+/// and returns its result, a failure included.
+#[test]
+fn safe_stop_finish_reports_the_final_safe_state_once() {
+    let mut card = MockCard::running(Bugs::default());
+    assert!(SafeStop::new(&mut card).finish().is_ok());
+    assert_eq!(card.state(), CardState::Configured);
+    assert_eq!(card.safe_calls, 1);
+
+    let mut card = MockCard::running(Bugs::default());
+    card.fail_safe_state = true;
+    let err = SafeStop::new(&mut card).finish().unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::Communication);
+    assert!(card.outputs_are_off());
+    assert_eq!(card.safe_calls, 1);
+}
+
+/// An owned card: the guard safes it before the card itself is dropped, even when the
+/// card's own `Drop` would not (and without the guard, that card is dropped unsafe).
+#[test]
+fn safe_stop_owning_the_card_safes_it_before_it_drops() {
+    let bugs = Bugs {
+        drop_leaves_outputs_on: true,
+        ..Bugs::default()
+    };
+    let card = MockCard::running(bugs);
+    let device = card.device.clone();
+    let mut guard = SafeStop::new(card);
+    guard.wait_tick().unwrap();
+    assert_eq!(guard.state(), CardState::Running);
+    drop(guard);
+    assert!(device.get().are_safe());
+
+    let card = MockCard::running(bugs);
+    let device = card.device.clone();
+    drop(card);
+    assert!(!device.get().are_safe());
+}
+
+// ---------------------------------------------------------------------------------
+// Inconclusive results
+
+/// Cards that each miss `missed` ticks at seq 4 of every run, `budget` times in all.
+fn stalling(missed: u64, budget: u32) -> (impl FnMut() -> MockCard, Rc<Cell<usize>>) {
+    let budget = Rc::new(Cell::new(budget));
+    let made = Rc::new(Cell::new(0usize));
+    let make = {
+        let budget = budget.clone();
+        let made = made.clone();
+        move || {
+            made.set(made.get() + 1);
+            let mut card = MockCard::new(Bugs::default());
+            card.host_stall = Some(Stall {
+                at_seq: 4,
+                missed,
+                budget: budget.clone(),
+            });
+            card
+        }
+    };
+    (make, made)
+}
+
+/// A host that is late every time makes the checks that count ticks exactly
+/// inconclusive: each is tried `INCONCLUSIVE_ATTEMPTS` times and reported as skipped
+/// with the reason, never failed; the checks that tolerate missed ticks still pass.
+#[test]
+fn kit_skips_checks_made_inconclusive_by_missed_ticks() {
+    let (make, made) = stalling(2, u32::MAX);
+    let report = conformance::run_all(make, &mock_cfg());
+    assert!(report.all_passed(), "{report}");
+    for id in [CheckId::Watchdog, CheckId::WriteRefusedWhenNotEnabled] {
+        match report.outcome(id) {
+            Some(Outcome::Skipped(why)) => {
+                assert!(why.contains("inconclusive in 3 attempts"), "{why}")
+            }
+            other => panic!("{id:?}: {other:?}\n{report}"),
+        }
+    }
+    assert_eq!(
+        report.outcome(CheckId::TickSequence),
+        Some(&Outcome::Passed)
+    );
+    assert_eq!(
+        made.get(),
+        conformance::CHECK_COUNT + 2 * (conformance::INCONCLUSIVE_ATTEMPTS as usize - 1)
+    );
+
+    // Late by more than the watchdog: a loop that writes every tick trips, after the
+    // card reported the missed ticks; still inconclusive, not a failure.
+    let (make, _) = stalling(7, u32::MAX);
+    let report = conformance::run_all(make, &mock_cfg());
+    assert!(report.all_passed(), "{report}");
+    assert!(
+        matches!(report.outcome(CheckId::TickSequence), Some(Outcome::Skipped(why)) if why.contains("watchdog tripped")),
+        "{report}"
+    );
+}
+
+/// A host that is late once: the check that hit it is retried on a fresh card and
+/// passes; nothing is skipped but the checks that need motion or hooks (none given).
+#[test]
+fn kit_retries_an_inconclusive_check_on_a_fresh_card() {
+    let (make, made) = stalling(2, 1);
+    let report = conformance::run_all(make, &mock_cfg());
+    let skipped: Vec<_> = report
+        .results
+        .iter()
+        .filter(|r| !matches!(r.outcome, Outcome::Passed))
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(skipped, NEED_MOTION_OR_HOOKS, "{report}");
+    assert_eq!(made.get(), conformance::CHECK_COUNT + 1);
+}
+
+/// Called directly, a check cannot retry: an inconclusive attempt is reported as
+/// skipped with the reason.
+#[test]
+fn single_check_reports_inconclusive_as_skipped() {
+    let (mut make, _) = stalling(2, 1);
+    match conformance::check_watchdog(&mut make(), &mock_cfg()) {
+        Outcome::Skipped(why) => assert!(why.starts_with("inconclusive: "), "{why}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Missed ticks do not hide a real bug: with a watchdog that trips one tick late, the
+/// check that met the late host (`write_refused_when_not_enabled`, the first to reach
+/// seq 4) is retried on a fresh card and then fails, as does `watchdog`.
+#[test]
+fn kit_still_fails_a_real_bug_after_an_inconclusive_attempt() {
+    let budget = Rc::new(Cell::new(1));
+    let made = Cell::new(0usize);
+    let make = || {
+        made.set(made.get() + 1);
+        let mut card = MockCard::new(Bugs {
+            watchdog_one_tick_late: true,
+            ..Bugs::default()
+        });
+        card.host_stall = Some(Stall {
+            at_seq: 4,
+            missed: 2,
+            budget: budget.clone(),
+        });
+        card
+    };
+    let report = conformance::run_all(make, &mock_cfg());
+    assert_eq!(budget.get(), 0, "the late tick happened");
+    assert_eq!(made.get(), conformance::CHECK_COUNT + 1, "one retry");
+    for id in [CheckId::WriteRefusedWhenNotEnabled, CheckId::Watchdog] {
+        assert!(report.outcome(id).unwrap().is_failed(), "{id:?}\n{report}");
     }
 }
