@@ -21,7 +21,7 @@
 
 use servolab_control::{AXES, ControlOutput, Measurement, ServoController, Setpoint};
 use servolab_hal::{
-    CardConfig, Command, EncoderUnwrapper, Error as _, ErrorKind, Feedback, MotionCard,
+    CardConfig, Command, EncoderUnwrapper, Error as _, ErrorKind, Feedback, MotionCard, SafeStop,
 };
 
 use crate::pacer::WallPacer;
@@ -151,29 +151,6 @@ pub struct ServoLoop<'a, C: MotionCard, K: ?Sized, R: ?Sized, S: ?Sized> {
     pub interrupted: &'a dyn Fn() -> bool,
 }
 
-/// Holds the card for the run and puts it into its safe state when dropped, on every
-/// exit path: normal return, early return and panic unwinding.
-struct SafeOnDrop<'a, C: MotionCard> {
-    card: &'a mut C,
-    armed: bool,
-}
-
-impl<C: MotionCard> SafeOnDrop<'_, C> {
-    /// The safe state now, with its result; the guard is then disarmed.
-    fn finish(mut self) -> Result<(), C::Error> {
-        self.armed = false;
-        self.card.safe_state()
-    }
-}
-
-impl<C: MotionCard> Drop for SafeOnDrop<'_, C> {
-    fn drop(&mut self) {
-        if self.armed {
-            let _ = self.card.safe_state();
-        }
-    }
-}
-
 fn card_fault<E: servolab_hal::Error>(e: &E, tick: u64) -> LoopFault {
     LoopFault {
         kind: e.kind().as_str().to_string(),
@@ -213,7 +190,9 @@ where
             pacer,
             interrupted,
         } = self;
-        let mut guard = SafeOnDrop { card, armed: true };
+        // The card is held by the HAL's RAII guard for the run: its Drop puts the card in
+        // its safe state on every exit path, a panic included.
+        let mut guard = SafeStop::new(card);
         let mut ticker = Ticker {
             plan,
             controller,
@@ -267,7 +246,7 @@ where
     R: Reference + ?Sized,
     S: Sink + ?Sized,
 {
-    fn run(&mut self, guard: &mut SafeOnDrop<'_, C>) -> LoopEnd {
+    fn run(&mut self, guard: &mut SafeStop<&mut C>) -> LoopEnd {
         let end = self.ticks(guard);
         let sup = &*self.supervisor;
         self.outcome.saturated_ticks = sup.saturated_ticks;
@@ -297,10 +276,10 @@ where
         end
     }
 
-    fn ticks(&mut self, guard: &mut SafeOnDrop<'_, C>) -> LoopEnd {
+    fn ticks(&mut self, guard: &mut SafeStop<&mut C>) -> LoopEnd {
         let plan = self.plan;
         let axes = plan.axes.min(AXES);
-        let card = &mut *guard.card;
+        let card: &mut C = guard;
         // Bumpless start, in the order a drive is brought up: configure, then read the
         // encoders and prime the unwrappers, the reference and the controller (filters
         // at the measured position, integrators and adaptive gains at their initial
