@@ -98,7 +98,7 @@ fn bad_config_exits_2_naming_file_and_field() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("bad.toml"), "{stderr}");
-    assert!(stderr.contains("circle.path.radius_m"), "{stderr}");
+    assert!(stderr.contains("reference.circle.radius_m"), "{stderr}");
     assert!(!out.exists(), "a bad config created the output folder");
     // `validate` agrees
     let o = servolab(&bin, &["validate", cfg.to_str().unwrap()]);

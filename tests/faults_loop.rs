@@ -11,6 +11,7 @@ mod faults_support;
 
 use faults_support::*;
 use servolab::backend::SimTruth;
+use servolab_control::scheme::CompensatorSpec;
 use servolab_hal::{Capabilities, CardConfig, CardState, Command, Feedback, MotionCard, TickInfo};
 use servolab_hal_sim::SimCard;
 use servolab_loop::LoopEnd;
@@ -220,7 +221,7 @@ fn feedback_is_read_before_the_amplifiers_are_enabled() {
 fn start_is_bumpless() {
     let (cfg, file) = load_fault_config("encoder-glitch");
     let mut cfg = cfg;
-    cfg.card.faults = Default::default();
+    cfg.card.sim.as_mut().unwrap().faults = Default::default();
     cfg.scenario.duration_s = 1.0;
     let mut rig = CircleRig::new(&cfg, &file);
     let mut keep = Keep::default();
@@ -230,8 +231,9 @@ fn start_is_bumpless() {
     assert_eq!(out.end, LoopEnd::Completed);
     let first = &keep.0[0];
     assert_eq!(first.seq, 1);
-    let ci = cfg.circle.as_ref().unwrap();
-    let obs = ci.observer.as_ref().unwrap();
+    let Some(CompensatorSpec::Observer(obs)) = &cfg.controller.compensator else {
+        panic!("the observer circle")
+    };
     for j in 0..2 {
         let limit = cfg.supervisor.torque_limit_nm[j];
         let peak = keep

@@ -5,7 +5,6 @@
 mod faults_support;
 
 use faults_support::*;
-use servolab::config::FaultsSection;
 
 /// Run `ok-<name>` and check what every completed run must satisfy; returns the summary.
 fn run_ok(name: &str) -> serde_json::Value {
@@ -28,7 +27,7 @@ fn run_ok(name: &str) -> serde_json::Value {
 /// The same config with every injected fault removed, as a baseline.
 fn clean_summary(name: &str) -> serde_json::Value {
     let (mut cfg, file) = load_fault_config(name);
-    cfg.card.faults = FaultsSection::default();
+    cfg.card.sim.as_mut().unwrap().faults = Default::default();
     let out = scratch(&format!("{name}-clean"));
     run_to(&cfg, &file, &out);
     read_summary(&out)

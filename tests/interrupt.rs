@@ -15,7 +15,7 @@ use servolab::run::RunOptions;
 /// with an interrupt check that turns true when `stop` says so.
 fn interrupted_run(realtime: bool, stop: &dyn Fn() -> bool) -> (serde_json::Value, Csv) {
     let (mut cfg, file) = load_fault_config("ok-added-latency");
-    cfg.card.faults = Default::default();
+    cfg.card.sim.as_mut().unwrap().faults = Default::default();
     let out = scratch(&format!("interrupt-{realtime}"));
     let opts = RunOptions {
         backend: None,

@@ -6,19 +6,17 @@
 
 use servolab::bundled;
 use servolab::run::{RunOptions, run};
+use servolab_control::scheme::CompensatorSpec;
 
 fn contour_rms_um(nominal_delay: u32) -> f64 {
     let mut cfg = bundled::load("circle-pi-friction-proposed")
         .unwrap()
         .unwrap();
-    cfg.card.transport_delay_ticks = 1;
-    cfg.circle
-        .as_mut()
-        .unwrap()
-        .observer
-        .as_mut()
-        .unwrap()
-        .nominal_input_delay_ticks = nominal_delay;
+    cfg.card.sim.as_mut().unwrap().transport_delay_ticks = 1;
+    let Some(CompensatorSpec::Observer(o)) = cfg.controller.compensator.as_mut() else {
+        panic!("the default runs the observer")
+    };
+    o.nominal_input_delay_ticks = nominal_delay;
     let opts = RunOptions {
         backend: None,
         out_dir: std::env::temp_dir(),
@@ -50,15 +48,15 @@ fn nominal_delay_beyond_the_line_is_refused() {
     let text = bundled::text("circle-pi-friction-proposed")
         .unwrap()
         .replacen(
-            "adaptation_rate = 100.0",
-            "nominal_input_delay_ticks = 17\nadaptation_rate = 100.0",
+            "[controller.compensator.observer.law]",
+            "nominal_input_delay_ticks = 17\n\n[controller.compensator.observer.law]",
             1,
         );
     let cfg = servolab::config::parse(&text, "delay.toml").unwrap();
     let e = servolab::validate::validate(&cfg, "delay.toml").unwrap_err();
     assert!(
         e.0.iter()
-            .any(|e| e.field == "circle.observer.nominal_input_delay_ticks"),
+            .any(|e| e.field == "controller.compensator.observer.nominal_input_delay_ticks"),
         "{e}"
     );
 }

@@ -152,7 +152,7 @@ fn bad_config_is_refused_with_file_and_field() {
     let err = run(&cfg, "bad.toml", &opts(&out), &|| false).unwrap_err();
     let msg = err.to_string();
     assert!(
-        msg.contains("bad.toml") && msg.contains("circle.path.radius_m"),
+        msg.contains("bad.toml") && msg.contains("reference.circle.radius_m"),
         "{msg}"
     );
     assert!(!out.exists(), "nothing was created for a refused config");
@@ -177,8 +177,8 @@ fn runs_are_deterministic() {
         .unwrap()
         .to_string();
     text = text.replacen(
-        "[[circle.disturbance]]\nkind = \"none\"",
-        "[[circle.disturbance]]\nkind = \"random\"\nstd_nm = 0.5\nbandwidth_hz = 20.0",
+        "[[card.sim.plant.arm.disturbance]]\nkind = \"none\"",
+        "[[card.sim.plant.arm.disturbance]]\nkind = \"random\"\nstd_nm = 0.5\nbandwidth_hz = 20.0",
         1,
     );
     let cfg = servolab::config::parse(&text, "det.toml").unwrap();

@@ -23,6 +23,7 @@ use faults_support::*;
 use servolab::backend::SimTruth;
 use servolab::config::{Config, parse};
 use servolab::run::RunOptions;
+use servolab_control::scheme::CompensatorSpec;
 use servolab_loop::eval::Evaluator;
 use servolab_loop::metrics::ErrorStats;
 use servolab_loop::sink::{Sink, TickRecord};
@@ -46,9 +47,9 @@ fn soak_config(duration_s: f64) -> (Config, String) {
             ),
         ),
         (
-            "[[circle.disturbance]]\nkind = \"none\"\n\n[[circle.disturbance]]\nkind = \"none\"\n",
-            "[[circle.disturbance]]\nkind = \"random\"\nstd_nm = 3.0\nbandwidth_hz = 2.0\n\n\
-             [[circle.disturbance]]\nkind = \"random\"\nstd_nm = 1.5\nbandwidth_hz = 2.0\n"
+            "[[card.sim.plant.arm.disturbance]]\nkind = \"none\"\n\n[[card.sim.plant.arm.disturbance]]\nkind = \"none\"\n",
+            "[[card.sim.plant.arm.disturbance]]\nkind = \"random\"\nstd_nm = 3.0\nbandwidth_hz = 2.0\n\n\
+             [[card.sim.plant.arm.disturbance]]\nkind = \"random\"\nstd_nm = 1.5\nbandwidth_hz = 2.0\n"
                 .to_string(),
         ),
     ];
@@ -163,7 +164,9 @@ impl Sink for SoakCheck {
 fn soak(duration_s: f64) -> (LoopOutcome, SoakCheck, Option<u64>, ErrorStats) {
     let (cfg, file) = soak_config(duration_s);
     let mut rig = CircleRig::new(&cfg, &file);
-    let obs = cfg.circle.as_ref().unwrap().observer.as_ref().unwrap();
+    let Some(CompensatorSpec::Observer(obs)) = &cfg.controller.compensator else {
+        panic!("the soak runs the observer")
+    };
     let g3 = |v: &[f64]| [v[0], v[1], v[2]];
     let check = SoakCheck {
         gamma_min: [g3(&obs.gamma_min[0]), g3(&obs.gamma_min[1])],

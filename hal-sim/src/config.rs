@@ -24,6 +24,7 @@ pub const MAX_MISSED_TICKS: u64 = 1_000_000;
 /// motor revolution), 32-bit counters, a 16-bit DAC over +-10 V, amplifiers in torque
 /// mode, no extra delay, no faults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(default, deny_unknown_fields)]
 pub struct SimCardConfig {
     /// Encoder counts per MOTOR revolution after quadrature decoding, the same on every
@@ -76,6 +77,7 @@ impl Default for SimCardConfig {
 /// glitching, noisy or stuck counter, a late tick or extra latency are not (a real card
 /// cannot tell), and are only visible in the data, for the runner's supervisor to catch.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(default, deny_unknown_fields)]
 pub struct FaultPlan {
     /// A wrong count on one axis at one tick (spike) or from one tick on (slip).
@@ -103,6 +105,7 @@ pub struct FaultPlan {
 
 /// How an [`EncoderGlitch`] corrupts the counter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum GlitchMode {
     /// Only the sample at `tick` is off by `counts` (a bad read). Default.
@@ -115,6 +118,7 @@ pub enum GlitchMode {
 
 /// See [`FaultPlan::encoder_glitch`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct EncoderGlitch {
     /// Axis, 0-based.
@@ -130,6 +134,7 @@ pub struct EncoderGlitch {
 
 /// See [`FaultPlan::stuck_encoder`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct StuckEncoder {
     /// Axis, 0-based.
@@ -141,6 +146,7 @@ pub struct StuckEncoder {
 
 /// See [`FaultPlan::encoder_loss`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct EncoderLoss {
     /// Axis, 0-based.
@@ -153,6 +159,7 @@ pub struct EncoderLoss {
 
 /// See [`FaultPlan::missed_ticks`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct MissedTicks {
     /// The `wait_tick` call that would have returned tick `at_tick` (`>= 1`) returns
@@ -165,6 +172,7 @@ pub struct MissedTicks {
 
 /// See [`FaultPlan::added_latency`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct AddedLatency {
     /// First tick with the extra latency.
@@ -176,6 +184,7 @@ pub struct AddedLatency {
 
 /// See [`FaultPlan::amplifier_fault`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct AmplifierFaultAt {
     /// Axis whose drive faults, 0-based.
@@ -188,6 +197,7 @@ pub struct AmplifierFaultAt {
 
 /// See [`FaultPlan::encoder_noise`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct EncoderNoise {
     /// Standard deviation of the integer noise added to every sample, counts, `>= 0`

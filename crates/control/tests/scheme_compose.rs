@@ -38,21 +38,19 @@ fn spec(text: &str) -> SchemeSpec {
 }
 
 const MOTOR_PROPOSED: &str = r#"
-[feedback]
-kind = "velocity_pi"
+[feedback.velocity_pi]
 kp_nm_s_per_rad = 2.0
 ki_nm_per_rad = 0.8
 velocity_filter_hz = 20000.0
 
-[compensator]
-kind = "observer"
+[compensator.observer]
 gamma_min = [[10.0, 5.0]]
 gamma_max = [[60.0, 40.0]]
 gamma_init = [[10.0, 5.0]]
 nominal_inertia_kg_m2 = 2.747e-4
 nominal_viscous_nm_s_per_rad = 2.7312e-4
 
-[compensator.law]
+[compensator.observer.law]
 gamma_type = "pi"
 adaptive = true
 adaptation_rate = 10.0
@@ -64,8 +62,7 @@ backstepping_c1_per_s = 10.0
 "#;
 
 const ARM_CASCADE: &str = r#"
-[feedback]
-kind = "cascade"
+[feedback.cascade]
 position_bandwidth_hz = [6.0, 6.0]
 ki_pos_per_s2 = [0.0, 0.0]
 velocity_bandwidth_hz = [30.0, 30.0]
@@ -155,13 +152,13 @@ stribeck = { kind = "exponential", alpha_s_per_rad = 0.05971 }
         (cascade.to_string(), arm_ctx(), "pi"),
         (format!("{cascade}{friction}"), arm_ctx(), "pi+friction"),
         (
-            format!("{cascade}{friction}\n[compensator]\nkind = \"eso\"\nobserver_bandwidth_hz = 40.0\n"),
+            format!("{cascade}{friction}\n[compensator.eso]\nobserver_bandwidth_hz = 40.0\n"),
             arm_ctx(),
             "pi+friction+eso",
         ),
         (MOTOR_PROPOSED.to_string(), motor_ctx(), "pi+proposed"),
         (
-            "[feedback]\nkind = \"velocity_pi\"\nkp_nm_s_per_rad = 2.0\nki_nm_per_rad = 0.8\nvelocity_filter_hz = 20000.0\n[compensator]\nkind = \"dob\"\nnominal_inertia_kg_m2 = [2.0e-4]\nnominal_viscous_nm_s_per_rad = [0.0]\nbandwidth_hz = 100.0\norder = \"first\"\n".to_string(),
+            "[feedback.velocity_pi]\nkp_nm_s_per_rad = 2.0\nki_nm_per_rad = 0.8\nvelocity_filter_hz = 20000.0\n[compensator.dob]\nnominal_inertia_kg_m2 = [2.0e-4]\nnominal_viscous_nm_s_per_rad = [0.0]\nbandwidth_hz = 100.0\norder = \"first\"\n".to_string(),
             motor_ctx(),
             "pi+dob",
         ),
@@ -179,16 +176,14 @@ stribeck = { kind = "exponential", alpha_s_per_rad = 0.05971 }
 #[test]
 fn spec_errors_name_the_spec_field() {
     let bad = r#"
-[feedback]
-kind = "cascade"
+[feedback.cascade]
 position_bandwidth_hz = [6.0, 6.0]
 ki_pos_per_s2 = [0.0, 0.0]
 velocity_bandwidth_hz = [30.0, 800.0]
 velocity_filter_hz = 150.0
 velocity_limit_rad_s = [5.0, 5.0, 5.0]
 
-[compensator]
-kind = "eso"
+[compensator.eso]
 observer_bandwidth_hz = 40.0
 nominal_inertia_kg_m2 = [0.1, -1.0]
 "#;
@@ -197,15 +192,15 @@ nominal_inertia_kg_m2 = [0.1, -1.0]
     assert_eq!(
         fields,
         [
-            "feedback.velocity_limit_rad_s",
-            "compensator.nominal_inertia_kg_m2[1]"
+            "feedback.cascade.velocity_limit_rad_s",
+            "compensator.eso.nominal_inertia_kg_m2[1]"
         ],
         "{errs:?}"
     );
     let nyquist = bad.replace("[5.0, 5.0, 5.0]", "[5.0, 5.0]");
     let errs = spec(&nyquist).build(&arm_ctx()).unwrap_err();
     assert_eq!(
-        errs[0].field, "feedback.velocity_bandwidth_hz[1]",
+        errs[0].field, "feedback.cascade.velocity_bandwidth_hz[1]",
         "{errs:?}"
     );
     assert!(errs[0].problem.contains("Nyquist"), "{errs:?}");
@@ -217,7 +212,7 @@ nominal_inertia_kg_m2 = [0.1, -1.0]
     s.feedback = spec(ARM_CASCADE).feedback;
     let errs = s.build(&arm_ctx()).unwrap_err();
     assert_eq!(
-        errs[0].field, "compensator.nominal_inertia_kg_m2",
+        errs[0].field, "compensator.observer.nominal_inertia_kg_m2",
         "{errs:?}"
     );
     assert_eq!(errs[0].problem, "only for a motor rig");
@@ -227,11 +222,14 @@ nominal_inertia_kg_m2 = [0.1, -1.0]
         "a_k_lower_row = [2.0, -10.0]",
     );
     let errs = spec(&unstable).build(&motor_ctx()).unwrap_err();
-    assert_eq!(errs[0].field, "compensator.law.a_k_lower_row", "{errs:?}");
+    assert_eq!(
+        errs[0].field, "compensator.observer.law.a_k_lower_row",
+        "{errs:?}"
+    );
     // Unknown keys and unknown kinds are parse errors.
     assert!(
         toml::from_str::<SchemeSpec>(
-            &MOTOR_PROPOSED.replace("kind = \"observer\"", "kind = \"kalman\"")
+            &MOTOR_PROPOSED.replace("[compensator.observer]", "[compensator.kalman]")
         )
         .is_err()
     );

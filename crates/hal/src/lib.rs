@@ -189,6 +189,28 @@ impl CardConfig {
         }
     }
 
+    /// Checks this configuration on its own, before any card is opened: the first field
+    /// that no card could accept, with the problem (`None` when it is usable). A card
+    /// still compares it with its capabilities in `configure`.
+    pub fn check(&self) -> Option<(&'static str, &'static str)> {
+        if self.axes == 0 || self.axes > MAX_AXES {
+            return Some(("axes", "must be in 1..=MAX_AXES (8)"));
+        }
+        if self.period_ns == 0 {
+            return Some(("period_ns", "must be > 0"));
+        }
+        if self.counts_per_rev[..self.axes].contains(&0) {
+            return Some(("counts_per_rev", "must be >= 1"));
+        }
+        if let Some(field) = self.dac.check() {
+            return Some(field);
+        }
+        if self.watchdog_ticks == 0 {
+            return Some(("watchdog_ticks", "must be >= 1"));
+        }
+        None
+    }
+
     /// Checks this configuration against `capabilities`, in the order `configure`
     /// should: returns the name of the first field that does not fit, or `None`.
     /// Backends may use it to implement the capability check of
@@ -287,7 +309,18 @@ impl DacSpec {
 
     /// True when the spec is usable (bits in 2..=24, finite positive range).
     pub fn is_valid(&self) -> bool {
-        (2..=24).contains(&self.bits) && self.range_v.is_finite() && self.range_v > 0.0
+        self.check().is_none()
+    }
+
+    /// The first field that makes the spec unusable, with the problem.
+    pub fn check(&self) -> Option<(&'static str, &'static str)> {
+        if !(2..=24).contains(&self.bits) {
+            Some(("dac.bits", "must be in 2..=24"))
+        } else if !(self.range_v.is_finite() && self.range_v > 0.0) {
+            Some(("dac.range_v", "must be finite and > 0"))
+        } else {
+            None
+        }
     }
 }
 

@@ -33,8 +33,7 @@
 //! let motor = Motor::new(MotorParams::paper(), Disturbance::None, 1)?;
 //! let mut card = SimCard::new(motor, SimCardConfig { torque_constant_nm_per_v: vec![4.0], ..SimCardConfig::default() })?;
 //! let spec: SchemeSpec = toml::from_str(r#"
-//!     [feedback]
-//!     kind = "velocity_pi"
+//!     [feedback.velocity_pi]
 //!     kp_nm_s_per_rad = 0.05
 //!     ki_nm_per_rad = 0.5
 //!     velocity_filter_hz = 200.0
@@ -95,4 +94,7 @@ pub mod sink;
 pub mod supervisor;
 pub mod truth;
 
-pub use servo_loop::{LoopEnd, LoopFault, LoopOutcome, LoopPlan, MissedTickPolicy, ServoLoop};
+pub use servo_loop::{
+    LoopEnd, LoopFault, LoopOutcome, LoopPlan, MIN_FOLLOWING_ERROR_COUNTS, MissedTickPolicy,
+    ServoLoop,
+};

@@ -27,7 +27,7 @@ use servolab_hal::{
 use crate::pacer::WallPacer;
 use crate::reference::{RefSample, Reference};
 use crate::sink::{Sink, TickRecord};
-use crate::supervisor::Supervisor;
+use crate::supervisor::{LimitError, Supervisor, SupervisorLimits};
 use crate::truth::TruthProbe;
 
 /// How many missed ticks the loop tolerates before it faults (kind `missed_ticks`).
@@ -84,6 +84,90 @@ pub struct LoopPlan {
     pub missed: MissedTickPolicy,
     /// Consecutive `Timeout`s from `wait_tick` tolerated (retried) before the run faults.
     pub timeout_retries: u32,
+}
+
+/// Smallest standstill following-error allowance, in encoder counts at the joint. The
+/// measured position is quantised to one count while the reference is continuous, and an
+/// axis creeping slower than a count per tick legitimately shows no count change for up
+/// to one count of travel: both the following-error and the stuck-encoder checks need a
+/// few counts of margin over that, or quantisation alone trips them.
+pub const MIN_FOLLOWING_ERROR_COUNTS: f64 = 4.0;
+
+impl LoopPlan {
+    /// Check the plan and its fit with the supervisor's `limits`; every problem found.
+    /// Fields are the plan's (`rad_per_count[k]`, `volts_per_nm[k]`, `end_seq`) or the
+    /// supervisor's (`torque_limit_nm[k]`, `following_error_min_rad`).
+    pub fn check(&self, limits: &SupervisorLimits) -> Vec<LimitError> {
+        let mut errs = Vec::new();
+        let err = |errs: &mut Vec<LimitError>, field: String, problem: String| {
+            errs.push(LimitError { field, problem });
+        };
+        if !(1..=32).contains(&self.counter_bits) {
+            err(
+                &mut errs,
+                "counter_bits".into(),
+                format!("must be in 1..=32, got {}", self.counter_bits),
+            );
+        }
+        if self.end_seq == 0 {
+            err(
+                &mut errs,
+                "end_seq".into(),
+                "a run needs at least one tick".into(),
+            );
+        }
+        if !(self.period_s.is_finite() && self.period_s > 0.0) {
+            err(
+                &mut errs,
+                "period_s".into(),
+                format!("must be finite and > 0, got {}", self.period_s),
+            );
+        }
+        let dac = self.card.dac;
+        for k in 0..self.axes.min(AXES) {
+            let (rpc, vpn) = (self.rad_per_count[k], self.volts_per_nm[k]);
+            if !(rpc.is_finite() && rpc > 0.0) {
+                err(
+                    &mut errs,
+                    format!("rad_per_count[{k}]"),
+                    format!("must be finite and > 0, got {rpc}"),
+                );
+            }
+            if !(vpn.is_finite() && vpn > 0.0) {
+                err(
+                    &mut errs,
+                    format!("volts_per_nm[{k}]"),
+                    format!("must be finite and > 0, got {vpn}"),
+                );
+                continue;
+            }
+            // The DAC must be able to command the supervisor's torque limit; otherwise it
+            // clips silently below the limit and saturation goes uncounted.
+            let span_nm = dac.range_v / vpn;
+            let limit = limits.torque_limit_nm[k];
+            if span_nm.is_finite() && limit.is_finite() && limit > span_nm * (1.0 + 1e-9) {
+                err(
+                    &mut errs,
+                    format!("torque_limit_nm[{k}]"),
+                    format!(
+                        "{limit} N m is more than the DAC can command on axis {k} (dac_range_v x torque_constant_nm_per_v x gear = {span_nm:.6} N m): the DAC would clip silently below the limit"
+                    ),
+                );
+            }
+            let fe_min = limits.following_error_min_rad;
+            let min_fe = MIN_FOLLOWING_ERROR_COUNTS * rpc;
+            if rpc.is_finite() && fe_min.is_finite() && fe_min < min_fe {
+                err(
+                    &mut errs,
+                    "following_error_min_rad".into(),
+                    format!(
+                        "{fe_min} rad is less than {MIN_FOLLOWING_ERROR_COUNTS} encoder counts on axis {k} ({min_fe:.3e} rad): quantisation alone would trip the following-error and stuck-encoder checks"
+                    ),
+                );
+            }
+        }
+        errs
+    }
 }
 
 /// A fault that stopped the loop.

@@ -58,8 +58,7 @@ fn motor_card(faults: FaultPlan) -> SimCard<Motor> {
 fn controller() -> Box<dyn ServoController> {
     let spec: SchemeSpec = toml::from_str(
         r#"
-        [feedback]
-        kind = "velocity_pi"
+        [feedback.velocity_pi]
         kp_nm_s_per_rad = 0.05
         ki_nm_per_rad = 0.5
         velocity_filter_hz = 200.0

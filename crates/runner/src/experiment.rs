@@ -2,10 +2,13 @@
 //!
 //! [`Experiment::from_config`] turns a config into everything the loop needs except the
 //! card: the controller (a composed [`Scheme`]), the reference, the supervisor's limits,
-//! the loop plan and what evaluation measures. [`Experiment::run_on`] then runs it on a
-//! card through the `MotionCard` trait and writes the outputs; the backend factory
-//! ([`crate::backend`]) picks the card. A driver author with a card of their own calls
-//! `run_on` directly: the experiment does not care what is behind the trait.
+//! the loop plan and what evaluation measures, plus the simulated plant for the `sim`
+//! backend. It builds every part once, through the constructors of the library crates
+//! (which hold every rule), collects every error with its config field, and derives what
+//! `servolab validate` prints. [`Experiment::run_on`] then runs it on a card through the
+//! `MotionCard` trait and writes the outputs; the backend factory ([`crate::backend`])
+//! picks the card. A driver author with a card of their own calls `run_on` directly:
+//! the experiment does not care what is behind the trait.
 //!
 //! ```no_run
 //! # fn my_card() -> servolab_hal_sim::SimCard<servolab_plant::Motor> { unimplemented!() }
@@ -21,10 +24,10 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-use servolab_control::scheme::Scheme;
+use servolab_control::scheme::{BuildContext, CompensatorSpec, RigModel, Scheme};
 use servolab_control::{AXES, ServoController};
 use servolab_hal::{CardConfig, DacSpec, MAX_AXES, MotionCard};
-use servolab_hal_sim::SimCard;
+use servolab_hal_sim::{SimCard, SimCardConfig};
 use servolab_loop::eval::EvalMode;
 use servolab_loop::pacer::WallPacer;
 use servolab_loop::reference::Reference;
@@ -32,13 +35,13 @@ use servolab_loop::sink::Sink;
 use servolab_loop::supervisor::{Supervisor, SupervisorLimits};
 use servolab_loop::truth::TruthProbe;
 use servolab_loop::{LoopOutcome, LoopPlan, MissedTickPolicy, ServoLoop};
-use servolab_plant::{ArmParams, Motor, TwoLinkArm};
+use servolab_plant::{ArmParams, Motor, MotorParams, TwoLinkArm};
 use servolab_reference::{CircleToolPath, CircleTrajectory, VelocitySetpoint};
 
-use crate::build;
+use crate::backend::Backend;
+use crate::build::{self, BuildError};
 use crate::config::*;
 use crate::record::Layout;
-use crate::validate::{Derived, validate};
 
 /// What kind of mechanism an experiment drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,6 +70,40 @@ impl ExperimentKind {
     }
 }
 
+/// What validation derived from a good config: the run's size and the lines
+/// `servolab validate` prints.
+#[derive(Debug, Clone, Default)]
+pub struct Derived {
+    /// Number of ticks.
+    pub ticks: u64,
+    /// Period, s.
+    pub period_s: f64,
+    /// Lines to print (derived values).
+    pub lines: Vec<String>,
+    /// Warnings (sampled-loop margins close to or past their limit).
+    pub warnings: Vec<String>,
+}
+
+/// The simulated plant of the `sim` backend, built and validated.
+// Built once per run: boxing the larger variant would buy nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum SimPlant {
+    /// The motor.
+    Motor(Motor),
+    /// The two-link arm, at the start of the reference.
+    Arm(TwoLinkArm),
+}
+
+/// The `sim` backend's parts: the plant and the card model.
+#[derive(Debug, Clone)]
+pub struct SimParts {
+    /// The true plant, in its start state.
+    pub plant: SimPlant,
+    /// The simulated card's configuration.
+    pub card: SimCardConfig,
+}
+
 /// A config turned into the parts of a run (everything but the card).
 pub struct Experiment {
     /// The mechanism.
@@ -87,6 +124,8 @@ pub struct Experiment {
     pub plan: LoopPlan,
     /// The commanded circle (arm experiments), for evaluation and plots.
     pub circle: Option<CircleToolPath>,
+    /// The simulated plant and card (when the config has a `[card.sim]` section).
+    pub sim: Option<SimParts>,
     /// The arm's kinematics (arm experiments), for evaluation.
     arm: Option<ArmParams>,
 }
@@ -101,15 +140,6 @@ impl core::fmt::Debug for Experiment {
     }
 }
 
-fn config_err(file: &str, field: &str, problem: impl Into<String>) -> ConfigErrors {
-    ConfigErrors(vec![ConfigError {
-        file: file.to_string(),
-        field: field.to_string(),
-        problem: problem.into(),
-        line_col: None,
-    }])
-}
-
 /// The card configuration of a config's `[card]` section for `axes` axes at `rate_hz`:
 /// what the run expects of any card (`configure` refuses a card that does not fit).
 pub fn card_config(c: &CardSection, axes: usize, rate_hz: f64) -> CardConfig {
@@ -119,7 +149,11 @@ pub fn card_config(c: &CardSection, axes: usize, rate_hz: f64) -> CardConfig {
     }
     CardConfig {
         axes,
-        period_ns: (1e9 / rate_hz).round() as u64,
+        period_ns: if rate_hz.is_finite() && rate_hz > 0.0 {
+            (1e9 / rate_hz).round() as u64
+        } else {
+            0
+        },
         counts_per_rev: cpr,
         dac: DacSpec {
             bits: c.dac_bits,
@@ -127,30 +161,6 @@ pub fn card_config(c: &CardSection, axes: usize, rate_hz: f64) -> CardConfig {
         },
         watchdog_ticks: c.watchdog_ticks,
     }
-}
-
-/// The supervisor's limits of a config section (per-axis lists into arrays; their
-/// lengths are checked by validation).
-pub fn supervisor_limits(s: &SupervisorSection, axes: usize) -> SupervisorLimits {
-    let mut l = SupervisorLimits {
-        torque_limit_nm: [0.0; AXES],
-        position_limit_rad: [[f64::NEG_INFINITY, f64::INFINITY]; AXES],
-        velocity_limit_rad_s: [f64::INFINITY; AXES],
-        following_error_min_rad: s.following_error_min_rad,
-        following_error_max_rad: s.following_error_max_rad,
-        following_error_speed_rad_s: s.following_error_speed_rad_s,
-        max_encoder_step_counts: s.max_encoder_step_counts,
-    };
-    for a in 0..axes.min(AXES) {
-        l.torque_limit_nm[a] = s.torque_limit_nm.get(a).copied().unwrap_or(f64::NAN);
-        l.position_limit_rad[a] = s
-            .position_limit_rad
-            .get(a)
-            .copied()
-            .unwrap_or([f64::NAN; 2]);
-        l.velocity_limit_rad_s[a] = s.velocity_limit_rad_s.get(a).copied().unwrap_or(f64::NAN);
-    }
-    l
 }
 
 /// The simulated card of an experiment, with the plant the config describes inside.
@@ -164,57 +174,427 @@ pub enum SimBackendCard {
     Arm(SimCard<TwoLinkArm>),
 }
 
-impl Experiment {
-    /// Validate `cfg` and build every part of its run but the card. Bad input is an
-    /// error naming the file, the field and the problem.
-    pub fn from_config(cfg: &Config, file: &str) -> Result<Experiment, ConfigErrors> {
-        let derived = validate(cfg, file)?;
-        let period_s = derived.period_s;
-        let sv = &cfg.supervisor;
-        if let Some(m) = &cfg.motor {
-            let kind = ExperimentKind::Motor;
-            let controller = build::motor_controller(m, sv.torque_limit_nm[0], period_s)
-                .map_err(|e| config_err(file, &e.field, e.problem))?;
-            let reference = VelocitySetpoint::new(m.velocity_setpoint_rad_s, m.setpoint_ramp_s);
-            let plan = loop_plan(cfg, &derived, kind, [1.0; 2]);
-            return Ok(Experiment {
-                kind,
-                cfg: cfg.clone(),
-                file: file.to_string(),
-                derived,
-                controller,
-                reference: Box::new(reference),
-                limits: supervisor_limits(sv, kind.axes()),
-                plan,
-                circle: None,
-                arm: None,
-            });
+/// Collects the errors of every part and what validation derives.
+struct Checks<'a> {
+    file: &'a str,
+    errors: Vec<ConfigError>,
+    d: Derived,
+}
+
+impl Checks<'_> {
+    fn err(&mut self, field: impl Into<String>, problem: impl Into<String>) {
+        self.errors.push(ConfigError {
+            file: self.file.to_string(),
+            field: field.into(),
+            problem: problem.into(),
+            line_col: None,
+        });
+    }
+
+    /// `Some(x)` for `Ok(x)`; the error is recorded otherwise.
+    fn take<T>(&mut self, r: Result<T, BuildError>) -> Option<T> {
+        match r {
+            Ok(x) => Some(x),
+            Err(e) => {
+                self.err(e.field, e.problem);
+                None
+            }
         }
-        let Some(ci) = &cfg.circle else {
-            return Err(config_err(file, "motor", "no experiment section"));
+    }
+
+    /// One value per axis from a config list: exactly `axes` entries.
+    fn per_axis<T: Copy + Default>(&mut self, field: &str, v: &[T], axes: usize) -> [T; AXES] {
+        let mut out = [T::default(); AXES];
+        if v.len() == axes {
+            out[..axes].copy_from_slice(v);
+        } else {
+            self.err(
+                field,
+                format!("needs {axes} entries (one per axis), got {}", v.len()),
+            );
+        }
+        out
+    }
+
+    fn finite(&mut self, field: &str, x: f64) -> bool {
+        if x.is_finite() {
+            true
+        } else {
+            self.err(field, format!("must be a finite number, got {x}"));
+            false
+        }
+    }
+
+    /// The scenario's own rules (the runner's: what a run may be).
+    fn scenario(&mut self, s: &Scenario) {
+        if s.name.trim().is_empty()
+            || !s
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c))
+        {
+            self.err(
+                "scenario.name",
+                format!(
+                    "must be non-empty and use only letters, digits and - _ . + (it names the output folder), got {:?}",
+                    s.name
+                ),
+            );
+        }
+        if self.finite("scenario.rate_hz", s.rate_hz)
+            && !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&s.rate_hz)
+        {
+            self.err(
+                "scenario.rate_hz",
+                format!(
+                    "must be in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] (a servo loop between 10 Hz and 1 MHz), got {}",
+                    s.rate_hz
+                ),
+            );
+        }
+        if self.finite("scenario.duration_s", s.duration_s) && s.duration_s <= 0.0 {
+            self.err(
+                "scenario.duration_s",
+                format!("must be > 0, got {}", s.duration_s),
+            );
+        }
+        if s.rate_hz.is_finite() && s.duration_s.is_finite() && s.duration_s * s.rate_hz > MAX_TICKS
+        {
+            self.err(
+                "scenario.duration_s",
+                format!(
+                    "{} s at {} Hz is {:.3e} ticks; at most {MAX_TICKS:.0e} ticks are allowed (one CSV row each)",
+                    s.duration_s,
+                    s.rate_hz,
+                    s.duration_s * s.rate_hz
+                ),
+            );
+        }
+        if self.finite("scenario.metrics_start_s", s.metrics_start_s) && s.metrics_start_s < 0.0 {
+            self.err(
+                "scenario.metrics_start_s",
+                format!("must be >= 0, got {}", s.metrics_start_s),
+            );
+        }
+        if s.metrics_start_s.is_finite()
+            && s.duration_s.is_finite()
+            && s.metrics_start_s >= s.duration_s
+        {
+            self.err(
+                "scenario.metrics_start_s",
+                format!(
+                    "must be before the end of the run ({} s), got {}",
+                    s.duration_s, s.metrics_start_s
+                ),
+            );
+        }
+        if s.realtime.spin_us > 10_000 {
+            self.err(
+                "scenario.realtime.spin_us",
+                format!("at most 10000 us, got {}", s.realtime.spin_us),
+            );
+        }
+        self.d.period_s = 1.0 / s.rate_hz;
+        self.d.ticks = if s.duration_s.is_finite() && s.rate_hz.is_finite() {
+            (s.duration_s * s.rate_hz).round().max(0.0) as u64
+        } else {
+            0
         };
-        let kind = ExperimentKind::Arm;
-        let arm = build::true_arm(&ci.arm);
-        let traj = CircleTrajectory::new(arm, &ci.path);
-        let start = traj
-            .at(0.0)
-            .map_err(|e| config_err(file, "circle.path", e.to_string()))?;
-        let torque_limit = [sv.torque_limit_nm[0], sv.torque_limit_nm[1]];
-        let controller = build::arm_controller(ci, start.q_rad, torque_limit, period_s)
-            .map_err(|e| config_err(file, &e.field, e.problem))?;
-        let plan = loop_plan(cfg, &derived, kind, ci.arm.gear_ratio);
-        Ok(Experiment {
-            kind,
-            cfg: cfg.clone(),
-            file: file.to_string(),
-            derived,
-            controller,
-            circle: Some(traj.circle()),
-            reference: Box::new(traj),
-            limits: supervisor_limits(sv, kind.axes()),
-            plan,
-            arm: Some(arm),
-        })
+    }
+
+    /// A margin line `g T / J` and its warning (see docs/algorithm.md): a proportional
+    /// velocity gain `g` on a pure inertia `J`, sampled with period `T`, has the discrete
+    /// pole `1 - g T / J`: stable below 2, oscillatory above 1.
+    fn margin(&mut self, what: &str, g: f64, j: f64) {
+        let t = self.d.period_s;
+        let m = g * t / j;
+        self.d.lines.push(format!("  {what}: g T / J = {m:.3}"));
+        if m >= 2.0 {
+            self.d.warnings.push(format!(
+                "{what}: g T / J = {m:.2} >= 2: the sampled loop is unstable at this rate (raise rate_hz above {:.0} Hz)",
+                g / (2.0 * j)
+            ));
+        } else if m >= 1.0 {
+            self.d.warnings.push(format!(
+                "{what}: g T / J = {m:.2} >= 1: the sampled loop rings (discrete pole on the negative real axis)"
+            ));
+        }
+    }
+}
+
+/// The config path of a loop-plan field (the plan is derived from the card and rig).
+fn plan_field(field: &str) -> String {
+    let (name, idx) = match field.find('[') {
+        Some(i) => (&field[..i], &field[i..]),
+        None => (field, ""),
+    };
+    match name {
+        "end_seq" => "scenario.duration_s".into(),
+        "period_s" => "scenario.rate_hz".into(),
+        "counter_bits" => "card.encoder_counter_bits".into(),
+        "rad_per_count" => "card.counts_per_rev".into(),
+        "volts_per_nm" => format!("card.torque_constant_nm_per_v{idx}"),
+        _ => format!("supervisor.{field}"),
+    }
+}
+
+/// The config path of a `CardConfig` field.
+fn card_field(field: &str) -> String {
+    match field {
+        "axes" => "rig".into(),
+        "period_ns" => "scenario.rate_hz".into(),
+        "dac.bits" => "card.dac_bits".into(),
+        "dac.range_v" => "card.dac_range_v".into(),
+        f => format!("card.{f}"),
+    }
+}
+
+impl Experiment {
+    /// Validate `cfg` and build every part of its run but the card: bad input is a list
+    /// of errors naming the file, the field and the problem (every part's, not just the
+    /// first).
+    pub fn from_config(cfg: &Config, file: &str) -> Result<Experiment, ConfigErrors> {
+        let mut c = Checks {
+            file,
+            errors: Vec::new(),
+            d: Derived::default(),
+        };
+        c.scenario(&cfg.scenario);
+        let period_s = c.d.period_s;
+
+        // --- the rig: the experiment kind and the controller's model -------------------
+        let (kind, nominal) = match &cfg.rig {
+            RigSection::Motor {} => (ExperimentKind::Motor, None),
+            RigSection::Arm {
+                link1,
+                link2,
+                gear_ratio,
+                rotor_inertia_kg_m2,
+            } => (
+                ExperimentKind::Arm,
+                c.take(build::nominal_arm(
+                    link1,
+                    link2,
+                    gear_ratio,
+                    rotor_inertia_kg_m2,
+                )),
+            ),
+        };
+        let axes = kind.axes();
+        let gear = match &nominal {
+            Some(a) => [a.drives[0].gear_ratio, a.drives[1].gear_ratio],
+            None => [1.0; 2],
+        };
+
+        // --- the card every backend must match, and the loop plan -------------------------
+        let card_cfg = card_config(&cfg.card, axes, cfg.scenario.rate_hz);
+        if let Some((field, problem)) = card_cfg.check() {
+            c.err(card_field(field), problem);
+        }
+        let kt = c.per_axis(
+            "card.torque_constant_nm_per_v",
+            &cfg.card.torque_constant_nm_per_v,
+            axes,
+        );
+        let sv = &cfg.supervisor;
+        let strict = cfg.card.backend == Backend::Sim;
+        let tolerant = MissedTickPolicy::tolerant(cfg.scenario.rate_hz);
+        let missed = MissedTickPolicy {
+            max_per_event: sv.max_missed_ticks.unwrap_or(if strict {
+                0
+            } else {
+                tolerant.max_per_event
+            }),
+            max_per_second: sv.max_missed_ticks_per_s.unwrap_or(if strict {
+                0
+            } else {
+                tolerant.max_per_second
+            }),
+        };
+        // A per-event budget larger than the per-second one would be dead: the event
+        // alone exceeds the second's budget. Keep the second's at least the event's.
+        let missed = MissedTickPolicy {
+            max_per_second: missed.max_per_second.max(missed.max_per_event),
+            ..missed
+        };
+        let cpr = f64::from(cfg.card.counts_per_rev);
+        let mut rad_per_count = [0.0; AXES];
+        let mut volts_per_nm = [0.0; AXES];
+        for a in 0..axes {
+            rad_per_count[a] = std::f64::consts::TAU / (cpr * gear[a]);
+            volts_per_nm[a] = 1.0 / (gear[a] * kt[a]);
+        }
+        let plan = LoopPlan {
+            card: card_cfg,
+            counter_bits: cfg.card.encoder_counter_bits,
+            end_seq: c.d.ticks,
+            period_s,
+            axes,
+            rad_per_count,
+            volts_per_nm,
+            check_following: kind == ExperimentKind::Arm,
+            stop_writing_at_tick: cfg.scenario.stop_writing_at_tick,
+            missed,
+            timeout_retries: sv.timeout_retries.unwrap_or(if strict { 0 } else { 3 }),
+        };
+
+        // --- the supervisor ----------------------------------------------------------------
+        let limits = SupervisorLimits {
+            torque_limit_nm: c.per_axis("supervisor.torque_limit_nm", &sv.torque_limit_nm, axes),
+            position_limit_rad: c.per_axis(
+                "supervisor.position_limit_rad",
+                &sv.position_limit_rad,
+                axes,
+            ),
+            velocity_limit_rad_s: c.per_axis(
+                "supervisor.velocity_limit_rad_s",
+                &sv.velocity_limit_rad_s,
+                axes,
+            ),
+            following_error_min_rad: sv.following_error_min_rad,
+            following_error_max_rad: sv.following_error_max_rad,
+            following_error_speed_rad_s: sv.following_error_speed_rad_s,
+            max_encoder_step_counts: sv.max_encoder_step_counts,
+        };
+        let mut limits_ok = true;
+        for e in limits.check(axes) {
+            limits_ok = false;
+            c.err(format!("supervisor.{}", e.field), e.problem);
+        }
+        if c.errors.is_empty() {
+            for e in plan.check(&limits) {
+                c.err(plan_field(&e.field), e.problem);
+            }
+        }
+
+        // --- the reference -----------------------------------------------------------------
+        let mut circle = None;
+        let mut start_q = [0.0; AXES];
+        let reference: Option<Box<dyn Reference>> = match (&cfg.reference, kind) {
+            (
+                ReferenceSection::VelocitySetpoint {
+                    velocity_rad_s,
+                    ramp_s,
+                },
+                ExperimentKind::Motor,
+            ) => {
+                let ok_v = c.finite(
+                    "reference.velocity_setpoint.velocity_rad_s",
+                    *velocity_rad_s,
+                );
+                let ok_r = c.finite("reference.velocity_setpoint.ramp_s", *ramp_s);
+                if ok_r && *ramp_s < 0.0 {
+                    c.err(
+                        "reference.velocity_setpoint.ramp_s",
+                        format!("must be >= 0, got {ramp_s}"),
+                    );
+                }
+                (ok_v && ok_r).then(|| {
+                    Box::new(VelocitySetpoint::new(*velocity_rad_s, *ramp_s)) as Box<dyn Reference>
+                })
+            }
+            (ReferenceSection::Circle(path), ExperimentKind::Arm) => {
+                let fields_ok = circle_fields(&mut c, path);
+                let traj = match nominal {
+                    Some(arm) if fields_ok => {
+                        circle_reference(&mut c, &arm, path, limits_ok.then_some(&limits))
+                    }
+                    _ => None,
+                };
+                match traj {
+                    Some(traj) => {
+                        circle = Some(traj.circle());
+                        start_q = traj.at(0.0).map(|p| p.q_rad).unwrap_or(start_q);
+                        Some(Box::new(traj))
+                    }
+                    None => None,
+                }
+            }
+            (r, k) => {
+                let name = match r {
+                    ReferenceSection::VelocitySetpoint { .. } => "velocity_setpoint",
+                    ReferenceSection::Circle(_) => "circle",
+                };
+                c.err(
+                    "reference",
+                    format!("`{name}` does not fit a `{}` rig", cfg.rig.kind()),
+                );
+                let _ = k;
+                None
+            }
+        };
+
+        // --- the simulated plant (the sim backend) -----------------------------------------
+        let sim = match &cfg.card.sim {
+            Some(s) => sim_parts(&mut c, cfg, s, kind, nominal.as_ref(), start_q),
+            None => {
+                if cfg.card.backend == Backend::Sim {
+                    c.err(
+                        "card.sim",
+                        "the `sim` backend needs a [card.sim] section with the simulated plant",
+                    );
+                }
+                None
+            }
+        };
+
+        // --- the controller ----------------------------------------------------------------
+        let ctx = BuildContext {
+            axes,
+            period_s,
+            torque_limit_nm: limits.torque_limit_nm,
+            rig: match nominal {
+                Some(nominal) => RigModel::Arm {
+                    nominal,
+                    tuning_pose_rad: start_q,
+                },
+                None => RigModel::Motor,
+            },
+        };
+        let controller = if c.errors.is_empty() {
+            match cfg.controller.build(&ctx) {
+                Ok(s) => Some(s),
+                Err(errs) => {
+                    for e in errs {
+                        c.err(format!("controller.{}", e.field), e.problem);
+                    }
+                    None
+                }
+            }
+        } else {
+            None
+        };
+
+        match (controller, reference, c.errors.is_empty()) {
+            (Some(controller), Some(reference), true) => {
+                derive_lines(
+                    &mut c,
+                    cfg,
+                    kind,
+                    &controller,
+                    &plan,
+                    &limits,
+                    nominal.as_ref(),
+                    sim.as_ref(),
+                    circle.as_ref(),
+                    reference.as_ref(),
+                );
+                Ok(Experiment {
+                    kind,
+                    cfg: cfg.clone(),
+                    file: file.to_string(),
+                    derived: c.d,
+                    controller,
+                    reference,
+                    limits,
+                    plan,
+                    circle,
+                    sim,
+                    arm: nominal,
+                })
+            }
+            _ => Err(ConfigErrors(c.errors)),
+        }
     }
 
     /// The scheme's name (`pi+friction+proposed`).
@@ -247,56 +627,36 @@ impl Experiment {
         }
     }
 
-    /// The simulated card the config's plant, card and fault sections describe (the
-    /// `sim` backend), with the plant at the start of the reference. Announces every
-    /// injected fault in the log.
+    /// The simulated card the config's `[card.sim]` section describes (the `sim`
+    /// backend), with the plant at the start of the reference. Announces every injected
+    /// fault in the log.
     pub fn sim_card(&self) -> Result<SimBackendCard, ConfigErrors> {
-        let cfg = &self.cfg;
-        let file = &self.file;
-        let seed = cfg.scenario.seed;
-        let mut kt = [1.0; MAX_AXES];
-        for (k, v) in cfg
-            .card
-            .torque_constant_nm_per_v
-            .iter()
-            .enumerate()
-            .take(MAX_AXES)
-        {
-            kt[k] = *v;
-        }
-        let sim = crate::faults::sim_card_config(&cfg.card, kt, seed);
-        let card_err = |e: servolab_hal_sim::SimError| config_err(file, "card", e.to_string());
-        if let Some(m) = &cfg.motor {
-            let plant = Motor::new(
-                build::motor_params(&m.plant),
-                build::disturbance(&m.disturbance, seed),
-                m.plant.substeps,
-            )
-            .map_err(|e| config_err(file, "motor.plant", e.to_string()))?;
-            return SimCard::new(plant, sim)
-                .map(SimBackendCard::Motor)
-                .map_err(card_err);
-        }
-        let Some(ci) = &cfg.circle else {
-            return Err(config_err(file, "motor", "no experiment section"));
+        let Some(sim) = &self.sim else {
+            return Err(ConfigErrors(vec![ConfigError {
+                file: self.file.clone(),
+                field: "card.sim".into(),
+                problem: "the `sim` backend needs a [card.sim] section with the simulated plant"
+                    .into(),
+                line_col: None,
+            }]));
         };
-        let arm = build::true_arm(&ci.arm);
-        let start = CircleTrajectory::new(arm, &ci.path)
-            .at(0.0)
-            .map_err(|e| config_err(file, "circle.path", e.to_string()))?;
-        let mut plant = TwoLinkArm::new(
-            arm,
-            [
-                build::disturbance(&ci.disturbance[0], seed),
-                build::disturbance(&ci.disturbance[1], seed.wrapping_add(1)),
-            ],
-            ci.arm.substeps,
-        )
-        .map_err(|e| config_err(file, "circle.arm", e.to_string()))?;
-        plant.set_state(start.q_rad, [0.0; 2]);
-        SimCard::new(plant, sim)
-            .map(SimBackendCard::Arm)
-            .map_err(card_err)
+        crate::faults::log_fault_plan(&sim.card.faults, self.cfg.scenario.stop_writing_at_tick);
+        let err = |e: servolab_hal_sim::SimError| {
+            ConfigErrors(vec![ConfigError {
+                file: self.file.clone(),
+                field: "card".into(),
+                problem: e.to_string(),
+                line_col: None,
+            }])
+        };
+        match &sim.plant {
+            SimPlant::Motor(m) => SimCard::new(m.clone(), sim.card.clone())
+                .map(SimBackendCard::Motor)
+                .map_err(err),
+            SimPlant::Arm(a) => SimCard::new(a.clone(), sim.card.clone())
+                .map(SimBackendCard::Arm)
+                .map_err(err),
+        }
     }
 
     /// Run the bare loop on `card` into `sink` (no files, no summary): the seam tests and
@@ -328,31 +688,319 @@ impl Experiment {
     }
 }
 
-/// The loop plan of a config: the card it expects, the duration in card ticks, the
-/// scaling from counts to joint radians and from joint torque to DAC volts.
-fn loop_plan(cfg: &Config, derived: &Derived, kind: ExperimentKind, gear: [f64; 2]) -> LoopPlan {
-    let axes = kind.axes();
-    let cpr = f64::from(cfg.card.counts_per_rev);
-    let mut rad_per_count = [0.0; AXES];
-    let mut volts_per_nm = [0.0; AXES];
-    for a in 0..axes {
-        rad_per_count[a] = 2.0 * std::f64::consts::PI / (cpr * gear[a]);
-        volts_per_nm[a] = 1.0 / (gear[a] * cfg.card.torque_constant_nm_per_v[a]);
+/// The circle's own fields: finite, and positive where they must be.
+fn circle_fields(c: &mut Checks<'_>, p: &servolab_reference::CirclePath) -> bool {
+    let before = c.errors.len();
+    c.finite("reference.circle.centre_m[0]", p.centre_m[0]);
+    c.finite("reference.circle.centre_m[1]", p.centre_m[1]);
+    for (field, x, strict) in [
+        ("reference.circle.radius_m", p.radius_m, true),
+        ("reference.circle.period_s", p.period_s, true),
+        ("reference.circle.revolutions", p.revolutions, false),
+        ("reference.circle.ramp_s", p.ramp_s, false),
+    ] {
+        if c.finite(field, x) && (x < 0.0 || (strict && x == 0.0)) {
+            c.err(
+                field,
+                format!("must be {} 0, got {x}", if strict { ">" } else { ">=" }),
+            );
+        }
     }
-    LoopPlan {
-        card: card_config(&cfg.card, axes, cfg.scenario.rate_hz),
-        counter_bits: cfg.card.encoder_counter_bits,
-        end_seq: derived.ticks,
-        period_s: derived.period_s,
-        axes,
-        rad_per_count,
-        volts_per_nm,
-        check_following: kind == ExperimentKind::Arm,
-        stop_writing_at_tick: cfg.card.faults.stop_writing_at_tick,
-        missed: MissedTickPolicy {
-            max_per_event: cfg.supervisor.max_missed_ticks,
-            max_per_second: u64::MAX,
-        },
-        timeout_retries: 0,
+    c.finite("reference.circle.start_angle_rad", p.start_angle_rad);
+    c.errors.len() == before
+}
+
+/// The circle reference on `arm` (its fields checked by [`circle_fields`]): the whole
+/// path must lie in the workspace (sampled densely: the reference is a pure function of
+/// time) and its joint speeds within the supervisor's limits.
+fn circle_reference(
+    c: &mut Checks<'_>,
+    arm: &ArmParams,
+    p: &servolab_reference::CirclePath,
+    limits: Option<&SupervisorLimits>,
+) -> Option<CircleTrajectory> {
+    let traj = CircleTrajectory::new(*arm, p);
+    let (rmin, rmax) = arm.reach_m();
+    let dist = (p.centre_m[0].powi(2) + p.centre_m[1].powi(2)).sqrt();
+    if dist + p.radius_m > rmax || dist - p.radius_m < rmin {
+        c.err(
+            "reference.circle.radius_m",
+            format!(
+                "the circle (centre {:?} m, radius {} m) leaves the workspace: the tool reaches {rmin:.4} to {rmax:.4} m from the base, the circle spans {:.4} to {:.4} m",
+                p.centre_m,
+                p.radius_m,
+                (dist - p.radius_m).max(0.0),
+                dist + p.radius_m
+            ),
+        );
+        return None;
+    }
+    let n = 720;
+    let t_end = traj.motion_end_s();
+    let mut qd_max = [0.0f64; 2];
+    for k in 0..=n {
+        let t = t_end * k as f64 / n as f64;
+        match traj.at(t) {
+            Ok(pt) => {
+                for (m, qd) in qd_max.iter_mut().zip(pt.qd_rad_s) {
+                    *m = m.max(qd.abs());
+                }
+            }
+            Err(e) => {
+                c.err(
+                    "reference.circle",
+                    format!("the circle leaves the workspace at t = {t:.3} s: {e}"),
+                );
+                return None;
+            }
+        }
+    }
+    if let Some(l) = limits {
+        for (j, (&need, &limit)) in qd_max.iter().zip(&l.velocity_limit_rad_s).enumerate() {
+            if need > limit {
+                c.err(
+                    format!("supervisor.velocity_limit_rad_s[{j}]"),
+                    format!(
+                        "the circle needs {need:.3} rad/s on joint {j}, above the limit {limit}"
+                    ),
+                );
+            }
+        }
+    }
+    c.d.lines.push(format!(
+        "circle: {:.3} s of motion ({} s ramps), {:.1} mm/s tool speed, peak joint speeds [{:.3}, {:.3}] rad/s",
+        t_end,
+        p.ramp_s,
+        1e3 * p.radius_m * traj.omega_rad_s,
+        qd_max[0],
+        qd_max[1]
+    ));
+    Some(traj)
+}
+
+/// The simulated plant and card of a `[card.sim]` section.
+fn sim_parts(
+    c: &mut Checks<'_>,
+    cfg: &Config,
+    s: &SimSection,
+    kind: ExperimentKind,
+    nominal: Option<&ArmParams>,
+    start_q: [f64; AXES],
+) -> Option<SimParts> {
+    let seed = cfg.scenario.seed;
+    let plant = match (&s.plant, kind) {
+        (
+            SimPlantSection::Motor {
+                inertia_kg_m2,
+                viscous_nm_s_per_rad,
+                substeps,
+                disturbance,
+            },
+            ExperimentKind::Motor,
+        ) => {
+            let params = MotorParams {
+                inertia_kg_m2: *inertia_kg_m2,
+                viscous_nm_s_per_rad: *viscous_nm_s_per_rad,
+            };
+            let m = Motor::new(params, build::disturbance(disturbance, seed), *substeps)
+                .map_err(|e| build::plant_error(e, |f| format!("card.sim.plant.motor.{f}")));
+            c.take(m).map(SimPlant::Motor)
+        }
+        (
+            SimPlantSection::Arm {
+                substeps,
+                friction,
+                disturbance,
+            },
+            ExperimentKind::Arm,
+        ) => {
+            let arm = nominal.and_then(|n| c.take(build::true_arm(n, friction)));
+            if disturbance.len() != 2 {
+                c.err(
+                    "card.sim.plant.arm.disturbance",
+                    format!("needs 2 entries (one per joint), got {}", disturbance.len()),
+                );
+                return None;
+            }
+            let arm = arm?;
+            let plant = TwoLinkArm::new(
+                arm,
+                [
+                    build::disturbance(&disturbance[0], seed),
+                    build::disturbance(&disturbance[1], seed.wrapping_add(1)),
+                ],
+                *substeps,
+            )
+            .map_err(|e| build::plant_error(e, build::arm_field));
+            c.take(plant).map(|mut p| {
+                p.set_state([start_q[0], start_q[1]], [0.0; 2]);
+                SimPlant::Arm(p)
+            })
+        }
+        (p, _) => {
+            c.err(
+                "card.sim.plant",
+                format!(
+                    "`{}` does not match the rig (`{}`)",
+                    p.kind(),
+                    cfg.rig.kind()
+                ),
+            );
+            None
+        }
+    };
+    let card = crate::faults::sim_card_config(&cfg.card, s, seed);
+    if let Err(e) = card.validate(kind.axes()) {
+        let field = match &e {
+            servolab_hal_sim::SimError::InvalidConfig { field, .. } => match *field {
+                f @ ("transport_delay_ticks" | "faults") => format!("card.sim.{f}"),
+                f if f.starts_with("faults.") => format!("card.sim.{f}"),
+                f => format!("card.{f}"),
+            },
+            _ => "card".to_string(),
+        };
+        c.err(field, e.to_string());
+        return None;
+    }
+    Some(SimParts {
+        plant: plant?,
+        card,
+    })
+}
+
+/// The derived quantities `servolab validate` prints, from the built parts.
+#[allow(clippy::too_many_arguments)]
+fn derive_lines(
+    c: &mut Checks<'_>,
+    cfg: &Config,
+    kind: ExperimentKind,
+    controller: &Scheme,
+    plan: &LoopPlan,
+    limits: &SupervisorLimits,
+    nominal: Option<&ArmParams>,
+    sim: Option<&SimParts>,
+    circle: Option<&CircleToolPath>,
+    reference: &dyn Reference,
+) {
+    let card = &cfg.card;
+    let mut lines = vec![format!(
+        "ticks: {} at {} Hz (T = {:.3e} s)",
+        c.d.ticks, cfg.scenario.rate_hz, c.d.period_s
+    )];
+    lines.append(&mut c.d.lines);
+    c.d.lines = lines;
+    for l in controller.describe() {
+        c.d.lines.push(l);
+    }
+    let lsb_v = plan.card.dac.lsb_v();
+    let gains = controller.velocity_gain_nm_s_per_rad();
+    let fb = controller.feedback().velocity_gain_nm_s_per_rad();
+    match kind {
+        ExperimentKind::Motor => {
+            c.d.lines
+                .push("sampled-loop margins (g T / J < 2 for stability):".into());
+            let j_true = match sim.map(|s| &s.plant) {
+                Some(SimPlant::Motor(m)) => Some(m.params().inertia_kg_m2),
+                _ => None,
+            };
+            if let Some(j) = j_true {
+                c.margin("velocity PI Kp on J", fb[0], j);
+            }
+            if let Some(CompensatorSpec::Observer(o)) = &cfg.controller.compensator {
+                // The observer's largest velocity-error gain (Gamma bound + J_n k2 of the
+                // robust term) adds to the PI's Kp on the same velocity error.
+                if let Some(j) = j_true {
+                    c.margin("PI Kp + observer velocity gain (bounds) on J", gains[0], j);
+                }
+                if let Some(jn) = o.nominal_inertia_kg_m2 {
+                    c.margin("the same on the observer's nominal J_n", gains[0], jn);
+                }
+            }
+            let kt = card.torque_constant_nm_per_v[0];
+            c.d.lines.push(format!(
+                "torque: DAC span +-{:.4} N m, resolution {:.3e} N m per code; supervisor limit {} N m",
+                card.dac_range_v * kt,
+                lsb_v * kt,
+                limits.torque_limit_nm[0]
+            ));
+            c.d.lines.push(format!(
+                "encoder: {:.3e} rad per count; velocity quantum at this rate {:.4} rad/s",
+                plan.rad_per_count[0],
+                plan.rad_per_count[0] / c.d.period_s
+            ));
+        }
+        ExperimentKind::Arm => {
+            let Some(a) = nominal else { return };
+            let t_end = reference.motion_end_s();
+            if t_end > cfg.scenario.duration_s {
+                c.d.warnings.push(format!(
+                    "the circle needs {t_end:.3} s but the run lasts {} s: it will be cut short",
+                    cfg.scenario.duration_s
+                ));
+            }
+            // effective inertia seen by joint j alone, 1 / (M^-1)_jj, over the path
+            let (mut jeff_min, mut jeff_max) = ([f64::INFINITY; 2], [0.0f64; 2]);
+            let mut r = servolab_loop::reference::RefSample::default();
+            let mut probe: Box<dyn Reference> = match (cfg.reference.clone(), circle) {
+                (ReferenceSection::Circle(p), Some(_)) => Box::new(CircleTrajectory::new(*a, &p)),
+                _ => return,
+            };
+            let n = 720;
+            for k in 0..=n {
+                let t = t_end * k as f64 / n as f64;
+                if probe.sample(t, &mut r).is_ok() {
+                    let q = [r.setpoint.pos_rad[0], r.setpoint.pos_rad[1]];
+                    let m = a.mass_matrix(q);
+                    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+                    let je = [det / m[1][1], det / m[0][0]];
+                    for j in 0..2 {
+                        jeff_min[j] = jeff_min[j].min(je[j]);
+                        jeff_max[j] = jeff_max[j].max(je[j]);
+                    }
+                }
+            }
+            let _ = probe.sample(0.0, &mut r);
+            let inertia = build::tuning_inertia(a, [r.setpoint.pos_rad[0], r.setpoint.pos_rad[1]]);
+            c.d.lines.push(format!(
+                "joint inertia (incl. N^2 J_rotor): tuning M_jj = [{:.4e}, {:.4e}] kg m^2, effective 1/(M^-1)_jj over the circle [{:.4e}..{:.4e}], [{:.4e}..{:.4e}]",
+                inertia[0], inertia[1], jeff_min[0], jeff_max[0], jeff_min[1], jeff_max[1]
+            ));
+            let reach = a.links[0].length_m + a.links[1].length_m;
+            let gear_min = a.drives[0].gear_ratio.min(a.drives[1].gear_ratio);
+            c.d.lines.push(format!(
+                "encoder: {} counts per joint rev on joint 1, <= {:.2} um at the tool per count",
+                f64::from(card.counts_per_rev) * a.drives[0].gear_ratio,
+                1e6 * std::f64::consts::TAU / (f64::from(card.counts_per_rev) * gear_min) * reach
+            ));
+            c.d.lines
+                .push("sampled-loop margins (g T / J < 2 for stability):".into());
+            for j in 0..2 {
+                c.margin(
+                    &format!("joint {j} velocity loop kp_vel = {:.3} N m s/rad", fb[j]),
+                    fb[j],
+                    jeff_min[j],
+                );
+                if controller
+                    .compensator()
+                    .is_some_and(|k| k.label() == "proposed")
+                {
+                    c.margin(
+                        &format!(
+                            "joint {j} kp_vel + observer velocity gain (Gamma_d bound + robust term)"
+                        ),
+                        gains[j],
+                        jeff_min[j],
+                    );
+                }
+                let n = a.drives[j].gear_ratio;
+                let kt = card.torque_constant_nm_per_v[j];
+                c.d.lines.push(format!(
+                    "joint {j} torque: DAC span +-{:.3} N m at the joint, {:.3e} N m per code; supervisor limit {} N m",
+                    card.dac_range_v * kt * n,
+                    lsb_v * kt * n,
+                    limits.torque_limit_nm[j]
+                ));
+            }
+        }
     }
 }

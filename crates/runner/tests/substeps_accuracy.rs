@@ -10,7 +10,7 @@
 //! table behind the choice (1 to 64 sub-steps) is in docs/performance.md.
 
 use servolab::bundled;
-use servolab::config::Config;
+use servolab::config::{Config, ReferenceSection, RigSection, SimPlantSection};
 use servolab::metrics::ContourMetrics;
 use servolab::run::{RunOptions, run};
 
@@ -21,7 +21,10 @@ struct Metrics {
 
 fn run_with_substeps(cfg: &Config, name: &str, substeps: u32) -> Metrics {
     let mut cfg = cfg.clone();
-    cfg.circle.as_mut().unwrap().arm.substeps = substeps;
+    match &mut cfg.card.sim.as_mut().unwrap().plant {
+        SimPlantSection::Arm { substeps: s, .. } => *s = substeps,
+        SimPlantSection::Motor { .. } => panic!("a circle config"),
+    }
     let opts = RunOptions {
         backend: None,
         out_dir: std::env::temp_dir().join("servolab-substeps-unused"),
@@ -45,11 +48,15 @@ fn run_with_substeps(cfg: &Config, name: &str, substeps: u32) -> Metrics {
 /// um: the step by which a single count flip moves the measured contour error (the
 /// elbow's count, on the shorter link, moves it less).
 fn tool_resolution_um(cfg: &Config) -> f64 {
-    let ci = cfg.circle.as_ref().unwrap();
+    let (RigSection::Arm { gear_ratio, .. }, ReferenceSection::Circle(path)) =
+        (&cfg.rig, &cfg.reference)
+    else {
+        panic!("a circle config")
+    };
     let cpr = f64::from(cfg.card.counts_per_rev);
-    let count_rad = std::f64::consts::TAU / (cpr * ci.arm.gear_ratio[0]);
-    let c = ci.path.centre_m;
-    let reach_m = (c[0] * c[0] + c[1] * c[1]).sqrt() + ci.path.radius_m;
+    let count_rad = std::f64::consts::TAU / (cpr * gear_ratio[0]);
+    let c = path.centre_m;
+    let reach_m = (c[0] * c[0] + c[1] * c[1]).sqrt() + path.radius_m;
     count_rad * reach_m * 1e6
 }
 
@@ -71,7 +78,9 @@ fn doubling_the_substeps_changes_the_contour_metrics_by_under_one_percent() {
     let mut failures = Vec::new();
     for name in circles {
         let cfg = bundled::load(name).unwrap().unwrap();
-        let s = cfg.circle.as_ref().unwrap().arm.substeps;
+        let SimPlantSection::Arm { substeps: s, .. } = cfg.card.sim.as_ref().unwrap().plant else {
+            panic!("a circle config")
+        };
         let base = run_with_substeps(&cfg, name, s);
         let fine = run_with_substeps(&cfg, name, 2 * s);
         let res_um = tool_resolution_um(&cfg);

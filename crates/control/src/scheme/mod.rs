@@ -14,11 +14,11 @@
 //! and maps their errors onto the spec's field names ([`SpecError`]).
 //!
 //! The parts are found in two registries, [`FeedbackSpec`] and [`CompensatorSpec`], each
-//! generated from one list (`feedback_registry!`, `compensator_registry!` below). Adding
-//! a compensator is one new file here (its spec, implementing [`BuildCompensator`], and
-//! its adapter, implementing [`Compensator`]) and one line in that list; nothing else
-//! changes. In a config file a part is a table with a `kind` key naming its registry
-//! entry.
+//! generated from one list (the `registry!` invocations below). Adding a compensator
+//! is one new file here (its spec, implementing [`BuildCompensator`], and its adapter,
+//! implementing [`Compensator`]) and one line in that list; nothing else changes. In a
+//! config file a part is a table named after its registry entry, e.g.
+//! `[controller.compensator.observer]`.
 
 mod cascade;
 mod dob;
@@ -250,27 +250,34 @@ pub trait BuildCompensator {
     fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Compensator>, SpecError>;
 }
 
-/// Generates a registry: a `kind`-tagged enum over the specs, its `build` dispatch, and
+/// Generates a registry: an enum over the specs (externally tagged: the part's table is
+/// named after its entry, so a config error inside it keeps its full path and line), its `build` dispatch, and
 /// the list of names. One line per part.
 macro_rules! registry {
     (
         $(#[$meta:meta])*
         $enum:ident: $build_trait:ident -> $part:ident, $names:ident {
-            $( $(#[$vmeta:meta])* $variant:ident = $name:literal => $spec:ty, )*
+            $( $(#[$vmeta:meta])* $variant:ident = $name:literal / $label:literal => $spec:ty, )*
         }
     ) => {
         $(#[$meta])*
         #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
         #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-        #[serde(tag = "kind")]
+        #[serde(deny_unknown_fields)]
         pub enum $enum {
             $( $(#[$vmeta])* #[serde(rename = $name)] $variant($spec), )*
         }
 
         impl $enum {
-            /// The registry name of this part (its `kind`).
+            /// The registry name of this part (the name of its table).
             pub fn kind(&self) -> &'static str {
                 match self { $( Self::$variant(_) => $name, )* }
+            }
+
+            /// The part's short name in scheme labels (`pi`, `dob`, `proposed`, ...): the
+            /// same as the built part's `label()`.
+            pub fn label(&self) -> &'static str {
+                match self { $( Self::$variant(_) => $label, )* }
             }
 
             /// Build the part for `ctx`.
@@ -288,9 +295,9 @@ registry! {
     /// The feedback part of a scheme (its `kind` picks the law).
     FeedbackSpec: BuildFeedback -> FeedbackLaw, FEEDBACK_KINDS {
         /// Velocity PI on a filtered encoder-difference velocity (the motor's loop).
-        VelocityPi = "velocity_pi" => VelocityPiSpec,
+        VelocityPi = "velocity_pi" / "pi" => VelocityPiSpec,
         /// The industrial position/velocity cascade per joint.
-        Cascade = "cascade" => CascadeSpec,
+        Cascade = "cascade" / "pi" => CascadeSpec,
     }
 }
 
@@ -298,11 +305,11 @@ registry! {
     /// The disturbance compensator of a scheme (its `kind` picks it).
     CompensatorSpec: BuildCompensator -> Compensator, COMPENSATOR_KINDS {
         /// The conventional disturbance observer (Q-filtered inverse nominal model).
-        Dob = "dob" => DobSpec,
+        Dob = "dob" / "dob" => DobSpec,
         /// A linear extended-state observer per axis.
-        Eso = "eso" => EsoSpec,
+        Eso = "eso" / "eso" => EsoSpec,
         /// The paper's adaptive open-loop observer with projection and backstepping.
-        Observer = "observer" => ObserverSpec,
+        Observer = "observer" / "proposed" => ObserverSpec,
     }
 }
 
@@ -311,25 +318,47 @@ registry! {
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct SchemeSpec {
-    /// The feedback law (`kind = "velocity_pi"` or `"cascade"`).
+    /// The feedback law (`velocity_pi` or `cascade`).
     pub feedback: FeedbackSpec,
     /// LuGre friction feed-forward with identified parameters. Optional.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub friction: Option<FrictionSpec>,
-    /// The disturbance compensator (`kind = "dob"`, `"eso"` or `"observer"`). Optional.
+    /// The disturbance compensator (`dob`, `eso` or `observer`). Optional.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub compensator: Option<CompensatorSpec>,
 }
 
+/// A scheme's name from its parts' labels: `pi`, `pi+friction`, `pi+friction+proposed`.
+fn join_label(feedback: &str, friction: bool, compensator: Option<&str>) -> String {
+    let mut label = feedback.to_string();
+    if friction {
+        label.push_str("+friction");
+    }
+    if let Some(c) = compensator {
+        label.push('+');
+        label.push_str(c);
+    }
+    label
+}
+
 impl SchemeSpec {
-    /// Build every part; collects the errors of all parts (paths start with `feedback`,
-    /// `friction` or `compensator`).
+    /// The name of the scheme this spec builds (what [`Scheme::label`] returns).
+    pub fn label(&self) -> String {
+        join_label(
+            self.feedback.label(),
+            self.friction.is_some(),
+            self.compensator.as_ref().map(|c| c.label()),
+        )
+    }
+
+    /// Build every part; collects the errors of all parts (paths as in a config file:
+    /// `feedback.<kind>.<field>`, `friction.<field>`, `compensator.<kind>.<field>`).
     pub fn build(&self, ctx: &BuildContext) -> Result<Scheme, Vec<SpecError>> {
         let mut errors = Vec::new();
         let feedback = self
             .feedback
             .build(ctx)
-            .map_err(|e| errors.push(e.within("feedback")))
+            .map_err(|e| errors.push(e.within(&format!("feedback.{}", self.feedback.kind()))))
             .ok();
         let friction = match &self.friction {
             Some(f) => f
@@ -343,7 +372,7 @@ impl SchemeSpec {
             Some(c) => c
                 .build(ctx)
                 .map(Some)
-                .map_err(|e| errors.push(e.within("compensator")))
+                .map_err(|e| errors.push(e.within(&format!("compensator.{}", c.kind()))))
                 .unwrap_or(None),
             None => None,
         };
@@ -374,14 +403,11 @@ impl Scheme {
         friction: Option<FrictionFeedForward>,
         compensator: Option<Box<dyn Compensator>>,
     ) -> Self {
-        let mut label = feedback.label().to_string();
-        if friction.is_some() {
-            label.push_str("+friction");
-        }
-        if let Some(c) = &compensator {
-            label.push('+');
-            label.push_str(c.label());
-        }
+        let label = join_label(
+            feedback.label(),
+            friction.is_some(),
+            compensator.as_ref().map(|c| c.label()),
+        );
         Scheme {
             axes: axes.min(AXES),
             label,

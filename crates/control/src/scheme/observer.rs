@@ -80,6 +80,17 @@ impl ObserverSpec {
                         ),
                     ));
                 }
+                // A configured box lies in Gamma >= 0: the compensation opposes the
+                // estimated disturbance, and a negative gain would turn it around (the
+                // laws themselves accept any box, for studies of the law alone).
+                if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| **x < 0.0) {
+                    return Err(SpecError::new(
+                        format!("{name}[{a}][{i}]"),
+                        format!(
+                            "must be >= 0 (a negative gain turns the compensation around), got {x}"
+                        ),
+                    ));
+                }
                 out[k][a][..n].copy_from_slice(v);
             }
         }

@@ -2,10 +2,12 @@
 
 use std::fmt::Write as _;
 
-use crate::config::{
-    CircleExperiment, Config, DisturbanceSection, FrictionModeSection, MotorExperiment,
-    QOrderSection,
-};
+use servolab_control::dob::QOrder;
+use servolab_control::friction::FrictionCompMode;
+
+use crate::config::{Config, DisturbanceSection};
+
+use super::scenarios::{CircleView, MotorView};
 
 use super::Ctx;
 use super::report::{
@@ -27,20 +29,20 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
                 what: &str,
                 key: &str,
                 paper: &str,
-                f: &dyn Fn(&Config, &MotorExperiment) -> String| {
+                f: &dyn Fn(&Config, &MotorView) -> String| {
         let _ = writeln!(s, "| {what} | {} | `{key}` | {paper} |", motor_values(c, f));
     };
     mrow(
         s,
         "velocity set-point (rad/s)",
-        "motor.velocity_setpoint_rad_s",
+        "reference.velocity_setpoint.velocity_rad_s",
         "not given",
         &|_, m| format!("{}", m.velocity_setpoint_rad_s),
     );
     mrow(
         s,
         "set-point ramp from rest (s)",
-        "motor.setpoint_ramp_s",
+        "reference.velocity_setpoint.ramp_s",
         "not given",
         &|_, m| format!("{}", m.setpoint_ramp_s),
     );
@@ -96,43 +98,45 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     mrow(
         s,
         "velocity filter (Hz)",
-        "motor.pi.velocity_filter_hz",
+        "controller.feedback.velocity_pi.velocity_filter_hz",
         "not given (ideal velocity)",
         &|_, m| format!("{}", m.pi.velocity_filter_hz),
     );
     mrow(
         s,
         "DOB Q-filter order",
-        "motor.dob.order",
+        "controller.compensator.dob.order",
         "not given (bandwidth 100 Hz given)",
         &|_, m| {
-            m.dob.as_ref().map_or("–".into(), |d| match d.order {
-                QOrderSection::First => format!("first, {} Hz", d.bandwidth_hz),
-                QOrderSection::Second => format!("second, {} Hz", d.bandwidth_hz),
+            m.dob.map_or("–".into(), |d| match d.order {
+                QOrder::First => format!("first, {} Hz", d.bandwidth_hz),
+                QOrder::Second => format!("second, {} Hz", d.bandwidth_hz),
             })
         },
     );
     mrow(
         s,
         "DOB nominal viscous friction",
-        "motor.dob.nominal_viscous_nm_s_per_rad",
+        "controller.compensator.dob.nominal_viscous_nm_s_per_rad",
         "not given",
         &|_, m| {
-            m.dob.as_ref().map_or("–".into(), |d| {
-                format!("{}", d.nominal_viscous_nm_s_per_rad)
-            })
+            m.dob
+                .map_or("–".into(), |d| fmt_list(&d.nominal_viscous_nm_s_per_rad))
         },
     );
     mrow(
         s,
         "ESO bandwidth (Hz), nominal J",
-        "motor.eso.*",
+        "controller.compensator.eso.*",
         "beyond the paper",
         &|_, m| {
-            m.eso.as_ref().map_or("–".into(), |e| {
+            m.eso.map_or("–".into(), |e| {
                 format!(
                     "{} Hz, {} kg m²",
-                    e.observer_bandwidth_hz, e.nominal_inertia_kg_m2
+                    e.observer_bandwidth_hz,
+                    e.nominal_inertia_kg_m2
+                        .as_deref()
+                        .map_or("(rig)".into(), fmt_list)
                 )
             })
         },
@@ -140,26 +144,26 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     mrow(
         s,
         "observer: initial gains",
-        "motor.observer.gamma_init",
+        "controller.compensator.observer.gamma_init",
         "not given",
         &|_, m| {
             m.observer
-                .as_ref()
-                .map_or("–".into(), |o| fmt_list(&o.gamma_init))
+                .map_or("–".into(), |o| fmt_list(&o.gamma_init[0]))
         },
     );
     mrow(
         s,
         "observer: gain type, adaptation sign, output",
-        "motor.observer.{gamma_type, adaptation_sign, output}",
+        "controller.compensator.observer.{law.gamma_type, law.adaptation_sign, output}",
         "PI; printed sign −η (a slip, see seed notes); output ambiguous",
         &|_, m| {
-            m.observer.as_ref().map_or("–".into(), |o| {
+            m.observer.map_or("–".into(), |o| {
                 format!(
                     "{}, {:?}, {:?}",
-                    gamma_type(o.gamma_type),
-                    o.adaptation_sign,
+                    gamma_type(o.law.gamma_type),
+                    o.law.adaptation_sign,
                     o.output
+                        .unwrap_or(servolab_control::observer::MotorOutput::Velocity)
                 )
                 .to_lowercase()
             })
@@ -168,9 +172,9 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     mrow(
         s,
         "plant integration",
-        "motor.plant.substeps",
+        "card.sim.plant.motor.substeps",
         "–",
-        &|_, m| format!("RK4, {} substep(s) per tick", m.plant.substeps),
+        &|_, m| format!("RK4, {} substep(s) per tick", m.plant_substeps),
     );
 
     let _ = writeln!(s, "\n### Circle (`configs/circle-*.toml`)\n");
@@ -179,7 +183,7 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
                 what: &str,
                 key: &str,
                 paper: &str,
-                f: &dyn Fn(&Config, &CircleExperiment) -> String| {
+                f: &dyn Fn(&Config, &CircleView) -> String| {
         let _ = writeln!(
             s,
             "| {what} | {} | `{key}` | {paper} |",
@@ -189,42 +193,42 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     crow(
         s,
         "circle centre (m)",
-        "circle.path.centre_m",
+        "reference.circle.centre_m",
         "not given",
         &|_, ci| fmt_list(&ci.path.centre_m),
     );
     crow(
         s,
         "circle radius (m)",
-        "circle.path.radius_m",
+        "reference.circle.radius_m",
         "not given",
         &|_, ci| format!("{}", ci.path.radius_m),
     );
     crow(
         s,
         "period per revolution (s)",
-        "circle.path.period_s",
+        "reference.circle.period_s",
         "not given",
         &|_, ci| format!("{}", ci.path.period_s),
     );
     crow(
         s,
         "revolutions at full speed",
-        "circle.path.revolutions",
+        "reference.circle.revolutions",
         "not given",
         &|_, ci| format!("{}", ci.path.revolutions),
     );
     crow(
         s,
         "speed ramps from and to rest (s)",
-        "circle.path.ramp_s",
+        "reference.circle.ramp_s",
         "not given",
         &|_, ci| format!("{}", ci.path.ramp_s),
     );
     crow(
         s,
         "start angle (rad), elbow",
-        "circle.path.{start_angle_rad, elbow}",
+        "reference.circle.{start_angle_rad, elbow}",
         "not given",
         &|_, ci| {
             format!(
@@ -266,52 +270,50 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     crow(
         s,
         "transmission ratio N",
-        "circle.arm.gear_ratio",
+        "rig.arm.gear_ratio",
         "not given (a sampled loop at 1 kHz needs one)",
-        &|_, ci| fmt_list(&ci.arm.gear_ratio),
+        &|_, ci| fmt_list(ci.gear_ratio),
     );
     crow(
         s,
         "rotor inertias (kg m²)",
-        "circle.arm.rotor_inertia_kg_m2",
+        "rig.arm.rotor_inertia_kg_m2",
         "not given (motor models named)",
-        &|_, ci| fmt_list(&ci.arm.rotor_inertia_kg_m2),
+        &|_, ci| fmt_list(ci.rotor_inertia_kg_m2),
     );
     crow(
         s,
         "where the friction acts",
-        "circle.arm.friction",
+        "card.sim.plant.arm.friction",
         "Table 2, drive side",
         &|_, _| "motor shaft, reflected through N".into(),
     );
     crow(
         s,
         "true friction vs identified (Table 2)",
-        "circle.arm.friction vs circle.friction_comp.identified",
+        "card.sim.plant.arm.friction vs controller.friction.identified",
         "not given (rig)",
-        &|_, ci| match &ci.friction_comp {
-            Some(fc) => lugre_mismatch(&ci.arm.friction, &fc.identified),
+        &|_, ci| match ci.friction_comp {
+            Some(fc) => lugre_mismatch(ci.friction, &fc.identified),
             None => "(no compensation in this scheme)".into(),
         },
     );
     crow(
         s,
         "friction compensation drive",
-        "circle.friction_comp.mode",
+        "controller.friction.mode",
         "not given",
         &|_, ci| {
-            ci.friction_comp
-                .as_ref()
-                .map_or("(none)".into(), |f| match f.mode {
-                    FrictionModeSection::FeedForward => "feed-forward (desired velocity)".into(),
-                    FrictionModeSection::Observer => "observer (measured velocity)".into(),
-                })
+            ci.friction_comp.map_or("(none)".into(), |f| match f.mode {
+                FrictionCompMode::FeedForward => "feed-forward (desired velocity)".into(),
+                FrictionCompMode::Observer => "observer (measured velocity)".into(),
+            })
         },
     );
     crow(
         s,
         "\"PI\": cascade position / velocity bandwidth (Hz)",
-        "circle.cascade.{position_bandwidth_hz, velocity_bandwidth_hz}",
+        "controller.feedback.cascade.{position_bandwidth_hz, velocity_bandwidth_hz}",
         "PI gains not given",
         &|_, ci| {
             format!(
@@ -324,21 +326,21 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     crow(
         s,
         "position-loop integral gain (1/s²)",
-        "circle.cascade.ki_pos_per_s2",
+        "controller.feedback.cascade.ki_pos_per_s2",
         "not given",
         &|_, ci| fmt_list(&ci.cascade.ki_pos_per_s2),
     );
     crow(
         s,
         "velocity filter (Hz)",
-        "circle.cascade.velocity_filter_hz",
+        "controller.feedback.cascade.velocity_filter_hz",
         "not given",
         &|_, ci| format!("{}", ci.cascade.velocity_filter_hz),
     );
     crow(
         s,
         "external disturbance",
-        "circle.disturbance",
+        "card.sim.plant.arm.disturbance",
         "none mentioned",
         &|_, ci| {
             if ci
@@ -369,10 +371,10 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     crow(
         s,
         "observer: initial gains",
-        "circle.observer.gamma_init",
+        "controller.compensator.observer.gamma_init",
         "not given",
         &|_, ci| {
-            ci.observer.as_ref().map_or("(none)".into(), |o| {
+            ci.observer.map_or("(none)".into(), |o| {
                 format!(
                     "{} / {}",
                     fmt_list(&o.gamma_init[0]),
@@ -384,20 +386,19 @@ pub(super) fn assumptions(s: &mut String, c: &Ctx) {
     crow(
         s,
         "ESO bandwidth (Hz)",
-        "circle.eso.observer_bandwidth_hz",
+        "controller.compensator.eso.observer_bandwidth_hz",
         "beyond the paper",
         &|_, ci| {
             ci.eso
-                .as_ref()
                 .map_or("(none)".into(), |e| format!("{}", e.observer_bandwidth_hz))
         },
     );
     crow(
         s,
         "arm integration",
-        "circle.arm.substeps",
+        "card.sim.plant.arm.substeps",
         "–",
-        &|_, ci| format!("RK4, {} substeps per tick", ci.arm.substeps),
+        &|_, ci| format!("RK4, {} substeps per tick", ci.substeps),
     );
     let _ = writeln!(s, "\nOne encoder count is {}.\n", tool_count_text(c));
 }

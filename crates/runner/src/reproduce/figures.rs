@@ -2,8 +2,6 @@
 
 use crate::plot::{self, PlotSpec, Series};
 
-use crate::config::{CircleScheme, MotorScheme};
-
 use super::jobs::Done;
 use super::json::SweepPoint;
 use super::scenarios::{Scenario, motor_cases, sine_hz};
@@ -83,10 +81,10 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
             .zip(c.outs)
             .filter(|(s, _)| {
                 s.motor()
-                    .and_then(|m| sine_hz(&m.disturbance))
+                    .and_then(|m| sine_hz(m.disturbance))
                     .is_some_and(|f| (f - hz).abs() < 1e-9)
             })
-            .map(|(s, d)| (pretty_scheme(s.scheme()), d))
+            .map(|(s, d)| (pretty_scheme(&s.scheme()), d))
             .collect();
         if runs.is_empty() {
             continue;
@@ -141,14 +139,11 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
         .scenarios
         .iter()
         .zip(c.outs)
-        .filter(|(s, _)| {
-            s.motor()
-                .is_some_and(|m| m.scheme == MotorScheme::PiProposed)
-        })
+        .filter(|(s, _)| s.motor().is_some_and(|m| m.scheme == "pi+proposed"))
         .map(|(s, d)| {
             let hz = s
                 .motor()
-                .and_then(|m| sine_hz(&m.disturbance))
+                .and_then(|m| sine_hz(m.disturbance))
                 .unwrap_or(f64::NAN);
             (format!("Γp ({hz} Hz)"), format!("Γi ({hz} Hz)"), d)
         })
@@ -194,7 +189,7 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
         let (centre, r) = (ci.path.centre_m, ci.path.radius_m);
         let labels: Vec<String> = circle
             .iter()
-            .map(|(s, _)| pretty_scheme(s.scheme()))
+            .map(|(s, _)| pretty_scheme(&s.scheme()))
             .collect();
         let max_dev = |sel: &dyn Fn(&Scenario) -> bool| {
             circle
@@ -206,7 +201,7 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
                 .fold(0.0, f64::max)
         };
         let all = |_: &Scenario| true;
-        let comp = |s: &Scenario| s.circle().is_some_and(|c| c.scheme.uses_friction_comp());
+        let comp = |s: &Scenario| s.circle().is_some_and(|c| c.uses_friction_comp());
         for (k_slot, sel, name, title) in [
             (
                 0usize,
@@ -292,7 +287,7 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
         }
         if let Some((_, d)) = circle.iter().find(|(s, _)| {
             s.circle()
-                .is_some_and(|c| c.scheme == CircleScheme::PiFrictionProposed)
+                .is_some_and(|c| c.scheme == "pi+friction+proposed")
         }) {
             let names = ["Γp1", "Γi1", "Γd1", "Γp2", "Γi2", "Γd2"];
             let series: Vec<Series> = names

@@ -262,7 +262,7 @@ pub fn reproduce(
         .iter()
         .filter(|s| {
             s.motor()
-                .and_then(|m| sine_hz(&m.disturbance))
+                .and_then(|m| sine_hz(m.disturbance))
                 .is_some_and(|f| (f - ENCODER_STUDY_HZ).abs() < 1e-9)
         })
         .collect();
@@ -295,14 +295,14 @@ pub fn reproduce(
     for scheme in MOTOR_SCHEMES {
         let Some(base) = scenarios.iter().find(|s| {
             s.motor()
-                .is_some_and(|m| m.scheme.as_str() == scheme && sine_hz(&m.disturbance).is_some())
+                .is_some_and(|m| m.scheme == scheme && sine_hz(m.disturbance).is_some())
         }) else {
             continue;
         };
         for &f in &freqs {
             let mut cfg = base.cfg.clone();
-            if let Some(m) = cfg.motor.as_mut()
-                && let DisturbanceSection::Sine { frequency_hz, .. } = &mut m.disturbance
+            if let Some(DisturbanceSection::Sine { frequency_hz, .. }) =
+                scenarios::motor_disturbance_mut(&mut cfg)
             {
                 *frequency_hz = f;
             }
@@ -361,7 +361,7 @@ pub fn reproduce(
             scenario: s.name.clone(),
             experiment: d.summary.experiment.clone(),
             scheme: s.scheme().to_string(),
-            disturbance_hz: s.motor().and_then(|m| sine_hz(&m.disturbance)),
+            disturbance_hz: s.motor().and_then(|m| sine_hz(m.disturbance)),
             status: d.summary.status.clone(),
             dir: s.name.clone(),
             config: s.label.clone(),

@@ -2,9 +2,10 @@
 
 use std::fmt::Write as _;
 
-use crate::config::{
-    CircleExperiment, Config, DisturbanceSection, GammaTypeSection, LuGreSection, MotorExperiment,
-};
+use servolab_control::observer::GammaType;
+use servolab_plant::{LuGreParams, Stribeck};
+
+use crate::config::{Config, DisturbanceSection};
 use crate::metrics::ContourMetrics;
 
 use super::assumptions::assumptions;
@@ -14,7 +15,7 @@ use super::discussion::{
 };
 use super::figures::{Figures, pretty_scheme};
 use super::json::{EncoderPoint, ResultEntry};
-use super::scenarios::{motor_cases, scheme_rank};
+use super::scenarios::{CircleView, MotorView, motor_cases, scheme_rank};
 use super::studies::{
     ENCODER_COUNTS, ENCODER_STUDY_HZ, SWEEP_MAX_HZ, SWEEP_MIN_HZ, SWEEP_POINTS, percent_change,
 };
@@ -57,8 +58,19 @@ pub(super) fn fmt_list(v: &[f64]) -> String {
     format!("[{}]", parts.join(", "))
 }
 
-/// The value common to all scenarios, or each scenario's own value when they differ.
+/// Values that mean "this scenario has no such part" (a scheme without a DOB has no
+/// DOB order): left out of [`common`] when another scenario has the part.
+const ABSENT: [&str; 3] = ["–", "(none)", "(no compensation in this scheme)"];
+
+/// The value common to all scenarios that have the part, or each one's own value when
+/// they differ.
 pub(super) fn common(values: Vec<(String, String)>) -> String {
+    let present: Vec<(String, String)> = values
+        .iter()
+        .filter(|(_, v)| !ABSENT.contains(&v.as_str()))
+        .cloned()
+        .collect();
+    let values = if present.is_empty() { values } else { present };
     let Some((_, first)) = values.first() else {
         return "(no scenario)".into();
     };
@@ -70,33 +82,41 @@ pub(super) fn common(values: Vec<(String, String)>) -> String {
     }
 }
 
-pub(super) fn motor_values(c: &Ctx, f: impl Fn(&Config, &MotorExperiment) -> String) -> String {
+pub(super) fn motor_values(c: &Ctx, f: impl Fn(&Config, &MotorView) -> String) -> String {
     common(
         c.scenarios
             .iter()
-            .filter_map(|s| s.motor().map(|m| (s.name.clone(), f(&s.cfg, m))))
+            .filter_map(|s| s.motor().map(|m| (s.name.clone(), f(&s.cfg, &m))))
             .collect(),
     )
 }
 
-pub(super) fn circle_values(c: &Ctx, f: impl Fn(&Config, &CircleExperiment) -> String) -> String {
+pub(super) fn circle_values(c: &Ctx, f: impl Fn(&Config, &CircleView) -> String) -> String {
     common(
         c.scenarios
             .iter()
-            .filter_map(|s| s.circle().map(|ci| (s.name.clone(), f(&s.cfg, ci))))
+            .filter_map(|s| s.circle().map(|ci| (s.name.clone(), f(&s.cfg, &ci))))
             .collect(),
     )
 }
 
-pub(super) fn lugre_mismatch(truth: &[LuGreSection; 2], ident: &[LuGreSection; 2]) -> String {
-    type Get = fn(&LuGreSection) -> f64;
+/// The Stribeck shape of the paper's form, `alpha` (NaN for another form).
+fn alpha(l: &LuGreParams) -> f64 {
+    match l.stribeck {
+        Stribeck::Exponential { alpha_s_per_rad } => alpha_s_per_rad,
+        _ => f64::NAN,
+    }
+}
+
+pub(super) fn lugre_mismatch(truth: &[LuGreParams], ident: &[LuGreParams]) -> String {
+    type Get = fn(&LuGreParams) -> f64;
     let params: [(&str, Get); 6] = [
         ("Fc", |l| l.coulomb_nm),
         ("Fs", |l| l.stiction_nm),
         ("σ2", |l| l.sigma2_nm_s_per_rad),
         ("σ0", |l| l.sigma0_nm_per_rad),
         ("σ1", |l| l.sigma1_nm_s_per_rad),
-        ("α", |l| l.stribeck_alpha_s_per_rad),
+        ("α", alpha),
     ];
     let mut changed = Vec::new();
     let mut same = Vec::new();
@@ -123,11 +143,11 @@ pub(super) fn lugre_mismatch(truth: &[LuGreSection; 2], ident: &[LuGreSection; 2
     s
 }
 
-pub(super) fn gamma_type(g: GammaTypeSection) -> &'static str {
+pub(super) fn gamma_type(g: GammaType) -> &'static str {
     match g {
-        GammaTypeSection::P => "P",
-        GammaTypeSection::Pi => "PI",
-        GammaTypeSection::Pid => "PID",
+        GammaType::P => "P",
+        GammaType::Pi => "PI",
+        GammaType::Pid => "PID",
     }
 }
 
@@ -191,8 +211,8 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         .iter()
         .find_map(|s| s.motor().map(|m| (&s.cfg, m)));
     let _ = writeln!(s, "## 1. Motor velocity control (paper Sec. 4.1, Fig. 3)\n");
-    if let Some((cfg, m)) = motor_cfg {
-        let amp = match m.disturbance {
+    if let Some((cfg, m)) = &motor_cfg {
+        let amp = match *m.disturbance {
             DisturbanceSection::Sine { amplitude_nm, .. } => amplitude_nm,
             _ => f64::NAN,
         };
@@ -203,8 +223,8 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
              (see assumptions). Metrics over t = {}..{} s (after the start-up transient): velocity error \
              w_ref − w from the **true** velocity (what the paper's MATLAB model shows) and from the controller's \
              **encoder** estimate.\n",
-            m.plant.inertia_kg_m2,
-            m.plant.viscous_nm_s_per_rad,
+            m.plant_inertia_kg_m2,
+            m.plant_viscous_nm_s_per_rad,
             m.pi.kp_nm_s_per_rad,
             m.pi.ki_nm_per_rad,
             amp,
@@ -312,9 +332,13 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
                 .iter()
                 .find(|s| s.name == r.scenario)
                 .and_then(|s| s.motor())
-                .and_then(|m| m.observer.as_ref());
-            let b =
-                |k: usize| obs.map(|o| (o.gamma_min.get(k).copied(), o.gamma_max.get(k).copied()));
+                .and_then(|m| m.observer.cloned());
+            let b = |k: usize| {
+                obs.as_ref().map(|o| {
+                    let at = |g: &[Vec<f64>]| g.first().and_then(|v| v.get(k)).copied();
+                    (at(&o.gamma_min), at(&o.gamma_max))
+                })
+            };
             let _ = writeln!(
                 s,
                 "- {}: final Γp = {}, Γi = {}",
@@ -335,7 +359,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         .scenarios
         .iter()
         .find_map(|s| s.circle().map(|ci| (&s.cfg, ci)));
-    if let Some((cfg, ci)) = circ {
+    if let Some((cfg, ci)) = &circ {
         let p = &ci.path;
         let _ = writeln!(
             s,
@@ -467,7 +491,8 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
             "The radial deviation from the circle is magnified x{} (true state): micrometres on a {} mm \
             radius are invisible at any honest scale. The same with the friction-compensated schemes only, magnified x{}:\n",
             figs.path_k[0],
-            circ.map_or(f64::NAN, |(_, ci)| ci.path.radius_m * 1e3),
+            circ.as_ref()
+                .map_or(f64::NAN, |(_, ci)| ci.path.radius_m * 1e3),
             figs.path_k[1]
         );
     }
@@ -502,7 +527,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
             .iter()
             .find(|s| s.name == r.scenario)
             .and_then(|s| s.circle())
-            .and_then(|ci| ci.observer.as_ref());
+            .and_then(|ci| ci.observer);
         for (j, a) in g.iter().enumerate() {
             let b = |k: usize| {
                 obs.map(|o| {
@@ -529,8 +554,8 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
     // ---- beyond ----
     let _ = writeln!(s, "## 3. Beyond the paper\n");
     let _ = writeln!(s, "### 3.1 Disturbance-frequency sweep (motor)\n");
-    if let Some((cfg, m)) = motor_cfg {
-        let amp = match m.disturbance {
+    if let Some((cfg, m)) = &motor_cfg {
+        let amp = match *m.disturbance {
             DisturbanceSection::Sine { amplitude_nm, .. } => amplitude_nm,
             _ => f64::NAN,
         };
@@ -598,7 +623,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         s,
         "### 3.2 Encoder resolution (motor, {ENCODER_STUDY_HZ} Hz case)\n"
     );
-    if let Some((cfg, m)) = motor_cfg {
+    if let Some((cfg, m)) = &motor_cfg {
         let _ = writeln!(
             s,
             "The bundled motor scenarios give the controller a {}-count encoder so that sensing is near-ideal, as in \
@@ -693,7 +718,7 @@ pub(super) fn tool_count_text(c: &Ctx) -> String {
     else {
         return "n/a".into();
     };
-    let n = ci.arm.gear_ratio[0];
+    let n = ci.gear_ratio[0];
     let q = std::f64::consts::TAU / (f64::from(cfg.card.counts_per_rev) * n);
     let reach = ci.path.centre_m[0].hypot(ci.path.centre_m[1]) + ci.path.radius_m;
     format!(

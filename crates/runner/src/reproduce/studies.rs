@@ -1,7 +1,10 @@
 //! The studies beyond the paper: the disturbance-frequency sweep grid, the
 //! encoder-resolution study parameters and the rig-realism conditions.
 
-use crate::config::{Config, DisturbanceSection};
+use servolab_control::scheme::CompensatorSpec;
+use servolab_hal_sim::EncoderNoise;
+
+use crate::config::{Config, DisturbanceSection, SimPlantSection};
 use crate::summary::Summary;
 
 use super::PAPER_TABLE3_UM;
@@ -41,15 +44,15 @@ pub const REALISM_TORQUE_BANDWIDTH_HZ: f64 = 20.0;
 pub enum Realism {
     /// The bundled configs as they are (the paper runs themselves).
     Ideal,
-    /// `card.transport_delay_ticks` set to this many ticks.
+    /// `card.sim.transport_delay_ticks` set to this many ticks.
     Latency(u32),
     /// The same latency, with the observer told of it
-    /// (`circle.observer.nominal_input_delay_ticks` = the same ticks): an extension of
-    /// the paper's structure, see docs/algorithm.md.
+    /// (`controller.compensator.observer.nominal_input_delay_ticks` = the same ticks): an
+    /// extension of the paper's structure, see docs/algorithm.md.
     LatencyAware(u32),
-    /// `card.faults.encoder_noise_counts` set to this standard deviation, counts.
+    /// `card.sim.faults.encoder_noise.std_counts` set to this standard deviation, counts.
     EncoderNoise(f64),
-    /// Both `circle.disturbance` entries set to a band-limited random torque.
+    /// Both `card.sim.plant.arm.disturbance` entries set to a band-limited random torque.
     RandomTorque {
         /// Standard deviation, N m (joint side).
         std_nm: f64,
@@ -102,16 +105,18 @@ impl Realism {
     pub fn change(&self) -> String {
         match *self {
             Realism::Ideal => "none (bundled configs)".into(),
-            Realism::Latency(n) => format!("card.transport_delay_ticks = {n}"),
+            Realism::Latency(n) => format!("card.sim.transport_delay_ticks = {n}"),
             Realism::LatencyAware(n) => format!(
-                "card.transport_delay_ticks = {n}, circle.observer.nominal_input_delay_ticks = {n}"
+                "card.sim.transport_delay_ticks = {n}, controller.compensator.observer.nominal_input_delay_ticks = {n}"
             ),
-            Realism::EncoderNoise(c) => format!("card.faults.encoder_noise_counts = {c:?}"),
+            Realism::EncoderNoise(c) => {
+                format!("card.sim.faults.encoder_noise = {{ std_counts = {c:?} }}")
+            }
             Realism::RandomTorque {
                 std_nm,
                 bandwidth_hz,
             } => format!(
-                "circle.disturbance = [random {{ std_nm = {std_nm:?}, bandwidth_hz = {bandwidth_hz:?} }}] x 2 joints"
+                "card.sim.plant.arm.disturbance = [random {{ std_nm = {std_nm:?}, bandwidth_hz = {bandwidth_hz:?} }}] x 2 joints"
             ),
         }
     }
@@ -120,24 +125,39 @@ impl Realism {
     pub fn apply(&self, cfg: &mut Config) {
         match *self {
             Realism::Ideal => {}
-            Realism::Latency(n) => cfg.card.transport_delay_ticks = n,
+            Realism::Latency(n) => {
+                if let Some(sim) = cfg.card.sim.as_mut() {
+                    sim.transport_delay_ticks = n;
+                }
+            }
             Realism::LatencyAware(n) => {
-                cfg.card.transport_delay_ticks = n;
-                if let Some(o) = cfg.circle.as_mut().and_then(|c| c.observer.as_mut()) {
+                if let Some(sim) = cfg.card.sim.as_mut() {
+                    sim.transport_delay_ticks = n;
+                }
+                if let Some(CompensatorSpec::Observer(o)) = cfg.controller.compensator.as_mut() {
                     o.nominal_input_delay_ticks = n;
                 }
             }
-            Realism::EncoderNoise(c) => cfg.card.faults.encoder_noise_counts = Some(c),
+            Realism::EncoderNoise(c) => {
+                if let Some(sim) = cfg.card.sim.as_mut() {
+                    sim.faults.encoder_noise = Some(EncoderNoise { std_counts: c });
+                }
+            }
             Realism::RandomTorque {
                 std_nm,
                 bandwidth_hz,
             } => {
-                if let Some(ci) = cfg.circle.as_mut() {
+                if let Some(SimPlantSection::Arm { disturbance, .. }) =
+                    cfg.card.sim.as_mut().map(|s| &mut s.plant)
+                {
                     // Each joint's stream is seeded separately (seed, seed + 1) by the run.
-                    ci.disturbance = std::array::from_fn(|_| DisturbanceSection::Random {
-                        std_nm,
-                        bandwidth_hz,
-                    });
+                    *disturbance = vec![
+                        DisturbanceSection::Random {
+                            std_nm,
+                            bandwidth_hz,
+                        };
+                        2
+                    ];
                 }
             }
         }
@@ -244,7 +264,7 @@ mod tests {
         let base = paper_scenarios()
             .unwrap()
             .into_iter()
-            .find(|s| s.circle().is_some())
+            .find(|s| s.scheme() == "pi+friction+proposed")
             .unwrap()
             .cfg;
         let all = Realism::all();
@@ -253,28 +273,40 @@ mod tests {
         names.sort();
         names.dedup();
         assert_eq!(names.len(), all.len());
+        let sim = |c: &Config| c.card.sim.clone().unwrap();
+        let noise = |c: &Config| sim(c).faults.encoder_noise.map(|n| n.std_counts);
+        let delay = |c: &Config| sim(c).transport_delay_ticks;
+        let observer_delay = |c: &Config| match &c.controller.compensator {
+            Some(CompensatorSpec::Observer(o)) => Some(o.nominal_input_delay_ticks),
+            _ => None,
+        };
         for cond in &all {
             let mut cfg = base.clone();
             cond.apply(&mut cfg);
+            // Only the simulated card and the observer's delay may change.
             let mut back = cfg.clone();
-            back.card.transport_delay_ticks = base.card.transport_delay_ticks;
-            back.card.faults = base.card.faults.clone();
-            back.circle = base.circle.clone();
+            back.card.sim = base.card.sim.clone();
+            back.controller.compensator = base.controller.compensator.clone();
             assert_eq!(back, base, "{}: changed more than it names", cond.name());
+            let mut rest = sim(&cfg);
+            rest.transport_delay_ticks = delay(&base);
+            rest.faults.encoder_noise = sim(&base).faults.encoder_noise;
             match *cond {
                 Realism::Ideal => assert_eq!(cfg, base),
-                Realism::Latency(n) => assert_eq!(cfg.card.transport_delay_ticks, n),
+                Realism::Latency(n) => {
+                    assert_eq!(delay(&cfg), n);
+                    assert_eq!(rest, sim(&base));
+                    assert_eq!(cfg.controller, base.controller);
+                }
                 Realism::LatencyAware(n) => {
-                    assert_eq!(cfg.card.transport_delay_ticks, n);
-                    let o = cfg.circle.as_ref().and_then(|c| c.observer.as_ref());
-                    assert_eq!(o.map(|o| o.nominal_input_delay_ticks), Some(n));
-                    let mut rest = cfg.circle.clone().unwrap();
-                    rest.observer.as_mut().unwrap().nominal_input_delay_ticks = 0;
-                    assert_eq!(Some(rest), base.circle);
+                    assert_eq!(delay(&cfg), n);
+                    assert_eq!(observer_delay(&cfg), Some(n));
+                    assert_eq!(rest, sim(&base));
                 }
                 Realism::EncoderNoise(c) => {
-                    assert_eq!(cfg.card.faults.encoder_noise_counts, Some(c));
-                    assert_eq!(cfg.circle, base.circle);
+                    assert_eq!(noise(&cfg), Some(c));
+                    assert_eq!(rest, sim(&base));
+                    assert_eq!(cfg.controller, base.controller);
                 }
                 Realism::RandomTorque {
                     std_nm,
@@ -284,12 +316,14 @@ mod tests {
                         std_nm,
                         bandwidth_hz,
                     };
-                    let ci = cfg.circle.as_ref().unwrap();
-                    assert!(ci.disturbance.iter().all(|d| *d == want));
-                    let mut rest = ci.clone();
-                    rest.disturbance = base.circle.as_ref().unwrap().disturbance.clone();
-                    assert_eq!(Some(rest), base.circle);
-                    assert_eq!(cfg.card, base.card);
+                    let SimPlantSection::Arm { disturbance, .. } = &sim(&cfg).plant else {
+                        panic!("a circle config")
+                    };
+                    assert_eq!(disturbance, &vec![want; 2]);
+                    let mut rest = sim(&cfg);
+                    rest.plant = sim(&base).plant;
+                    assert_eq!(rest, sim(&base));
+                    assert_eq!(cfg.controller, base.controller);
                 }
             }
         }
