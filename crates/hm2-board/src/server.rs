@@ -1,0 +1,285 @@
+//! The board on a UDP socket: receive a datagram, let the [`Board`] handle it, send the
+//! reply to whoever asked. Single-threaded, every loop bounded, stops on a flag.
+
+use std::io::ErrorKind as IoKind;
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use servolab_hal::MotionCard;
+use servolab_hal_hm2eth::lbp16::{MAX_DATAGRAM, UDP_PORT};
+
+use crate::board::{Board, BoardConfig, BoardError, Clock, Handled};
+use crate::netif;
+
+/// Most plant periods simulated in one catch-up of the free-running clock; beyond
+/// that the board skips time (and counts it) rather than stall its replies.
+pub const MAX_CATCH_UP_STEPS: u64 = 10_000;
+
+/// How often an idle server wakes to advance the free-running clock and check the
+/// stop flag.
+pub const IDLE_POLL: Duration = Duration::from_millis(1);
+
+/// Where and how the board serves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServerConfig {
+    /// Address to bind. Default `127.0.0.1:27181`; port 0 picks a free port.
+    pub bind: SocketAddrV4,
+    /// The board itself.
+    pub board: BoardConfig,
+    /// Interface whose MAC the board reports (default: the one carrying `bind`, or
+    /// the peer's route when bound to 0.0.0.0).
+    pub interface: Option<String>,
+}
+
+impl ServerConfig {
+    /// A board at 127.0.0.1:27181.
+    pub fn new(board: BoardConfig) -> Self {
+        ServerConfig {
+            bind: SocketAddrV4::new(Ipv4Addr::LOCALHOST, UDP_PORT),
+            board,
+            interface: None,
+        }
+    }
+
+    /// The same, bound to `bind`.
+    pub fn with_bind(mut self, bind: SocketAddrV4) -> Self {
+        self.bind = bind;
+        self
+    }
+}
+
+/// Something the server did, for a log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BoardEvent<'a> {
+    /// A datagram came in from `peer` and was handled so.
+    Datagram {
+        /// Sender.
+        peer: SocketAddr,
+        /// The bytes.
+        bytes: &'a [u8],
+        /// What the board did with them.
+        handled: Handled,
+    },
+    /// The watchdog bit at this board time.
+    WatchdogBite {
+        /// Board time, ns.
+        time_ns: u64,
+    },
+    /// The MAC reported to a new peer, and the interface it came from.
+    Peer {
+        /// The peer.
+        peer: SocketAddr,
+        /// The interface name (if found).
+        interface: Option<&'a str>,
+        /// The MAC the EEPROM space reports to it.
+        mac: [u8; 6],
+    },
+}
+
+/// A board serving on a socket.
+pub struct BoardServer<C: MotionCard> {
+    sock: UdpSocket,
+    board: Board<C>,
+    start: Instant,
+    fixed_interface: Option<String>,
+    peer_macs: Vec<(Ipv4Addr, Option<String>, [u8; 6])>,
+    rx: [u8; MAX_DATAGRAM + 1],
+}
+
+impl<C: MotionCard> BoardServer<C> {
+    /// Binds the socket and builds the board around `card`.
+    pub fn bind(cfg: ServerConfig, card: C) -> Result<Self, BoardError> {
+        let sock = UdpSocket::bind(cfg.bind)
+            .map_err(|e| BoardError::Io(format!("bind {}: {e}", cfg.bind)))?;
+        sock.set_read_timeout(Some(IDLE_POLL))
+            .map_err(|e| BoardError::Io(format!("set the receive timeout: {e}")))?;
+        let ip = *cfg.bind.ip();
+        let fixed_interface = cfg.interface.clone().or_else(|| {
+            if ip.is_unspecified() {
+                None
+            } else {
+                netif::interface_for(ip)
+            }
+        });
+        let mut board = Board::new(cfg.board, card)?;
+        if let Some(mac) = fixed_interface.as_deref().and_then(netif::mac_of) {
+            board.set_mac(mac);
+        }
+        Ok(BoardServer {
+            sock,
+            board,
+            start: Instant::now(),
+            fixed_interface,
+            peer_macs: Vec::new(),
+            rx: [0; MAX_DATAGRAM + 1],
+        })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> SocketAddrV4 {
+        match self.sock.local_addr() {
+            Ok(SocketAddr::V4(a)) => a,
+            _ => SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0),
+        }
+    }
+
+    /// The interface whose MAC is reported (when fixed at bind).
+    pub fn interface(&self) -> Option<&str> {
+        self.fixed_interface.as_deref()
+    }
+
+    /// The board.
+    pub fn board(&self) -> &Board<C> {
+        &self.board
+    }
+
+    /// The board, taken out.
+    pub fn into_board(self) -> Board<C> {
+        self.board
+    }
+
+    fn now_ns(&self) -> u64 {
+        self.start.elapsed().as_nanos().min(u128::from(u64::MAX)) as u64
+    }
+
+    /// Picks the MAC for `peer` when the socket is bound to every interface.
+    fn mac_for_peer(&mut self, peer: Ipv4Addr, log: &mut dyn FnMut(BoardEvent<'_>)) {
+        if self.fixed_interface.is_some() {
+            return;
+        }
+        if let Some((_, _, mac)) = self.peer_macs.iter().find(|(p, _, _)| *p == peer) {
+            self.board.set_mac(*mac);
+            return;
+        }
+        let iface = netif::interface_for(peer);
+        let mac = iface.as_deref().and_then(netif::mac_of).unwrap_or([0; 6]);
+        log(BoardEvent::Peer {
+            peer: SocketAddr::V4(SocketAddrV4::new(peer, 0)),
+            interface: iface.as_deref(),
+            mac,
+        });
+        if self.peer_macs.len() < 64 {
+            self.peer_macs.push((peer, iface, mac));
+        }
+        self.board.set_mac(mac);
+    }
+
+    /// Serves until `stop` is set. Every wait is bounded by [`IDLE_POLL`], so the flag
+    /// is seen within about a millisecond (plus one kernel timer tick).
+    pub fn run(&mut self, stop: &AtomicBool) {
+        self.run_with(stop, &mut |_| {});
+    }
+
+    /// [`BoardServer::run`], reporting what happens to `log`.
+    pub fn run_with(&mut self, stop: &AtomicBool, log: &mut dyn FnMut(BoardEvent<'_>)) {
+        let free = self.board.config().clock == Clock::FreeRunning;
+        let mut errors_in_a_row = 0u32;
+        while !stop.load(Ordering::Relaxed) {
+            // Anything received arrived after this instant.
+            let waiting_since = self.now_ns();
+            let received = self.sock.recv_from(&mut self.rx);
+            if free {
+                let now = self.now_ns();
+                let bite_by = if received.is_ok() { waiting_since } else { now };
+                self.board.advance_to(now, MAX_CATCH_UP_STEPS, bite_by);
+            }
+            match received {
+                Ok((n, peer)) => {
+                    errors_in_a_row = 0;
+                    if let SocketAddr::V4(p) = peer {
+                        self.mac_for_peer(*p.ip(), log);
+                    }
+                    let handled = self.board.handle(&self.rx[..n]);
+                    if let Handled::Reply(len) = handled {
+                        match self.sock.send_to(&self.board.reply()[..len], peer) {
+                            Ok(_) => self.board.stats_mut().replies_sent += 1,
+                            Err(_) => self.board.stats_mut().send_errors += 1,
+                        }
+                    }
+                    if free {
+                        self.board.check_watchdog_now();
+                    }
+                    log(BoardEvent::Datagram {
+                        peer,
+                        bytes: &self.rx[..n],
+                        handled,
+                    });
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        IoKind::WouldBlock | IoKind::TimedOut | IoKind::Interrupted
+                    ) => {}
+                Err(_) => {
+                    // e.g. a queued ICMP error; never spin on a broken socket
+                    errors_in_a_row += 1;
+                    if errors_in_a_row > 100 {
+                        std::thread::sleep(IDLE_POLL);
+                    }
+                }
+            }
+            if self.board.take_bite() {
+                log(BoardEvent::WatchdogBite {
+                    time_ns: self.board.time_ns(),
+                });
+            }
+        }
+    }
+}
+
+/// A board serving on its own thread.
+pub struct BoardHandle<C: MotionCard + Send + 'static> {
+    addr: SocketAddrV4,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<Board<C>>>,
+}
+
+/// Starts a board serving on a thread; returns once the socket is bound.
+pub fn spawn<C>(cfg: ServerConfig, card: C) -> Result<BoardHandle<C>, BoardError>
+where
+    C: MotionCard + Send + 'static,
+    C::Error: Send,
+{
+    let mut server = BoardServer::bind(cfg, card)?;
+    let addr = server.local_addr();
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let thread = std::thread::Builder::new()
+        .name("hm2-board".into())
+        .spawn(move || {
+            server.run(&flag);
+            server.into_board()
+        })
+        .map_err(|e| BoardError::Io(format!("spawn the board thread: {e}")))?;
+    Ok(BoardHandle {
+        addr,
+        stop,
+        thread: Some(thread),
+    })
+}
+
+impl<C: MotionCard + Send + 'static> BoardHandle<C> {
+    /// Where the board listens.
+    pub fn addr(&self) -> SocketAddrV4 {
+        self.addr
+    }
+
+    /// Stops the board (its socket closes: from then on nothing answers) and returns
+    /// it, with its hosted card and counters.
+    pub fn stop(mut self) -> Option<Board<C>> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.take().and_then(|t| t.join().ok())
+    }
+}
+
+impl<C: MotionCard + Send + 'static> Drop for BoardHandle<C> {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
