@@ -20,6 +20,9 @@ const WATCHDOG_MAX_COUNTS: u64 = 0x7FFF_FFFF;
 /// the driver trips first in every orderly run, the board bites if the host is gone.
 const WATCHDOG_MARGIN_TICKS: u64 = 2;
 
+/// Default reply timeout with [`Pacing::LockStep`], ns.
+pub const LOCK_STEP_REPLY_TIMEOUT_NS: u64 = 500_000_000;
+
 /// Diagnostics of the link, kept by the card.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LinkStats {
@@ -569,7 +572,13 @@ impl MotionCard for Hm2EthCard {
             return Err(e);
         }
         self.period = Duration::from_nanos(config.period_ns);
-        let default_timeout = config.period_ns.saturating_mul(2).max(2_000_000);
+        // Wall clock: a reply later than two periods is a lost tick. Lock-step: the
+        // board is a simulation sharing the machine, not a deadline; only a board that
+        // is gone should time out.
+        let default_timeout = match self.opts.pacing {
+            Pacing::WallClock => config.period_ns.saturating_mul(2).max(2_000_000),
+            Pacing::LockStep => LOCK_STEP_REPLY_TIMEOUT_NS,
+        };
         self.tick_timeout =
             Duration::from_nanos(self.opts.reply_timeout_ns.unwrap_or(default_timeout));
         self.codes = [0; MAX_AXES];

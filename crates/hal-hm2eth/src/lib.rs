@@ -50,7 +50,7 @@ mod options;
 mod probe;
 pub mod regmap;
 
-pub use card::{Hm2EthCard, LinkStats};
+pub use card::{Hm2EthCard, LOCK_STEP_REPLY_TIMEOUT_NS, LinkStats};
 pub use error::Hm2Error;
 pub use options::{Hm2EthOptions, Pacing};
 pub use probe::{BoardLayout, EncoderRegs, IoPortRegs, MAX_PORTS, PwmRegs, WatchdogRegs};

@@ -52,8 +52,10 @@ pub struct Hm2EthOptions {
     /// Longest servo period accepted, ns. Default 1 s.
     pub max_period_ns: u64,
     /// How long a tick waits for the board's reply before returning `Timeout`, ns.
-    /// Default: twice the period, at least 2 ms. (Sockets wait in kernel timer ticks,
-    /// so the real bound is this rounded up to the next timer tick.)
+    /// Default with [`Pacing::WallClock`]: twice the period, at least 2 ms; with
+    /// [`Pacing::LockStep`]: 500 ms (a simulated board shares the machine and has no
+    /// deadline; only a board that is gone should time out). Sockets wait in kernel
+    /// timer ticks, so the real bound is this rounded up to the next timer tick.
     pub reply_timeout_ns: Option<u64>,
     /// How long a probe or configuration transaction waits, ns. Default 100 ms.
     pub setup_timeout_ns: u64,
