@@ -909,3 +909,190 @@ impl<C: MotionCard> core::fmt::Debug for Board<C> {
             .finish_non_exhaustive()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{PlantKind, SimSetup};
+    use servolab_hal_hm2eth::lbp16::Packet;
+
+    fn board(clock: Clock) -> Board<crate::HostedSimCard> {
+        let mut cfg = BoardConfig::new(clock, 1_000_000);
+        cfg.mac = [0x02, 0x11, 0x22, 0x33, 0x44, 0x55];
+        Board::new(cfg, SimSetup::new(PlantKind::Motor).build().unwrap()).unwrap()
+    }
+
+    fn reply(b: &mut Board<crate::HostedSimCard>, d: &[u8]) -> Vec<u8> {
+        match b.handle(d) {
+            Handled::Reply(n) => b.reply()[..n].to_vec(),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// LinuxCNC's MAC read (command 0x4983 at 0x0002, six bytes) returns the MAC in
+    /// reverse byte order, which hm2_eth reverses back.
+    #[test]
+    fn mac_read_returns_the_mac_reversed() {
+        let mut b = board(Clock::LockStep);
+        let r = reply(&mut b, &[0x83, 0x49, 0x02, 0x00]);
+        assert_eq!(r, vec![0x55, 0x44, 0x33, 0x22, 0x11, 0x02]);
+    }
+
+    /// What LinuxCNC reads before registering a board: the board name, the cookie and
+    /// configuration name, the IDROM offset and header, the module descriptors (ended
+    /// by gtag 0) and pin descriptors (all IOPort primaries).
+    #[test]
+    fn identification_reads() {
+        let mut b = board(Clock::LockStep);
+        let name = reply(&mut b, &[0x88, 0x5D, 0x00, 0x00]);
+        assert_eq!(&name[..5], b"7I97\0");
+        let mut p = Packet::new();
+        p.read_hm2(0x0100, 4).unwrap();
+        let id = reply(&mut b, p.bytes());
+        assert_eq!(le_u32(&id, 0), IOCOOKIE);
+        assert_eq!(&id[4..12], b"HOSTMOT2");
+        assert_eq!(le_u32(&id, 12), 0x0400);
+        p.clear();
+        p.read_hm2(0x0400, 16).unwrap();
+        let idrom = reply(&mut b, p.bytes());
+        let mut w = [0u32; 16];
+        for (k, v) in w.iter_mut().enumerate() {
+            *v = le_u32(&idrom, 4 * k);
+        }
+        let idrom = regmap::Idrom::from_words(&w);
+        assert_eq!(
+            (
+                idrom.idrom_type,
+                idrom.io_ports,
+                idrom.port_width,
+                idrom.io_width
+            ),
+            (3, 3, 17, 51)
+        );
+        p.clear();
+        p.read_hm2(0x0440, 15).unwrap();
+        let mds = reply(&mut b, p.bytes());
+        let tags: Vec<u8> = (0..5).map(|k| mds[12 * k]).collect();
+        assert_eq!(tags, vec![2, 3, 4, 6, 0]);
+        p.clear();
+        p.read_hm2(0x0600, 51).unwrap();
+        let pins = reply(&mut b, p.bytes());
+        assert!((0..51).all(|k| pins[4 * k + 3] == regmap::gtag::IOPORT));
+    }
+
+    /// In lock-step, a datagram writing the write-confirmation counter advances the
+    /// plant one period; other datagrams do not; the microsecond timer follows.
+    #[test]
+    fn lock_step_advances_one_period_per_write_transaction() {
+        let mut b = board(Clock::LockStep);
+        let mut p = Packet::new();
+        p.write_hm2(0x4000, &[0x0800_0000]).unwrap();
+        assert_eq!(b.handle(p.bytes()), Handled::NoReply);
+        assert_eq!(b.time_ns(), 0);
+        p.write_u32_as_u16(Space::Timer, timer_space::WRITE_CONFIRM, 1)
+            .unwrap();
+        b.handle(p.bytes());
+        b.handle(p.bytes());
+        assert_eq!(b.time_ns(), 2_000_000);
+        assert_eq!(b.stats().plant_steps, 2);
+        let r = reply(&mut b, &[0x81, 0x51, 0x00, 0x00]);
+        assert_eq!(u16::from_le_bytes([r[0], r[1]]), 2_000, "microseconds");
+    }
+
+    fn enable_channel0(b: &mut Board<crate::HostedSimCard>, value: u32) {
+        let mut p = Packet::new();
+        // PWM pin 0 and enable pin 6 routed to the PWM generator and driven.
+        p.write_hm2(IOPORT_BASE + 0x200, &[1 | 1 << 6]).unwrap();
+        p.write_hm2(IOPORT_BASE + 0x100, &[1 | 1 << 6]).unwrap();
+        p.write_hm2(PWMGEN_BASE + 0x100, &[3]).unwrap(); // 12-bit PWM
+        p.write_hm2(PWMGEN_BASE, &[value]).unwrap();
+        p.write_hm2(PWMGEN_BASE + 0x400, &[1]).unwrap();
+        b.handle(p.bytes());
+    }
+
+    /// The analog output is the PWM duty in offset form, and only when the channel is
+    /// enabled and its pins are driven.
+    #[test]
+    fn analog_output_follows_duty_enable_and_pins() {
+        let mut b = board(Clock::LockStep);
+        assert_eq!(b.output_volts()[0], 0.0);
+        enable_channel0(&mut b, pwmgen::analog_value(1024, 12));
+        assert_eq!(b.output_volts()[0], 5.0);
+        enable_channel0(&mut b, pwmgen::analog_value(-2048, 12));
+        assert_eq!(b.output_volts()[0], -10.0);
+        let mut p = Packet::new();
+        p.write_hm2(PWMGEN_BASE + 0x400, &[0]).unwrap();
+        b.handle(p.bytes());
+        assert_eq!(b.output_volts()[0], 0.0, "disabled");
+    }
+
+    /// A bite (timer expired) sets the status bit and turns every pin into an input,
+    /// which drops the outputs; a pet before the deadline prevents it; writing 0 to the
+    /// status clears it.
+    #[test]
+    fn watchdog_bite_drops_the_outputs() {
+        let mut b = board(Clock::LockStep);
+        enable_channel0(&mut b, pwmgen::analog_value(1024, 12));
+        let mut arm = Packet::new();
+        // 2.5 ms at 100 MHz
+        arm.write_hm2(WATCHDOG_BASE, &[249_999]).unwrap();
+        b.handle(arm.bytes());
+        let mut tick = Packet::new();
+        tick.write_u32_as_u16(Space::Timer, timer_space::WRITE_CONFIRM, 1)
+            .unwrap();
+        let mut pet_tick = Packet::new();
+        pet_tick
+            .write_hm2(WATCHDOG_BASE + 0x200, &[watchdog::RESET_COOKIE])
+            .unwrap();
+        pet_tick
+            .write_u32_as_u16(Space::Timer, timer_space::WRITE_CONFIRM, 1)
+            .unwrap();
+        for _ in 0..10 {
+            b.handle(pet_tick.bytes());
+        }
+        assert!(!b.watchdog_bitten());
+        assert_eq!(b.output_volts()[0], 5.0);
+        // The last pet came at the start of the last period: 1 ms ago.
+        b.handle(tick.bytes());
+        assert!(!b.watchdog_bitten(), "2 ms after the last pet");
+        b.handle(tick.bytes());
+        assert!(b.watchdog_bitten(), "3 ms after the last pet");
+        assert_eq!(b.output_volts()[0], 0.0);
+        assert_eq!(b.stats().watchdog_bites, 1);
+        let mut clear = Packet::new();
+        clear.write_hm2(WATCHDOG_BASE + 0x100, &[0]).unwrap();
+        b.handle(clear.bytes());
+        assert!(!b.watchdog_bitten());
+    }
+
+    /// Reads of addresses without a register return 0, writes there change nothing,
+    /// and both are counted; writes to read-only registers are ignored and counted.
+    #[test]
+    fn unmapped_and_read_only_accesses() {
+        let mut b = board(Clock::LockStep);
+        let mut p = Packet::new();
+        p.write_hm2(0x0000, &[0xDEAD_BEEF]).unwrap();
+        p.write_hm2(0x0100, &[0]).unwrap();
+        p.read_hm2(0x0000, 1).unwrap();
+        p.read_hm2(0x0100, 1).unwrap();
+        let r = reply(&mut b, p.bytes());
+        assert_eq!((le_u32(&r, 0), le_u32(&r, 4)), (0, IOCOOKIE));
+        assert_eq!(b.stats().unmapped_accesses, 2);
+        assert_eq!(b.stats().ignored_writes, 1);
+    }
+
+    /// A datagram with one bad command has no effect at all, even if its first
+    /// commands were good.
+    #[test]
+    fn a_bad_command_rejects_the_whole_datagram() {
+        let mut b = board(Clock::LockStep);
+        let mut p = Packet::new();
+        p.write_hm2(PWMGEN_BASE + 0x400, &[1]).unwrap();
+        let mut d = p.bytes().to_vec();
+        d.extend_from_slice(&[0x81, 0x02, 0x00, 0x00]); // no address bit
+        assert_eq!(b.handle(&d), Handled::Rejected(Reject::NoAddress));
+        let mut q = Packet::new();
+        q.read_hm2(PWMGEN_BASE + 0x400, 1).unwrap();
+        assert_eq!(le_u32(&reply(&mut b, q.bytes()), 0), 0);
+    }
+}
