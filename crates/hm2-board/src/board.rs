@@ -137,7 +137,12 @@ pub struct Board<C: MotionCard> {
     reply: [u8; MAX_DATAGRAM],
     /// Set when the watchdog bit since the last [`Board::take_bite`].
     bite_pending: bool,
+    step_hook: Option<StepHook<C>>,
 }
+
+/// Called after every plant period with the hosted card and the board time at the
+/// period's end, ns (see [`Board::set_step_hook`]).
+pub type StepHook<C> = Box<dyn FnMut(&C, u64) + Send>;
 
 /// Where an element of the HostMot2 space lands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -216,6 +221,7 @@ impl<C: MotionCard> Board<C> {
             stats: BoardStats::default(),
             reply: [0; MAX_DATAGRAM],
             bite_pending: false,
+            step_hook: None,
         };
         board.latch_encoders();
         Ok(board)
@@ -413,6 +419,17 @@ impl<C: MotionCard> Board<C> {
         }
         self.stats.plant_steps += 1;
         self.latch_encoders();
+        if let Some(hook) = self.step_hook.as_mut() {
+            let end = self.plant_time_ns + self.cfg.period_ns;
+            hook(&self.card, end);
+        }
+    }
+
+    /// Installs `hook`, called after every plant period with the hosted card (for an
+    /// evaluation-only view of its plant, e.g. the true joint state a runner records
+    /// beside the encoder counts) and the board time at the end of the period, ns.
+    pub fn set_step_hook(&mut self, hook: StepHook<C>) {
+        self.step_hook = Some(hook);
     }
 
     fn card_error(&mut self, e: C::Error) {

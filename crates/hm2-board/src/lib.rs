@@ -58,13 +58,14 @@ pub mod netif;
 mod server;
 mod stats;
 
-pub use board::{Board, BoardConfig, BoardError, Clock, Handled};
+pub use board::{Board, BoardConfig, BoardError, Clock, Handled, StepHook};
 pub use identity::{
     CHANNELS, ENCODER_BASE, IDROM_OFFSET, IOPORT_BASE, Identity, PINS, PORT_WIDTH, PORTS,
     PWMGEN_BASE, WATCHDOG_BASE, encoder_pin, pwm_enable_pin, pwm_out_pin,
 };
 pub use server::{
     BoardEvent, BoardHandle, BoardServer, IDLE_POLL, MAX_CATCH_UP_STEPS, ServerConfig, spawn,
+    spawn_with_hook,
 };
 pub use stats::{BoardStats, Reject};
 

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use servolab_hal::MotionCard;
 use servolab_hal_hm2eth::lbp16::{MAX_DATAGRAM, UDP_PORT};
 
-use crate::board::{Board, BoardConfig, BoardError, Clock, Handled};
+use crate::board::{Board, BoardConfig, BoardError, Clock, Handled, StepHook};
 use crate::netif;
 
 /// Most plant periods simulated in one catch-up of the free-running clock; beyond
@@ -136,6 +136,11 @@ impl<C: MotionCard> BoardServer<C> {
         &self.board
     }
 
+    /// The board, mutably (before serving: to install a step hook).
+    pub fn board_mut(&mut self) -> &mut Board<C> {
+        &mut self.board
+    }
+
     /// The board, taken out.
     pub fn into_board(self) -> Board<C> {
         self.board
@@ -243,7 +248,23 @@ where
     C: MotionCard + Send + 'static,
     C::Error: Send,
 {
+    spawn_with_hook(cfg, card, None)
+}
+
+/// [`spawn`], with a [`Board::set_step_hook`] hook installed before the board serves.
+pub fn spawn_with_hook<C>(
+    cfg: ServerConfig,
+    card: C,
+    hook: Option<StepHook<C>>,
+) -> Result<BoardHandle<C>, BoardError>
+where
+    C: MotionCard + Send + 'static,
+    C::Error: Send,
+{
     let mut server = BoardServer::bind(cfg, card)?;
+    if let Some(hook) = hook {
+        server.board_mut().set_step_hook(hook);
+    }
     let addr = server.local_addr();
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);

@@ -196,3 +196,40 @@ fn a_16_bit_direct_dac_is_not_identical() {
     let b = run(&mut hm2, 1, &plan);
     assert!(a.iter().zip(&b).any(|(x, y)| x.counts != y.counts));
 }
+
+/// The step hook sees the true plant after every period, in step with the ticks:
+/// one call per write transaction, at board time `seq * period`, and the encoder
+/// count the driver reads at that tick is the floor of the true motor angle in counts.
+#[test]
+fn step_hook_gives_the_true_state_of_each_tick() {
+    use std::sync::{Arc, Mutex};
+    let truth: Arc<Mutex<Vec<(u64, f64)>>> = Arc::new(Mutex::new(Vec::new()));
+    let sink = Arc::clone(&truth);
+    let hook: servolab_hm2_board::StepHook<servolab_hm2_board::HostedSimCard> =
+        Box::new(move |card, t_ns| {
+            if let Ok(mut v) = sink.lock() {
+                v.push((t_ns, card.plant().motor_angle_rad(0)));
+            }
+        });
+    let server = ServerConfig::new(BoardConfig::new(Clock::LockStep, PERIOD_NS))
+        .with_bind(SocketAddrV4::new(Ipv4Addr::LOCALHOST, 0));
+    let setup = SimSetup::new(PlantKind::Motor);
+    let board =
+        servolab_hm2_board::spawn_with_hook(server, setup.build().unwrap(), Some(hook)).unwrap();
+    let mut opts = Hm2EthOptions::new(board.addr());
+    opts.pacing = Pacing::LockStep;
+    opts.max_axes = Some(1);
+    let mut hm2 = Hm2EthCard::open(opts).unwrap();
+    let plan = schedule(1, 1.0, 500, 500, 11);
+    let samples = run(&mut hm2, 1, &plan);
+    drop(hm2);
+    drop(board.stop());
+    let truth = truth.lock().unwrap();
+    assert_eq!(truth.len(), samples.len());
+    for (k, (s, (t_ns, angle))) in samples.iter().zip(truth.iter()).enumerate() {
+        let seq = s.tick.unwrap().seq;
+        assert_eq!(*t_ns, seq * PERIOD_NS, "tick {k}");
+        let expect = (angle * 10_000.0 / std::f64::consts::TAU).floor() as i64;
+        assert_eq!(s.counts[0], expect, "tick {k}");
+    }
+}
