@@ -395,13 +395,15 @@ impl Hm2EthCard {
         p.write_hm2(pwm.pwm_rate, &[self.pwm_rate])
             .map_err(|_| too_big())?;
         // Encoders: plain quadrature counting, no index latching; 2 MHz timestamps; the
-        // input filter sampling at 25 MHz (LinuxCNC's defaults).
+        // input filter sampling at 25 MHz, 8 MHz for multiplexed counters (LinuxCNC's
+        // defaults).
         for addr in enc.control.iter().take(enc.instances) {
             p.write_hm2(*addr, &[0]).map_err(|_| too_big())?;
         }
         let ts_div = (enc.clock_hz / 2_000_000).saturating_sub(2);
         p.write_hm2(enc.ts_div, &[ts_div]).map_err(|_| too_big())?;
-        let filter = (enc.clock_hz / 25_000_000).saturating_sub(2);
+        let sample_hz = if enc.muxed { 8_000_000 } else { 25_000_000 };
+        let filter = (enc.clock_hz / sample_hz).saturating_sub(2);
         p.write_hm2(enc.filter_rate, &[filter])
             .map_err(|_| too_big())?;
         for port in 0..io.ports.min(MAX_PORTS) {

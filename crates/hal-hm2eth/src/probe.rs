@@ -48,6 +48,8 @@ pub struct EncoderRegs {
     /// True when the counters of consecutive instances are at consecutive addresses
     /// (one read command fetches them all).
     pub contiguous: bool,
+    /// True for multiplexed counters (gtag 12, as on a real 7I97).
+    pub muxed: bool,
 }
 
 /// Register addresses of the PWM generators used as analog outputs.
@@ -133,10 +135,15 @@ impl BoardLayout {
         let mut ddr = [0u32; MAX_PORTS];
         let width = self.idrom.port_width.max(1) as usize;
         for (i, pin) in self.pins.iter().enumerate() {
-            let ours = matches!(
-                pin.sec_tag,
-                gtag::ENCODER | gtag::MUXED_ENCODER | gtag::PWMGEN
-            ) && usize::from(pin.sec_unit) < axes;
+            let unit = usize::from(pin.sec_unit);
+            let ours = match pin.sec_tag {
+                gtag::ENCODER | gtag::PWMGEN => unit < axes,
+                // A multiplexed pin pair carries two encoders; the select lines serve
+                // them all (as LinuxCNC allocates them).
+                gtag::MUXED_ENCODER => unit < axes.div_ceil(2),
+                gtag::MUXED_ENCODER_SEL => unit < axes || pin.sec_unit & 0x80 != 0,
+                _ => false,
+            };
             if !ours {
                 continue;
             }
@@ -315,6 +322,7 @@ pub(crate) fn probe(link: &mut Link, timeout: Duration) -> Result<BoardLayout, H
             .clock_hz(&idrom)
             .ok_or(unsupported("encoder clock tag"))?,
         contiguous: true,
+        muxed: enc.gtag == gtag::MUXED_ENCODER,
     };
     for i in 0..encoder.instances {
         encoder.count[i] = reg(
@@ -416,4 +424,96 @@ pub(crate) fn probe(link: &mut Link, timeout: Duration) -> Result<BoardLayout, H
         pwm,
         ioport,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pin(sec_pin: u8, sec_tag: u8, sec_unit: u8) -> PinDescriptor {
+        PinDescriptor {
+            sec_pin,
+            sec_tag,
+            sec_unit,
+            primary_tag: gtag::IOPORT,
+        }
+    }
+
+    /// Pins of the used axes' encoders and PWM generators (and, for multiplexed
+    /// encoders, the pin pairs carrying them and the shared select lines) are routed
+    /// to their modules; outputs get a DDR bit; everything else stays GPIO.
+    #[test]
+    fn pin_setup_routes_the_used_channels() {
+        let idrom = Idrom {
+            idrom_type: 3,
+            offset_to_modules: 0x40,
+            offset_to_pin_desc: 0x200,
+            board_name: *b"MESA7I97",
+            fpga_size: 9,
+            fpga_pins: 144,
+            io_ports: 2,
+            io_width: 8,
+            port_width: 4,
+            clock_low_hz: 100_000_000,
+            clock_high_hz: 200_000_000,
+            instance_stride: [4, 0x40],
+            register_stride: [0x100, 4],
+        };
+        let pins = vec![
+            pin(0x81, gtag::PWMGEN, 0),               // port 0 bit 0
+            pin(0x81, gtag::PWMGEN, 2),               // port 0 bit 1: axis 2, unused
+            pin(0x01, gtag::MUXED_ENCODER, 0),        // port 0 bit 2: encoders 0 and 1
+            pin(0x01, gtag::MUXED_ENCODER, 1),        // port 0 bit 3: encoders 2 and 3
+            pin(0x81, gtag::MUXED_ENCODER_SEL, 0x80), // port 1 bit 0: shared select
+            pin(0x03, gtag::ENCODER, 1),              // port 1 bit 1
+            pin(0x00, 0, 0),                          // port 1 bit 2: GPIO
+            pin(0x83, gtag::PWMGEN, 1),               // port 1 bit 3
+        ];
+        let regs = |n| [0u16; MAX_AXES].map(|_| n);
+        let layout = BoardLayout {
+            name: [0; 16],
+            idrom_offset: 0x400,
+            idrom,
+            modules: Vec::new(),
+            pins,
+            watchdog: WatchdogRegs {
+                timer: 0,
+                status: 0,
+                reset: 0,
+                clock_hz: 1,
+            },
+            encoder: EncoderRegs {
+                instances: 4,
+                count: regs(0),
+                control: regs(0),
+                ts_div: 0,
+                filter_rate: 0,
+                clock_hz: 1,
+                contiguous: true,
+                muxed: true,
+            },
+            pwm: PwmRegs {
+                instances: 3,
+                value: regs(0),
+                mode: regs(0),
+                pwm_rate: 0,
+                pdm_rate: 0,
+                enable: 0,
+                clock_hz: 1,
+                contiguous: true,
+            },
+            ioport: IoPortRegs {
+                ports: 2,
+                ddr: [0; MAX_PORTS],
+                alt_source: [0; MAX_PORTS],
+                open_drain: [0; MAX_PORTS],
+                output_invert: [0; MAX_PORTS],
+            },
+        };
+        let (alt, ddr) = layout.pin_setup(2);
+        assert_eq!(alt[0], 0b0101, "PWM 0 and the first muxed pair");
+        assert_eq!(ddr[0], 0b0001);
+        assert_eq!(alt[1], 0b1011, "select, encoder 1, PWM 1");
+        assert_eq!(ddr[1], 0b1001);
+    }
 }
