@@ -730,6 +730,19 @@ impl MotionCard for Hm2EthCard {
                 e
             });
         }
+        if self.opts.pacing == Pacing::LockStep && ticks == 1 {
+            // A lock-step board advances its own period per write transaction: its
+            // microsecond clock must have moved by ours (within rounding), or the
+            // plant would run at the wrong rate unnoticed.
+            let moved = i64::from(self.board_us.wrapping_sub(previous_us));
+            let expected = ((cfg.period_ns / 1_000) % 65_536) as i64;
+            let off = (moved - expected).rem_euclid(65_536);
+            if off > 1 && off < 65_535 {
+                return Err(Hm2Error::UnsupportedBoard {
+                    what: "the lock-step board's period is not the configured period",
+                });
+            }
+        }
         let (timestamp_ns, measured_ns) = match self.opts.pacing {
             Pacing::LockStep => (
                 self.seq.saturating_mul(cfg.period_ns),

@@ -257,3 +257,23 @@ fn mac_read_is_answered_within_the_linuxcnc_probe_budget() {
         "median MAC-read round trip {median:?}"
     );
 }
+
+/// A lock-step board whose period is not the host's is refused at the first tick
+/// (kind `Config`): it would run the plant at the wrong rate.
+#[test]
+fn lock_step_period_mismatch_is_refused() {
+    let cfg = ServerConfig::new(BoardConfig::new(Clock::LockStep, 500_000)).with_bind(local(0));
+    let board = spawn(cfg, SimSetup::new(PlantKind::Motor).build().unwrap()).unwrap();
+    let mut card = Hm2EthCard::open(lockstep_options(board.addr())).unwrap();
+    running(&mut card, 1_000_000, 5);
+    card.write(&Command::zero(1)).unwrap();
+    let e = card.wait_tick().unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Config, "{e}");
+    // the same board at its own period is fine
+    let cfg = CardConfig::matching(&card.capabilities(), 500_000, 5);
+    card.safe_state().unwrap();
+    card.configure(&cfg).unwrap();
+    card.enable().unwrap();
+    card.start().unwrap();
+    ticks(&mut card, 10, 0.1);
+}
