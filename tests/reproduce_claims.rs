@@ -10,9 +10,9 @@ use std::path::{Path, PathBuf};
 
 use servolab::bundled;
 use servolab::metrics::ContourMetrics;
-use servolab::reproduce::{self, CIRCLE_SCHEMES, MOTOR_SCHEMES, ReproduceOptions};
 use servolab::run::{self, RunOptions};
 use servolab::summary::Summary;
+use servolab_report::{self as reproduce, CIRCLE_SCHEMES, MOTOR_SCHEMES, ReproduceOptions};
 
 /// Run a bundled scenario in memory (no files) and return its summary.
 fn run_bundled(name: &str) -> Summary {

@@ -1,21 +1,21 @@
-//! # servolab (runner library)
+//! # servolab (the runner library: the composition root)
 //!
-//! Turns an experiment config into numbers and plots: it builds the simulated card (or
-//! would open a real one) and the controller, closes the servo loop through the
-//! [`servolab_hal::MotionCard`] trait at the configured rate, supervises it, and writes
-//! `timeseries.csv`, `summary.json` and SVG plots.
+//! Turns an experiment config into a run on a card and its outputs. It is the one
+//! crate that knows the config file format and the output files; the loop itself
+//! (`servolab-loop`), the control laws (`servolab-control`), the references
+//! (`servolab-reference`) and the cards (`servolab-hal-sim`, `servolab-hal-hm2eth`)
+//! know none of it.
 //!
-//! * [`config`]: the TOML schema, loading with file/field/line errors;
-//!   [`validate`]: range checks and derived quantities (P, sampled-loop margins).
-//! * [`reference`](mod@reference): velocity set-point and circle trajectories.
-//! * [`controller`]: the schemes (PI, cascade, + friction, + DOB/ESO/proposed observer).
-//! * [`servo_loop`]: the tick (`wait_tick -> read -> control -> supervise -> write`),
-//!   [`supervisor`]: safety limits, [`pacer`]: wall-clock pacing.
-//! * [`record`], [`summary`], [`output`], [`plot`]: what a run writes.
-//! * [`run`]: one run end to end (with [`build`] and [`faults`] turning a config into
-//!   objects); [`bundled`]: the configs shipped in the binary; [`rt`]: real-time set-up
-//!   for `--realtime`.
-//! * [`reproduce`]: every paper scenario, the studies beyond it, and the report.
+//! * [`config`]: the TOML format, loading with file/field/line errors; [`bundled`]: the
+//!   configs shipped in the binary.
+//! * [`experiment`]: a config built into the parts of a run ([`experiment::Experiment`]:
+//!   controller, reference, supervisor limits, loop plan, the simulated plant), every
+//!   part through the constructor that holds its rules; [`validate`] is that build.
+//!   [`build`] and [`faults`] map config sections onto library types.
+//! * [`backend`]: the card backends by name (`[card] backend`, `--card`), and the
+//!   simulator's truth probe.
+//! * [`run`]: one run end to end ([`experiment::Experiment::run_on`] any card);
+//!   [`record`], [`summary`], [`output`], [`metrics`]: what a run writes.
 //!
 //! ```no_run
 //! let (cfg, file) = servolab::bundled::default_config();
@@ -41,10 +41,7 @@ pub mod experiment;
 pub mod faults;
 pub mod metrics;
 pub mod output;
-pub mod plot;
 pub mod record;
-pub mod reproduce;
 pub mod run;
-pub mod signal;
 pub mod summary;
 pub mod validate;

@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
-use crate::plot::{PlotSpec, Series, line_plot, path_error_plot};
 use crate::record::{Layout, Series as Recorded};
 use crate::summary::Summary;
+use servolab_plot::{PlotSpec, Series, line_plot, path_error_plot};
 use servolab_reference::CircleToolPath;
 
 /// Create the folder if needed and prove it is writable, before anything runs.

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use servolab_control::dob::QOrder;
 use servolab_control::friction::FrictionCompMode;
 
-use crate::config::{Config, DisturbanceSection};
+use servolab::config::{Config, DisturbanceSection};
 
 use super::scenarios::{CircleView, MotorView};
 

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::config::Config;
-use crate::run::{self, RunError, RunOptions};
-use crate::summary::Summary;
+use servolab::config::Config;
+use servolab::run::{self, RunError, RunOptions};
+use servolab::summary::Summary;
 
 use super::ReproduceError;
 

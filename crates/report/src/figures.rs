@@ -1,6 +1,6 @@
 //! The report figures, drawn from the series the runs recorded.
 
-use crate::plot::{self, PlotSpec, Series};
+use servolab_plot::{self as plot, PlotSpec, Series};
 
 use super::jobs::Done;
 use super::json::SweepPoint;

@@ -3,8 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::ContourMetrics;
-use crate::summary::{FaultJson, MetricsJson};
+use servolab::metrics::ContourMetrics;
+use servolab::summary::{FaultJson, MetricsJson};
 
 /// One entry of `results.json`: a bundled paper scenario and its metrics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

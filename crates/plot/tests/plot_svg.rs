@@ -1,8 +1,8 @@
-//! Properties of the SVG plots in `servolab::plot`: well-formed output that
+//! Properties of the SVG plots in `servolab_plot`: well-formed output that
 //! names what it shows, robustness to bad data, min/max-preserving decimation,
 //! determinism and the equal-aspect / magnified-radial-error geometry.
 
-use servolab::plot::{
+use servolab_plot::{
     MAX_DRAWN_POINTS, PlotError, PlotSpec, Series, decimate_min_max, line_plot, path_error_plot,
     render_path_error_svg, render_svg,
 };

@@ -2,9 +2,9 @@
 
 use std::fmt::Write as _;
 
-use crate::metrics::ContourMetrics;
+use servolab::metrics::ContourMetrics;
 
-use crate::config::DisturbanceSection;
+use servolab::config::DisturbanceSection;
 
 use super::claims::circle_metrics;
 use super::figures::pretty_scheme;

@@ -4,8 +4,8 @@
 use servolab_control::scheme::CompensatorSpec;
 use servolab_hal_sim::EncoderNoise;
 
-use crate::config::{Config, DisturbanceSection, SimPlantSection};
-use crate::summary::Summary;
+use servolab::config::{Config, DisturbanceSection, SimPlantSection};
+use servolab::summary::Summary;
 
 use super::PAPER_TABLE3_UM;
 use super::figures::hz_tag;
@@ -242,7 +242,7 @@ pub fn percent_change(from: f64, to: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reproduce::scenarios::paper_scenarios;
+    use crate::scenarios::paper_scenarios;
 
     /// The sweep grid is log-spaced, covers both ends, includes the extra points once
     /// and is sorted.

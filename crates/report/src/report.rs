@@ -5,8 +5,8 @@ use std::fmt::Write as _;
 use servolab_control::observer::GammaType;
 use servolab_plant::{LuGreParams, Stribeck};
 
-use crate::config::{Config, DisturbanceSection};
-use crate::metrics::ContourMetrics;
+use servolab::config::{Config, DisturbanceSection};
+use servolab::metrics::ContourMetrics;
 
 use super::assumptions::assumptions;
 use super::claims::{circle_metrics, motor_rms};
@@ -732,7 +732,7 @@ pub(super) fn tool_count_text(c: &Ctx) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reproduce::figures::nice_floor;
+    use crate::figures::nice_floor;
 
     /// Percent change and the 1-2-5 floor used for the path magnification.
     #[test]

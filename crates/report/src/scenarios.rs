@@ -7,8 +7,8 @@ use servolab_control::scheme::{
 use servolab_plant::LuGreParams;
 use servolab_reference::CirclePath;
 
-use crate::bundled;
-use crate::config::{Config, DisturbanceSection, ReferenceSection, RigSection, SimPlantSection};
+use servolab::bundled;
+use servolab::config::{Config, DisturbanceSection, ReferenceSection, RigSection, SimPlantSection};
 
 use super::{CIRCLE_SCHEMES, MOTOR_SCHEMES, ReproduceError};
 

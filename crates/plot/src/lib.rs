@@ -1,4 +1,7 @@
-//! SVG plots of experiment outputs.
+//! # servolab-plot
+//!
+//! SVG plots of experiment outputs: a small chart library that knows nothing of
+//! experiments (series in, SVG out).
 //!
 //! Used by `servolab run` (one set of figures per run) and `servolab reproduce`
 //! (report figures). Everything is drawn with the `plotters` SVG backend, which
@@ -23,13 +26,15 @@
 //!   [`path_error_plot`] magnifies the radial deviation instead.
 //!
 //! ```
-//! use servolab::plot::{render_svg, PlotSpec, Series};
+//! use servolab_plot::{render_svg, PlotSpec, Series};
 //! let t: Vec<f64> = (0..1000).map(|i| i as f64 * 1e-3).collect();
 //! let e: Vec<f64> = t.iter().map(|t| (40.0 * t).sin() * 1e-5).collect();
 //! let spec = PlotSpec { title: "tracking error", x_label: "time (s)", y_label: "error (rad)", ..PlotSpec::default() };
 //! let svg = render_svg(&spec, &[Series { label: "PI", x: &t, y: &e }]).unwrap();
 //! assert!(svg.starts_with("<svg"));
 //! ```
+
+#![deny(missing_docs)]
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};

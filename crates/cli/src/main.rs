@@ -10,7 +10,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use servolab::config::{Config, ConfigErrors};
-use servolab::{bundled, config, reproduce, run, validate};
+use servolab::{bundled, config, run, validate};
+use servolab_report as reproduce;
+
+mod signal;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -145,7 +148,7 @@ fn main() -> ExitCode {
                 seed,
                 write_files: true,
             };
-            let interrupted = servolab::signal::interrupt_flag();
+            let interrupted = signal::interrupt_flag();
             match run::run(&cfg, &file, &opts, &interrupted) {
                 Ok(r) => {
                     out!("{}", r.summary.human());
@@ -204,7 +207,7 @@ fn main() -> ExitCode {
                 out_dir: out.unwrap_or_else(|| PathBuf::from("out/reproduce")),
                 threads: reproduce::default_threads(),
             };
-            let interrupted = servolab::signal::interrupt_flag();
+            let interrupted = signal::interrupt_flag();
             match reproduce::reproduce(&opts, &interrupted) {
                 Ok(r) => {
                     out!("{}", r.human());

@@ -1,6 +1,6 @@
 //! The paper's claims, evaluated on the results.
 
-use crate::metrics::ContourMetrics;
+use servolab::metrics::ContourMetrics;
 
 use super::figures::pretty_scheme;
 use super::json::{Claim, ResultEntry};

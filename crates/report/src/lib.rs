@@ -1,10 +1,14 @@
+//! # servolab-report
+//!
 //! `servolab reproduce`: every paper scenario from the bundled configs, the studies
-//! beyond the paper, and a Markdown report a reviewer can hold beside the paper.
+//! beyond the paper, and a Markdown report a reviewer can hold beside the paper. A
+//! client of the runner library (it runs experiments through `servolab::run`) and of
+//! the plot crate.
 //!
 //! What one call of [`reproduce`] does, in this order:
 //!
 //! 1. Runs every bundled scenario (`configs/*.toml`, embedded in the binary) in
-//!    process through [`crate::run::run`], each into `DIR/<scenario>/` with its own
+//!    process through [`servolab::run::run`], each into `DIR/<scenario>/` with its own
 //!    `timeseries.csv`, `summary.json` and SVG plots.
 //! 2. Runs the studies beyond the paper on in-memory copies of the bundled motor
 //!    configs: a disturbance-frequency sweep (no files, metrics only) and an encoder
@@ -23,6 +27,8 @@
 //! count or on scheduling. Every number in the report is computed from the runs; the
 //! only constants are the paper's published Table 3.
 
+#![deny(missing_docs)]
+
 mod assumptions;
 mod claims;
 mod discussion;
@@ -39,9 +45,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::config::{ConfigErrors, DisturbanceSection};
-use crate::metrics::ContourMetrics;
-use crate::output;
+use servolab::config::{ConfigErrors, DisturbanceSection};
+use servolab::metrics::ContourMetrics;
+use servolab::output;
 
 use claims::evaluate_claims;
 use figures::write_figures;
