@@ -100,7 +100,7 @@ impl TruthProbe<Spy<SimCard<TwoLinkArm>>> for SpyTruth {
 struct Keep(Vec<TickRecord>);
 
 impl Sink for Keep {
-    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, rec: &mut TickRecord) -> std::io::Result<()> {
         self.0.push(*rec);
         Ok(())
     }

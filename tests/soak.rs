@@ -101,7 +101,7 @@ impl SoakCheck {
 }
 
 impl Sink for SoakCheck {
-    fn record(&mut self, r: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         self.ticks += 1;
         if r.seq != self.last_seq + 1 {
             self.fail(format!("tick {} after {}", r.seq, self.last_seq));

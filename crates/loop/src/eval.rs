@@ -92,8 +92,7 @@ impl<S: Sink> Evaluator<S> {
 }
 
 impl<S: Sink> Sink for Evaluator<S> {
-    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
-        let mut r = *rec;
+    fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         let counted = !r.fault && r.time_s >= self.window_start_s;
         match &self.mode {
             EvalMode::Contour { fk, path } => {
@@ -125,6 +124,6 @@ impl<S: Sink> Sink for Evaluator<S> {
         if counted {
             self.window_end_s = r.time_s;
         }
-        self.inner.record(&r)
+        self.inner.record(r)
     }
 }

@@ -607,7 +607,7 @@ where
                 return self.fault_tick(card, &mut rec, &f.kind, f.message);
             }
             self.outcome.gains_final = out.gains;
-            if let Err(e) = self.sink.record(&rec) {
+            if let Err(e) = self.sink.record(&mut rec) {
                 return LoopEnd::Faulted(LoopFault {
                     kind: "output".into(),
                     tick: tick.seq,

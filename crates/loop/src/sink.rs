@@ -75,19 +75,23 @@ pub struct TickRecord {
 
 /// Receives every tick's record. Realtime: `record` runs on the loop's thread once per
 /// tick and must not block for long.
+///
+/// The record is lent mutably so that a stage can annotate it in place before passing
+/// it on (the evaluator fills [`TickRecord::eval`]) without copying it every tick; the
+/// loop overwrites every other field at the next tick.
 pub trait Sink {
     /// Record one tick. An error stops the loop safely (kind `output`).
-    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()>;
+    fn record(&mut self, rec: &mut TickRecord) -> std::io::Result<()>;
 }
 
 impl<S: Sink + ?Sized> Sink for &mut S {
-    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, rec: &mut TickRecord) -> std::io::Result<()> {
         (**self).record(rec)
     }
 }
 
 impl<S: Sink + ?Sized> Sink for Box<S> {
-    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, rec: &mut TickRecord) -> std::io::Result<()> {
         (**self).record(rec)
     }
 }
@@ -97,7 +101,7 @@ impl<S: Sink + ?Sized> Sink for Box<S> {
 pub struct Discard;
 
 impl Sink for Discard {
-    fn record(&mut self, _rec: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, _rec: &mut TickRecord) -> std::io::Result<()> {
         Ok(())
     }
 }

@@ -100,7 +100,7 @@ fn plan<C: MotionCard>(card: &C, end_seq: u64, missed: MissedTickPolicy, retries
 struct Seqs(Vec<u64>);
 
 impl Sink for Seqs {
-    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, rec: &mut TickRecord) -> std::io::Result<()> {
         self.0.push(rec.seq);
         Ok(())
     }

@@ -146,7 +146,7 @@ fn row(w: &mut impl Write, vals: &[f64], saturated: bool) -> std::io::Result<()>
 }
 
 impl Sink for RunRecorder {
-    fn record(&mut self, r: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         self.rows += 1;
         let tr = &r.truth;
         let g = &r.out.gains;

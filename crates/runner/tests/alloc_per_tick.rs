@@ -83,7 +83,7 @@ struct CountingRecorder {
 }
 
 impl Sink for CountingRecorder {
-    fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
+    fn record(&mut self, rec: &mut TickRecord) -> std::io::Result<()> {
         let r = self.inner.record(rec);
         let now = allocs();
         if let Some(last) = self.last {
