@@ -179,7 +179,7 @@ fn assert_safe_stop(name: &str, kind: &str) {
 /// A supervisor trip (bad encoder sample): safe state in the same tick, no write.
 #[test]
 fn supervisor_trip_makes_the_card_safe_before_anything_else() {
-    assert_safe_stop("encoder-glitch", "encoder_fault");
+    assert_safe_stop("encoder-glitch", "encoder_jump");
 }
 
 /// A card fault reported by `wait_tick` (drive alarm): safe state at once, no write.

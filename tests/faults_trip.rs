@@ -32,7 +32,7 @@ const CASES: &[Case] = &[
     // the supervisor's plausibility check, in the tick of the bad sample
     Case {
         name: "encoder-glitch",
-        kind: "encoder_fault",
+        kind: "encoder_jump",
         ticks: (1500, 1500),
         saturated: Some(false),
     },

@@ -6,7 +6,8 @@
 //! * Following error with a speed-scaled limit, as LinuxCNC's `MIN_FERROR`/`FERROR`:
 //!   `limit = min + (max - min) * min(1, |v_ref| / v_scale)` (trip).
 //! * Encoder plausibility: a jump of more counts than the axis can move in one tick (trip,
-//!   `encoder_fault`).
+//!   `encoder_jump`; the card's own line-break detection is the error kind
+//!   `encoder_fault`, a different thing).
 //! * Stuck encoder: the counter has not changed by a single count while the reference
 //!   moved away by more than `following_error_min_rad` (trip, `encoder_stuck`). A card
 //!   cannot see a frozen counter (it is a valid reading), and a velocity loop has no
@@ -194,7 +195,7 @@ impl Trip {
             Trip::FollowingError { .. } => "following_error",
             Trip::PositionLimit { .. } => "position_limit",
             Trip::VelocityLimit { .. } => "velocity_limit",
-            Trip::EncoderJump { .. } => "encoder_fault",
+            Trip::EncoderJump { .. } => "encoder_jump",
             Trip::EncoderStuck { .. } => "encoder_stuck",
             Trip::NonFiniteCommand { .. } => "non_finite_command",
         }
@@ -479,7 +480,7 @@ mod tests {
                 .map(|t| t.kind())
         };
         assert_eq!(kind([0, 0], z, z, z), None);
-        assert_eq!(kind([0, 101], z, z, z), Some("encoder_fault"));
+        assert_eq!(kind([0, 101], z, z, z), Some("encoder_jump"));
         assert_eq!(
             kind([0, 0], [1.5, 0.0], z, [1.5, 0.0]),
             Some("position_limit")
