@@ -212,3 +212,42 @@ fn json_schema_is_in_sync() {
         "docs/config.schema.json is stale: run `SERVOLAB_BLESS=1 cargo test --release --test runner_contract json_schema`"
     );
 }
+
+/// The committed column reference (docs/outputs.md) is what the CSV column tables say.
+#[test]
+fn outputs_reference_is_in_sync() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/outputs.md");
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    let now = servolab::record::outputs_markdown();
+    if committed != now && std::env::var_os("SERVOLAB_BLESS").is_some() {
+        std::fs::write(&path, &now).unwrap();
+        return;
+    }
+    assert!(
+        committed == now,
+        "docs/outputs.md is stale: run `SERVOLAB_BLESS=1 cargo test --release -p servolab-suite --test runner_contract outputs`"
+    );
+}
+
+/// The header of a written `timeseries.csv` is the column table of its layout.
+#[test]
+fn csv_header_is_the_column_table() {
+    use servolab::record::Layout;
+    for (name, layout) in [
+        ("circle-pi", Layout::Circle),
+        ("motor-pi-10hz", Layout::Motor),
+    ] {
+        let cfg = bundled::load(name).unwrap().unwrap();
+        let out = tmp_dir(&format!("header-{name}"));
+        let mut o = opts(&out);
+        o.duration_s = Some(0.6);
+        run(&cfg, name, &o, &|| false).unwrap();
+        let text = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+        let header = text.lines().next().unwrap();
+        let names: Vec<&str> = layout.columns().iter().map(|c| c.name).collect();
+        assert_eq!(header, names.join(","));
+        let first = text.lines().nth(1).unwrap();
+        assert_eq!(first.split(',').count(), names.len(), "{name}: row width");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}

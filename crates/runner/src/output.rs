@@ -64,7 +64,7 @@ pub fn write_plots(
     with_gains: bool,
 ) -> Result<Vec<String>, String> {
     let mut files = Vec::new();
-    let t = &s.t_s;
+    let t = s.get("time_s");
     match layout {
         Layout::Motor => {
             time_plot(
@@ -75,9 +75,9 @@ pub fn write_plots(
                 "velocity (rad/s)",
                 t,
                 &[
-                    ("reference", &s.a),
-                    ("true", &s.b),
-                    ("encoder estimate", &s.c),
+                    ("reference", s.get("vel_ref_rad_s")),
+                    ("true", s.get("vel_true_rad_s")),
+                    ("encoder estimate", s.get("vel_meas_rad_s")),
                 ],
             )?;
             time_plot(
@@ -87,7 +87,7 @@ pub fn write_plots(
                 "Velocity error (true)",
                 "error (rad/s)",
                 t,
-                &[("w_ref - w", &s.f)],
+                &[("w_ref - w", s.get("vel_err_true_rad_s"))],
             )?;
             time_plot(
                 dir,
@@ -96,7 +96,10 @@ pub fn write_plots(
                 "Disturbance and compensation",
                 "torque (N m)",
                 t,
-                &[("disturbance d(t)", &s.d), ("compensation c", &s.e)],
+                &[
+                    ("disturbance d(t)", s.get("disturbance_true_nm")),
+                    ("compensation c", s.get("comp_nm")),
+                ],
             )?;
         }
         Layout::Circle => {
@@ -111,8 +114,8 @@ pub fn write_plots(
                     c.radius_m,
                     &[Series {
                         label: "actual (true state)",
-                        x: &s.c,
-                        y: &s.d,
+                        x: s.get("x_true_m"),
+                        y: s.get("y_true_m"),
                     }],
                     100.0,
                 )
@@ -126,19 +129,28 @@ pub fn write_plots(
                 "Contour error",
                 "contour error (um)",
                 t,
-                &[("from encoders", &s.e), ("true", &s.f)],
+                &[
+                    ("from encoders", s.get("contour_err_meas_um")),
+                    ("true", s.get("contour_err_true_um")),
+                ],
             )?;
         }
     }
     if with_gains {
-        let names = [
+        let labels = [
             "Gamma_p1", "Gamma_i1", "Gamma_d1", "Gamma_p2", "Gamma_i2", "Gamma_d2",
         ];
-        let n = match layout {
-            Layout::Motor => 3,
-            Layout::Circle => 6,
+        let columns: &[&str] = match layout {
+            Layout::Motor => &["gamma_p", "gamma_i", "gamma_d"],
+            Layout::Circle => &[
+                "gamma_p1", "gamma_i1", "gamma_d1", "gamma_p2", "gamma_i2", "gamma_d2",
+            ],
         };
-        let ys: Vec<(&str, &[f64])> = (0..n).map(|i| (names[i], &s.gains[i][..])).collect();
+        let ys: Vec<(&str, &[f64])> = labels
+            .iter()
+            .zip(columns)
+            .map(|(label, c)| (*label, s.get(c)))
+            .collect();
         time_plot(
             dir,
             &mut files,

@@ -1,5 +1,10 @@
 //! Per-tick recording: `timeseries.csv` written incrementally (one row per tick, a
-//! header with units), and in-memory series for the plots.
+//! header of column names with their units), and in-memory series for the plots.
+//!
+//! One column table per experiment layout ([`Layout::columns`]) is the single source of
+//! the CSV schema: it gives the header, the values of each row (from the tick record),
+//! the plot series (by column name), the readers in `reproduce`, and the column
+//! reference in `docs/outputs.md` ([`outputs_markdown`]).
 //!
 //! Buffers are sized once before the loop starts, so recording allocates nothing per
 //! tick; the CSV goes through a `BufWriter` and is flushed on every exit path by
@@ -15,50 +20,213 @@ use servolab_loop::sink::{Sink, TickRecord};
 pub enum Layout {
     /// Motor velocity control (one axis).
     Motor,
-    /// Circle tracking (two joints).
+    /// Arm path tracking (two joints).
     Circle,
 }
 
-const MOTOR_HEADER: &str = "time_s,vel_ref_rad_s,vel_meas_rad_s,vel_true_rad_s,pos_ref_rad,pos_meas_rad,pos_true_rad,vel_err_meas_rad_s,vel_err_true_rad_s,u_nm,comp_nm,torque_cmd_nm,dac_v,disturbance_true_nm,gamma_p,gamma_i,gamma_d,saturated";
+/// How a column's values are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// A number, in its shortest round-trip form (`NaN` where unknown).
+    Number,
+    /// A flag, `0` or `1`.
+    Flag,
+}
 
-const CIRCLE_HEADER: &str = "time_s,q1_ref_rad,q2_ref_rad,q1_meas_rad,q2_meas_rad,q1_true_rad,q2_true_rad,qd1_ref_rad_s,qd2_ref_rad_s,qd1_est_rad_s,qd2_est_rad_s,qd1_true_rad_s,qd2_true_rad_s,x_ref_m,y_ref_m,x_meas_m,y_meas_m,x_true_m,y_true_m,contour_err_meas_um,contour_err_true_um,u1_nm,u2_nm,ff1_nm,ff2_nm,comp1_nm,comp2_nm,torque1_cmd_nm,torque2_cmd_nm,dac1_v,dac2_v,friction1_true_nm,friction2_true_nm,gamma_p1,gamma_i1,gamma_d1,gamma_p2,gamma_i2,gamma_d2,saturated";
+/// One column of `timeseries.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Column {
+    /// The header name (its unit is the name's suffix).
+    pub name: &'static str,
+    /// The unit, spelled out.
+    pub unit: &'static str,
+    /// What the column holds.
+    pub description: &'static str,
+    /// How it is written.
+    pub kind: ColumnKind,
+}
+
+/// Generates a column table and the function that fills a row from the tick record:
+/// the names, units and descriptions, and the value expressions, in one list.
+macro_rules! table {
+    ($columns:ident, $width:ident, $row:ident, |$r:ident| {
+        $( $name:literal [$unit:literal] $kind:ident $desc:literal => $value:expr, )*
+    }) => {
+        /// Number of columns of the layout.
+        pub const $width: usize = [$($name),*].len();
+        /// The columns of the layout, in file order.
+        pub const $columns: [Column; $width] = [
+            $( Column { name: $name, unit: $unit, description: $desc, kind: ColumnKind::$kind }, )*
+        ];
+        /// The row of one tick, in column order (flags as 0 / 1).
+        #[inline]
+        fn $row($r: &TickRecord) -> [f64; $width] {
+            [ $( $value, )* ]
+        }
+    };
+}
+
+/// `1.0` for `true`.
+fn flag(b: bool) -> f64 {
+    if b { 1.0 } else { 0.0 }
+}
+
+/// The true value if the backend has truth, else `NaN`.
+fn truth(r: &TickRecord, v: f64) -> f64 {
+    if r.has_truth { v } else { f64::NAN }
+}
+
+table!(MOTOR_COLUMNS, MOTOR_WIDTH, motor_row, |r| {
+    "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
+    "vel_ref_rad_s" ["rad/s"] Number "velocity reference" => r.setpoint.vel_rad_s[0],
+    "vel_meas_rad_s" ["rad/s"] Number "velocity estimated from the encoder (filtered difference)" => r.out.vel_est_rad_s[0],
+    "vel_true_rad_s" ["rad/s"] Number "true velocity (simulator only; NaN otherwise)" => truth(r, r.truth.qd_rad_s[0]),
+    "pos_ref_rad" ["rad"] Number "position reference (integral of the velocity reference from the start position)" => r.setpoint.pos_rad[0],
+    "pos_meas_rad" ["rad"] Number "position from the encoder" => r.meas_pos_rad[0],
+    "pos_true_rad" ["rad"] Number "true position (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
+    "vel_err_meas_rad_s" ["rad/s"] Number "velocity reference minus the encoder estimate" => r.setpoint.vel_rad_s[0] - r.out.vel_est_rad_s[0],
+    "vel_err_true_rad_s" ["rad/s"] Number "velocity reference minus the true velocity" => r.setpoint.vel_rad_s[0] - truth(r, r.truth.qd_rad_s[0]),
+    "u_nm" ["N m"] Number "feedback output u" => r.out.u_nm[0],
+    "comp_nm" ["N m"] Number "disturbance compensation c (subtracted)" => r.out.comp_nm[0],
+    "torque_cmd_nm" ["N m"] Number "torque command after the supervisor (zero in a faulting tick)" => r.torque_cmd_nm[0],
+    "dac_v" ["V"] Number "DAC voltage written" => r.dac_v[0],
+    "disturbance_true_nm" ["N m"] Number "true external disturbance (simulator only)" => truth(r, r.truth.disturbance_nm[0]),
+    "gamma_p" [""] Number "adaptive gain Gamma_p (units follow the observer's error vector)" => r.out.gains[0][0],
+    "gamma_i" [""] Number "adaptive gain Gamma_i" => r.out.gains[0][1],
+    "gamma_d" [""] Number "adaptive gain Gamma_d" => r.out.gains[0][2],
+    "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
+});
+
+table!(CIRCLE_COLUMNS, CIRCLE_WIDTH, circle_row, |r| {
+    "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
+    "q1_ref_rad" ["rad"] Number "joint 1 angle reference" => r.setpoint.pos_rad[0],
+    "q2_ref_rad" ["rad"] Number "joint 2 angle reference" => r.setpoint.pos_rad[1],
+    "q1_meas_rad" ["rad"] Number "joint 1 angle from the encoder" => r.meas_pos_rad[0],
+    "q2_meas_rad" ["rad"] Number "joint 2 angle from the encoder" => r.meas_pos_rad[1],
+    "q1_true_rad" ["rad"] Number "true joint 1 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
+    "q2_true_rad" ["rad"] Number "true joint 2 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[1]),
+    "qd1_ref_rad_s" ["rad/s"] Number "joint 1 velocity reference" => r.setpoint.vel_rad_s[0],
+    "qd2_ref_rad_s" ["rad/s"] Number "joint 2 velocity reference" => r.setpoint.vel_rad_s[1],
+    "qd1_est_rad_s" ["rad/s"] Number "joint 1 velocity estimated from the encoder" => r.out.vel_est_rad_s[0],
+    "qd2_est_rad_s" ["rad/s"] Number "joint 2 velocity estimated from the encoder" => r.out.vel_est_rad_s[1],
+    "qd1_true_rad_s" ["rad/s"] Number "true joint 1 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[0]),
+    "qd2_true_rad_s" ["rad/s"] Number "true joint 2 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[1]),
+    "x_ref_m" ["m"] Number "commanded tool point, x" => r.tool_ref_m[0],
+    "y_ref_m" ["m"] Number "commanded tool point, y" => r.tool_ref_m[1],
+    "x_meas_m" ["m"] Number "tool point from the encoder-measured joints, x" => r.eval.tool_meas_m[0],
+    "y_meas_m" ["m"] Number "tool point from the encoder-measured joints, y" => r.eval.tool_meas_m[1],
+    "x_true_m" ["m"] Number "tool point from the true joints, x (simulator only; NaN otherwise)" => r.eval.tool_true_m[0],
+    "y_true_m" ["m"] Number "tool point from the true joints, y (simulator only; NaN otherwise)" => r.eval.tool_true_m[1],
+    "contour_err_meas_um" ["um"] Number "contour error from the encoders: distance of the tool point to the path" => r.eval.contour_meas_m * 1e6,
+    "contour_err_true_um" ["um"] Number "contour error from the true joints (simulator only; NaN otherwise)" => r.eval.contour_true_m * 1e6,
+    "u1_nm" ["N m"] Number "joint 1 feedback output u" => r.out.u_nm[0],
+    "u2_nm" ["N m"] Number "joint 2 feedback output u" => r.out.u_nm[1],
+    "ff1_nm" ["N m"] Number "joint 1 friction feed-forward" => r.out.ff_nm[0],
+    "ff2_nm" ["N m"] Number "joint 2 friction feed-forward" => r.out.ff_nm[1],
+    "comp1_nm" ["N m"] Number "joint 1 disturbance compensation c (subtracted)" => r.out.comp_nm[0],
+    "comp2_nm" ["N m"] Number "joint 2 disturbance compensation c (subtracted)" => r.out.comp_nm[1],
+    "torque1_cmd_nm" ["N m"] Number "joint 1 torque command after the supervisor" => r.torque_cmd_nm[0],
+    "torque2_cmd_nm" ["N m"] Number "joint 2 torque command after the supervisor" => r.torque_cmd_nm[1],
+    "dac1_v" ["V"] Number "joint 1 DAC voltage written" => r.dac_v[0],
+    "dac2_v" ["V"] Number "joint 2 DAC voltage written" => r.dac_v[1],
+    "friction1_true_nm" ["N m"] Number "true friction torque at joint 1 (simulator only)" => truth(r, r.truth.friction_nm[0]),
+    "friction2_true_nm" ["N m"] Number "true friction torque at joint 2 (simulator only)" => truth(r, r.truth.friction_nm[1]),
+    "gamma_p1" ["N m/rad"] Number "joint 1 adaptive gain Gamma_p" => r.out.gains[0][0],
+    "gamma_i1" ["N m/(rad s)"] Number "joint 1 adaptive gain Gamma_i" => r.out.gains[0][1],
+    "gamma_d1" ["N m s/rad"] Number "joint 1 adaptive gain Gamma_d" => r.out.gains[0][2],
+    "gamma_p2" ["N m/rad"] Number "joint 2 adaptive gain Gamma_p" => r.out.gains[1][0],
+    "gamma_i2" ["N m/(rad s)"] Number "joint 2 adaptive gain Gamma_i" => r.out.gains[1][1],
+    "gamma_d2" ["N m s/rad"] Number "joint 2 adaptive gain Gamma_d" => r.out.gains[1][2],
+    "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
+});
+
+impl Layout {
+    /// The layout's columns, in file order.
+    pub fn columns(self) -> &'static [Column] {
+        match self {
+            Layout::Motor => &MOTOR_COLUMNS,
+            Layout::Circle => &CIRCLE_COLUMNS,
+        }
+    }
+
+    /// The index of the column called `name`.
+    pub fn column(self, name: &str) -> Option<usize> {
+        self.columns().iter().position(|c| c.name == name)
+    }
+
+    /// The CSV header line (without the newline).
+    pub fn header(self) -> String {
+        let names: Vec<&str> = self.columns().iter().map(|c| c.name).collect();
+        names.join(",")
+    }
+}
 
 /// Most samples per plot series; longer runs are thinned by a fixed stride.
 pub const MAX_PLOT_SAMPLES: usize = 200_000;
 
-/// Time series kept for plotting.
+/// The columns the run's plots draw, kept in memory (every column of a layout would
+/// hold the whole CSV in memory).
+pub const PLOT_COLUMNS: &[&str] = &[
+    "time_s",
+    // motor
+    "vel_ref_rad_s",
+    "vel_true_rad_s",
+    "vel_meas_rad_s",
+    "vel_err_true_rad_s",
+    "disturbance_true_nm",
+    "comp_nm",
+    "gamma_p",
+    "gamma_i",
+    "gamma_d",
+    // arm
+    "x_true_m",
+    "y_true_m",
+    "contour_err_meas_um",
+    "contour_err_true_um",
+    "gamma_p1",
+    "gamma_i1",
+    "gamma_d1",
+    "gamma_p2",
+    "gamma_i2",
+    "gamma_d2",
+];
+
+/// Time series kept for plotting: named columns of the layout.
 #[derive(Debug, Default, Clone)]
 pub struct Series {
-    /// Time, s.
-    pub t_s: Vec<f64>,
-    /// Motor: reference velocity; circle: reference x.
-    pub a: Vec<f64>,
-    /// Motor: true velocity; circle: reference y.
-    pub b: Vec<f64>,
-    /// Motor: measured velocity; circle: true x.
-    pub c: Vec<f64>,
-    /// Motor: disturbance; circle: true y.
-    pub d: Vec<f64>,
-    /// Circle: contour error from the encoders, um. Motor: compensation, N m.
-    pub e: Vec<f64>,
-    /// Circle: contour error from the true state, um. Motor: true velocity error.
-    pub f: Vec<f64>,
-    /// Observer gains per tick: `[p1, i1, d1, p2, i2, d2]`.
-    pub gains: [Vec<f64>; 6],
+    /// `(column index in the layout, values)` of each kept column.
+    kept: Vec<(usize, Vec<f64>)>,
+    layout: Option<Layout>,
 }
 
 impl Series {
-    fn with_capacity(n: usize, gains: bool) -> Self {
-        let g = if gains { n } else { 0 };
+    fn new(layout: Layout, n: usize, keep_gains: bool) -> Self {
+        let kept = PLOT_COLUMNS
+            .iter()
+            .filter(|name| keep_gains || !name.starts_with("gamma_"))
+            .filter_map(|name| layout.column(name))
+            .map(|i| (i, Vec::with_capacity(n)))
+            .collect();
         Series {
-            t_s: Vec::with_capacity(n),
-            a: Vec::with_capacity(n),
-            b: Vec::with_capacity(n),
-            c: Vec::with_capacity(n),
-            d: Vec::with_capacity(n),
-            e: Vec::with_capacity(n),
-            f: Vec::with_capacity(n),
-            gains: std::array::from_fn(|_| Vec::with_capacity(g)),
+            kept,
+            layout: Some(layout),
+        }
+    }
+
+    /// The kept values of column `name` (empty if it was not kept).
+    pub fn get(&self, name: &str) -> &[f64] {
+        let Some(i) = self.layout.and_then(|l| l.column(name)) else {
+            return &[];
+        };
+        self.kept
+            .iter()
+            .find(|(k, _)| *k == i)
+            .map_or(&[], |(_, v)| v.as_slice())
+    }
+
+    fn push(&mut self, row: &[f64]) {
+        for (i, v) in &mut self.kept {
+            v.push(row[*i]);
         }
     }
 }
@@ -69,7 +237,6 @@ pub struct RunRecorder {
     layout: Layout,
     csv: Option<BufWriter<File>>,
     keep_series: bool,
-    keep_gains: bool,
     /// Keep every `stride`-th tick in the plot series.
     stride: u64,
     /// The series kept for plotting.
@@ -90,16 +257,12 @@ impl RunRecorder {
     ) -> std::io::Result<Self> {
         let mut csv = csv.map(|f| BufWriter::with_capacity(1 << 16, f));
         if let Some(w) = &mut csv {
-            let h = match layout {
-                Layout::Motor => MOTOR_HEADER,
-                Layout::Circle => CIRCLE_HEADER,
-            };
-            writeln!(w, "{h}")?;
+            writeln!(w, "{}", layout.header())?;
         }
         // The plots draw at most a few thousand points per series (min/max decimation
-        // in `plot`), so the series keep every tick only up to MAX_PLOT_SAMPLES and are
-        // thinned by a fixed stride beyond: an hour at 1 kHz keeps 200 000 samples, not
-        // 3.6 million (the CSV keeps every tick).
+        // in the plot crate), so the series keep every tick only up to MAX_PLOT_SAMPLES
+        // and are thinned by a fixed stride beyond: an hour at 1 kHz keeps 200 000
+        // samples, not 3.6 million (the CSV keeps every tick).
         let stride = (ticks.saturating_add(1))
             .div_ceil(MAX_PLOT_SAMPLES as u64)
             .max(1);
@@ -112,9 +275,12 @@ impl RunRecorder {
             layout,
             csv,
             keep_series,
-            keep_gains,
             stride,
-            series: Series::with_capacity(n, keep_gains),
+            series: if keep_series {
+                Series::new(layout, n, keep_gains)
+            } else {
+                Series::default()
+            },
             rows: 0,
         })
     }
@@ -128,7 +294,7 @@ impl RunRecorder {
     }
 }
 
-/// One CSV row: every value in its shortest round-trip form, then the saturation flag.
+/// One CSV row: every value in its shortest round-trip form, flags as `0`/`1`.
 ///
 /// `zmij` prints the same digits `core::fmt` would (shortest representation that parses
 /// back to the same `f64`; `NaN`, `inf`, `-inf` alike) but switches to exponent notation
@@ -136,135 +302,88 @@ impl RunRecorder {
 /// parses. Formatting dominated a run's wall time with `write!("{v}")` (about 1000
 /// instructions per value under callgrind, 38 values x 10 000 rows); this is several
 /// times cheaper and writes straight into the `BufWriter`, allocation-free.
-fn row(w: &mut impl Write, vals: &[f64], saturated: bool) -> std::io::Result<()> {
+fn row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> std::io::Result<()> {
     let mut buf = zmij::Buffer::new();
-    for v in vals {
-        w.write_all(buf.format(*v).as_bytes())?;
-        w.write_all(b",")?;
+    for (k, (c, v)) in columns.iter().zip(vals).enumerate() {
+        if k > 0 {
+            w.write_all(b",")?;
+        }
+        match c.kind {
+            ColumnKind::Number => w.write_all(buf.format(*v).as_bytes())?,
+            ColumnKind::Flag => w.write_all(if *v != 0.0 { b"1" } else { b"0" })?,
+        }
     }
-    w.write_all(if saturated { b"1\n" } else { b"0\n" })
+    w.write_all(b"\n")
 }
 
 impl Sink for RunRecorder {
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         self.rows += 1;
-        let tr = &r.truth;
-        let g = &r.out.gains;
         let keep = self.keep_series && (self.rows - 1).is_multiple_of(self.stride);
         match self.layout {
             Layout::Motor => {
-                let vel_true = if r.has_truth {
-                    tr.qd_rad_s[0]
-                } else {
-                    f64::NAN
-                };
-                let pos_true = if r.has_truth { tr.q_rad[0] } else { f64::NAN };
-                let vals = [
-                    r.time_s,
-                    r.setpoint.vel_rad_s[0],
-                    r.out.vel_est_rad_s[0],
-                    vel_true,
-                    r.setpoint.pos_rad[0],
-                    r.meas_pos_rad[0],
-                    pos_true,
-                    r.setpoint.vel_rad_s[0] - r.out.vel_est_rad_s[0],
-                    r.setpoint.vel_rad_s[0] - vel_true,
-                    r.out.u_nm[0],
-                    r.out.comp_nm[0],
-                    r.torque_cmd_nm[0],
-                    r.dac_v[0],
-                    tr.disturbance_nm[0],
-                    g[0][0],
-                    g[0][1],
-                    g[0][2],
-                ];
+                let vals = motor_row(r);
                 if let Some(w) = &mut self.csv {
-                    row(w, &vals, r.saturated)?;
+                    row(w, &MOTOR_COLUMNS, &vals)?;
                 }
                 if keep {
-                    let s = &mut self.series;
-                    s.t_s.push(r.time_s);
-                    s.a.push(r.setpoint.vel_rad_s[0]);
-                    s.b.push(vel_true);
-                    s.c.push(r.out.vel_est_rad_s[0]);
-                    s.d.push(tr.disturbance_nm[0]);
-                    s.e.push(r.out.comp_nm[0]);
-                    s.f.push(r.setpoint.vel_rad_s[0] - vel_true);
+                    self.series.push(&vals);
                 }
             }
             Layout::Circle => {
-                let vals = [
-                    r.time_s,
-                    r.setpoint.pos_rad[0],
-                    r.setpoint.pos_rad[1],
-                    r.meas_pos_rad[0],
-                    r.meas_pos_rad[1],
-                    tr.q_rad[0],
-                    tr.q_rad[1],
-                    r.setpoint.vel_rad_s[0],
-                    r.setpoint.vel_rad_s[1],
-                    r.out.vel_est_rad_s[0],
-                    r.out.vel_est_rad_s[1],
-                    tr.qd_rad_s[0],
-                    tr.qd_rad_s[1],
-                    r.tool_ref_m[0],
-                    r.tool_ref_m[1],
-                    r.eval.tool_meas_m[0],
-                    r.eval.tool_meas_m[1],
-                    r.eval.tool_true_m[0],
-                    r.eval.tool_true_m[1],
-                    r.eval.contour_meas_m * 1e6,
-                    r.eval.contour_true_m * 1e6,
-                    r.out.u_nm[0],
-                    r.out.u_nm[1],
-                    r.out.ff_nm[0],
-                    r.out.ff_nm[1],
-                    r.out.comp_nm[0],
-                    r.out.comp_nm[1],
-                    r.torque_cmd_nm[0],
-                    r.torque_cmd_nm[1],
-                    r.dac_v[0],
-                    r.dac_v[1],
-                    tr.friction_nm[0],
-                    tr.friction_nm[1],
-                    g[0][0],
-                    g[0][1],
-                    g[0][2],
-                    g[1][0],
-                    g[1][1],
-                    g[1][2],
-                ];
+                let vals = circle_row(r);
                 if let Some(w) = &mut self.csv {
-                    row(w, &vals, r.saturated)?;
+                    row(w, &CIRCLE_COLUMNS, &vals)?;
                 }
                 if keep {
-                    let s = &mut self.series;
-                    s.t_s.push(r.time_s);
-                    s.a.push(r.tool_ref_m[0]);
-                    s.b.push(r.tool_ref_m[1]);
-                    s.c.push(r.eval.tool_true_m[0]);
-                    s.d.push(r.eval.tool_true_m[1]);
-                    s.e.push(r.eval.contour_meas_m * 1e6);
-                    s.f.push(r.eval.contour_true_m * 1e6);
+                    self.series.push(&vals);
                 }
-            }
-        }
-        if keep && self.keep_gains {
-            let flat = [g[0][0], g[0][1], g[0][2], g[1][0], g[1][1], g[1][2]];
-            for (v, x) in self.series.gains.iter_mut().zip(flat) {
-                v.push(x);
             }
         }
         Ok(())
     }
 }
 
+/// The column reference of `timeseries.csv` as Markdown (what `docs/outputs.md`
+/// holds; a test keeps the two equal).
+pub fn outputs_markdown() -> String {
+    let mut s = String::from(
+        "# `timeseries.csv`: the column reference\n\n\
+         Generated from the column tables in `crates/runner/src/record.rs` (the single \
+         source of the CSV schema; `cargo test` checks this file against them). One row per \
+         tick, comma-separated, a header of column names; every name ends in its unit. \
+         Numbers are written in their shortest round-trip form (`NaN` where unknown, e.g. \
+         true-state columns on a card without a simulator); flags are `0` or `1`. The row \
+         of a tick in which a fault stopped the run is written with a zero command.\n",
+    );
+    for (title, layout) in [
+        ("Motor experiments (`[rig.motor]`)", Layout::Motor),
+        ("Arm experiments (`[rig.arm]`)", Layout::Circle),
+    ] {
+        s.push_str(&format!(
+            "\n## {title}\n\n| # | column | unit | what |\n|---|---|---|---|\n"
+        ));
+        for (i, c) in layout.columns().iter().enumerate() {
+            let unit = if c.unit.is_empty() { "–" } else { c.unit };
+            s.push_str(&format!(
+                "| {} | `{}` | {} | {} |\n",
+                i + 1,
+                c.name,
+                unit,
+                c.description
+            ));
+        }
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
-    use super::row;
+    use super::*;
 
     /// A CSV row parses back to exactly the values written (shortest round-trip
-    /// formatting loses nothing), non-finite values included, and ends with the flag.
+    /// formatting loses nothing), non-finite values included, and a flag column is
+    /// written `0`/`1`.
     #[test]
     fn row_round_trips_every_value() {
         let vals = [
@@ -281,14 +400,25 @@ mod tests {
             f64::NAN,
             f64::INFINITY,
             f64::NEG_INFINITY,
+            1.0,
         ];
+        let mut cols = vec![
+            Column {
+                name: "x",
+                unit: "",
+                description: "",
+                kind: ColumnKind::Number,
+            };
+            vals.len()
+        ];
+        cols[vals.len() - 1].kind = ColumnKind::Flag;
         let mut out = Vec::new();
-        row(&mut out, &vals, true).unwrap();
+        row(&mut out, &cols, &vals).unwrap();
         let line = String::from_utf8(out).unwrap();
         let line = line.strip_suffix('\n').unwrap();
         let fields: Vec<&str> = line.split(',').collect();
-        assert_eq!(fields.len(), vals.len() + 1);
-        for (f, v) in fields.iter().zip(vals) {
+        assert_eq!(fields.len(), vals.len());
+        for (f, v) in fields.iter().zip(&vals[..vals.len() - 1]) {
             let back: f64 = f.parse().unwrap();
             if v.is_nan() {
                 assert!(back.is_nan(), "{f}");
@@ -296,6 +426,42 @@ mod tests {
                 assert_eq!(back.to_bits(), v.to_bits(), "{f} vs {v:e}");
             }
         }
-        assert_eq!(fields[vals.len()], "1");
+        assert_eq!(fields[vals.len() - 1], "1");
+    }
+
+    /// Every column name is unique within its layout and ends in a unit suffix that
+    /// agrees with its unit; the plot columns exist in some layout.
+    #[test]
+    fn the_column_tables_are_consistent() {
+        let suffix = |unit: &str| match unit {
+            "s" => "_s",
+            "rad" => "_rad",
+            "rad/s" => "_rad_s",
+            "m" => "_m",
+            "um" => "_um",
+            "N m" => "_nm",
+            "V" => "_v",
+            _ => "",
+        };
+        for layout in [Layout::Motor, Layout::Circle] {
+            let cols = layout.columns();
+            for (i, c) in cols.iter().enumerate() {
+                assert_eq!(layout.column(c.name), Some(i), "{} duplicated", c.name);
+                assert!(
+                    c.name.ends_with(suffix(c.unit)),
+                    "{}: unit {}",
+                    c.name,
+                    c.unit
+                );
+                assert!(!c.description.is_empty());
+            }
+            assert_eq!(cols[0].name, "time_s");
+        }
+        for name in PLOT_COLUMNS {
+            assert!(
+                Layout::Motor.column(name).is_some() || Layout::Circle.column(name).is_some(),
+                "{name}"
+            );
+        }
     }
 }
