@@ -169,9 +169,9 @@ pub(super) fn circle_discussion(s: &mut String, c: &Ctx) {
             .iter()
             .all(|d| matches!(d, DisturbanceSection::None)))
         {
-            " (`circle.disturbance` is none in every circle config)"
+            " (`card.sim.plant.arm.disturbance` is none in every circle config)"
         } else {
-            " beyond the configured `circle.disturbance`"
+            " beyond the configured `card.sim.plant.arm.disturbance`"
         }
     );
 }

@@ -163,13 +163,28 @@ pub(super) fn motor_row(r: Option<&ResultEntry>) -> [String; 4] {
     ]
 }
 
+/// An image line, when the figure was written.
+fn img(s: &mut String, prefix: &str, alt: &str, f: &Option<String>) {
+    if let Some(f) = f {
+        let _ = writeln!(s, "![{alt}]({prefix}{f})\n");
+    }
+}
+
+/// The report, section by section; each section reads what it needs from the context.
 pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunInfo) -> String {
     let mut s = String::with_capacity(32 * 1024);
-    let img = |s: &mut String, alt: &str, f: &Option<String>| {
-        if let Some(f) = f {
-            let _ = writeln!(s, "![{alt}]({prefix}{f})\n");
-        }
-    };
+    header_section(&mut s, prefix, info);
+    claims_section(&mut s, c);
+    motor_section(&mut s, c, figs, prefix);
+    circle_section(&mut s, c, figs, prefix);
+    beyond_section(&mut s, c, figs, prefix);
+    assumptions(&mut s, c);
+    files_section(&mut s, c, prefix);
+    s
+}
+
+/// Title, provenance and what the machine-readable files hold.
+fn header_section(s: &mut String, prefix: &str, info: &RunInfo) {
     let _ = writeln!(s, "{REPORT_MARKER}");
     let _ = writeln!(s, "# Reproduction of the paper's results\n");
     let _ = writeln!(
@@ -189,7 +204,10 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         "The paper: \"Open-Loop Observer Structure for Disturbance Compensation using Adaptive Robust Design\" \
         (motor velocity control simulated in MATLAB, Sec. 4.1, Fig. 3; circle tracking on a two-link rig, Sec. 4.2, Fig. 6, Table 3).\n"
     );
+}
 
+/// The paper's claims and whether each holds here.
+fn claims_section(s: &mut String, c: &Ctx) {
     // ---- claims ----
     let _ = writeln!(s, "## The paper's claims, checked\n");
     let _ = writeln!(s, "| claim | evidence here | holds |\n|---|---|---|");
@@ -203,7 +221,10 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         );
     }
     s.push('\n');
+}
 
+/// Section 1: the motor velocity loop (Fig. 3): tables, figures, final gains.
+fn motor_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
     // ---- motor ----
     let cases = motor_cases(c.scenarios);
     let motor_cfg = c
@@ -320,7 +341,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         s,
         "Adaptive gains of the proposed observer (Γ = [Γp, Γi], projected onto the paper's box):\n"
     );
-    img(&mut s, "Motor adaptive gains", &figs.motor_gains);
+    img(s, prefix, "Motor adaptive gains", &figs.motor_gains);
     for r in c
         .results
         .iter()
@@ -349,7 +370,10 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         }
     }
     s.push('\n');
+}
 
+/// Section 2: circle tracking (Table 3, Fig. 6), its discussion and the realism study.
+fn circle_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
     // ---- circle ----
     let _ = writeln!(
         s,
@@ -469,7 +493,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         s,
         "### Contour error from the encoders, beside the paper's Table 3\n"
     );
-    table(&mut s, false);
+    table(s, false);
     let _ = writeln!(
         s,
         "Δ is the change from the row above, in percent (negative = better).\n"
@@ -478,7 +502,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         s,
         "### Contour error from the true state (simulation only)\n"
     );
-    table(&mut s, true);
+    table(s, true);
     let _ = writeln!(
         s,
         "The two tables differ by the encoder quantisation (one count is {}).\n",
@@ -497,17 +521,20 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         );
     }
     img(
-        &mut s,
+        s,
+        prefix,
         "Tool path, compensated schemes",
         &figs.circle_path_compensated,
     );
     img(
-        &mut s,
+        s,
+        prefix,
         "Contour error vs time, all schemes",
         &figs.circle_contour,
     );
     img(
-        &mut s,
+        s,
+        prefix,
         "Contour error vs time, compensated schemes",
         &figs.circle_contour_compensated,
     );
@@ -515,7 +542,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         s,
         "Adaptive gains of the proposed observer, joint 1 and joint 2 (Γ = [Γp, Γi, Γd] per joint):\n"
     );
-    img(&mut s, "Circle adaptive gains", &figs.circle_gains);
+    img(s, prefix, "Circle adaptive gains", &figs.circle_gains);
     if let Some(r) = c
         .results
         .iter()
@@ -548,9 +575,16 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         }
         s.push('\n');
     }
-    circle_discussion(&mut s, c);
-    realism_discussion(&mut s, c, prefix);
+    circle_discussion(s, c);
+    realism_discussion(s, c, prefix);
+}
 
+/// Section 3: beyond the paper (the frequency sweep, the encoder study, the ESO).
+fn beyond_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
+    let motor_cfg = c
+        .scenarios
+        .iter()
+        .find_map(|s| s.motor().map(|m| (&s.cfg, m)));
     // ---- beyond ----
     let _ = writeln!(s, "## 3. Beyond the paper\n");
     let _ = writeln!(s, "### 3.1 Disturbance-frequency sweep (motor)\n");
@@ -575,7 +609,8 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         );
     }
     img(
-        &mut s,
+        s,
+        prefix,
         "Velocity-error RMS vs disturbance frequency",
         &figs.sweep,
     );
@@ -677,11 +712,12 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
             "Velocity errors in rad/s. Run folders: `studies/encoder/` (CSV and summary only).\n"
         );
         img(
-            &mut s,
+            s,
+            prefix,
             "Velocity error of PI + proposed at each encoder resolution",
             &figs.encoder_velocity,
         );
-        encoder_discussion(&mut s, c.encoder);
+        encoder_discussion(s, c.encoder);
     }
     let _ = writeln!(s, "### 3.3 ESO / LADRC baseline\n");
     let _ = writeln!(
@@ -689,10 +725,10 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
         "A linear extended-state observer (three poles at −2π f_o, b0 from the nominal inertia) is in both \
         tables above (`pi+eso`, `pi+friction+eso`); its bandwidths are in the assumptions table.\n"
     );
+}
 
-    // ---- assumptions ----
-    assumptions(&mut s, c);
-
+/// Section 5: the files of every run.
+fn files_section(s: &mut String, c: &Ctx, prefix: &str) {
     // ---- files ----
     let _ = writeln!(s, "## 5. Files\n");
     for r in c.results {
@@ -704,10 +740,9 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
     }
     let _ = writeln!(
         s,
-        "\nRe-run: `cargo run --release -p servolab -- reproduce --out docs/results` (writes this file as \
+        "\nRe-run: `cargo run --release -- reproduce --out docs/results` (writes this file as \
         `docs/results.md` and `docs/results/report.md`)."
     );
-    s
 }
 
 pub(super) fn tool_count_text(c: &Ctx) -> String {
