@@ -117,7 +117,9 @@ pub fn run(
 
 impl Experiment {
     /// Run on `card` and write the outputs (`opts.out_dir`): the seam every backend,
-    /// and a driver author's own card, goes through. `truth` is the card's true plant
+    /// and a driver author's own card, goes through. The experiment was built from its
+    /// config already: apply `opts`' overrides (duration, seed) with [`effective_config`]
+    /// before [`Experiment::from_config`]; here only the output options are used. `truth` is the card's true plant
     /// state where it has one (a simulator); without it, only encoder-based metrics are
     /// reported and `summary.json` says `"truth": null`.
     pub fn run_on<C: MotionCard + Send>(
