@@ -265,6 +265,12 @@ impl Cascade {
         self.last
     }
 
+    /// `periods` servo periods passed without a sample (see
+    /// [`VelocityEstimator::skip_periods`]).
+    pub fn skip_periods(&mut self, periods: u64) {
+        self.vel_est.skip_periods(periods);
+    }
+
     /// The last output.
     pub fn output(&self) -> CascadeOutput {
         self.last

@@ -208,6 +208,14 @@ impl VelocityEstimator {
         self.filter.step(raw_rad_s)
     }
 
+    /// `periods` servo periods passed without a sample (the card missed ticks): the
+    /// next update differences over the true elapsed time instead of one period, so a
+    /// late host sees the mean velocity of the gap, not a spike of `1 + periods` times it.
+    pub fn skip_periods(&mut self, periods: u64) {
+        let n = u32::try_from(periods).unwrap_or(u32::MAX);
+        self.periods_since_prev = self.periods_since_prev.saturating_add(n);
+    }
+
     /// The current velocity estimate, rad/s.
     pub fn velocity_rad_s(&self) -> f64 {
         self.filter.output()
@@ -270,6 +278,35 @@ mod tests {
         p += t;
         let after = v.update(p);
         assert!((after - 1.0).abs() < 1e-9, "{after}");
+    }
+
+    /// Periods the card skipped (no sample at all) are spanned by the next difference:
+    /// a constant-velocity axis still reads its velocity, not `1 + missed` times it.
+    #[test]
+    fn missed_periods_are_spanned_by_the_next_difference() {
+        let t = 1e-3;
+        let mut v = VelocityEstimator::new(150.0, t).unwrap();
+        v.reset_with_velocity(0.0, 2.0);
+        let mut p = 0.0;
+        for _ in 0..10 {
+            p += 2.0 * t;
+            v.update(p);
+        }
+        // Four periods pass unseen, then the fifth is sampled.
+        v.skip_periods(4);
+        p += 5.0 * 2.0 * t;
+        let after = v.update(p);
+        assert!((after - 2.0).abs() < 1e-9, "{after}");
+        // Without the notice the same gap reads as a five-fold spike (filtered).
+        let mut w = VelocityEstimator::new(150.0, t).unwrap();
+        w.reset_with_velocity(0.0, 2.0);
+        let mut q = 0.0;
+        for _ in 0..10 {
+            q += 2.0 * t;
+            w.update(q);
+        }
+        q += 5.0 * 2.0 * t;
+        assert!(w.update(q) > 3.0);
     }
 
     /// Constructors name the bad field.

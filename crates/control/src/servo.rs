@@ -71,6 +71,12 @@ pub trait ServoController: Send {
     fn has_adaptive_gains(&self) -> bool {
         false
     }
+    /// `periods` servo periods passed without a tick (the card missed them): called
+    /// before the next `step`, so that estimators difference over the true elapsed time.
+    /// Realtime. Default: nothing.
+    fn missed_periods(&mut self, periods: u64) {
+        let _ = periods;
+    }
 }
 
 impl<T: ServoController + ?Sized> ServoController for Box<T> {
@@ -91,5 +97,8 @@ impl<T: ServoController + ?Sized> ServoController for Box<T> {
     }
     fn has_adaptive_gains(&self) -> bool {
         (**self).has_adaptive_gains()
+    }
+    fn missed_periods(&mut self, periods: u64) {
+        (**self).missed_periods(periods)
     }
 }

@@ -9,7 +9,9 @@
 //! # Loop semantics for real cards
 //! * The run ends by **card time**: at the first tick whose sequence number reaches
 //!   [`LoopPlan::end_seq`] (missed ticks advance the sequence, so a late host does not
-//!   make the run overrun its duration).
+//!   make the run overrun its duration). A tick past `end_seq` (the host slept through
+//!   the end) is not executed: the periods up to `end_seq` count as missed, so executed
+//!   plus missed ticks are exactly `end_seq`.
 //! * A [`ErrorKind::Timeout`] from `wait_tick` is retried: each is counted
 //!   ([`LoopOutcome::timeouts`]); only more than [`LoopPlan::timeout_retries`] in a row
 //!   fault the run (kind `timeout`). Nothing is written during a timeout: the card holds
@@ -487,6 +489,26 @@ where
                 }
             };
             consecutive_timeouts = 0;
+            if tick.seq > plan.end_seq {
+                // The host woke up after the run's end: every period up to the end was
+                // missed, and the tick it got lies outside the run, so it is not executed
+                // (the run covers its duration in card time, not more).
+                let missed = plan.end_seq - tr.last_seq;
+                self.outcome.missed_ticks += missed;
+                self.outcome.sim_time_s = plan.end_seq as f64 * plan.period_s;
+                if missed > plan.missed.max_per_event {
+                    let _ = card.safe_state();
+                    return LoopEnd::Faulted(LoopFault {
+                        kind: "missed_ticks".into(),
+                        tick: plan.end_seq,
+                        message: format!(
+                            "the card missed the last {missed} servo ticks of the run (limit {})",
+                            plan.missed.max_per_event
+                        ),
+                    });
+                }
+                break;
+            }
             tr.last_seq = tick.seq;
             self.outcome.ticks += 1;
             self.outcome.missed_ticks += tick.missed_ticks;
@@ -506,6 +528,9 @@ where
             let ref_result = self.reference.sample(t, &mut sample);
             let r = sample.setpoint;
 
+            if tick.missed_ticks > 0 {
+                self.controller.missed_periods(tick.missed_ticks);
+            }
             let mut out = ControlOutput::default();
             let ctrl_result = if ref_result.is_ok() {
                 self.controller.step(&tr.meas, &r, &applied, &mut out)

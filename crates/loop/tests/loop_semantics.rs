@@ -162,6 +162,57 @@ fn the_run_ends_by_card_time() {
     assert!((out.sim_time_s - 1.0).abs() < 1e-12);
 }
 
+/// A host that sleeps through the end of the run gets a tick past `end_seq`: that tick
+/// is not executed, and the periods up to the end count as missed, so executed plus
+/// missed ticks are exactly the run's periods (7 missed from tick 996 of 1000: 995 rows,
+/// 5 missed, card time 1 s).
+#[test]
+fn a_tick_past_the_end_is_not_executed() {
+    let faults = FaultPlan {
+        missed_ticks: Some(MissedTicks {
+            at_tick: 996,
+            count: 7,
+        }),
+        ..FaultPlan::default()
+    };
+    let mut card = motor_card(faults);
+    let tolerant = MissedTickPolicy {
+        max_per_event: 10,
+        max_per_second: 10,
+    };
+    let p = plan(&card, 1000, tolerant, 0);
+    let mut rows = Seqs::default();
+    let out = run(&mut card, &mut *controller(), &p, &mut rows);
+    assert_eq!(out.end, LoopEnd::Completed);
+    assert_eq!(out.ticks, 995);
+    assert_eq!(out.missed_ticks, 5);
+    assert_eq!(*rows.0.last().unwrap(), 995);
+    assert!((out.sim_time_s - 1.0).abs() < 1e-12);
+    // With a per-event budget below the 5 periods lost at the end, the run faults.
+    let mut card = motor_card(FaultPlan {
+        missed_ticks: Some(MissedTicks {
+            at_tick: 996,
+            count: 7,
+        }),
+        ..FaultPlan::default()
+    });
+    let strict_end = MissedTickPolicy {
+        max_per_event: 4,
+        max_per_second: 10,
+    };
+    let p = plan(&card, 1000, strict_end, 0);
+    let out = run(&mut card, &mut *controller(), &p, &mut Seqs::default());
+    match out.end {
+        LoopEnd::Faulted(f) => assert_eq!((f.kind.as_str(), f.tick), ("missed_ticks", 1000)),
+        e => panic!("{e:?}"),
+    }
+    assert_eq!(
+        card.state(),
+        CardState::Configured,
+        "safe state after the fault"
+    );
+}
+
 /// Beyond the per-event budget, or beyond the per-second budget, missed ticks fault the
 /// run with kind `missed_ticks` at the tick that broke the budget; within both they do
 /// not. The strict policy (the simulated card's) faults on the first miss.

@@ -114,6 +114,12 @@ impl FeedbackLaw for CascadeFeedback {
         }
     }
 
+    fn skip_periods(&mut self, periods: u64) {
+        for c in self.cascade.iter_mut().take(self.axes) {
+            c.skip_periods(periods);
+        }
+    }
+
     fn velocity_gain_nm_s_per_rad(&self) -> [f64; AXES] {
         let mut g = [0.0; AXES];
         for (a, gain) in g.iter_mut().enumerate().take(self.axes) {

@@ -192,6 +192,9 @@ pub trait FeedbackLaw: Send + core::fmt::Debug {
     /// Proportional gain on each axis' velocity error, N m s/rad (for the sampled-loop
     /// margin `g T / J` that `validate` reports).
     fn velocity_gain_nm_s_per_rad(&self) -> [f64; AXES];
+    /// `periods` servo periods passed without a sample (the card missed ticks): the
+    /// velocity estimate of the next step spans the whole gap.
+    fn skip_periods(&mut self, periods: u64);
 }
 
 /// What a disturbance compensator sees at one tick.
@@ -512,6 +515,12 @@ impl ServoController for Scheme {
             gains,
         };
         Ok(())
+    }
+
+    fn missed_periods(&mut self, periods: u64) {
+        // The feedback law's velocity estimate differences positions; the compensators
+        // work from that estimate and the applied torque, so they follow.
+        self.feedback.skip_periods(periods);
     }
 
     fn has_adaptive_gains(&self) -> bool {

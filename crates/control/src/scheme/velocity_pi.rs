@@ -80,6 +80,12 @@ impl FeedbackLaw for VelocityPiFeedback {
         }
     }
 
+    fn skip_periods(&mut self, periods: u64) {
+        for e in self.estimator.iter_mut().take(self.axes) {
+            e.skip_periods(periods);
+        }
+    }
+
     fn velocity_gain_nm_s_per_rad(&self) -> [f64; AXES] {
         let mut g = [0.0; AXES];
         g[..self.axes].fill(self.kp_nm_s_per_rad);
