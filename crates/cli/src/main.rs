@@ -3,7 +3,9 @@
 //! Two stages: clap parses raw flags, then the config is loaded and validated into a run
 //! (errors name the file, the field and the problem, exit code 2). Exit codes: 0 run
 //! completed, 2 bad usage or bad config (nothing run), 3 run stopped by a safety fault
-//! (outputs written, `status: "faulted"`), 130 interrupted.
+//! (outputs written, `status: "faulted"`), 130 interrupted. `board-sim` serves a
+//! simulated Mesa board until SIGINT/SIGTERM and exits 0 (2 for a bad config or bind
+//! address).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -19,7 +21,7 @@ mod signal;
 #[command(
     name = "servolab",
     version,
-    about = "Servo control with disturbance compensation: run experiments on the simulated card"
+    about = "Servo control with disturbance compensation: run experiments on the simulated card or a Mesa HostMot2 Ethernet board"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -45,9 +47,32 @@ enum Command {
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
-        /// The card backend, overriding the config's `[card] backend` (known: sim).
+        /// The card backend, overriding the config's `[card] backend`: `sim`, or a Mesa
+        /// HostMot2 Ethernet board `hm2eth://HOST[:PORT][?pacing=lockstep|wallclock&...]`
+        /// (e.g. `servolab board-sim`'s address). With `pacing=wallclock` the board paces
+        /// the loop and `--realtime` is redundant.
         #[arg(long, value_name = "BACKEND")]
         card: Option<servolab::backend::Backend>,
+    },
+    /// Serve a simulated Mesa 7I97 board (HostMot2 over LBP16/UDP) hosting the plant of
+    /// CONFIG's `[card.sim]` section behind its encoders and 12-bit analog outputs, for
+    /// `servolab run CONFIG --card hm2eth://ADDR` (with `card.dac_bits = 12`). Serves
+    /// until SIGINT/SIGTERM, then prints its counters.
+    BoardSim {
+        /// A config file or a bundled scenario name.
+        config: String,
+        /// Address to listen on (port 0: any free port, printed).
+        #[arg(long, default_value = "127.0.0.1:27181")]
+        bind: std::net::SocketAddrV4,
+        /// `lockstep`: one plant period per write transaction of the host
+        /// (deterministic; host `pacing=lockstep`). `free`: the plant runs on the wall
+        /// clock (host `pacing=wallclock`).
+        #[arg(long, value_enum, default_value = "lockstep")]
+        clock: board_sim::ClockArg,
+        /// Network interface whose MAC the board reports (default: the one carrying
+        /// the bind address).
+        #[arg(long)]
+        interface: Option<String>,
     },
     /// Check a config and print derived quantities (P, sampled-loop margins).
     Validate {
@@ -78,6 +103,8 @@ macro_rules! out {
         let _ = writeln!(std::io::stdout(), $($t)*);
     }};
 }
+
+mod board_sim;
 
 /// Load a config given as a path or a bundled name.
 fn load(arg: &str) -> Result<(Config, String), ConfigErrors> {
@@ -169,6 +196,23 @@ fn main() -> ExitCode {
                     ExitCode::from(2)
                 }
             }
+        }
+        Command::BoardSim {
+            config,
+            bind,
+            clock,
+            interface,
+        } => {
+            let loaded = match load(&config) {
+                Ok(x) => x,
+                Err(e) => return report_config_errors(&e),
+            };
+            board_sim::run(board_sim::BoardSimArgs {
+                config: loaded,
+                bind,
+                clock,
+                interface,
+            })
         }
         Command::Validate { config } => {
             let (cfg, file) = match load(&config) {

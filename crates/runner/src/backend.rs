@@ -8,12 +8,15 @@ use std::fmt;
 use std::str::FromStr;
 
 use servolab_control::AXES;
+use servolab_hal::MAX_AXES;
+use servolab_hal_hm2eth::{Hm2EthCard, Hm2EthOptions, Pacing};
 use servolab_hal_sim::SimCard;
 use servolab_loop::truth::{TrueState, TruthProbe};
 use servolab_plant::Plant;
 
+use crate::config::{ConfigError, ConfigErrors};
 use crate::experiment::{Experiment, SimBackendCard};
-use crate::run::{RunError, RunOptions, RunResult};
+use crate::run::{RunError, RunOptions, RunResult, TickSource};
 
 /// A card backend.
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -23,36 +26,77 @@ pub enum Backend {
     /// (the default).
     #[default]
     Sim,
+    /// A Mesa HostMot2 Ethernet board (a 7I97, or `servolab board-sim`) at this address:
+    /// `hm2eth://HOST[:PORT][?KEY=VALUE&...]`, the options of
+    /// [`Hm2EthOptions::parse`] (checked when the backend is parsed).
+    Hm2Eth(String),
 }
 
-/// The names [`Backend::from_str`] knows.
-pub const BACKENDS: &[&str] = &["sim"];
+/// The backends [`Backend::from_str`] knows, as they are written.
+pub const BACKENDS: &[&str] = &["sim", "hm2eth://HOST[:PORT][?KEY=VALUE&...]"];
+
+impl Backend {
+    /// True for the in-process simulated card.
+    pub fn is_sim(&self) -> bool {
+        matches!(self, Backend::Sim)
+    }
+}
 
 impl fmt::Display for Backend {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Backend::Sim => f.write_str("sim"),
+            Backend::Hm2Eth(address) => f.write_str(address),
         }
     }
 }
 
-/// A backend name that is not known.
+/// A backend string that names no backend, or a backend with a bad address.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown card backend `{0}` (known: {known})", known = BACKENDS.join(", "))]
-pub struct UnknownBackend(pub String);
+pub enum BackendError {
+    /// Not a known backend.
+    #[error("unknown card backend `{0}` (known: {known})", known = BACKENDS.join(", "))]
+    Unknown(String),
+    /// A known backend whose address or options are wrong.
+    #[error("card backend `{address}`: {problem}")]
+    Address {
+        /// The string given.
+        address: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+}
+
+/// The scheme of the hm2eth backend's addresses.
+const HM2ETH_SCHEME: &str = "hm2eth://";
 
 impl FromStr for Backend {
-    type Err = UnknownBackend;
+    type Err = BackendError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "sim" => Ok(Backend::Sim),
-            other => Err(UnknownBackend(other.to_string())),
+        if s == "sim" {
+            return Ok(Backend::Sim);
         }
+        if s == "hm2eth" || s == "hm2eth:" {
+            return Err(BackendError::Address {
+                address: s.to_string(),
+                problem: "the hm2eth backend needs the board's address: hm2eth://HOST[:PORT][?KEY=VALUE&...] (e.g. hm2eth://192.168.1.121?cpr=10000)".into(),
+            });
+        }
+        if s.starts_with(HM2ETH_SCHEME) {
+            return match Hm2EthOptions::parse(s) {
+                Ok(_) => Ok(Backend::Hm2Eth(s.to_string())),
+                Err(e) => Err(BackendError::Address {
+                    address: s.to_string(),
+                    problem: e.to_string(),
+                }),
+            };
+        }
+        Err(BackendError::Unknown(s.to_string()))
     }
 }
 
 impl TryFrom<String> for Backend {
-    type Error = UnknownBackend;
+    type Error = BackendError;
     fn try_from(s: String) -> Result<Self, Self::Error> {
         s.parse()
     }
@@ -82,6 +126,45 @@ impl<P: Plant + ?Sized> TruthProbe<SimCard<P>> for SimTruth {
     }
 }
 
+/// Whether an hm2eth address sets option `key` itself.
+fn address_sets(address: &str, key: &str) -> bool {
+    address
+        .split_once('?')
+        .is_some_and(|(_, q)| q.split('&').any(|kv| kv.split('=').next() == Some(key)))
+}
+
+/// The hm2eth driver's options for `address` as `exp` needs them: the address's own
+/// options, with the encoder resolution of the config (`card.counts_per_rev`) unless
+/// the address sets `cpr`, and no more axes than the experiment drives unless it sets
+/// `axes`.
+pub fn hm2eth_options(exp: &Experiment, address: &str) -> Result<Hm2EthOptions, ConfigErrors> {
+    let mut opts = Hm2EthOptions::parse(address).map_err(|e| backend_error(exp, e.to_string()))?;
+    if !address_sets(address, "cpr") {
+        opts.counts_per_rev = [exp.cfg.card.counts_per_rev; MAX_AXES];
+    }
+    if !address_sets(address, "axes") {
+        opts.max_axes = Some(exp.kind.axes());
+    }
+    Ok(opts)
+}
+
+/// Open the Mesa HostMot2 Ethernet board at `address` for `exp` (see
+/// [`hm2eth_options`]). A board that does not answer or is not a usable HostMot2
+/// board is an error of `card.backend`: nothing has run.
+pub fn open_hm2eth(exp: &Experiment, address: &str) -> Result<Hm2EthCard, ConfigErrors> {
+    let opts = hm2eth_options(exp, address)?;
+    Hm2EthCard::open(opts).map_err(|e| backend_error(exp, format!("cannot open the board: {e}")))
+}
+
+fn backend_error(exp: &Experiment, problem: String) -> ConfigErrors {
+    ConfigErrors(vec![ConfigError {
+        file: exp.file.clone(),
+        field: "card.backend".into(),
+        problem: format!("{}: {problem}", exp.cfg.card.backend),
+        line_col: None,
+    }])
+}
+
 /// Open the experiment's backend and run the experiment on it.
 pub fn run(
     exp: Experiment,
@@ -93,5 +176,14 @@ pub fn run(
             SimBackendCard::Motor(card) => exp.run_on(card, Some(&SimTruth), opts, interrupted),
             SimBackendCard::Arm(card) => exp.run_on(card, Some(&SimTruth), opts, interrupted),
         },
+        Backend::Hm2Eth(address) => {
+            let card = open_hm2eth(&exp, address)?;
+            // A real board knows nothing beyond its encoders: no truth.
+            let source = match card.options().pacing {
+                Pacing::LockStep => TickSource::Simulated,
+                Pacing::WallClock => TickSource::CardWallClock,
+            };
+            exp.run_on_with(card, None, opts, source, interrupted)
+        }
     }
 }

@@ -26,7 +26,7 @@
 
 use servolab_control::scheme::{BuildContext, CompensatorSpec, RigModel, Scheme};
 use servolab_control::{AXES, ServoController};
-use servolab_hal::{CardConfig, DacSpec, MAX_AXES, MotionCard};
+use servolab_hal::{Capabilities, CardConfig, DacSpec, MAX_AXES, MotionCard};
 use servolab_hal_sim::{SimCard, SimCardConfig};
 use servolab_loop::eval::EvalMode;
 use servolab_loop::pacer::WallPacer;
@@ -126,6 +126,11 @@ pub struct Experiment {
     pub circle: Option<CircleToolPath>,
     /// The simulated plant and card (when the config has a `[card.sim]` section).
     pub sim: Option<SimParts>,
+    /// The joint position the run starts from, rad: the reference's start pose (the
+    /// arm) or 0 (the motor). The simulated plant is placed there; on a card whose
+    /// counters are narrower than 32 bits it fixes the whole counter turns of the first
+    /// reading (see [`Experiment::run_on`]).
+    pub start_pos_rad: [f64; AXES],
     /// The arm's kinematics (arm experiments), for evaluation.
     arm: Option<ArmParams>,
 }
@@ -466,6 +471,9 @@ impl Experiment {
                 c.err(plan_field(&e.field), e.problem);
             }
         }
+        if c.errors.is_empty() {
+            counter_checks(&mut c, cfg, &plan, &limits, plan.counter_bits, "");
+        }
 
         // --- the reference -----------------------------------------------------------------
         let mut circle = None;
@@ -590,11 +598,113 @@ impl Experiment {
                     plan,
                     circle,
                     sim,
+                    start_pos_rad: start_q,
                     arm: nominal,
                 })
             }
             _ => Err(ConfigErrors(c.errors)),
         }
+    }
+
+    /// Fit the experiment to the card it is about to run on, from the card's
+    /// capabilities: what `configure` would refuse is refused here first, with the
+    /// config field and both values (the DAC resolution and range, the encoder
+    /// resolution, the axes, the period, the watchdog); and the loop takes the card's
+    /// counter width (`Capabilities::encoder_counter_bits`, e.g. 16 on a HostMot2
+    /// QCOUNT) in place of `card.encoder_counter_bits`, which describes the simulated
+    /// card. At that width every axis speed the run allows must stay below half a
+    /// counter range per tick, or the count could not be unwrapped: a config that
+    /// needs more is refused (naming the speed, the counts per tick and the limit).
+    pub fn fit_card(&mut self, caps: &Capabilities) -> Result<(), ConfigErrors> {
+        let file = self.file.clone();
+        let mut c = Checks {
+            file: &file,
+            errors: Vec::new(),
+            d: Derived::default(),
+        };
+        let want = self.plan.card;
+        let card = &self.cfg.card;
+        let on = match &card.backend {
+            Backend::Sim => "the simulated card".to_string(),
+            b => format!("the card ({b})"),
+        };
+        if want.axes > caps.axes {
+            c.err(
+                "rig",
+                format!("the run drives {} axes, {on} has {}", want.axes, caps.axes),
+            );
+        }
+        if want.period_ns < caps.min_period_ns || want.period_ns > caps.max_period_ns {
+            c.err(
+                "scenario.rate_hz",
+                format!(
+                    "{} Hz is a period of {} ns; {on} accepts {}..={} ns",
+                    self.cfg.scenario.rate_hz,
+                    want.period_ns,
+                    caps.min_period_ns,
+                    caps.max_period_ns
+                ),
+            );
+        }
+        let axes = want.axes.min(caps.axes);
+        if want.counts_per_rev[..axes] != caps.counts_per_rev[..axes] {
+            c.err(
+                "card.counts_per_rev",
+                format!(
+                    "{} counts/rev asked, {on} is set up for {:?} per axis",
+                    card.counts_per_rev,
+                    &caps.counts_per_rev[..axes]
+                ),
+            );
+        }
+        if want.dac.bits != caps.dac.bits {
+            c.err(
+                "card.dac_bits",
+                format!(
+                    "the config asks for a {}-bit DAC, {on} has {} bits: set card.dac_bits = {}",
+                    want.dac.bits, caps.dac.bits, caps.dac.bits
+                ),
+            );
+        }
+        if want.dac.range_v != caps.dac.range_v {
+            c.err(
+                "card.dac_range_v",
+                format!(
+                    "the config asks for +-{} V, {on} spans +-{} V",
+                    want.dac.range_v, caps.dac.range_v
+                ),
+            );
+        }
+        if want.watchdog_ticks > caps.max_watchdog_ticks {
+            c.err(
+                "card.watchdog_ticks",
+                format!(
+                    "{} ticks asked, {on} allows at most {}",
+                    want.watchdog_ticks, caps.max_watchdog_ticks
+                ),
+            );
+        }
+        let bits = caps.encoder_counter_bits;
+        if !(1..=32).contains(&bits) {
+            c.err(
+                "card.encoder_counter_bits",
+                format!("{on} reports {bits}-bit counters (1..=32 expected)"),
+            );
+        } else {
+            if bits != self.plan.counter_bits {
+                tracing::info!(
+                    config_bits = self.plan.counter_bits,
+                    card_bits = bits,
+                    "the loop unwraps the card's own counter width, not card.encoder_counter_bits"
+                );
+            }
+            counter_checks(&mut c, &self.cfg, &self.plan, &self.limits, bits, &on);
+        }
+        if !c.errors.is_empty() {
+            return Err(ConfigErrors(c.errors));
+        }
+        self.plan.counter_bits = bits;
+        Ok(())
     }
 
     /// The scheme's name (`pi+friction+proposed`).
@@ -685,6 +795,72 @@ impl Experiment {
             interrupted,
         }
         .run(&self.plan)
+    }
+}
+
+/// The rules a `bits`-wide encoder counter sets for the run (`on` names the card in
+/// messages, empty for the config's own `card.encoder_counter_bits`): every speed the
+/// run allows (the supervisor's velocity limit, a velocity setpoint) must move less
+/// than half a counter range per tick, or the unwrapped count aliases; and the
+/// encoder-jump limit must be below half a range, or an unwrapped step can never
+/// exceed it and the check is dead.
+fn counter_checks(
+    c: &mut Checks<'_>,
+    cfg: &Config,
+    plan: &LoopPlan,
+    limits: &SupervisorLimits,
+    bits: u8,
+    on: &str,
+) {
+    let half = 2f64.powi(i32::from(bits) - 1);
+    let counter = if on.is_empty() {
+        format!("the {bits}-bit counter (card.encoder_counter_bits)")
+    } else {
+        format!("{on}'s {bits}-bit counter")
+    };
+    let rate = cfg.scenario.rate_hz;
+    let speed = |c: &mut Checks<'_>, field: String, a: usize, v_rad_s: f64, what: &str| {
+        let rpc = plan.rad_per_count[a];
+        let per_tick = v_rad_s.abs() * plan.period_s / rpc;
+        if per_tick.is_finite() && per_tick >= half {
+            let max_rad_s = (half - 1.0) * rpc / plan.period_s;
+            c.err(
+                field,
+                format!(
+                    "{what} {} rad/s is {per_tick:.0} encoder counts per tick (at {rate} Hz with {} counts/rev), not below half the range of {counter} ({half:.0}): the loop could not unwrap the count; the counter follows at most {max_rad_s:.4} rad/s here (lower card.counts_per_rev or raise scenario.rate_hz)",
+                    v_rad_s.abs(),
+                    cfg.card.counts_per_rev,
+                ),
+            );
+        }
+    };
+    for a in 0..plan.axes.min(AXES) {
+        speed(
+            c,
+            format!("supervisor.velocity_limit_rad_s[{a}]"),
+            a,
+            limits.velocity_limit_rad_s[a],
+            "the velocity limit",
+        );
+    }
+    if let ReferenceSection::VelocitySetpoint { velocity_rad_s, .. } = &cfg.reference {
+        speed(
+            c,
+            "reference.velocity_setpoint.velocity_rad_s".into(),
+            0,
+            *velocity_rad_s,
+            "the setpoint",
+        );
+    }
+    if limits.max_encoder_step_counts as f64 >= half {
+        c.err(
+            "supervisor.max_encoder_step_counts",
+            format!(
+                "{} counts can never be exceeded: an unwrapped step of {counter} is at most {:.0} counts, so the encoder-jump check would be dead (use less than {half:.0})",
+                limits.max_encoder_step_counts,
+                half - 1.0
+            ),
+        );
     }
 }
 

@@ -6,10 +6,13 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use servolab_hal::MotionCard;
+use servolab_control::AXES;
+use servolab_hal::{
+    Capabilities, CardConfig, CardState, Command, Feedback, MAX_AXES, MotionCard, TickInfo,
+};
 use servolab_loop::eval::Evaluator;
 use servolab_loop::pacer::WallPacer;
-use servolab_loop::truth::TruthProbe;
+use servolab_loop::truth::{TrueState, TruthProbe};
 use servolab_loop::{LoopEnd, LoopOutcome, LoopPlan};
 
 use crate::backend::{self, Backend};
@@ -60,6 +63,21 @@ pub enum RunError {
         /// What is wrong.
         problem: String,
     },
+}
+
+/// What a card's ticks follow, which decides who paces the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TickSource {
+    /// The card ticks as soon as it is asked (a simulator, a lock-step board): the loop
+    /// runs in simulated time, or paced by the runner's wall-clock pacer with
+    /// `--realtime`.
+    #[default]
+    Simulated,
+    /// The card's `wait_tick` itself waits for the next period of the wall clock (a real
+    /// board, an hm2eth board with `pacing=wallclock`): the runner never paces a second
+    /// time, `--realtime` only gives the loop thread real-time priority, and the summary
+    /// says `clock: "realtime"`.
+    CardWallClock,
 }
 
 /// A finished (completed, faulted or interrupted) run.
@@ -120,14 +138,83 @@ impl Experiment {
     /// and a driver author's own card, goes through. `truth` is the card's true plant
     /// state where it has one (a simulator); without it, only encoder-based metrics are
     /// reported and `summary.json` says `"truth": null`.
+    ///
+    /// The experiment is first fitted to the card ([`Experiment::fit_card`]): a config
+    /// the card cannot run (another DAC resolution, a period it does not support, an
+    /// axis speed its counters cannot follow) is refused here with the config field,
+    /// before anything moves. The card ticks in simulated time ([`TickSource::Simulated`]);
+    /// see [`Experiment::run_on_with`] for a card that follows the wall clock itself.
     pub fn run_on<C: MotionCard + Send>(
-        mut self,
-        mut card: C,
+        self,
+        card: C,
         truth: Option<&dyn TruthProbe<C>>,
         opts: &RunOptions,
         interrupted: &dyn Fn() -> bool,
     ) -> Result<RunResult, RunError> {
+        self.run_on_with(card, truth, opts, TickSource::Simulated, interrupted)
+    }
+
+    /// [`Experiment::run_on`] for a card whose ticks follow `source`.
+    ///
+    /// A card whose counters are narrower than 32 bits (a HostMot2 QCOUNT has 16) is
+    /// run through [`ExtendedCounts`]: its first reading is placed at the run's start
+    /// pose ([`Experiment::start_pos_rad`], where the rig stands when the run begins),
+    /// to within half a counter range, and the count is extended to 32 bits by its
+    /// change at every read, so the loop sees the absolute count a 32-bit card would
+    /// report. [`Experiment::fit_card`] has checked that no speed the run allows moves
+    /// half a range of the card's counter per tick.
+    pub fn run_on_with<C: MotionCard + Send>(
+        mut self,
+        card: C,
+        truth: Option<&dyn TruthProbe<C>>,
+        opts: &RunOptions,
+        source: TickSource,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<RunResult, RunError> {
         let wall = Instant::now();
+        self.fit_card(&card.capabilities())?;
+        if self.plan.counter_bits >= 32 {
+            return self.run_fitted(card, truth, opts, source, interrupted, wall);
+        }
+        let mut start_counts = [0.0; MAX_AXES];
+        for (a, c) in start_counts
+            .iter_mut()
+            .enumerate()
+            .take(self.plan.axes.min(AXES))
+        {
+            *c = self.start_pos_rad[a] / self.plan.rad_per_count[a];
+        }
+        let card = ExtendedCounts::new(card, start_counts);
+        self.plan.counter_bits = 32;
+        let truth = truth.map(InnerTruth);
+        self.run_fitted(
+            card,
+            truth
+                .as_ref()
+                .map(|t| t as &dyn TruthProbe<ExtendedCounts<C>>),
+            opts,
+            source,
+            interrupted,
+            wall,
+        )
+    }
+
+    fn run_fitted<C: MotionCard + Send>(
+        mut self,
+        mut card: C,
+        truth: Option<&dyn TruthProbe<C>>,
+        opts: &RunOptions,
+        source: TickSource,
+        interrupted: &dyn Fn() -> bool,
+        wall: Instant,
+    ) -> Result<RunResult, RunError> {
+        let card_paced = source == TickSource::CardWallClock;
+        if card_paced && opts.realtime {
+            tracing::warn!(
+                "--realtime is redundant: the card ({}) paces the loop by the wall clock itself, so the runner does not pace it a second time (the loop thread still gets real-time priority where the system allows)",
+                self.cfg.card.backend
+            );
+        }
         if opts.write_files {
             output::prepare_dir(&opts.out_dir).map_err(|problem| RunError::Output {
                 path: opts.out_dir.display().to_string(),
@@ -159,7 +246,7 @@ impl Experiment {
             })?;
         let mut sink = Evaluator::new(self.eval_mode(), cfg.scenario.metrics_start_s, recorder);
         let rt = &cfg.scenario.realtime;
-        let mut pacer = opts.realtime.then(|| {
+        let mut pacer = (opts.realtime && !card_paced).then(|| {
             WallPacer::new(
                 plan.period_s,
                 rt.spin_us,
@@ -221,6 +308,7 @@ impl Experiment {
             self.kind.as_str(),
             with_gains,
             truth.is_some(),
+            card_paced,
         );
         if let Err(e) = flush
             && summary.fault.is_none()
@@ -264,6 +352,126 @@ impl Experiment {
     }
 }
 
+/// A card whose narrow hardware counters are extended to 32 bits in software, as a
+/// host driver of such a card does (LinuxCNC's hostmot2 encoder driver keeps its own
+/// wide count of the 16-bit QCOUNT). The first reading after `configure` is resolved to
+/// the count congruent to it, modulo the counter range, that is nearest the expected
+/// start count (the start pose, in counts); every later reading adds the change since
+/// the previous one, read as the shortest way round the counter. Correct while the
+/// rig starts within half a counter range of the start pose and moves less than half a
+/// range between reads. Reports `encoder_counter_bits = 32`; everything else is the
+/// card's. Allocation-free.
+#[derive(Debug)]
+pub struct ExtendedCounts<C> {
+    inner: C,
+    bits: u8,
+    start_counts: [f64; MAX_AXES],
+    primed: bool,
+    last_raw: [u32; MAX_AXES],
+    count: [i64; MAX_AXES],
+}
+
+impl<C: MotionCard> ExtendedCounts<C> {
+    /// Wraps `inner`; `start_counts[a]` is where axis `a` stands at the start, in counts.
+    pub fn new(inner: C, start_counts: [f64; MAX_AXES]) -> Self {
+        let bits = inner.capabilities().encoder_counter_bits.clamp(1, 32);
+        ExtendedCounts {
+            inner,
+            bits,
+            start_counts,
+            primed: false,
+            last_raw: [0; MAX_AXES],
+            count: [0; MAX_AXES],
+        }
+    }
+
+    /// The wrapped card.
+    pub fn inner(&self) -> &C {
+        &self.inner
+    }
+
+    /// `delta` read as a signed step of a `bits`-wide counter.
+    fn signed(&self, delta: u32) -> i64 {
+        let shift = 32 - u32::from(self.bits);
+        i64::from(((delta << shift) as i32) >> shift)
+    }
+}
+
+impl<C: MotionCard> MotionCard for ExtendedCounts<C> {
+    type Error = C::Error;
+
+    fn capabilities(&self) -> Capabilities {
+        Capabilities {
+            encoder_counter_bits: 32,
+            ..self.inner.capabilities()
+        }
+    }
+    fn state(&self) -> CardState {
+        self.inner.state()
+    }
+    fn configure(&mut self, config: &CardConfig) -> Result<(), C::Error> {
+        self.inner.configure(config)?;
+        self.primed = false;
+        Ok(())
+    }
+    fn enable(&mut self) -> Result<(), C::Error> {
+        self.inner.enable()
+    }
+    fn start(&mut self) -> Result<(), C::Error> {
+        self.inner.start()
+    }
+    fn wait_tick(&mut self) -> Result<TickInfo, C::Error> {
+        self.inner.wait_tick()
+    }
+    fn read(&mut self, feedback: &mut Feedback) -> Result<(), C::Error> {
+        self.inner.read(feedback)?;
+        let axes = feedback.axes.min(MAX_AXES);
+        for a in 0..axes {
+            let raw = feedback.raw_counts[a];
+            if self.primed {
+                self.count[a] += self.signed(raw.wrapping_sub(self.last_raw[a]));
+            } else {
+                // The count congruent to `raw` nearest the start pose.
+                let expect = self.start_counts[a];
+                let base = if expect.is_finite() {
+                    expect
+                        .round()
+                        .clamp(i64::MIN as f64 / 2.0, i64::MAX as f64 / 2.0)
+                        as i64
+                } else {
+                    0
+                };
+                self.count[a] = base + self.signed(raw.wrapping_sub(base as u32));
+            }
+            self.last_raw[a] = raw;
+            feedback.raw_counts[a] = self.count[a] as u32;
+        }
+        self.primed = true;
+        Ok(())
+    }
+    fn write(&mut self, command: &Command) -> Result<(), C::Error> {
+        self.inner.write(command)
+    }
+    fn disable(&mut self) -> Result<(), C::Error> {
+        self.inner.disable()
+    }
+    fn safe_state(&mut self) -> Result<(), C::Error> {
+        self.inner.safe_state()
+    }
+    fn reset_fault(&mut self) -> Result<(), C::Error> {
+        self.inner.reset_fault()
+    }
+}
+
+/// The truth of a card, for the same card behind [`ExtendedCounts`].
+struct InnerTruth<'a, C>(&'a dyn TruthProbe<C>);
+
+impl<C: MotionCard> TruthProbe<ExtendedCounts<C>> for InnerTruth<'_, C> {
+    fn true_state(&self, card: &ExtendedCounts<C>, out: &mut TrueState) -> bool {
+        self.0.true_state(&card.inner, out)
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn make_summary(
     cfg: &Config,
@@ -277,6 +485,7 @@ fn make_summary(
     experiment: &str,
     with_gains: bool,
     has_truth: bool,
+    card_paced: bool,
 ) -> Summary {
     let (status, fault) = match &o.end {
         LoopEnd::Completed => ("completed", None),
@@ -323,7 +532,7 @@ fn make_summary(
             overruns: pacer.map_or(0, |p| p.overruns),
             missed_ticks: o.missed_ticks,
             saturated_ticks: o.saturated_ticks,
-            clock: if pacer.is_some() {
+            clock: if pacer.is_some() || card_paced {
                 "realtime"
             } else {
                 "simulated"
