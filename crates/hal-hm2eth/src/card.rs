@@ -229,6 +229,13 @@ impl Hm2EthCard {
         }
     }
 
+    /// The last tick completed (what `read` reports in `Feedback::tick`): with
+    /// [`Pacing::LockStep`], its `timestamp_ns` is the board's time at the end of the
+    /// period it simulated.
+    pub fn last_tick(&self) -> TickInfo {
+        self.last_tick
+    }
+
     /// PWM width used for the analog outputs, bits (the DAC resolution).
     pub fn pwm_bits(&self) -> u8 {
         self.pwm_bits

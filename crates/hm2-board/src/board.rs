@@ -291,6 +291,17 @@ impl<C: MotionCard> Board<C> {
         v
     }
 
+    /// Per channel, whether its drive is enabled: the channel's enable bit is set and
+    /// its not-enable pin is routed to the PWM generator and driven (a watchdog bite
+    /// turns the pins into inputs, which releases the drives).
+    pub fn drives_enabled(&self) -> [bool; CHANNELS] {
+        let mut on = [false; CHANNELS];
+        for (ch, slot) in on.iter_mut().enumerate() {
+            *slot = self.pwm_enable >> ch & 1 == 1 && self.pin_driven(pwm_enable_pin(ch));
+        }
+        on
+    }
+
     // ------------------------------------------------------------------------------
     // time
 

@@ -17,8 +17,13 @@
 //!   Malformed, truncated and out-of-range datagrams are rejected whole and counted
 //!   ([`BoardStats`], [`Reject`]).
 //! * [`BoardServer`] / [`spawn`]: the board on a UDP socket (default 127.0.0.1:27181),
-//!   reporting the real MAC of the interface it listens on.
-//! * The `servolab-board-sim` binary: the same from the command line.
+//!   reporting the real MAC of the interface it listens on. A [`BoardProbe`] shows its
+//!   outputs and withholds or truncates replies on request; [`BoardFaultHooks`] makes
+//!   that the conformance kit's `FaultHooks`, so its timeout, communication-error and
+//!   drop checks run against the board.
+//! * The `servolab-board-sim` binary: the same from the command line (the paper's
+//!   motor or arm). `servolab board-sim CONFIG` (the `servolab` CLI) hosts the plant of
+//!   an experiment config instead.
 //!
 //! ```
 //! use servolab_hal::{CardConfig, Command, MotionCard};
@@ -53,19 +58,21 @@
 #![deny(missing_docs)]
 
 mod board;
+mod hooks;
 mod identity;
 pub mod netif;
 mod server;
 mod stats;
 
 pub use board::{Board, BoardConfig, BoardError, Clock, Handled, StepHook};
+pub use hooks::BoardFaultHooks;
 pub use identity::{
     CHANNELS, ENCODER_BASE, IDROM_OFFSET, IOPORT_BASE, Identity, PINS, PORT_WIDTH, PORTS,
     PWMGEN_BASE, WATCHDOG_BASE, encoder_pin, pwm_enable_pin, pwm_out_pin,
 };
 pub use server::{
-    BoardEvent, BoardHandle, BoardServer, IDLE_POLL, MAX_CATCH_UP_STEPS, ServerConfig, spawn,
-    spawn_with_hook,
+    BoardEvent, BoardHandle, BoardProbe, BoardServer, IDLE_POLL, MAX_CATCH_UP_STEPS, ServerConfig,
+    spawn, spawn_with_hook,
 };
 pub use stats::{BoardStats, Reject};
 

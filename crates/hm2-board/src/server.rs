@@ -4,7 +4,7 @@
 use std::io::ErrorKind as IoKind;
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -12,7 +12,85 @@ use servolab_hal::MotionCard;
 use servolab_hal_hm2eth::lbp16::{MAX_DATAGRAM, UDP_PORT};
 
 use crate::board::{Board, BoardConfig, BoardError, Clock, Handled, StepHook};
+use crate::identity::CHANNELS;
 use crate::netif;
+
+/// A running board's handle for tests and benches, shared with the server's thread:
+/// misbehave on request (withhold or truncate the next replies, as a lossy or corrupting
+/// link would) and show the outputs as they are after every datagram (what a DAQ on the
+/// analog outputs and drive-enable lines would see), also after the host's driver
+/// handle is gone. Atomics only: the server never blocks on it.
+#[derive(Debug, Default)]
+pub struct BoardProbe {
+    drop_replies: AtomicU32,
+    truncate_replies: AtomicU32,
+    volts_bits: [AtomicU64; CHANNELS],
+    drives: AtomicU32,
+    datagrams: AtomicU64,
+}
+
+impl BoardProbe {
+    /// A probe with nothing requested and every output off.
+    pub fn new() -> Self {
+        BoardProbe::default()
+    }
+
+    /// Withhold the next `n` replies (the datagrams are still executed): the host
+    /// waits in vain, as for a reply lost on the wire.
+    pub fn drop_next_replies(&self, n: u32) {
+        self.drop_replies.store(n, Ordering::SeqCst);
+    }
+
+    /// Send the next `n` replies one byte short (the datagrams are still executed): a
+    /// reply of the wrong size, which the host must not accept.
+    pub fn truncate_next_replies(&self, n: u32) {
+        self.truncate_replies.store(n, Ordering::SeqCst);
+    }
+
+    /// The analog output voltages after the last datagram handled, per channel.
+    pub fn output_volts(&self) -> [f64; CHANNELS] {
+        let mut v = [0.0; CHANNELS];
+        for (slot, bits) in v.iter_mut().zip(&self.volts_bits) {
+            *slot = f64::from_bits(bits.load(Ordering::SeqCst));
+        }
+        v
+    }
+
+    /// Bit `ch` set: channel `ch`'s drive is enabled (after the last datagram).
+    pub fn drives_enabled_mask(&self) -> u32 {
+        self.drives.load(Ordering::SeqCst)
+    }
+
+    /// Every analog output at 0 V and every drive disabled.
+    pub fn outputs_safe(&self) -> bool {
+        self.drives_enabled_mask() == 0 && self.output_volts().iter().all(|v| *v == 0.0)
+    }
+
+    /// Datagrams handled so far (published with the outputs).
+    pub fn datagrams(&self) -> u64 {
+        self.datagrams.load(Ordering::SeqCst)
+    }
+
+    fn publish<C: MotionCard>(&self, board: &Board<C>) {
+        for (bits, v) in self.volts_bits.iter().zip(board.output_volts()) {
+            bits.store(v.to_bits(), Ordering::SeqCst);
+        }
+        let mask = board
+            .drives_enabled()
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (ch, on)| m | u32::from(*on) << ch);
+        self.drives.store(mask, Ordering::SeqCst);
+        self.datagrams.fetch_add(1, Ordering::SeqCst);
+    }
+
+    /// Takes one pending request from `counter`, if any.
+    fn take(counter: &AtomicU32) -> bool {
+        counter
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |n| n.checked_sub(1))
+            .is_ok()
+    }
+}
 
 /// Most plant periods simulated in one catch-up of the free-running clock; beyond
 /// that the board skips time (and counts it) rather than stall its replies.
@@ -87,6 +165,7 @@ pub struct BoardServer<C: MotionCard> {
     fixed_interface: Option<String>,
     peer_macs: Vec<(Ipv4Addr, Option<String>, [u8; 6])>,
     rx: [u8; MAX_DATAGRAM + 1],
+    probe: Option<Arc<BoardProbe>>,
 }
 
 impl<C: MotionCard> BoardServer<C> {
@@ -115,7 +194,15 @@ impl<C: MotionCard> BoardServer<C> {
             fixed_interface,
             peer_macs: Vec::new(),
             rx: [0; MAX_DATAGRAM + 1],
+            probe: None,
         })
+    }
+
+    /// Serve with `probe` attached: it sees the outputs after every datagram and can
+    /// ask for replies to be withheld or truncated.
+    pub fn set_probe(&mut self, probe: Arc<BoardProbe>) {
+        probe.publish(&self.board);
+        self.probe = Some(probe);
     }
 
     /// The bound address.
@@ -198,7 +285,23 @@ impl<C: MotionCard> BoardServer<C> {
                         self.mac_for_peer(*p.ip(), log);
                     }
                     let handled = self.board.handle(&self.rx[..n]);
-                    if let Handled::Reply(len) = handled {
+                    // The outputs are published before the reply leaves, so a host that
+                    // has its reply sees them through the probe.
+                    let mut len = match handled {
+                        Handled::Reply(len) => Some(len),
+                        _ => None,
+                    };
+                    if let Some(p) = &self.probe {
+                        p.publish(&self.board);
+                        if len.is_some() && BoardProbe::take(&p.drop_replies) {
+                            self.board.stats_mut().replies_dropped += 1;
+                            len = None;
+                        } else if len.is_some() && BoardProbe::take(&p.truncate_replies) {
+                            self.board.stats_mut().replies_truncated += 1;
+                            len = len.map(|l| l - 1);
+                        }
+                    }
+                    if let Some(len) = len {
                         match self.sock.send_to(&self.board.reply()[..len], peer) {
                             Ok(_) => self.board.stats_mut().replies_sent += 1,
                             Err(_) => self.board.stats_mut().send_errors += 1,
@@ -238,6 +341,7 @@ impl<C: MotionCard> BoardServer<C> {
 /// A board serving on its own thread.
 pub struct BoardHandle<C: MotionCard + Send + 'static> {
     addr: SocketAddrV4,
+    probe: Arc<BoardProbe>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<Board<C>>>,
 }
@@ -265,6 +369,8 @@ where
     if let Some(hook) = hook {
         server.board_mut().set_step_hook(hook);
     }
+    let probe = Arc::new(BoardProbe::new());
+    server.set_probe(Arc::clone(&probe));
     let addr = server.local_addr();
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
@@ -277,6 +383,7 @@ where
         .map_err(|e| BoardError::Io(format!("spawn the board thread: {e}")))?;
     Ok(BoardHandle {
         addr,
+        probe,
         stop,
         thread: Some(thread),
     })
@@ -286,6 +393,11 @@ impl<C: MotionCard + Send + 'static> BoardHandle<C> {
     /// Where the board listens.
     pub fn addr(&self) -> SocketAddrV4 {
         self.addr
+    }
+
+    /// The board's probe (outputs, and replies withheld or truncated on request).
+    pub fn probe(&self) -> Arc<BoardProbe> {
+        Arc::clone(&self.probe)
     }
 
     /// Stops the board (its socket closes: from then on nothing answers) and returns

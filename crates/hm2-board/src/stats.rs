@@ -92,6 +92,11 @@ pub struct BoardStats {
     pub replies_sent: u64,
     /// Replies the server failed to send.
     pub send_errors: u64,
+    /// Replies withheld on request ([`crate::BoardProbe::drop_next_replies`]).
+    pub replies_dropped: u64,
+    /// Replies sent one byte short on request
+    /// ([`crate::BoardProbe::truncate_next_replies`]).
+    pub replies_truncated: u64,
     /// Writes to read-only registers inside accepted datagrams (ignored, as the
     /// hardware does).
     pub ignored_writes: u64,
@@ -156,6 +161,14 @@ impl fmt::Display for BoardStats {
             self.ignored_writes,
             self.unmapped_accesses,
             self.card_errors
-        )
+        )?;
+        if self.replies_dropped + self.replies_truncated > 0 {
+            write!(
+                f,
+                " replies-dropped {} replies-truncated {} (on request)",
+                self.replies_dropped, self.replies_truncated
+            )?;
+        }
+        Ok(())
     }
 }
