@@ -187,3 +187,42 @@ pub fn run(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `sim` and hm2eth addresses parse and print back as written; an hm2eth backend
+    /// without an address, with a bad option, or an unknown name is refused saying why.
+    #[test]
+    fn backend_strings() {
+        assert_eq!("sim".parse::<Backend>(), Ok(Backend::Sim));
+        let a = "hm2eth://198.51.100.2:27181?pacing=lockstep&cpr=10000";
+        let b: Backend = a.parse().unwrap();
+        assert_eq!(b, Backend::Hm2Eth(a.into()));
+        assert_eq!(b.to_string(), a);
+        assert!(!b.is_sim());
+        let e = "hm2eth".parse::<Backend>().unwrap_err();
+        assert!(e.to_string().contains("needs the board's address"), "{e}");
+        let e = "hm2eth://198.51.100.2?colour=blue"
+            .parse::<Backend>()
+            .unwrap_err();
+        assert!(e.to_string().contains("unknown option"), "{e}");
+        let e = "epcio".parse::<Backend>().unwrap_err();
+        assert!(matches!(e, BackendError::Unknown(_)), "{e}");
+    }
+
+    /// Only options the address itself names count as set: `cpr` in `?cpr=..`, not in
+    /// a host name or another option's value.
+    #[test]
+    fn address_options_set_by_the_address() {
+        assert!(address_sets("hm2eth://1.2.3.4?cpr=4096", "cpr"));
+        assert!(address_sets(
+            "hm2eth://1.2.3.4?pacing=lockstep&cpr=4096",
+            "cpr"
+        ));
+        assert!(!address_sets("hm2eth://1.2.3.4?pacing=lockstep", "cpr"));
+        assert!(!address_sets("hm2eth://1.2.3.4", "cpr"));
+        assert!(!address_sets("hm2eth://1.2.3.4?axes=2", "ax"));
+    }
+}

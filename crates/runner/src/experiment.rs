@@ -816,7 +816,7 @@ fn counter_checks(
     let counter = if on.is_empty() {
         format!("the {bits}-bit counter (card.encoder_counter_bits)")
     } else {
-        format!("{on}'s {bits}-bit counter")
+        format!("the {bits}-bit counter of {on}")
     };
     let rate = cfg.scenario.rate_hz;
     let speed = |c: &mut Checks<'_>, field: String, a: usize, v_rad_s: f64, what: &str| {

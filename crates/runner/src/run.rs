@@ -565,3 +565,128 @@ fn make_summary(
 pub fn default_out_dir(cfg: &Config) -> PathBuf {
     Path::new("out").join(&cfg.scenario.name)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A card with `bits`-wide counters that reports a scripted absolute count, modulo
+    /// `2^bits`, one step per `wait_tick`.
+    struct Narrow {
+        bits: u8,
+        counts: Vec<i64>,
+        at: usize,
+        state: CardState,
+    }
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("never")]
+    struct Never;
+    impl servolab_hal::Error for Never {
+        fn kind(&self) -> servolab_hal::ErrorKind {
+            servolab_hal::ErrorKind::Other
+        }
+    }
+
+    impl MotionCard for Narrow {
+        type Error = Never;
+        fn capabilities(&self) -> Capabilities {
+            Capabilities {
+                axes: 1,
+                counts_per_rev: [1000; MAX_AXES],
+                encoder_counter_bits: self.bits,
+                dac: servolab_hal::DacSpec {
+                    bits: 12,
+                    range_v: 10.0,
+                },
+                min_period_ns: 1,
+                max_period_ns: u64::MAX,
+                max_watchdog_ticks: 100,
+            }
+        }
+        fn state(&self) -> CardState {
+            self.state
+        }
+        fn configure(&mut self, _: &CardConfig) -> Result<(), Never> {
+            self.at = 0;
+            Ok(())
+        }
+        fn enable(&mut self) -> Result<(), Never> {
+            Ok(())
+        }
+        fn start(&mut self) -> Result<(), Never> {
+            Ok(())
+        }
+        fn wait_tick(&mut self) -> Result<TickInfo, Never> {
+            self.at += 1;
+            Ok(TickInfo::default())
+        }
+        fn read(&mut self, f: &mut Feedback) -> Result<(), Never> {
+            f.axes = 1;
+            f.raw_counts[0] = servolab_hal::wrap_count(self.counts[self.at], self.bits);
+            Ok(())
+        }
+        fn write(&mut self, _: &Command) -> Result<(), Never> {
+            Ok(())
+        }
+        fn disable(&mut self) -> Result<(), Never> {
+            Ok(())
+        }
+        fn safe_state(&mut self) -> Result<(), Never> {
+            Ok(())
+        }
+        fn reset_fault(&mut self) -> Result<(), Never> {
+            Ok(())
+        }
+    }
+
+    /// The extended count is the absolute count: the first reading is placed at the
+    /// start pose even many counter ranges from zero (either sign, a fraction of a count
+    /// away), later readings follow through many wraps both ways, a second read of the
+    /// same tick changes nothing, and `configure` re-primes at the start pose.
+    #[test]
+    fn extended_counts_are_absolute_from_the_start_pose() {
+        for (start, bits) in [
+            (95_493.7f64, 16u8),
+            (-1_000_000.2, 16),
+            (5_000.0, 8),
+            (0.4, 12),
+        ] {
+            let first = start.floor() as i64;
+            let mut counts = vec![first];
+            let mut c = first;
+            for k in 0..4_000i64 {
+                // up to 0.45 of a counter range per tick, changing direction
+                let step = ((k % 37) - 18) * (1i64 << bits) / 40;
+                c += step;
+                counts.push(c);
+            }
+            let inner = Narrow {
+                bits,
+                counts: counts.clone(),
+                at: 0,
+                state: CardState::Unconfigured,
+            };
+            let mut start_counts = [0.0; MAX_AXES];
+            start_counts[0] = start;
+            let mut card = ExtendedCounts::new(inner, start_counts);
+            assert_eq!(card.capabilities().encoder_counter_bits, 32);
+            let cfg = CardConfig::matching(&card.capabilities(), 1_000_000, 5);
+            let mut fb = Feedback::default();
+            for round in 0..2 {
+                card.configure(&cfg).unwrap();
+                card.read(&mut fb).unwrap();
+                assert_eq!(
+                    fb.raw_counts[0] as i32 as i64, first,
+                    "{start} round {round}"
+                );
+                for want in &counts[1..] {
+                    card.wait_tick().unwrap();
+                    card.read(&mut fb).unwrap();
+                    card.read(&mut fb).unwrap();
+                    assert_eq!(fb.raw_counts[0] as i32 as i64, *want, "{start}/{bits}");
+                }
+            }
+        }
+    }
+}
