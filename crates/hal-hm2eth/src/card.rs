@@ -3,7 +3,8 @@
 use std::time::{Duration, Instant};
 
 use servolab_hal::{
-    Capabilities, CardConfig, CardState, Command, DacSpec, Feedback, MAX_AXES, MotionCard, TickInfo,
+    Capabilities, CardConfig, CardState, Command, DacSpec, Feedback, Lifecycle, MAX_AXES,
+    MotionCard, Operation, TickInfo,
 };
 
 use crate::Hm2Error;
@@ -82,7 +83,7 @@ pub struct Hm2EthCard {
     pwm_bits: u8,
     pwm_rate: u32,
     cfg: Option<CardConfig>,
-    state: CardState,
+    life: Lifecycle,
     latched: Option<Hm2Error>,
 
     codes: [i32; MAX_AXES],
@@ -177,7 +178,7 @@ impl Hm2EthCard {
             pwm_bits,
             pwm_rate,
             cfg: None,
-            state: CardState::Unconfigured,
+            life: Lifecycle::new(),
             latched: None,
             codes: [0; MAX_AXES],
             written_since_tick: false,
@@ -244,7 +245,7 @@ impl Hm2EthCard {
     fn invalid_state(&self, operation: &'static str) -> Hm2Error {
         Hm2Error::InvalidState {
             operation,
-            state: self.state,
+            state: self.life.state(),
         }
     }
 
@@ -441,7 +442,7 @@ impl Hm2EthCard {
     /// Zeroes the outputs locally and latches `fault` (the caller tells the board).
     fn latch_fault(&mut self, fault: Hm2Error) {
         self.codes = [0; MAX_AXES];
-        self.state = CardState::Faulted;
+        self.life.latch_fault();
         if self.latched.is_none() {
             self.latched = Some(fault);
         }
@@ -544,13 +545,11 @@ impl MotionCard for Hm2EthCard {
     }
 
     fn state(&self) -> CardState {
-        self.state
+        self.life.state()
     }
 
     fn configure(&mut self, config: &CardConfig) -> Result<(), Hm2Error> {
-        if !matches!(self.state, CardState::Unconfigured | CardState::Configured) {
-            return Err(self.invalid_state("configure"));
-        }
+        self.life.check(Operation::Configure)?;
         if let Some(field) = config.mismatch(&self.caps) {
             return Err(Hm2Error::CapabilityMismatch { field });
         }
@@ -591,14 +590,12 @@ impl MotionCard for Hm2EthCard {
         self.tick_timeout =
             Duration::from_nanos(self.opts.reply_timeout_ns.unwrap_or(default_timeout));
         self.codes = [0; MAX_AXES];
-        self.state = CardState::Configured;
+        self.life.commit(Operation::Configure)?;
         Ok(())
     }
 
     fn enable(&mut self) -> Result<(), Hm2Error> {
-        if self.state != CardState::Configured {
-            return Err(self.invalid_state("enable"));
-        }
+        self.life.check(Operation::Enable)?;
         let Some(cfg) = self.cfg else {
             return Err(self.invalid_state("enable"));
         };
@@ -639,14 +636,12 @@ impl MotionCard for Hm2EthCard {
         }
         self.codes = [0; MAX_AXES];
         self.written_since_tick = false;
-        self.state = CardState::Enabled;
+        self.life.commit(Operation::Enable)?;
         Ok(())
     }
 
     fn start(&mut self) -> Result<(), Hm2Error> {
-        if self.state != CardState::Enabled {
-            return Err(self.invalid_state("start"));
-        }
+        self.life.check(Operation::Start)?;
         // Pet, and read the board clock as the time origin.
         self.pkt.clear();
         self.pkt
@@ -662,17 +657,17 @@ impl MotionCard for Hm2EthCard {
         self.pending_missed = 0;
         self.silent_ticks = 0;
         self.last_tick = TickInfo::default();
-        self.state = CardState::Running;
+        self.life.commit(Operation::Start)?;
         Ok(())
     }
 
     fn wait_tick(&mut self) -> Result<TickInfo, Hm2Error> {
-        match self.state {
-            CardState::Running => {}
-            CardState::Faulted => {
-                return Err(self.latched.unwrap_or(self.invalid_state("wait_tick")));
-            }
-            _ => return Err(self.invalid_state("wait_tick")),
+        if let Err(r) = self.life.check(Operation::WaitTick) {
+            // A latched fault is returned again, as the contract asks.
+            return Err(match self.latched {
+                Some(fault) if r.fault_latched() => fault,
+                _ => r.into(),
+            });
         }
         let Some(cfg) = self.cfg else {
             return Err(self.invalid_state("wait_tick"));
@@ -780,6 +775,7 @@ impl MotionCard for Hm2EthCard {
     }
 
     fn read(&mut self, feedback: &mut Feedback) -> Result<(), Hm2Error> {
+        self.life.check(Operation::Read)?;
         let Some(cfg) = self.cfg else {
             return Err(self.invalid_state("read"));
         };
@@ -792,11 +788,11 @@ impl MotionCard for Hm2EthCard {
     }
 
     fn write(&mut self, command: &Command) -> Result<(), Hm2Error> {
-        if !matches!(self.state, CardState::Enabled | CardState::Running) {
-            return Err(Hm2Error::NotEnabled { state: self.state });
-        }
+        self.life.check(Operation::Write)?;
         let Some(cfg) = self.cfg else {
-            return Err(Hm2Error::NotEnabled { state: self.state });
+            return Err(Hm2Error::NotEnabled {
+                state: self.life.state(),
+            });
         };
         if command.axes != cfg.axes {
             return Err(Hm2Error::AxisCount {
@@ -818,11 +814,10 @@ impl MotionCard for Hm2EthCard {
     }
 
     fn disable(&mut self) -> Result<(), Hm2Error> {
-        if !matches!(self.state, CardState::Enabled | CardState::Running) {
-            return Err(self.invalid_state("disable"));
-        }
+        // Configured before the board is told: a failed datagram must not leave the card
+        // believing its drives may be enabled.
+        self.life.commit(Operation::Disable)?;
         self.codes = [0; MAX_AXES];
-        self.state = CardState::Configured;
         self.pkt.clear();
         self.push_values(&[0; MAX_AXES], 0)?;
         self.pkt
@@ -848,9 +843,7 @@ impl MotionCard for Hm2EthCard {
         // Local first: nothing latched can reach the board any more.
         self.codes = [0; MAX_AXES];
         self.written_since_tick = false;
-        if matches!(self.state, CardState::Enabled | CardState::Running) {
-            self.state = CardState::Configured;
-        }
+        self.life.safe_state();
         let mut first: Option<Hm2Error> = None;
         // 1. Zero volts on every output.
         self.pkt.clear();
@@ -906,9 +899,7 @@ impl MotionCard for Hm2EthCard {
     }
 
     fn reset_fault(&mut self) -> Result<(), Hm2Error> {
-        if self.state != CardState::Faulted {
-            return Err(self.invalid_state("reset_fault"));
-        }
+        self.life.check(Operation::ResetFault)?;
         self.pkt.clear();
         self.pkt
             .write_hm2(self.layout.watchdog.status, &[0])
@@ -918,7 +909,7 @@ impl MotionCard for Hm2EthCard {
         self.latched = None;
         self.silent_ticks = 0;
         self.codes = [0; MAX_AXES];
-        self.state = CardState::Configured;
+        self.life.commit(Operation::ResetFault)?;
         Ok(())
     }
 }
@@ -934,7 +925,7 @@ impl core::fmt::Debug for Hm2EthCard {
         f.debug_struct("Hm2EthCard")
             .field("board", &self.opts.board)
             .field("name", &self.layout.name_str())
-            .field("state", &self.state)
+            .field("state", &self.life.state())
             .field("seq", &self.seq)
             .field("latched", &self.latched)
             .field("capabilities", &self.caps)

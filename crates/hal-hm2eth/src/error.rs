@@ -1,6 +1,6 @@
 //! The driver's error type.
 
-use servolab_hal::{CardState, ErrorKind};
+use servolab_hal::{CardState, ErrorKind, Refusal, RefusalKind};
 
 /// Everything the HostMot2 Ethernet driver can refuse or report. `Copy` and free of
 /// `String`, so a latched fault is returned again by every later `wait_tick` without
@@ -148,6 +148,20 @@ impl servolab_hal::Error for Hm2Error {
                 ErrorKind::InvalidCommand
             }
             Hm2Error::Watchdog { .. } | Hm2Error::HardwareWatchdog { .. } => ErrorKind::Watchdog,
+        }
+    }
+}
+
+/// A call the lifecycle refused ([`servolab_hal::Lifecycle`]): `InvalidState` with the
+/// operation and state, or `NotEnabled` for a `write`.
+impl From<Refusal> for Hm2Error {
+    fn from(r: Refusal) -> Self {
+        match r.refusal_kind() {
+            RefusalKind::InvalidState => Hm2Error::InvalidState {
+                operation: r.operation().as_str(),
+                state: r.state(),
+            },
+            RefusalKind::NotEnabled => Hm2Error::NotEnabled { state: r.state() },
         }
     }
 }
