@@ -231,17 +231,13 @@ impl MotionCard for Spy {
     }
 }
 
-/// A board that hangs (SIGSTOP) mid-run, then is killed: the runner retries the
-/// timeouts (3 by default on a non-simulated card), stops with a `timeout` fault at the
-/// 4th in a row, then puts the card in its safe state (attempted although the board
-/// cannot confirm it: it fails, and the card is Configured locally, its drives off as
-/// far as the host is concerned; the board's own watchdog drops its outputs); the files
-/// are complete and consistent (the config's watchdog is long enough to see the four
-/// timeouts through: see [`config_file`]).
-#[test]
-fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
-    let Some(bin) = servolab_binary() else { return };
-    let dir = scratch("hm2eth-hang");
+/// Runs the 12-bit circle in process through hm2eth (`pacing=wallclock`) on a
+/// `servolab board-sim` process, with a spy around the card, and sends the board
+/// `signal` 0.8 s into the run (then SIGKILL, to clean up); returns the run's summary
+/// and what the spy saw.
+fn run_until_the_board_gets(signal_name: &str, tag: &str) -> (serde_json::Value, Seen) {
+    let bin = servolab_binary().expect("checked by the caller");
+    let dir = scratch(tag);
     let config = config_file(&dir);
     let (mut board, address) = start_board(&bin, &config);
     let (cfg, file) = servolab::config::load(&config)
@@ -250,9 +246,8 @@ fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
     let mut cfg = on_hm2eth(&cfg, &address);
     cfg.scenario.duration_s = 5.0;
     let exp = Experiment::from_config(&cfg, &file).unwrap_or_else(|e| panic!("{e}"));
-    let retries = exp.plan.timeout_retries;
     assert_eq!(
-        retries, 3,
+        exp.plan.timeout_retries, 3,
         "the default for a card that is not the simulator"
     );
     let card = backend::open_hm2eth(&exp, &address).unwrap_or_else(|e| panic!("{e}"));
@@ -262,11 +257,11 @@ fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
         seen: Arc::clone(&seen),
     };
     let out = dir.join("out");
-    let hang = std::thread::scope(|s| {
-        let pid_board = &board;
+    let result = std::thread::scope(|s| {
+        let board = &board;
         let h = s.spawn(move || {
             std::thread::sleep(Duration::from_millis(800));
-            signal(pid_board, "-STOP");
+            signal(board, signal_name);
         });
         let r = exp.run_on_with(
             spy,
@@ -280,12 +275,45 @@ fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
     });
     board.kill().unwrap();
     let _ = board.wait();
-    let r = hang.unwrap_or_else(|e| panic!("{e}"));
+    let r = result.unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(r.summary.status, "faulted", "{}", r.summary.human());
-    let s = assert_consistent(&out, &["timeout"]);
+    let kinds: &[&str] = if signal_name == "-STOP" {
+        &["timeout"]
+    } else {
+        &["communication", "timeout"]
+    };
+    let s = assert_consistent(&out, kinds);
+    let seen = std::mem::take(&mut *seen.lock().unwrap());
+    (s, seen)
+}
+
+/// The card's safe state was attempted after the card's first error, failed (the board
+/// is gone and cannot confirm it), and left the card Configured on the host's side.
+fn assert_safe_state_attempted(seen: &Seen) {
+    assert!(
+        seen.safe_states_after_error >= 1,
+        "safe_state attempted: {seen:?}"
+    );
+    let (ok, state) = *seen.safe_states.last().unwrap();
+    assert!(!ok, "a dead board cannot confirm the safe state: {seen:?}");
+    assert_eq!(state, CardState::Configured, "{seen:?}");
+}
+
+/// A board that hangs (SIGSTOP) mid-run, then is killed: the runner retries the
+/// timeouts (3 by default on a non-simulated card), stops with a `timeout` fault at the
+/// 4th in a row, then puts the card in its safe state (attempted although the board
+/// cannot confirm it: it fails, and the card is Configured locally, its drives off as
+/// far as the host is concerned; the board's own watchdog drops its outputs); the files
+/// are complete and consistent (the config's watchdog is long enough to see the four
+/// timeouts through: see [`config_file`]).
+#[test]
+fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
+    if servolab_binary().is_none() {
+        return;
+    }
+    let (s, seen) = run_until_the_board_gets("-STOP", "hm2eth-hang");
     let msg = s["fault"]["message"].as_str().unwrap();
     assert!(msg.contains("4 consecutive timeouts"), "{msg}");
-    let seen = seen.lock().unwrap();
     let n = seen.tick_errors.len();
     assert!(n >= 4, "{seen:?}");
     assert!(
@@ -294,14 +322,22 @@ fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
             .all(|k| *k == ErrorKind::Timeout),
         "{seen:?}"
     );
-    assert!(
-        seen.safe_states_after_error >= 1,
-        "safe_state attempted: {seen:?}"
+    assert_safe_state_attempted(&seen);
+}
+
+/// A board killed (SIGKILL) under an in-process run: the run stops at the card's error
+/// (`communication` on loopback), the safe state is attempted and fails with the board
+/// gone, and the files are complete and consistent.
+#[test]
+fn a_killed_board_stops_the_run_and_the_card_is_made_safe() {
+    if servolab_binary().is_none() {
+        return;
+    }
+    let (s, seen) = run_until_the_board_gets("-KILL", "hm2eth-kill-inproc");
+    assert!(!seen.tick_errors.is_empty(), "{seen:?}");
+    eprintln!(
+        "killed board (in process): {} after {:?}",
+        s["fault"], seen.tick_errors
     );
-    let (ok, state) = *seen.safe_states.last().unwrap();
-    assert!(
-        !ok,
-        "the hung board cannot confirm the safe state: {seen:?}"
-    );
-    assert_eq!(state, CardState::Configured, "{seen:?}");
+    assert_safe_state_attempted(&seen);
 }
