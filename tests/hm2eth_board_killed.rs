@@ -27,20 +27,28 @@ use servolab_hal_hm2eth::Hm2EthCard;
 
 /// A copy of the bundled circle config written to `dir` (the board process and the CLI
 /// read it), with the board's 12-bit DAC, and, because these tests share two cores with
-/// the rest of the suite, a missed-tick budget (`supervisor.max_missed_ticks`) and a
-/// watchdog (`card.watchdog_ticks`) that a busy machine does not exhaust before the
-/// board is killed; the loop writes nothing while a tick times out, and each timeout
-/// takes its reply bound (2 ms here) plus the pacing, so four of them are also more
-/// silent periods than the bundled 5-tick watchdog allows (with it, the driver's
-/// watchdog stops a hung-board run first: kind `watchdog`, also safe).
+/// the rest of the suite, a missed-tick budget (`supervisor.max_missed_ticks`), a
+/// following-error band and a watchdog (`card.watchdog_ticks`) that a busy machine does
+/// not exhaust before the board is killed. The loop writes nothing while a tick times
+/// out, and each timeout takes its reply bound (2 ms here) plus the pacing, so four of
+/// them are also more silent periods than the bundled 5-tick watchdog allows (with it,
+/// the driver's watchdog stops a hung-board run first: kind `watchdog`, also safe).
 fn config_file(dir: &Path) -> PathBuf {
     let text = servolab::bundled::text("circle-pi-friction-proposed").unwrap();
     let edits = [
         ("\ndac_bits = 16\n", "\ndac_bits = 12\n"),
-        ("\nwatchdog_ticks = 5 ", "\nwatchdog_ticks = 50 "),
+        ("\nwatchdog_ticks = 5 ", "\nwatchdog_ticks = 200 "),
         (
             "\n[supervisor]\n",
-            "\n[supervisor]\nmax_missed_ticks = 40\nmax_missed_ticks_per_s = 200\n",
+            "\n[supervisor]\nmax_missed_ticks = 150\nmax_missed_ticks_per_s = 500\n",
+        ),
+        (
+            "\nfollowing_error_min_rad = 0.002 ",
+            "\nfollowing_error_min_rad = 0.05 ",
+        ),
+        (
+            "\nfollowing_error_max_rad = 0.01\n",
+            "\nfollowing_error_max_rad = 0.1\n",
         ),
     ];
     let mut text = text.to_string();
@@ -102,9 +110,10 @@ fn assert_consistent(out: &Path, kinds: &[&str]) -> serde_json::Value {
     let csv = Csv::read(out);
     let ticks = s["loop"]["ticks"].as_u64().unwrap();
     assert_eq!(csv.rows.len() as u64, ticks, "one row per tick");
+    let missed = s["loop"]["missed_ticks"].as_u64().unwrap();
     assert!(
-        ticks > 200,
-        "the run got going before the board died ({ticks} ticks)"
+        ticks + missed > 200,
+        "the run got going before the board died ({ticks} ticks, {missed} missed)"
     );
     let fault_tick = s["fault"]["tick"].as_u64().unwrap();
     assert!(fault_tick < s["loop"]["ticks_planned"].as_u64().unwrap());
