@@ -154,11 +154,8 @@ fn a_16_bit_dac_config_is_refused_naming_card_dac_bits() {
 
 /// Through the backend factory itself (`[card] backend = "hm2eth://..."`, no truth): the
 /// run completes, `summary.json` says `"truth": null` and names the backend, only the
-/// encoder metrics exist (equal to the in-process run's), what the evaluator derives
-/// from the truth (tool position, contour error) is NaN, and every column that does not
-/// come from the truth is identical to the in-process run's. (The recorder writes the
-/// raw truth columns of a circle run, `q1_true_rad` ..., from an unfilled state when
-/// there is no truth; they are not compared.)
+/// encoder metrics exist (equal to the in-process run's), every truth column is NaN,
+/// and every other column is identical to the in-process run's.
 #[test]
 fn the_backend_factory_runs_hm2eth_without_truth() {
     let (cfg, file) = twelve_bit("circle-pi-friction-proposed");
@@ -188,10 +185,8 @@ fn the_backend_factory_runs_hm2eth_without_truth() {
     assert_eq!(a.rows.len(), b.rows.len());
     for (k, name) in a.header.iter().enumerate() {
         for (i, (x, y)) in a.rows.iter().zip(&b.rows).enumerate() {
-            if ["x_true_m", "y_true_m", "contour_err_true_um"].contains(&name.as_str()) {
+            if name.contains("true") {
                 assert!(y[k].is_nan(), "{name} row {i}: {}", y[k]);
-            } else if name.contains("true") {
-                continue;
             } else {
                 assert!(
                     x[k].to_bits() == y[k].to_bits(),
