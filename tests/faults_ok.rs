@@ -1,6 +1,6 @@
 //! The degradations under `configs/faults/ok-*.toml` must not trip: each run completes
 //! with complete files, and the degradation is visible in its outputs (the log lines are
-//! checked through the binary in `faults_cli.rs`).
+//! checked through the binary in `crates/cli/tests/faults_cli.rs`).
 
 mod faults_support;
 

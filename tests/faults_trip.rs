@@ -10,7 +10,7 @@
 //!   was written), and since the loop ends there, nothing after it.
 //!
 //! The order of card calls around a fault (safe state before anything else) is pinned
-//! separately in `faults_loop.rs`, the exit codes of the binary in `faults_cli.rs`.
+//! separately in `faults_loop.rs`, the exit codes of the binary in `crates/cli/tests/faults_cli.rs`.
 
 mod faults_support;
 

@@ -1,5 +1,5 @@
 //! Shared helpers for the reliability tests (`faults_*.rs`, `bad_input*.rs`, `soak.rs`,
-//! `interrupt.rs`): loading the configs under `configs/faults/`, scratch folders, reading
+//! and the CLI's `crates/cli/tests/{faults_cli,interrupt,hm2eth_*}.rs`): loading the configs under `configs/faults/`, scratch folders, reading
 //! a run's `timeseries.csv` and `summary.json`, the built `servolab` binary, and the
 //! circle experiment built through the runner's public API for tests that need their
 //! own recorder or a spy card.
@@ -15,9 +15,14 @@ use servolab::run::{RunOptions, RunResult};
 use servolab_hal_sim::SimCard;
 use servolab_plant::TwoLinkArm;
 
-/// The workspace root (the root package's manifest folder).
+/// The workspace root: the manifest folder of the package being tested, or of the
+/// nearest ancestor holding `Cargo.lock` (the CLI's tests include this module too).
 pub fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    here.ancestors()
+        .find(|d| d.join("Cargo.lock").is_file())
+        .unwrap_or(here)
+        .to_path_buf()
 }
 
 /// Path of `configs/faults/<name>.toml`.
@@ -170,22 +175,14 @@ pub fn assert_summary_complete(s: &serde_json::Value) {
     );
 }
 
-/// The `servolab` binary cargo built next to this test (`target/<profile>/servolab`),
-/// if it exists: `cargo test --workspace` builds it; `cargo test -p servolab-suite`
-/// alone does not (the binary belongs to another package), and then the binary-level
-/// checks are skipped with a note, the in-process tests still covering the behaviour.
-pub fn servolab_binary() -> Option<PathBuf> {
-    let exe = std::env::current_exe().ok()?;
-    let profile_dir = exe.parent()?.parent()?;
-    let bin = profile_dir.join(format!("servolab{}", std::env::consts::EXE_SUFFIX));
-    if bin.is_file() {
-        Some(bin)
-    } else {
-        eprintln!(
-            "note: {} not built (run `cargo test --workspace`); binary-level checks skipped",
-            bin.display()
-        );
-        None
+/// The `servolab` binary Cargo built for this test. Only the CLI package's tests
+/// (`crates/cli/tests/`, which include this module by path) can run it: Cargo builds a
+/// package's binaries for its own integration tests and sets `CARGO_BIN_EXE_servolab`
+/// for them, so a binary-level test never runs a stale binary or skips silently.
+pub fn servolab_binary() -> PathBuf {
+    match option_env!("CARGO_BIN_EXE_servolab") {
+        Some(p) => PathBuf::from(p),
+        None => panic!("servolab_binary() is only for the servolab-cli package's tests"),
     }
 }
 

@@ -1,6 +1,7 @@
-//! `servolab board-sim`: the command line of the simulated board (needs the `servolab`
-//! binary, which `cargo test --workspace` builds; skipped with a note without it).
+//! `servolab board-sim`: the command line of the simulated board (run as the built
+//! `servolab` binary).
 
+#[path = "../../../tests/faults_support/mod.rs"]
 mod faults_support;
 
 use std::io::{BufRead, BufReader, Read};
@@ -15,7 +16,7 @@ use faults_support::{scratch, servolab_binary};
 /// exits 0.
 #[test]
 fn board_sim_serves_a_bundled_config_and_stops_on_sigterm_and_sigint() {
-    let Some(bin) = servolab_binary() else { return };
+    let bin = servolab_binary();
     for sig in ["-TERM", "-INT"] {
         let mut child = Command::new(&bin)
             .args(["board-sim", "circle-pi", "--bind", "127.0.0.1:0"])
@@ -69,7 +70,7 @@ fn board_sim_serves_a_bundled_config_and_stops_on_sigterm_and_sigint() {
 /// section, and one whose DAC range is not the board's +-10 V.
 #[test]
 fn board_sim_refuses_what_it_cannot_host() {
-    let Some(bin) = servolab_binary() else { return };
+    let bin = servolab_binary();
     let dir = scratch("board-sim-cli-bad");
     let text = servolab::bundled::text("circle-pi").unwrap();
     let cut = text.find("\n[card.sim]\n").unwrap();

@@ -2,6 +2,7 @@
 //! `status: "interrupted"` with no fault, exit 130, and the files are complete (one CSV
 //! row per executed tick, flushed; `summary.json` with every contract key).
 
+#[path = "../../../tests/faults_support/mod.rs"]
 mod faults_support;
 
 use std::cell::Cell;
@@ -71,7 +72,7 @@ fn interrupt_in_realtime_keeps_complete_files() {
 /// `status: "interrupted"`, rows == ticks < planned.
 #[test]
 fn signals_stop_the_binary_in_order_with_exit_130() {
-    let Some(bin) = servolab_binary() else { return };
+    let bin = servolab_binary();
     for signal in ["INT", "TERM"] {
         let out = scratch(&format!("interrupt-cli-{signal}"));
         let cfg = fault_config_path("ok-added-latency");

@@ -2,10 +2,11 @@
 //! killed (SIGKILL) or frozen (SIGSTOP) while a run drives it through hm2eth
 //! (`pacing=wallclock`). The runner stops safely and its files are complete.
 //!
-//! Needs the `servolab` binary (`cargo test --workspace` builds it); skipped with a note
-//! without it.
+//! In the CLI's package, so that Cargo builds the `servolab` binary these tests run.
 
+#[path = "../../../tests/faults_support/mod.rs"]
 mod faults_support;
+#[path = "../../../tests/hm2eth_support/mod.rs"]
 mod hm2eth_support;
 
 use std::io::{BufRead, BufReader};
@@ -141,7 +142,7 @@ fn assert_consistent(out: &Path, kinds: &[&str]) -> serde_json::Value {
 /// `timeseries.csv` and `summary.json` are complete and consistent.
 #[test]
 fn the_cli_stops_with_exit_3_when_the_board_is_killed() {
-    let Some(bin) = servolab_binary() else { return };
+    let bin = servolab_binary();
     let dir = scratch("hm2eth-kill-cli");
     let config = config_file(&dir);
     let (mut board, address) = start_board(&bin, &config);
@@ -245,7 +246,7 @@ impl MotionCard for Spy {
 /// `signal` 0.8 s into the run (then SIGKILL, to clean up); returns the run's summary
 /// and what the spy saw.
 fn run_until_the_board_gets(signal_name: &str, tag: &str) -> (serde_json::Value, Seen) {
-    let bin = servolab_binary().expect("checked by the caller");
+    let bin = servolab_binary();
     let dir = scratch(tag);
     let config = config_file(&dir);
     let (mut board, address) = start_board(&bin, &config);
@@ -317,9 +318,6 @@ fn assert_safe_state_attempted(seen: &Seen) {
 /// timeouts through: see [`config_file`]).
 #[test]
 fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
-    if servolab_binary().is_none() {
-        return;
-    }
     let (s, seen) = run_until_the_board_gets("-STOP", "hm2eth-hang");
     let msg = s["fault"]["message"].as_str().unwrap();
     assert!(msg.contains("4 consecutive timeouts"), "{msg}");
@@ -339,9 +337,6 @@ fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
 /// gone, and the files are complete and consistent.
 #[test]
 fn a_killed_board_stops_the_run_and_the_card_is_made_safe() {
-    if servolab_binary().is_none() {
-        return;
-    }
     let (s, seen) = run_until_the_board_gets("-KILL", "hm2eth-kill-inproc");
     assert!(!seen.tick_errors.is_empty(), "{seen:?}");
     eprintln!(

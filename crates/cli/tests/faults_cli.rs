@@ -1,11 +1,12 @@
-//! Exit codes and log lines of the `servolab` binary itself (skipped, with a note, when
-//! the binary has not been built: see `faults_support::servolab_binary`):
+//! Exit codes and log lines of the `servolab` binary itself (these tests live in the
+//! CLI's package so that Cargo builds the binary they run):
 //!
 //! * every trip config under `configs/faults/` exits 3 with `summary.json` written;
 //! * every `ok-*` degradation exits 0 and its log names the degradation;
 //! * a bad config exits 2 naming the file and the field, and runs nothing;
 //! * an output folder that cannot be created exits 2 before running anything.
 
+#[path = "../../../tests/faults_support/mod.rs"]
 mod faults_support;
 
 use std::path::Path;
@@ -38,7 +39,7 @@ fn fault_configs() -> Vec<String> {
 /// (stderr, default filter) has a warning naming the degradation.
 #[test]
 fn fault_configs_exit_3_and_degradations_exit_0_with_a_warning() {
-    let Some(bin) = servolab_binary() else { return };
+    let bin = servolab_binary();
     let names = fault_configs();
     assert!(names.len() >= 10, "{names:?}");
     for name in names {
@@ -83,7 +84,7 @@ fn fault_configs_exit_3_and_degradations_exit_0_with_a_warning() {
 /// A bad config exits 2, names the file and the field, and writes nothing.
 #[test]
 fn bad_config_exits_2_naming_file_and_field() {
-    let Some(bin) = servolab_binary() else { return };
+    let bin = servolab_binary();
     let dir = scratch("cli-bad-config");
     let text = std::fs::read_to_string(fault_config_path("encoder-glitch"))
         .unwrap()
@@ -121,7 +122,7 @@ fn bad_config_exits_2_naming_file_and_field() {
 /// read-only mode): exit 2 before the run starts, no CSV anywhere.
 #[test]
 fn unwritable_output_exits_2_before_running() {
-    let Some(bin) = servolab_binary() else { return };
+    let bin = servolab_binary();
     let dir = scratch("cli-unwritable");
     let file = dir.join("a-file");
     std::fs::write(&file, b"not a folder").unwrap();
