@@ -83,6 +83,43 @@ pub trait Reference: Send {
     fn tool_path(&self) -> Option<Arc<dyn ToolPath>> {
         None
     }
+    /// Number of segments [`RefSample::segment`] can name (`0..segments()`), for
+    /// per-segment metrics sized before the run. Non-realtime.
+    fn segments(&self) -> u32 {
+        1
+    }
+    /// Where segment `segment` comes from in the reference's description (the spec field,
+    /// the file line), for messages. Non-realtime; `None` when the reference has no such
+    /// description.
+    fn segment_origin(&self, segment: u32) -> Option<SegmentOrigin> {
+        let _ = segment;
+        None
+    }
+}
+
+/// Where a segment of a reference comes from in its description, for messages
+/// (validation errors, reports).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct SegmentOrigin {
+    /// Field path inside the reference's spec (`segments[2]`, `file`, `points_rad[3]`).
+    pub field: String,
+    /// 1-based line of the file the segment was read from, if it came from a file.
+    pub line: Option<u32>,
+    /// What the segment is, briefly (`G1 X10 Y0`, `line to [0.3, 0.0] m`).
+    pub what: String,
+}
+
+impl core::fmt::Display for SegmentOrigin {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(&self.field)?;
+        if let Some(line) = self.line {
+            write!(f, " line {line}")?;
+        }
+        if !self.what.is_empty() {
+            write!(f, " ({})", self.what)?;
+        }
+        Ok(())
+    }
 }
 
 impl<R: Reference + ?Sized> Reference for Box<R> {
@@ -100,6 +137,12 @@ impl<R: Reference + ?Sized> Reference for Box<R> {
     }
     fn tool_path(&self) -> Option<Arc<dyn ToolPath>> {
         (**self).tool_path()
+    }
+    fn segments(&self) -> u32 {
+        (**self).segments()
+    }
+    fn segment_origin(&self, segment: u32) -> Option<SegmentOrigin> {
+        (**self).segment_origin(segment)
     }
 }
 
@@ -126,5 +169,16 @@ pub trait ToolPath: Send + Sync + core::fmt::Debug {
     /// paths override it when it is cheaper than [`ToolPath::locate`]).
     fn contour_error_m(&self, p_m: [f64; 2], hint: u32) -> f64 {
         self.locate(p_m, hint).contour_m
+    }
+    /// Length of the path, m (`NaN` when a path does not say).
+    fn length_m(&self) -> f64 {
+        f64::NAN
+    }
+    /// For a closed segment (a full circle), the arc length after which
+    /// [`PathLocation::along_m`] repeats on it, m: a difference of two locations on that
+    /// segment is taken modulo this length (the lag). `None` for open segments.
+    fn closed_length_m(&self, segment: u32) -> Option<f64> {
+        let _ = segment;
+        None
     }
 }
