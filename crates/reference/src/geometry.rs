@@ -538,54 +538,67 @@ impl Curve {
         self.cum[k] + self.gl(k as f64 / CURVE_TABLE as f64, u)
     }
 
-    /// Distance from `p` to the curve and the parameter of the nearest point.
+    /// Distance from `p` to the curve and the parameter of the nearest point: the best
+    /// of 17 samples, a golden-section search in the two sample intervals around it,
+    /// then Newton steps on `(c(u) - p) . c'(u) = 0` kept only while they get closer.
     pub fn nearest(&self, p: [f64; 2]) -> (f64, f64) {
+        let d2 = |u: f64| {
+            let d = sub(self.point(u), p);
+            dot(d, d)
+        };
         let n = CURVE_SAMPLES;
         let mut best_u = 0.0;
-        let mut best_d2 = f64::INFINITY;
+        let mut best = f64::INFINITY;
         for k in 0..=n {
             let u = k as f64 / n as f64;
-            let d = sub(self.point(u), p);
-            let d2 = dot(d, d);
-            if d2 < best_d2 {
-                best_d2 = d2;
+            let v = d2(u);
+            if v < best {
+                best = v;
                 best_u = u;
             }
         }
         let step = 1.0 / n as f64;
-        let (mut lo, mut hi) = ((best_u - step).max(0.0), (best_u + step).min(1.0));
-        let mut u = best_u;
-        for _ in 0..30 {
+        let (mut a, mut b) = ((best_u - step).max(0.0), (best_u + step).min(1.0));
+        const G: f64 = 0.618_033_988_749_894_9;
+        let mut x1 = b - G * (b - a);
+        let mut x2 = a + G * (b - a);
+        let (mut f1, mut f2) = (d2(x1), d2(x2));
+        for _ in 0..24 {
+            if f1 <= f2 {
+                b = x2;
+                x2 = x1;
+                f2 = f1;
+                x1 = b - G * (b - a);
+                f1 = d2(x1);
+            } else {
+                a = x1;
+                x1 = x2;
+                f1 = f2;
+                x2 = a + G * (b - a);
+                f2 = d2(x2);
+            }
+        }
+        let (mut u, mut f) = if f1 <= f2 { (x1, f1) } else { (x2, f2) };
+        if best < f {
+            (u, f) = (best_u, best);
+        }
+        for _ in 0..4 {
             let px = self.x.eval(u);
             let py = self.y.eval(u);
             let e = [px.f - p[0], py.f - p[1]];
             let g = e[0] * px.d1 + e[1] * py.d1;
             let gp = px.d1 * px.d1 + py.d1 * py.d1 + e[0] * px.d2 + e[1] * py.d2;
-            if g == 0.0 {
+            if gp.is_nan() || gp <= 0.0 || g == 0.0 {
                 break;
             }
-            if g > 0.0 {
-                hi = u;
-            } else {
-                lo = u;
-            }
-            let mut next = if gp > 0.0 { u - g / gp } else { f64::NAN };
-            if !(next > lo && next < hi) {
-                next = 0.5 * (lo + hi);
-            }
-            if (next - u).abs() <= 1e-13 || hi - lo <= 1e-13 {
-                u = next;
+            let next = (u - g / gp).clamp(0.0, 1.0);
+            let fn_ = d2(next);
+            if fn_ >= f {
                 break;
             }
-            u = next;
+            (u, f) = (next, fn_);
         }
-        let d = sub(self.point(u), p);
-        let d2 = dot(d, d);
-        if d2 <= best_d2 {
-            (d2.sqrt(), u)
-        } else {
-            (best_d2.sqrt(), best_u)
-        }
+        (f.sqrt(), u)
     }
 }
 

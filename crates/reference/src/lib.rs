@@ -31,13 +31,16 @@
 
 mod band;
 mod circle;
+pub mod csv;
 pub mod geometry;
+pub mod joint_move;
 pub mod kinematics;
 pub mod path;
 pub mod poly;
 pub mod profile;
 mod setpoint;
 pub mod spline;
+pub mod waypoints;
 
 pub use circle::{CirclePath, CirclePoint, CircleToolPath, CircleTrajectory};
 pub use setpoint::VelocitySetpoint;

@@ -99,6 +99,7 @@ impl Poly5 {
 pub struct Piecewise {
     knots: Vec<f64>,
     pieces: Vec<Poly5>,
+    end_value: f64,
 }
 
 impl Piecewise {
@@ -106,7 +107,24 @@ impl Piecewise {
     /// knots strictly increasing: checked by the callers that build one).
     pub fn new(knots: Vec<f64>, pieces: Vec<Poly5>) -> Self {
         debug_assert_eq!(knots.len(), pieces.len() + 1);
-        Piecewise { knots, pieces }
+        let n = pieces.len();
+        let end_value = if n == 0 {
+            0.0
+        } else {
+            pieces[n - 1].value(knots[n] - knots[n - 1])
+        };
+        Piecewise {
+            knots,
+            pieces,
+            end_value,
+        }
+    }
+
+    /// The same with the value held after the last knot given exactly (an
+    /// interpolated end point, not the last piece's rounded value there).
+    pub fn with_end_value(mut self, end_value: f64) -> Self {
+        self.end_value = end_value;
+        self
     }
 
     /// The knots.
@@ -151,9 +169,8 @@ impl Piecewise {
         }
         if t >= self.knots[n] {
             *hint = n - 1;
-            let h = self.knots[n] - self.knots[n - 1];
             return PolyPoint {
-                f: self.pieces[n - 1].value(h),
+                f: self.end_value,
                 ..PolyPoint::default()
             };
         }

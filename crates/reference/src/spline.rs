@@ -47,7 +47,7 @@ pub fn interpolate(
         SplineOrder::Cubic => cubic(t, y, start.0, end.0)?,
         SplineOrder::Quintic => quintic(t, y, start, end)?,
     };
-    Some(Piecewise::new(t.to_vec(), pieces))
+    Some(Piecewise::new(t.to_vec(), pieces).with_end_value(y[n - 1]))
 }
 
 /// Clamped cubic: unknown second derivatives `M_i` (tridiagonal system).
