@@ -32,6 +32,7 @@
 mod band;
 mod circle;
 pub mod csv;
+pub mod gcode;
 pub mod geometry;
 pub mod joint_move;
 pub mod kinematics;
