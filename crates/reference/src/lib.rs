@@ -36,6 +36,7 @@ pub mod gcode;
 pub mod geometry;
 pub mod joint_move;
 pub mod kinematics;
+pub mod motor;
 pub mod path;
 pub mod poly;
 pub mod profile;
