@@ -41,11 +41,22 @@ pub mod path;
 pub mod poly;
 pub mod profile;
 mod setpoint;
+mod spec;
 pub mod spline;
+mod validate;
 pub mod waypoints;
 
 pub use circle::{CirclePath, CirclePoint, CircleToolPath, CircleTrajectory};
 pub use setpoint::VelocitySetpoint;
+pub use spec::{
+    ArcSpec, ChirpSpec, CircleSegmentSpec, Direction, GcodeSpec, JointMoveSpec, LineSpec,
+    MultiSineSpec, PathSpec, PositionMoveSpec, REFERENCE_KINDS, RampSpec, ReferenceContext,
+    ReferenceRig, ReferenceSpec, SegmentSpec, SetpointFileSpec, SineSpec, StepSpec, Sweep,
+    VelocitySetpointSpec, WaypointsSpec,
+};
+pub use validate::{
+    MAX_SAMPLES, NominalModel, ReferenceCheck, ValidationLimits, validate_reference,
+};
 
 use servolab_loop::reference::ReferenceError;
 use servolab_plant::KinematicsError;
