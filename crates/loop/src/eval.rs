@@ -4,11 +4,28 @@
 //! [`Evaluator`] fills [`TickRecord::eval`] for every row and forwards it to the next
 //! sink; over the metrics window it accumulates the statistics the summary reports.
 //! Rows of a faulting tick are evaluated (so the log shows them) but not counted.
+//!
+//! Besides the whole-run contour (or velocity) error it keeps, without allocating per
+//! tick (the per-segment table is sized at construction from
+//! [`ToolPath::segments`] or [`EvalOptions::segments`]):
+//!
+//! * the same statistics per reference segment (the segment the reference reports
+//!   active at the row);
+//! * the tracking error along the path, the *lag*: the arc length of the commanded
+//!   point's projection minus that of the tool's, both by [`ToolPath::locate`] with the
+//!   active segment as the hint (positive when the tool is behind; on a closed segment,
+//!   a full circle, taken modulo its length into `[-L/2, L/2)`);
+//! * the following error per joint, setpoint position minus the measured (and the
+//!   true) joint angle;
+//! * an optional end of the window ([`EvalOptions::metrics_end_s`]), so that a long
+//!   rest after the motion does not dilute the figures.
 
 use std::sync::Arc;
 
+use servolab_control::AXES;
+
 use crate::metrics::ErrorStats;
-use crate::reference::ToolPath;
+use crate::reference::{PathLocation, ToolPath};
 use crate::sink::{Sink, TickRecord};
 
 /// Forward kinematics: joint angles to the tool point, m.
@@ -43,11 +60,90 @@ impl core::fmt::Debug for EvalMode {
     }
 }
 
+/// What the evaluator is told beyond the mode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalOptions {
+    /// Rows before this time are not counted, s.
+    pub window_start_s: f64,
+    /// Rows after this time are not counted, s (`None`: to the end of the run).
+    pub metrics_end_s: Option<f64>,
+    /// Segments of the reference, for the per-segment table of a mode without a path
+    /// ([`EvalMode::Velocity`]; a contour mode takes [`ToolPath::segments`]). At least 1.
+    pub segments: u32,
+}
+
+impl EvalOptions {
+    /// Count from `window_start_s` to the end of the run, one segment.
+    pub fn from(window_start_s: f64) -> Self {
+        EvalOptions {
+            window_start_s,
+            metrics_end_s: None,
+            segments: 1,
+        }
+    }
+}
+
+/// Statistics of one reference segment over the window.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SegmentStats {
+    /// Contour error (m) or velocity error (rad/s) from the encoders.
+    pub from_encoders: ErrorStats,
+    /// The same from the true state.
+    pub from_truth: ErrorStats,
+    /// Lag along the path from the encoders, m (contour mode only).
+    pub lag_encoders: ErrorStats,
+    /// Lag along the path from the true state, m.
+    pub lag_truth: ErrorStats,
+    /// Time of the first row counted in the segment, s (`NaN`: none).
+    pub first_s: f64,
+    /// Time of the last row counted in the segment, s (`NaN`: none).
+    pub last_s: f64,
+}
+
+impl SegmentStats {
+    fn empty() -> Self {
+        SegmentStats {
+            first_s: f64::NAN,
+            last_s: f64::NAN,
+            ..SegmentStats::default()
+        }
+    }
+}
+
+/// What the evaluator derived from the last row beyond [`crate::sink::EvalRecord`]
+/// (`NaN` where not evaluated).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickEval {
+    /// Lag along the path from the encoders, m.
+    pub lag_meas_m: f64,
+    /// Lag along the path from the true state, m.
+    pub lag_true_m: f64,
+    /// Arc length of the commanded point along the path, m.
+    pub along_ref_m: f64,
+    /// Following error per joint from the encoders, rad.
+    pub following_meas_rad: [f64; AXES],
+    /// Following error per joint from the true state, rad.
+    pub following_true_rad: [f64; AXES],
+}
+
+impl Default for TickEval {
+    fn default() -> Self {
+        TickEval {
+            lag_meas_m: f64::NAN,
+            lag_true_m: f64::NAN,
+            along_ref_m: f64::NAN,
+            following_meas_rad: [f64::NAN; AXES],
+            following_true_rad: [f64::NAN; AXES],
+        }
+    }
+}
+
 /// Evaluates each record, keeps the statistics over the window, forwards the record.
 #[derive(Debug)]
 pub struct Evaluator<S> {
     mode: EvalMode,
     window_start_s: f64,
+    metrics_end_s: Option<f64>,
     inner: S,
     /// Error from the encoders: contour error, m, or velocity error, rad/s.
     pub from_encoders: ErrorStats,
@@ -55,18 +151,51 @@ pub struct Evaluator<S> {
     pub from_truth: ErrorStats,
     /// Time of the last row counted, s.
     pub window_end_s: f64,
+    /// Lag along the path from the encoders, m (contour mode).
+    pub lag_encoders: ErrorStats,
+    /// Lag along the path from the true state, m.
+    pub lag_truth: ErrorStats,
+    /// Following error per joint from the encoders, rad.
+    pub following_encoders: [ErrorStats; AXES],
+    /// Following error per joint from the true state, rad.
+    pub following_truth: [ErrorStats; AXES],
+    per_segment: Vec<SegmentStats>,
+    last: TickEval,
+}
+
+/// `x` modulo `period` into `[-period/2, period/2)`.
+fn wrap(x: f64, period: f64) -> f64 {
+    x - period * (x / period + 0.5).floor()
 }
 
 impl<S: Sink> Evaluator<S> {
     /// An evaluator counting rows from `window_start_s` on, forwarding to `inner`.
     pub fn new(mode: EvalMode, window_start_s: f64, inner: S) -> Self {
+        Evaluator::with_options(mode, EvalOptions::from(window_start_s), inner)
+    }
+
+    /// An evaluator with a window end and a per-segment table (sized here: nothing is
+    /// allocated per row).
+    pub fn with_options(mode: EvalMode, options: EvalOptions, inner: S) -> Self {
+        let segments = match &mode {
+            EvalMode::Contour { path, .. } => path.segments(),
+            EvalMode::Velocity { .. } => options.segments,
+        }
+        .max(1) as usize;
         Evaluator {
             mode,
-            window_start_s,
+            window_start_s: options.window_start_s,
+            metrics_end_s: options.metrics_end_s,
             inner,
             from_encoders: ErrorStats::default(),
             from_truth: ErrorStats::default(),
             window_end_s: f64::NAN,
+            lag_encoders: ErrorStats::default(),
+            lag_truth: ErrorStats::default(),
+            following_encoders: [ErrorStats::default(); AXES],
+            following_truth: [ErrorStats::default(); AXES],
+            per_segment: vec![SegmentStats::empty(); segments],
+            last: TickEval::default(),
         }
     }
 
@@ -89,42 +218,122 @@ impl<S: Sink> Evaluator<S> {
     pub fn mode(&self) -> &EvalMode {
         &self.mode
     }
+
+    /// The window: start and optional end, s.
+    pub fn window(&self) -> (f64, Option<f64>) {
+        (self.window_start_s, self.metrics_end_s)
+    }
+
+    /// Statistics per reference segment (index = segment).
+    pub fn segments(&self) -> &[SegmentStats] {
+        &self.per_segment
+    }
+
+    /// What was derived from the last row beyond its [`crate::sink::EvalRecord`] (lag,
+    /// following error).
+    pub fn last_tick(&self) -> &TickEval {
+        &self.last
+    }
+}
+
+/// Lag of the tool location `tool` behind the commanded location `reference`.
+fn lag(path: &dyn ToolPath, reference: &PathLocation, tool: &PathLocation) -> f64 {
+    let d = reference.along_m - tool.along_m;
+    match path.closed_length_m(tool.segment) {
+        Some(l) if tool.segment == reference.segment && l > 0.0 => wrap(d, l),
+        _ => d,
+    }
 }
 
 impl<S: Sink> Sink for Evaluator<S> {
     fn record(&mut self, rec: &TickRecord) -> std::io::Result<()> {
         let mut r = *rec;
-        let counted = !r.fault && r.time_s >= self.window_start_s;
-        match &self.mode {
+        let counted = !r.fault
+            && r.time_s >= self.window_start_s
+            && self.metrics_end_s.is_none_or(|end| r.time_s <= end);
+        let seg = (r.segment as usize).min(self.per_segment.len() - 1);
+        let mut tick = TickEval::default();
+        let axes = match &self.mode {
             EvalMode::Contour { fk, path } => {
                 let q = [r.meas_pos_rad[0], r.meas_pos_rad[1]];
                 r.eval.tool_meas_m = fk(q);
-                r.eval.contour_meas_m = path.contour_error_m(r.eval.tool_meas_m, r.segment);
+                let along_ref = (r.tool_ref_m[0].is_finite() && r.tool_ref_m[1].is_finite())
+                    .then(|| path.locate(r.tool_ref_m, r.segment));
+                let loc = path.locate(r.eval.tool_meas_m, r.segment);
+                r.eval.contour_meas_m = loc.contour_m;
+                if let Some(lr) = &along_ref {
+                    tick.along_ref_m = lr.along_m;
+                    tick.lag_meas_m = lag(path.as_ref(), lr, &loc);
+                }
                 if r.has_truth {
                     r.eval.tool_true_m = fk([r.truth.q_rad[0], r.truth.q_rad[1]]);
-                    r.eval.contour_true_m = path.contour_error_m(r.eval.tool_true_m, r.segment);
-                }
-                if counted {
-                    self.from_encoders.push(r.eval.contour_meas_m);
-                    if r.has_truth {
-                        self.from_truth.push(r.eval.contour_true_m);
+                    let lt = path.locate(r.eval.tool_true_m, r.segment);
+                    r.eval.contour_true_m = lt.contour_m;
+                    if let Some(lr) = &along_ref {
+                        tick.lag_true_m = lag(path.as_ref(), lr, &lt);
                     }
                 }
+                if counted {
+                    let s = &mut self.per_segment[seg];
+                    self.from_encoders.push(r.eval.contour_meas_m);
+                    s.from_encoders.push(r.eval.contour_meas_m);
+                    if tick.lag_meas_m.is_finite() {
+                        self.lag_encoders.push(tick.lag_meas_m);
+                        s.lag_encoders.push(tick.lag_meas_m);
+                    }
+                    if r.has_truth {
+                        self.from_truth.push(r.eval.contour_true_m);
+                        s.from_truth.push(r.eval.contour_true_m);
+                        if tick.lag_true_m.is_finite() {
+                            self.lag_truth.push(tick.lag_true_m);
+                            s.lag_truth.push(tick.lag_true_m);
+                        }
+                    }
+                }
+                0..2
             }
             EvalMode::Velocity { axis } => {
                 let a = *axis;
                 if counted {
+                    let s = &mut self.per_segment[seg];
                     let w = r.setpoint.vel_rad_s[a];
                     self.from_encoders.push(w - r.out.vel_est_rad_s[a]);
+                    s.from_encoders.push(w - r.out.vel_est_rad_s[a]);
                     if r.has_truth {
                         self.from_truth.push(w - r.truth.qd_rad_s[a]);
+                        s.from_truth.push(w - r.truth.qd_rad_s[a]);
+                    }
+                }
+                a..(a + 1).min(AXES)
+            }
+        };
+        for a in axes {
+            let e = r.setpoint.pos_rad[a] - r.meas_pos_rad[a];
+            if e.is_finite() {
+                tick.following_meas_rad[a] = e;
+                if counted {
+                    self.following_encoders[a].push(e);
+                }
+            }
+            if r.has_truth {
+                let e = r.setpoint.pos_rad[a] - r.truth.q_rad[a];
+                if e.is_finite() {
+                    tick.following_true_rad[a] = e;
+                    if counted {
+                        self.following_truth[a].push(e);
                     }
                 }
             }
         }
         if counted {
             self.window_end_s = r.time_s;
+            let s = &mut self.per_segment[seg];
+            if s.first_s.is_nan() {
+                s.first_s = r.time_s;
+            }
+            s.last_s = r.time_s;
         }
+        self.last = tick;
         self.inner.record(&r)
     }
 }
