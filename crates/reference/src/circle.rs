@@ -164,17 +164,11 @@ impl CircleTrajectory {
             arm: self.arm,
             elbow: self.elbow,
         };
-        let j = self.arm.jacobian(p.q_rad);
-        let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-        if det.abs() <= 1e-12 {
+        if p.qd_rad_s == [0.0, 0.0] && phid != 0.0 {
+            // the velocities were not computed (singular Jacobian)
             return [0.0, 0.0];
         }
-        let jd = map.jdot_qd(p.q_rad, p.qd_rad_s);
-        let r = [acc[0] - jd[0], acc[1] - jd[1]];
-        [
-            (j[1][1] * r[0] - j[0][1] * r[1]) / det,
-            (-j[1][0] * r[0] + j[0][0] * r[1]) / det,
-        ]
+        map.joint_acceleration(p.tool_m, p.qd_rad_s, acc)
     }
 
     /// The reference at `t_s`. Fails only if the circle leaves the workspace (checked at

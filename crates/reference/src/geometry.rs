@@ -451,7 +451,7 @@ const GL_W: [f64; 5] = [
 /// Sub-intervals of a curve's arc-length table.
 const CURVE_TABLE: usize = 8;
 /// Samples of a curve's nearest-point search.
-const CURVE_SAMPLES: usize = 16;
+const CURVE_SAMPLES: usize = 8;
 
 /// A plane curve `c(u) = (x(u), y(u))`, `u` in `[0, 1]`, each coordinate a quintic.
 #[derive(Debug, Clone, PartialEq)]
@@ -539,7 +539,7 @@ impl Curve {
     }
 
     /// Distance from `p` to the curve and the parameter of the nearest point: the best
-    /// of 17 samples, a golden-section search in the two sample intervals around it,
+    /// of 9 samples, a golden-section search in the two sample intervals around it,
     /// then Newton steps on `(c(u) - p) . c'(u) = 0` kept only while they get closer.
     pub fn nearest(&self, p: [f64; 2]) -> (f64, f64) {
         let d2 = |u: f64| {
@@ -563,7 +563,7 @@ impl Curve {
         let mut x1 = b - G * (b - a);
         let mut x2 = a + G * (b - a);
         let (mut f1, mut f2) = (d2(x1), d2(x2));
-        for _ in 0..24 {
+        for _ in 0..10 {
             if f1 <= f2 {
                 b = x2;
                 x2 = x1;
@@ -582,7 +582,7 @@ impl Curve {
         if best < f {
             (u, f) = (best_u, best);
         }
-        for _ in 0..4 {
+        for _ in 0..6 {
             let px = self.x.eval(u);
             let py = self.y.eval(u);
             let e = [px.f - p[0], py.f - p[1]];
@@ -727,7 +727,23 @@ impl PathGeometry {
 
     #[inline]
     fn scan_segment(&self, i: usize, p: [f64; 2], best: &mut PathLocation) {
-        for piece in &self.pieces[self.first[i]..self.first[i + 1]] {
+        let pieces = &self.pieces[self.first[i]..self.first[i + 1]];
+        // the piece most likely nearest first, so that the others' bounds reject them
+        let mut first = None;
+        let mut lb_min = best.contour_m;
+        for (k, piece) in pieces.iter().enumerate() {
+            let lb = piece.shape.lower_bound(p);
+            if lb < lb_min {
+                lb_min = lb;
+                first = Some(k);
+            }
+        }
+        let Some(k0) = first else {
+            return;
+        };
+        let order = core::iter::once(k0).chain((0..pieces.len()).filter(move |&k| k != k0));
+        for k in order {
+            let piece = &pieces[k];
             if piece.shape.lower_bound(p) >= best.contour_m {
                 continue;
             }

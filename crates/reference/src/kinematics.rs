@@ -65,31 +65,79 @@ impl ArmMap {
         ]
     }
 
-    /// Joint state of a tool state.
+    /// Cosines and sines of `q1` and `q1 + q2` for the tool point `p` on this elbow, from
+    /// the law of cosines (no trigonometry), and `det J = l1 l2 sin q2`; `None` at the
+    /// elbow singularity (`|det J| <= 1e-12 m^2`) or at the base.
+    #[inline]
+    pub fn link_directions(&self, p: [f64; 2]) -> Option<([f64; 4], f64)> {
+        let [x, y] = p;
+        let (l1, l2) = (self.arm.links[0].length_m, self.arm.links[1].length_m);
+        let r2 = x * x + y * y;
+        let c2 = ((r2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0);
+        let s2_abs = (1.0 - c2 * c2).max(0.0).sqrt();
+        let s2 = match self.elbow {
+            servolab_plant::Elbow::Down => s2_abs,
+            servolab_plant::Elbow::Up => -s2_abs,
+        };
+        let det = l1 * l2 * s2;
+        if det.abs() <= DET_MIN_M2 || r2 == 0.0 {
+            return None;
+        }
+        let (k1, k2) = (l1 + l2 * c2, l2 * s2);
+        let (c1, s1) = ((x * k1 + y * k2) / r2, (y * k1 - x * k2) / r2);
+        Some(([c1, s1, (x - l1 * c1) / l2, (y - l1 * s1) / l2], det))
+    }
+
+    /// `J^-1 (a - J' q')` at the tool point `p` with joint velocities `qd_rad_s`: the
+    /// joint accelerations of a tool acceleration (zero at the singularity).
+    #[inline]
+    pub fn joint_acceleration(
+        &self,
+        p: [f64; 2],
+        qd_rad_s: [f64; 2],
+        a_m_s2: [f64; 2],
+    ) -> [f64; 2] {
+        let Some(([c1, s1, c12, s12], det)) = self.link_directions(p) else {
+            return [0.0; 2];
+        };
+        let (l1, l2) = (self.arm.links[0].length_m, self.arm.links[1].length_m);
+        let w1 = qd_rad_s[0] * qd_rad_s[0];
+        let w12 = (qd_rad_s[0] + qd_rad_s[1]) * (qd_rad_s[0] + qd_rad_s[1]);
+        let r = [
+            a_m_s2[0] + l1 * c1 * w1 + l2 * c12 * w12,
+            a_m_s2[1] + l1 * s1 * w1 + l2 * s12 * w12,
+        ];
+        let j = [[-p[1], -l2 * s12], [p[0], l2 * c12]];
+        [
+            (j[1][1] * r[0] - j[0][1] * r[1]) / det,
+            (-j[1][0] * r[0] + j[0][0] * r[1]) / det,
+        ]
+    }
+
+    /// Joint state of a tool state. The Jacobian and `J' q'` are formed from the tool
+    /// point and the link directions, which follow from the law of cosines without
+    /// trigonometry (`J = [[-y, -l2 s12], [x, l2 c12]]`); only the inverse kinematics'
+    /// own `atan2`s give the angles.
     #[inline]
     pub fn to_joint(&self, tool: &ToolState) -> Result<JointState, KinematicsError> {
         let q = self.arm.inverse_kinematics(tool.p_m, self.elbow)?;
-        let j = self.arm.jacobian(q);
-        let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-        if det.abs() <= DET_MIN_M2 {
+        let Some(([_, _, c12, s12], det)) = self.link_directions(tool.p_m) else {
             return Ok(JointState {
                 q_rad: q,
                 ..JointState::default()
             });
-        }
-        let inv = |v: [f64; 2]| {
-            [
-                (j[1][1] * v[0] - j[0][1] * v[1]) / det,
-                (-j[1][0] * v[0] + j[0][0] * v[1]) / det,
-            ]
         };
-        let qd = inv(tool.v_m_s);
-        let jd = self.jdot_qd(q, qd);
-        let qdd = inv([tool.a_m_s2[0] - jd[0], tool.a_m_s2[1] - jd[1]]);
+        let [x, y] = tool.p_m;
+        let l2 = self.arm.links[1].length_m;
+        let j = [[-y, -l2 * s12], [x, l2 * c12]];
+        let qd = [
+            (j[1][1] * tool.v_m_s[0] - j[0][1] * tool.v_m_s[1]) / det,
+            (-j[1][0] * tool.v_m_s[0] + j[0][0] * tool.v_m_s[1]) / det,
+        ];
         Ok(JointState {
             q_rad: q,
             qd_rad_s: qd,
-            qdd_rad_s2: qdd,
+            qdd_rad_s2: self.joint_acceleration(tool.p_m, qd, tool.a_m_s2),
         })
     }
 

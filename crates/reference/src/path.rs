@@ -434,15 +434,23 @@ impl CartesianPath {
         }
         knots.sort_by(f64::total_cmp);
         knots.dedup_by(|a, b| (*a - *b).abs() <= 1e-12);
+        // between phase boundaries a blend of two lines is a cubic in time, which one
+        // quintic Hermite reproduces; arcs are fitted piecewise
+        let lines_only = [&self.chains[k - 1], &self.chains[k]].iter().all(|c| {
+            self.segs[c.first..c.end]
+                .iter()
+                .all(|s| matches!(s.prim, Primitive::Line(_)))
+        });
+        let sub = if lines_only { 1 } else { BLEND_SUB };
         let mut out = Vec::new();
         for w in knots.windows(2) {
             let (a, b) = (w[0], w[1]);
-            for i in 0..BLEND_SUB {
-                let t0 = a + (b - a) * i as f64 / BLEND_SUB as f64;
-                let t1 = if i + 1 == BLEND_SUB {
+            for i in 0..sub {
+                let t0 = a + (b - a) * i as f64 / sub as f64;
+                let t1 = if i + 1 == sub {
                     b
                 } else {
-                    a + (b - a) * (i + 1) as f64 / BLEND_SUB as f64
+                    a + (b - a) * (i + 1) as f64 / sub as f64
                 };
                 let h = t1 - t0;
                 let (s0, _) = self.tool_state(t0);
