@@ -29,6 +29,7 @@ fn build(toml_src: &str, arm: bool) -> Box<dyn Reference> {
         },
         period_s: T,
         base_dir: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data"),
+        files: Vec::new(),
     };
     let mut r = spec.build(&ctx).unwrap();
     r.start(&[0.0; 2]).unwrap();

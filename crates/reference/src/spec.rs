@@ -55,6 +55,10 @@ pub struct ReferenceContext {
     /// Directory relative file paths (`file = ...`) are resolved against: the config
     /// file's directory.
     pub base_dir: PathBuf,
+    /// In-memory files, `(path as the spec writes it, contents)`, looked up before the
+    /// file system: a bundled scenario embeds its data (`include_str!`) and runs from
+    /// anywhere.
+    pub files: Vec<(String, String)>,
 }
 
 fn default_tangent_tolerance_rad() -> f64 {
@@ -620,8 +624,11 @@ fn offset(
     }
 }
 
-fn read_file(base: &Path, file: &str) -> Result<(PathBuf, String), Vec<SpecError>> {
-    let path = base.join(file);
+fn read_file(ctx: &ReferenceContext, file: &str) -> Result<(PathBuf, String), Vec<SpecError>> {
+    if let Some((name, text)) = ctx.files.iter().find(|(name, _)| name == file) {
+        return Ok((PathBuf::from(name), text.clone()));
+    }
+    let path = ctx.base_dir.join(file);
     std::fs::read_to_string(&path)
         .map(|t| (path.clone(), t))
         .map_err(|e| {
@@ -718,11 +725,9 @@ impl ReferenceSpec {
             (ReferenceSpec::Path(p), Some((arm, elbow))) => build_path(p, arm, elbow),
             (ReferenceSpec::JointMove(p), Some((arm, elbow))) => build_joint_move(p, arm, elbow),
             (ReferenceSpec::Waypoints(p), Some((arm, elbow))) => {
-                build_waypoints(p, arm, elbow, &ctx.base_dir)
+                build_waypoints(p, arm, elbow, ctx)
             }
-            (ReferenceSpec::Gcode(p), Some((arm, elbow))) => {
-                build_gcode(p, arm, elbow, &ctx.base_dir)
-            }
+            (ReferenceSpec::Gcode(p), Some((arm, elbow))) => build_gcode(p, arm, elbow, ctx),
             (ReferenceSpec::VelocitySetpoint(p), None) => {
                 let mut c = Check::default();
                 c.finite("velocity_rad_s", p.velocity_rad_s);
@@ -1292,9 +1297,9 @@ fn build_waypoints(
     p: &WaypointsSpec,
     arm: ArmParams,
     elbow: Elbow,
-    base: &Path,
+    ctx: &ReferenceContext,
 ) -> Result<Box<dyn Reference>, Vec<SpecError>> {
-    let (path, text) = read_file(base, &p.file)?;
+    let (path, text) = read_file(ctx, &p.file)?;
     let table = crate::csv::parse(&text).map_err(|e| csv_errors(&path, e))?;
     let wt = read_table(&table).map_err(|e| csv_errors(&path, e))?;
     let mut c = Check::default();
@@ -1396,7 +1401,7 @@ fn build_gcode(
     p: &GcodeSpec,
     arm: ArmParams,
     elbow: Elbow,
-    base: &Path,
+    ctx: &ReferenceContext,
 ) -> Result<Box<dyn Reference>, Vec<SpecError>> {
     let mut c = Check::default();
     let st = settings(
@@ -1420,7 +1425,7 @@ fn build_gcode(
     if !c.0.is_empty() {
         return Err(c.0);
     }
-    let (path, text) = read_file(base, &p.file)?;
+    let (path, text) = read_file(ctx, &p.file)?;
     let file = path.display().to_string();
     let moves =
         crate::gcode::interpret(&text, p.origin_m, start, p.arc_tolerance_m).map_err(|e| {
@@ -1512,7 +1517,7 @@ fn build_setpoint_file(
     p: &SetpointFileSpec,
     ctx: &ReferenceContext,
 ) -> Result<Box<dyn Reference>, Vec<SpecError>> {
-    let (path, text) = read_file(&ctx.base_dir, &p.file)?;
+    let (path, text) = read_file(ctx, &p.file)?;
     let table = crate::csv::parse(&text).map_err(|e| csv_errors(&path, e))?;
     let hdr = Some(table.header_line);
     let fail = |line: Option<u32>, problem: String| {

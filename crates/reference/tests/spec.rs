@@ -27,6 +27,7 @@ fn ctx(arm: bool) -> ReferenceContext {
         },
         period_s: 1e-3,
         base_dir: data_dir(),
+        files: Vec::new(),
     }
 }
 
@@ -199,6 +200,21 @@ fn setpoint_file_holds_values() {
     r.sample(0.7, &mut o).unwrap();
     assert!((o.setpoint.pos_rad[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
     assert_eq!(o.segment, 1);
+    assert_eq!(r.segments(), 2);
+}
+
+/// A file given in memory (a bundled scenario's embedded data) is used instead of the
+/// file system, under the path the spec writes.
+#[test]
+fn in_memory_files_come_first() {
+    let mut c = ctx(true);
+    c.base_dir = PathBuf::from("/nonexistent");
+    c.files
+        .push(("square.ngc".into(), "G21 G90\nG1 X10 F600\nG1 Y10\n".into()));
+    let s = spec(
+        "kind = \"gcode\"\nfile = \"square.ngc\"\norigin_m = [0.25, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5",
+    );
+    let r = s.build(&c).unwrap();
     assert_eq!(r.segments(), 2);
 }
 
