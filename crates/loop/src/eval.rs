@@ -26,7 +26,7 @@ use servolab_control::AXES;
 
 use crate::metrics::ErrorStats;
 use crate::reference::{PathLocation, ToolPath};
-use crate::sink::{Sink, TickRecord};
+use crate::sink::{EvalRecord, Sink, TickRecord};
 
 /// Forward kinematics: joint angles to the tool point, m.
 pub type ForwardKinematics = Box<dyn Fn([f64; 2]) -> [f64; 2] + Send>;
@@ -110,34 +110,6 @@ impl SegmentStats {
     }
 }
 
-/// What the evaluator derived from the last row beyond [`crate::sink::EvalRecord`]
-/// (`NaN` where not evaluated).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TickEval {
-    /// Lag along the path from the encoders, m.
-    pub lag_meas_m: f64,
-    /// Lag along the path from the true state, m.
-    pub lag_true_m: f64,
-    /// Arc length of the commanded point along the path, m.
-    pub along_ref_m: f64,
-    /// Following error per joint from the encoders, rad.
-    pub following_meas_rad: [f64; AXES],
-    /// Following error per joint from the true state, rad.
-    pub following_true_rad: [f64; AXES],
-}
-
-impl Default for TickEval {
-    fn default() -> Self {
-        TickEval {
-            lag_meas_m: f64::NAN,
-            lag_true_m: f64::NAN,
-            along_ref_m: f64::NAN,
-            following_meas_rad: [f64::NAN; AXES],
-            following_true_rad: [f64::NAN; AXES],
-        }
-    }
-}
-
 /// Evaluates each record, keeps the statistics over the window, forwards the record.
 #[derive(Debug)]
 pub struct Evaluator<S> {
@@ -160,7 +132,7 @@ pub struct Evaluator<S> {
     /// Following error per joint from the true state, rad.
     pub following_truth: [ErrorStats; AXES],
     per_segment: Vec<SegmentStats>,
-    last: TickEval,
+    last: EvalRecord,
 }
 
 /// `x` modulo `period` into `[-period/2, period/2)`.
@@ -195,7 +167,7 @@ impl<S: Sink> Evaluator<S> {
             following_encoders: [ErrorStats::default(); AXES],
             following_truth: [ErrorStats::default(); AXES],
             per_segment: vec![SegmentStats::empty(); segments],
-            last: TickEval::default(),
+            last: EvalRecord::default(),
         }
     }
 
@@ -229,9 +201,9 @@ impl<S: Sink> Evaluator<S> {
         &self.per_segment
     }
 
-    /// What was derived from the last row beyond its [`crate::sink::EvalRecord`] (lag,
+    /// What was evaluated of the last row (its [`EvalRecord`]: contour error, lag,
     /// following error).
-    pub fn last_tick(&self) -> &TickEval {
+    pub fn last_tick(&self) -> &EvalRecord {
         &self.last
     }
 }
@@ -251,7 +223,9 @@ impl<S: Sink> Sink for Evaluator<S> {
             && r.time_s >= self.window_start_s
             && self.metrics_end_s.is_none_or(|end| r.time_s <= end);
         let seg = (r.segment as usize).min(self.per_segment.len() - 1);
-        let mut tick = TickEval::default();
+        // the lag and following-error fields are written at every row (NaN where not
+        // evaluated); the tool and contour fields as before
+        let mut tick = EvalRecord::default();
         let axes = match &self.mode {
             EvalMode::Contour { fk, path } => {
                 let q = [r.meas_pos_rad[0], r.meas_pos_rad[1]];
@@ -332,7 +306,12 @@ impl<S: Sink> Sink for Evaluator<S> {
             }
             s.last_s = r.time_s;
         }
-        self.last = tick;
+        r.eval.lag_meas_m = tick.lag_meas_m;
+        r.eval.lag_true_m = tick.lag_true_m;
+        r.eval.along_ref_m = tick.along_ref_m;
+        r.eval.following_meas_rad = tick.following_meas_rad;
+        r.eval.following_true_rad = tick.following_true_rad;
+        self.last = r.eval;
         self.inner.record(r)
     }
 }

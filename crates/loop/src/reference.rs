@@ -181,4 +181,12 @@ pub trait ToolPath: Send + Sync + core::fmt::Debug {
         let _ = segment;
         None
     }
+    /// The path point at arc length `along_m` from the start (as
+    /// [`PathLocation::along_m`] measures it), m; `NaN` when the path does not say.
+    /// Non-realtime (plots draw the nearest path point of each tool point with it, to
+    /// magnify the contour error).
+    fn point_m(&self, along_m: f64) -> [f64; 2] {
+        let _ = along_m;
+        [f64::NAN; 2]
+    }
 }

@@ -20,6 +20,17 @@ pub struct EvalRecord {
     pub contour_meas_m: f64,
     /// Contour error from the true joints, m.
     pub contour_true_m: f64,
+    /// Tracking error along the path from the encoders (the lag: the commanded point's
+    /// arc length minus the tool's), m; positive when the tool is behind.
+    pub lag_meas_m: f64,
+    /// The lag from the true joints, m.
+    pub lag_true_m: f64,
+    /// Arc length of the commanded point along the path, m.
+    pub along_ref_m: f64,
+    /// Following error per joint from the encoders (setpoint minus measured), rad.
+    pub following_meas_rad: [f64; AXES],
+    /// Following error per joint from the true joints, rad.
+    pub following_true_rad: [f64; AXES],
 }
 
 impl Default for EvalRecord {
@@ -29,6 +40,11 @@ impl Default for EvalRecord {
             tool_true_m: [f64::NAN; 2],
             contour_meas_m: f64::NAN,
             contour_true_m: f64::NAN,
+            lag_meas_m: f64::NAN,
+            lag_true_m: f64::NAN,
+            along_ref_m: f64::NAN,
+            following_meas_rad: [f64::NAN; AXES],
+            following_true_rad: [f64::NAN; AXES],
         }
     }
 }

@@ -40,7 +40,7 @@ const CASES: &[(&str, bool, &str)] = &[
     (
         "circle",
         true,
-        r#"kind = "circle"
+        r#"[circle]
 centre_m = [0.25, 0.0]
 radius_m = 0.05
 period_s = 4.0
@@ -52,7 +52,7 @@ elbow = "down""#,
     (
         "path_square_blend_s_curve",
         true,
-        r#"kind = "path"
+        r#"[path]
 start_m = [0.2, -0.05]
 corners = "blend"
 profile = "s_curve"
@@ -60,16 +60,16 @@ velocity_m_s = 0.05
 acceleration_m_s2 = 0.5
 jerk_m_s3 = 20.0
 segments = [
-  { kind = "line", to_m = [0.3, -0.05] },
-  { kind = "line", to_m = [0.3, 0.05] },
-  { kind = "line", to_m = [0.2, 0.05] },
-  { kind = "line", to_m = [0.2, -0.05] },
+  { line = { to_m = [0.3, -0.05] } },
+  { line = { to_m = [0.3, 0.05] } },
+  { line = { to_m = [0.2, 0.05] } },
+  { line = { to_m = [0.2, -0.05] } },
 ]"#,
     ),
     (
         "gcode_rounded_square",
         true,
-        r#"kind = "gcode"
+        r#"[gcode]
 file = "rounded_square.ngc"
 origin_m = [0.25, 0.0]
 profile = "s_curve"
@@ -81,7 +81,7 @@ corners = "blend""#,
     (
         "joint_move_s_curve",
         true,
-        r#"kind = "joint_move"
+        r#"[joint_move]
 points_rad = [[-0.5, 1.6], [0.3, 1.2], [0.0, 2.0]]
 profile = "s_curve"
 velocity_rad_s = [1.0, 1.5]
@@ -91,14 +91,14 @@ jerk_rad_s3 = [50.0, 80.0]"#,
     (
         "waypoints_quintic",
         true,
-        r#"kind = "waypoints"
+        r#"[waypoints]
 file = "figure_eight.csv"
 interpolation = "quintic""#,
     ),
     (
         "motor_chirp_velocity",
         false,
-        r#"kind = "chirp"
+        r#"[chirp]
 amplitude_rad_s = 20.0
 start_frequency_hz = 1.0
 end_frequency_hz = 50.0

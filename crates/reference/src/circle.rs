@@ -241,6 +241,14 @@ impl ToolPath for CircleToolPath {
         Some(std::f64::consts::TAU * self.radius_m)
     }
 
+    fn point_m(&self, along_m: f64) -> [f64; 2] {
+        let a = self.start_angle_rad + along_m / self.radius_m;
+        [
+            self.centre_m[0] + self.radius_m * a.cos(),
+            self.centre_m[1] + self.radius_m * a.sin(),
+        ]
+    }
+
     fn segments(&self) -> u32 {
         1
     }

@@ -612,6 +612,26 @@ pub enum Shape {
 }
 
 impl Shape {
+    /// The point at arc length `s` from the piece's start (clamped to the piece).
+    /// Non-realtime: on a curve the arc length is inverted by bisection.
+    fn point_at(&self, s: f64) -> [f64; 2] {
+        match self {
+            Shape::Prim(p) => p.eval(s).p_m,
+            Shape::Curve(c) => {
+                let (mut lo, mut hi) = (0.0, 1.0);
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    if c.along_m(mid) < s {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                c.point(0.5 * (lo + hi))
+            }
+        }
+    }
+
     fn length_m(&self) -> f64 {
         match self {
             Shape::Prim(p) => p.length_m(),
@@ -808,6 +828,19 @@ impl ToolPath for PathGeometry {
     fn closed_length_m(&self, segment: u32) -> Option<f64> {
         self.closed.get(segment as usize).copied().flatten()
     }
+
+    fn point_m(&self, along_m: f64) -> [f64; 2] {
+        if !along_m.is_finite() || self.pieces.is_empty() {
+            return [f64::NAN; 2];
+        }
+        // the last piece starting at or before `along_m`
+        let k = self
+            .pieces
+            .partition_point(|p| p.along0_m <= along_m)
+            .saturating_sub(1);
+        let piece = &self.pieces[k];
+        piece.shape.point_at(along_m - piece.along0_m)
+    }
 }
 
 #[cfg(test)]
@@ -936,6 +969,43 @@ mod tests {
             assert!(d <= db + 1e-12 && d > db - 1e-9, "{i}: {d} vs {db}");
             assert!((c.along_m(u) - cum[kb]).abs() < 1e-6, "{i}");
         }
+    }
+
+    /// `point_m` inverts `locate`: on a path of a line, an arc and a curve, the point at
+    /// arc length `s` lies on the path (contour 0) and is located back at `s`; off the
+    /// path, a tool point's nearest point is `point_m` of its location, at the contour
+    /// distance from it.
+    #[test]
+    fn point_m_is_the_located_point() {
+        let l = Line::new([0.2, 0.0], [0.25, 0.0]).unwrap();
+        let a = Arc::from_centre([0.25, 0.0], [0.3, 0.05], [0.25, 0.05], true, 1e-9).unwrap();
+        let c = Curve::hermite(
+            [[0.3, 0.05], [0.0, 0.05], [0.0, 0.0]],
+            [[0.28, 0.12], [-0.03, 0.04], [0.0, 0.0]],
+        );
+        let g = PathGeometry::new(
+            3,
+            vec![
+                (0, Shape::Prim(Primitive::Line(l))),
+                (1, Shape::Prim(Primitive::Arc(a))),
+                (2, Shape::Curve(Box::new(c))),
+            ],
+        );
+        let n = 300;
+        for k in 0..=n {
+            let s = g.length_m() * k as f64 / n as f64;
+            let p = g.point_m(s);
+            let seg = (k * 3 / (n + 1)) as u32;
+            let loc = g.locate(p, seg);
+            assert!(loc.contour_m < 1e-9, "{s}: {}", loc.contour_m);
+            assert!((loc.along_m - s).abs() < 1e-6, "{s}: {}", loc.along_m);
+        }
+        for p in [[0.22, 0.001], [0.31, 0.03], [0.29, 0.1]] {
+            let loc = g.locate(p, 1);
+            let q = g.point_m(loc.along_m);
+            assert!((dist(p, q) - loc.contour_m).abs() < 1e-9, "{p:?}");
+        }
+        assert!(g.point_m(f64::NAN)[0].is_nan());
     }
 
     /// Along a path of many short segments, a point lagging several segments behind the

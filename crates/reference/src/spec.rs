@@ -1,5 +1,6 @@
-//! The reference language of a config's `[reference]` table: [`ReferenceSpec`], a
-//! `kind`-tagged enum over every reference, each a plain serde struct with its fields in
+//! The reference language of a config's `[reference]` table: [`ReferenceSpec`], an
+//! externally tagged enum over every reference (`[reference.path]`, `[reference.chirp]`,
+//! the segments of a path likewise `{ line = { .. } }`), each a plain serde struct with its fields in
 //! SI units (units in the names, unknown fields rejected), and [`ReferenceSpec::build`],
 //! which checks every field and turns the spec into a running
 //! [`servolab_loop::reference::Reference`]. Errors are [`SpecError`]s naming the spec's
@@ -132,10 +133,11 @@ pub struct CircleSegmentSpec {
     pub velocity_m_s: Option<f64>,
 }
 
-/// One segment of a path (`kind = "line" | "arc" | "circle"`).
+/// One segment of a path, named by its kind: `{ line = { .. } }`, `{ arc = { .. } }`
+/// or `{ circle = { .. } }` (externally tagged, as every part of a config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-#[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(rename_all = "snake_case")]
 pub enum SegmentSpec {
     /// A straight line.
     Line(LineSpec),
@@ -143,6 +145,17 @@ pub enum SegmentSpec {
     Arc(ArcSpec),
     /// A full circle.
     Circle(CircleSegmentSpec),
+}
+
+impl SegmentSpec {
+    /// The kind of segment (the name of its table): `line`, `arc` or `circle`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            SegmentSpec::Line(_) => "line",
+            SegmentSpec::Arc(_) => "arc",
+            SegmentSpec::Circle(_) => "circle",
+        }
+    }
 }
 
 /// A Cartesian tool path of lines and arcs, traversed with a profile.
@@ -474,10 +487,13 @@ pub struct SetpointFileSpec {
     pub interpolation: Interpolation,
 }
 
-/// A reference, as a config gives it (`kind` picks it).
+/// A reference, as a config gives it: one table named after its kind
+/// (`[reference.circle]`, `[reference.path]`, `[reference.chirp]`, ...), externally
+/// tagged like every part of a config, so that serde's errors keep the field path and
+/// the line inside the part.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-#[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(rename_all = "snake_case")]
 pub enum ReferenceSpec {
     /// The arm's circle with smooth start and stop (the paper's experiment).
     Circle(CirclePath),
@@ -507,7 +523,7 @@ pub enum ReferenceSpec {
     SetpointFile(SetpointFileSpec),
 }
 
-/// Every `kind`, in the order of [`ReferenceSpec`].
+/// Every kind (the name of its table), in the order of [`ReferenceSpec`].
 pub const REFERENCE_KINDS: &[&str] = &[
     "circle",
     "path",
@@ -657,7 +673,7 @@ fn plan_errors(
 }
 
 impl ReferenceSpec {
-    /// The registry name of this reference (its `kind`).
+    /// The registry name of this reference (the name of its table).
     pub fn kind(&self) -> &'static str {
         match self {
             ReferenceSpec::Circle(_) => "circle",
@@ -697,7 +713,7 @@ impl ReferenceSpec {
             (false, ReferenceRig::Motor) => None,
             (true, ReferenceRig::Motor) => {
                 return Err(vec![SpecError::new(
-                    "kind",
+                    "",
                     format!(
                         "`{}` is a reference for the arm; this experiment drives the motor",
                         self.kind()
@@ -706,7 +722,7 @@ impl ReferenceSpec {
             }
             (false, ReferenceRig::Arm { .. }) => {
                 return Err(vec![SpecError::new(
-                    "kind",
+                    "",
                     format!(
                         "`{}` is a reference for the motor; this experiment drives the arm",
                         self.kind()
@@ -972,7 +988,7 @@ impl ReferenceSpec {
             (ReferenceSpec::PositionMove(p), None) => build_position_move(p),
             (ReferenceSpec::SetpointFile(p), None) => build_setpoint_file(p, ctx),
             // the rig was matched above
-            _ => Err(vec![SpecError::new("kind", "does not fit the experiment")]),
+            _ => Err(vec![SpecError::new("", "does not fit the experiment")]),
         }
     }
 }
@@ -1113,9 +1129,11 @@ fn build_path(
     let mut pos = p.start_m;
     for (i, s) in p.segments.iter().enumerate() {
         let f = format!("segments[{i}]");
+        // the fields of a segment live under its kind's table: `segments[2].arc.to_m`
+        let fk = format!("{f}.{}", s.kind());
         let (prim, v, what) = match s {
             SegmentSpec::Line(l) => {
-                if !c.point(&format!("{f}.to_m"), l.to_m) {
+                if !c.point(&format!("{fk}.to_m"), l.to_m) {
                     continue;
                 }
                 match Line::new(pos, l.to_m) {
@@ -1126,7 +1144,7 @@ fn build_path(
                     ),
                     None => {
                         c.err(
-                            format!("{f}.to_m"),
+                            format!("{fk}.to_m"),
                             "ends where it starts (a line of zero length)",
                         );
                         continue;
@@ -1134,13 +1152,13 @@ fn build_path(
                 }
             }
             SegmentSpec::Arc(a) => {
-                if !c.point(&format!("{f}.to_m"), a.to_m) {
+                if !c.point(&format!("{fk}.to_m"), a.to_m) {
                     continue;
                 }
                 let ccw = a.direction == Direction::Ccw;
                 let r = match (a.centre_m, a.radius_m) {
                     (Some(cm), None) => {
-                        if !c.point(&format!("{f}.centre_m"), cm) {
+                        if !c.point(&format!("{fk}.centre_m"), cm) {
                             continue;
                         }
                         Arc::from_centre(pos, a.to_m, cm, ccw, p.arc_tolerance_m)
@@ -1164,7 +1182,7 @@ fn build_path(
                 }
             }
             SegmentSpec::Circle(ci) => {
-                if !c.point(&format!("{f}.centre_m"), ci.centre_m) {
+                if !c.point(&format!("{fk}.centre_m"), ci.centre_m) {
                     continue;
                 }
                 match Arc::circle(
@@ -1186,7 +1204,7 @@ fn build_path(
             }
         };
         if let Some(v) = v {
-            c.positive(&format!("{f}.velocity_m_s"), v);
+            c.positive(&format!("{fk}.velocity_m_s"), v);
         }
         pos = prim.to_m();
         segs.push(PathSegment {

@@ -38,6 +38,10 @@ pub struct ValidationLimits {
     pub period_s: f64,
     /// Duration of the run, s.
     pub duration_s: f64,
+    /// End of the metrics window, s (`None`: the end of the run). Only the warning about
+    /// a long rest after the motion looks at it: the motion is validated over the whole
+    /// run.
+    pub metrics_end_s: Option<f64>,
     /// Largest joint speed per axis, rad/s (the supervisor's).
     pub velocity_limit_rad_s: [f64; AXES],
     /// Largest joint torque per axis, N m (the supervisor's saturation).
@@ -345,16 +349,27 @@ pub fn validate_reference(
             .push(SpecError::new(field, format!("{place}{what}")));
     }
     if end.is_finite() {
+        // The metrics cover the run up to `metrics_end_s` (if it is earlier): a long
+        // rest inside that window dilutes them.
+        let window_end = limits
+            .metrics_end_s
+            .map_or(limits.duration_s, |m| m.min(limits.duration_s));
         if limits.duration_s < end {
             check.warnings.push(format!(
                 "the run ({} s) ends before the motion ({end:.3} s): the end of the reference is never reached",
                 limits.duration_s
             ));
-        } else if limits.duration_s > end + (0.5 * end).max(1.0) {
-            check.warnings.push(format!(
-                "the run goes on {:.3} s past the end of the motion at {end:.3} s: the rest dilutes the metrics unless metrics_end_s ends the window",
-                limits.duration_s - end
-            ));
+        } else if window_end > end + (0.5 * end).max(1.0) {
+            check.warnings.push(match limits.metrics_end_s {
+                None => format!(
+                    "the run goes on {:.3} s past the end of the motion at {end:.3} s: the rest dilutes the metrics unless metrics_end_s ends the window",
+                    limits.duration_s - end
+                ),
+                Some(m) => format!(
+                    "the metrics window (to metrics_end_s = {m} s) goes on {:.3} s past the end of the motion at {end:.3} s: the rest dilutes the metrics",
+                    window_end - end
+                ),
+            });
         }
     }
     check

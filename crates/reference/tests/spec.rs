@@ -42,7 +42,7 @@ fn build(src: &str, arm: bool) -> Result<Box<dyn Reference>, Vec<String>> {
 }
 
 const CIRCLE: &str = r#"
-kind = "circle"
+[circle]
 centre_m = [0.25, 0.0]
 radius_m = 0.05
 period_s = 4.0
@@ -58,7 +58,7 @@ elbow = "down"
 #[test]
 fn circle_spec_bit_identical_to_circle_trajectory() {
     let mut built = build(CIRCLE, true).unwrap();
-    let path: CirclePath = toml::from_str(&CIRCLE.replace("kind = \"circle\"", "")).unwrap();
+    let path: CirclePath = toml::from_str(&CIRCLE.replace("[circle]", "")).unwrap();
     let mut direct = CircleTrajectory::new(ArmParams::paper(), &path);
     assert_eq!(built.motion_end_s(), direct.motion_end_s());
     let (mut a, mut b) = (RefSample::default(), RefSample::default());
@@ -83,7 +83,7 @@ fn circle_spec_bit_identical_to_circle_trajectory() {
 fn every_kind_builds_and_samples() {
     let arm = [
         CIRCLE,
-        r#"kind = "path"
+        r#"[path]
 start_m = [0.2, -0.05]
 corners = "blend"
 profile = "s_curve"
@@ -91,21 +91,21 @@ velocity_m_s = 0.05
 acceleration_m_s2 = 0.5
 jerk_m_s3 = 20.0
 segments = [
-  { kind = "line", to_m = [0.3, -0.05] },
-  { kind = "arc", to_m = [0.3, 0.05], centre_m = [0.3, 0.0], direction = "ccw" },
-  { kind = "arc", to_m = [0.2, 0.05], radius_m = 0.08, direction = "cw", velocity_m_s = 0.02 },
-  { kind = "line", to_m = [0.2, -0.05] },
-  { kind = "circle", centre_m = [0.22, -0.05], direction = "cw" },
+  { line = { to_m = [0.3, -0.05] } },
+  { arc = { to_m = [0.3, 0.05], centre_m = [0.3, 0.0], direction = "ccw" } },
+  { arc = { to_m = [0.2, 0.05], radius_m = 0.08, direction = "cw", velocity_m_s = 0.02 } },
+  { line = { to_m = [0.2, -0.05] } },
+  { circle = { centre_m = [0.22, -0.05], direction = "cw" } },
 ]"#,
-        r#"kind = "joint_move"
+        r#"[joint_move]
 points_rad = [[-0.5, 1.6], [0.3, 1.2], [0.0, 2.0]]
 velocity_rad_s = [1.0, 1.5]
 acceleration_rad_s2 = [5.0, 8.0]
 dwell_s = 0.2"#,
-        r#"kind = "waypoints"
+        r#"[waypoints]
 file = "figure_eight.csv"
 interpolation = "quintic""#,
-        r#"kind = "gcode"
+        r#"[gcode]
 file = "rounded_square.ngc"
 origin_m = [0.25, 0.0]
 velocity_m_s = 0.05
@@ -130,32 +130,32 @@ corners = "exact_stop""#,
         }
     }
     let motor = [
-        r#"kind = "velocity_setpoint"
+        r#"[velocity_setpoint]
 velocity_rad_s = 100.0
 ramp_s = 0.1"#,
-        r#"kind = "step"
+        r#"[step]
 at_s = 0.1
 amplitude_rad = 0.5"#,
-        r#"kind = "ramp"
+        r#"[ramp]
 slope_rad_s2 = 200.0
 duration_s = 0.5"#,
-        r#"kind = "sine"
+        r#"[sine]
 amplitude_rad_s = 20.0
 frequency_hz = 5.0
 offset_rad_s = 30.0"#,
-        r#"kind = "chirp"
+        r#"[chirp]
 amplitude_rad = 0.2
 start_frequency_hz = 1.0
 end_frequency_hz = 40.0
 duration_s = 5.0
 sweep = "exponential"
 fade_s = 0.5"#,
-        r#"kind = "multi_sine"
+        r#"[multi_sine]
 amplitudes_rad_s = [10.0, 5.0, 2.0]
 frequencies_hz = [1.0, 3.0, 7.0]
 duration_s = 4.0
 fade_s = 0.25"#,
-        r#"kind = "position_move"
+        r#"[position_move]
 targets_rad = [3.14, 0.0, -1.0]
 profile = "s_curve"
 velocity_rad_s = 20.0
@@ -191,7 +191,7 @@ fn setpoint_file_holds_values() {
         "t_s,position_deg\n0,0\n0.5,90\n1.0,-90\n",
     )
     .unwrap();
-    let s = spec("kind = \"setpoint_file\"\nfile = \"sp.csv\"\n");
+    let s = spec("[setpoint_file]\nfile = \"sp.csv\"\n");
     let mut c = ctx(false);
     c.base_dir = dir;
     let mut r = s.build(&c).unwrap();
@@ -212,7 +212,7 @@ fn in_memory_files_come_first() {
     c.files
         .push(("square.ngc".into(), "G21 G90\nG1 X10 F600\nG1 Y10\n".into()));
     let s = spec(
-        "kind = \"gcode\"\nfile = \"square.ngc\"\norigin_m = [0.25, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5",
+        "[gcode]\nfile = \"square.ngc\"\norigin_m = [0.25, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5",
     );
     let r = s.build(&c).unwrap();
     assert_eq!(r.segments(), 2);
@@ -222,11 +222,11 @@ fn in_memory_files_come_first() {
 #[test]
 fn unknown_fields_rejected() {
     assert!(toml::from_str::<ReferenceSpec>(&format!("{CIRCLE}\nspeed = 1.0\n")).is_err());
-    let src = r#"kind = "path"
+    let src = r#"[path]
 start_m = [0.2, 0.0]
 velocity_m_s = 0.05
 acceleration_m_s2 = 0.5
-segments = [{ kind = "line", to_m = [0.3, 0.0], feed = 1.0 }]"#;
+segments = [{ line = { to_m = [0.3, 0.0], feed = 1.0 } }]"#;
     assert!(toml::from_str::<ReferenceSpec>(src).is_err());
 }
 
@@ -237,33 +237,33 @@ segments = [{ kind = "line", to_m = [0.3, 0.0], feed = 1.0 }]"#;
 fn errors_name_the_field() {
     let path = |segs: &str, extra: &str| {
         format!(
-            "kind = \"path\"\nstart_m = [0.2, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5\n{extra}\nsegments = [{segs}]"
+            "[path]\nstart_m = [0.2, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5\n{extra}\nsegments = [{segs}]"
         )
     };
     let cases: Vec<(String, bool, &str)> = vec![
         (
-            path(r#"{ kind = "line", to_m = [0.3, 0.0] }, { kind = "line", to_m = [0.3, 0.0] }"#, ""),
+            path(r#"{ line = { to_m = [0.3, 0.0] } }, { line = { to_m = [0.3, 0.0] } }"#, ""),
             true,
-            "segments[1].to_m",
+            "segments[1].line.to_m",
         ),
-        (path(r#"{ kind = "line", to_m = [0.3, 0.0] }"#, "profile = \"s_curve\""), true, "jerk_m_s3"),
+        (path(r#"{ line = { to_m = [0.3, 0.0] } }"#, "profile = \"s_curve\""), true, "jerk_m_s3"),
         (
-            path(r#"{ kind = "arc", to_m = [0.3, 0.0], centre_m = [0.25, 0.0], radius_m = 0.05, direction = "cw" }"#, ""),
+            path(r#"{ arc = { to_m = [0.3, 0.0], centre_m = [0.25, 0.0], radius_m = 0.05, direction = "cw" } }"#, ""),
             true,
             "segments[0]",
         ),
-        (path(r#"{ kind = "line", to_m = [0.45, 0.0] }"#, ""), true, "segments[0]: leaves the reachable workspace"),
+        (path(r#"{ line = { to_m = [0.45, 0.0] } }"#, ""), true, "segments[0]: leaves the reachable workspace"),
         (
-            "kind = \"joint_move\"\npoints_rad = [[0.0, 1.0], [0.0, 1.0]]\nvelocity_rad_s = [1.0, 1.0]\nacceleration_rad_s2 = [1.0, 1.0]".into(),
+            "[joint_move]\npoints_rad = [[0.0, 1.0], [0.0, 1.0]]\nvelocity_rad_s = [1.0, 1.0]\nacceleration_rad_s2 = [1.0, 1.0]".into(),
             true,
             "points_rad[1]",
         ),
-        ("kind = \"step\"\namplitude_rad = 1.0\namplitude_rad_s = 1.0".into(), false, "amplitude_rad"),
-        ("kind = \"step\"\namplitude_rad = 1.0".into(), true, "kind"),
-        (CIRCLE.into(), false, "kind"),
-        ("kind = \"waypoints\"\nfile = \"no-such-file.csv\"".into(), true, "file: cannot read"),
+        ("[step]\namplitude_rad = 1.0\namplitude_rad_s = 1.0".into(), false, "amplitude_rad"),
+        ("[step]\namplitude_rad = 1.0".into(), true, "`step` is a reference for the motor"),
+        (CIRCLE.into(), false, "`circle` is a reference for the arm"),
+        ("[waypoints]\nfile = \"no-such-file.csv\"".into(), true, "file: cannot read"),
         (
-            "kind = \"sine\"\namplitude_rad = 1.0\nfrequency_hz = -1.0".into(),
+            "[sine]\namplitude_rad = 1.0\nfrequency_hz = -1.0".into(),
             false,
             "frequency_hz",
         ),
@@ -321,9 +321,9 @@ fn file_errors_name_the_line() {
         std::fs::write(dir.join(name), text).unwrap();
         let src = match kind {
             "gcode" => format!(
-                "kind = \"gcode\"\nfile = \"{name}\"\norigin_m = [0.25, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5"
+                "[gcode]\nfile = \"{name}\"\norigin_m = [0.25, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5"
             ),
-            _ => format!("kind = \"waypoints\"\nfile = \"{name}\""),
+            _ => format!("[waypoints]\nfile = \"{name}\""),
         };
         let mut c = ctx(true);
         c.base_dir = dir.clone();
@@ -344,6 +344,7 @@ fn limits(duration_s: f64) -> ValidationLimits {
     ValidationLimits {
         period_s: 1e-3,
         duration_s,
+        metrics_end_s: None,
         velocity_limit_rad_s: [3.0, 3.0],
         torque_limit_nm: [190.0, 95.0],
         position_limit_rad: None,
@@ -359,7 +360,7 @@ fn limits(duration_s: f64) -> ValidationLimits {
 /// circle leaving the workspace; it warns of a run far longer than the motion.
 #[test]
 fn validation_names_the_segment() {
-    let gcode = "kind = \"gcode\"\nfile = \"rounded_square.ngc\"\norigin_m = [0.25, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5\ncorners = \"blend\"";
+    let gcode = "[gcode]\nfile = \"rounded_square.ngc\"\norigin_m = [0.25, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5\ncorners = \"blend\"";
     let mut r = build(gcode, true).unwrap();
     let end = r.motion_end_s();
     let ok = validate_reference(r.as_mut(), &limits(end + 0.5));
@@ -371,7 +372,7 @@ fn validation_names_the_segment() {
             .is_empty()
     );
 
-    let joint = "kind = \"joint_move\"\npoints_rad = [[0.2, 1.0], [0.2, 0.5], [0.2, -0.6]]\nvelocity_rad_s = [1.0, 1.0]\nacceleration_rad_s2 = [4.0, 4.0]";
+    let joint = "[joint_move]\npoints_rad = [[0.2, 1.0], [0.2, 0.5], [0.2, -0.6]]\nvelocity_rad_s = [1.0, 1.0]\nacceleration_rad_s2 = [4.0, 4.0]";
     let mut r = build(joint, true).unwrap();
     let c = validate_reference(r.as_mut(), &limits(10.0));
     assert_eq!(c.errors.len(), 1, "{:?}", c.errors);

@@ -8,7 +8,8 @@ use servolab_plant::LuGreParams;
 use servolab_reference::CirclePath;
 
 use servolab::bundled;
-use servolab::config::{Config, DisturbanceSection, ReferenceSection, RigSection, SimPlantSection};
+use servolab::config::{Config, DisturbanceSection, RigSection, SimPlantSection};
+use servolab_reference::ReferenceSpec;
 
 use super::{CIRCLE_SCHEMES, MOTOR_SCHEMES, ReproduceError};
 
@@ -60,16 +61,11 @@ impl CircleView<'_> {
 /// The motor view of a config (a motor rig with a velocity set-point, a velocity PI
 /// and a simulated motor).
 pub(super) fn motor_view(cfg: &Config) -> Option<MotorView<'_>> {
-    let (
-        RigSection::Motor {},
-        ReferenceSection::VelocitySetpoint {
-            velocity_rad_s,
-            ramp_s,
-        },
-    ) = (&cfg.rig, &cfg.reference)
+    let (RigSection::Motor {}, ReferenceSpec::VelocitySetpoint(sp)) = (&cfg.rig, &cfg.reference)
     else {
         return None;
     };
+    let (velocity_rad_s, ramp_s) = (&sp.velocity_rad_s, &sp.ramp_s);
     let SimPlantSection::Motor {
         substeps,
         disturbance,
@@ -116,7 +112,7 @@ pub(super) fn circle_view(cfg: &Config) -> Option<CircleView<'_>> {
             rotor_inertia_kg_m2,
             ..
         },
-        ReferenceSection::Circle(path),
+        ReferenceSpec::Circle(path),
     ) = (&cfg.rig, &cfg.reference)
     else {
         return None;

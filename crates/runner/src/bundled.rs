@@ -52,6 +52,21 @@ pub const BUNDLED: &[(&str, &str)] = &[
     ),
 ];
 
+/// The data files the bundled configs name, embedded under the path they write
+/// (relative to `configs/`): a bundled scenario run by name finds them in memory from
+/// any folder ([`crate::config::ConfigOrigin::files`]); run as a file from `configs/`,
+/// the same files are read from disk.
+pub const BUNDLED_FILES: &[(&str, &str)] = &[
+    (
+        "../crates/reference/data/figure_eight.csv",
+        include_str!("../../reference/data/figure_eight.csv"),
+    ),
+    (
+        "../crates/reference/data/rounded_square.ngc",
+        include_str!("../../reference/data/rounded_square.ngc"),
+    ),
+];
+
 /// Name of the embedded default: the circle with PI + friction + the proposed observer.
 pub const DEFAULT: &str = "circle-pi-friction-proposed";
 
@@ -65,9 +80,17 @@ pub fn label(name: &str) -> String {
     format!("configs/{name}.toml (bundled)")
 }
 
-/// Parse a bundled config by name.
+/// Parse a bundled config by name, with the bundled data files attached.
 pub fn load(name: &str) -> Option<Result<Config, crate::config::ConfigErrors>> {
-    text(name).map(|t| parse(t, &label(name)))
+    text(name).map(|t| {
+        parse(t, &label(name)).map(|mut c| {
+            c.origin.files = BUNDLED_FILES
+                .iter()
+                .map(|(p, t)| (p.to_string(), t.to_string()))
+                .collect();
+            c
+        })
+    })
 }
 
 /// The embedded default config and its label.

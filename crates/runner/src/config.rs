@@ -7,13 +7,13 @@
 //! Unknown keys are errors (`deny_unknown_fields`); the few keys that may be left out
 //! say their default in their documentation (and in `servolab schema`).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use servolab_control::scheme::SchemeSpec;
-use servolab_plant::{LinkParams, LuGreParams};
-use servolab_reference::CirclePath;
+use servolab_plant::{Elbow, LinkParams, LuGreParams};
+use servolab_reference::ReferenceSpec;
 
 /// Limits on run size, stated so a typo cannot ask for a run that never ends or fills
 /// the disk: at most 1e8 ticks (a 100 kHz motor run of 1000 s, or 27 h at 1 kHz).
@@ -38,8 +38,11 @@ pub struct Config {
     /// The mechanism the controller drives and what it knows of it (its nominal model):
     /// `[rig.motor]` or `[rig.arm]` (the experiment kind).
     pub rig: RigSection,
-    /// What the loop tracks: `[reference.velocity_setpoint]` or `[reference.circle]`.
-    pub reference: ReferenceSection,
+    /// What the loop tracks: one table named after its kind, e.g. `[reference.circle]`,
+    /// `[reference.path]`, `[reference.gcode]`, `[reference.velocity_setpoint]`,
+    /// `[reference.chirp]` (the reference language of `servolab-reference`, documented
+    /// in docs/trajectories.md).
+    pub reference: ReferenceSpec,
     /// The controller, composed from parts: a `feedback` (`[controller.feedback.cascade]`,
     /// ...), an optional `friction` feed-forward and an optional disturbance `compensator`
     /// (`[controller.compensator.observer]`, ...).
@@ -47,6 +50,25 @@ pub struct Config {
     /// What to write. Optional; defaults: CSV and plots on.
     #[serde(default)]
     pub output: OutputSection,
+    /// Where the config was read from (not part of the file format): relative data
+    /// files of the reference resolve against it.
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub origin: ConfigOrigin,
+}
+
+/// Where a config came from, for the data files its reference names (a waypoint CSV, a
+/// G-code program). Not part of the file format: [`load`] and
+/// [`crate::bundled::load`] fill it in.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ConfigOrigin {
+    /// Directory relative paths resolve against: the config file's folder (`None`: the
+    /// current directory, for a config parsed from text).
+    pub base_dir: Option<PathBuf>,
+    /// Data files embedded with a bundled config, `(path as the config writes it,
+    /// contents)`: found before the file system, so a bundled scenario runs by name from
+    /// any folder.
+    pub files: Vec<(String, String)>,
 }
 
 /// Identity, timing and seed of a run.
@@ -65,6 +87,10 @@ pub struct Scenario {
     pub rate_hz: f64,
     /// Start of the window the metrics are computed over, s (skips the start-up transient).
     pub metrics_start_s: f64,
+    /// End of the metrics window, s (so that a rest after the motion does not dilute the
+    /// figures). Optional; default: the end of the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub metrics_end_s: Option<f64>,
     /// Wall-clock pacing settings, used with `--realtime`. Optional; defaults below.
     #[serde(default)]
     pub realtime: RealtimeSection,
@@ -265,6 +291,10 @@ pub enum RigSection {
         gear_ratio: Vec<f64>,
         /// Rotor inertia per motor, kg m^2 (reflected to the joint as N^2 J).
         rotor_inertia_kg_m2: Vec<f64>,
+        /// The inverse-kinematics branch Cartesian references map through unless they
+        /// name their own (`up` or `down`). Optional; default `down`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        elbow: Option<Elbow>,
     },
 }
 
@@ -276,22 +306,6 @@ impl RigSection {
             RigSection::Arm { .. } => "arm",
         }
     }
-}
-
-/// What the loop tracks.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
-pub enum ReferenceSection {
-    /// A velocity set-point on the motor, reached by a smooth ramp from rest; its
-    /// position reference is the integral.
-    VelocitySetpoint {
-        /// Velocity, rad/s (the paper gives none).
-        velocity_rad_s: f64,
-        /// Time to ramp the set-point from 0, s (0 = step).
-        ramp_s: f64,
-    },
-    /// A circle for the arm's tool, through the inverse kinematics.
-    Circle(CirclePath),
 }
 
 /// Outputs of a run.
@@ -428,7 +442,8 @@ pub fn parse(src: &str, file: &str) -> Result<Config, ConfigErrors> {
     })
 }
 
-/// Read and parse a config file.
+/// Read and parse a config file; its folder is where the reference's relative data
+/// files are found.
 pub fn load(path: &Path) -> Result<Config, ConfigErrors> {
     let file = path.display().to_string();
     let src = std::fs::read_to_string(path).map_err(|e| {
@@ -439,7 +454,12 @@ pub fn load(path: &Path) -> Result<Config, ConfigErrors> {
             line_col: None,
         }])
     })?;
-    parse(&src, &file)
+    let mut cfg = parse(&src, &file)?;
+    cfg.origin.base_dir = Some(match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    });
+    Ok(cfg)
 }
 
 /// The JSON Schema of [`Config`], pretty-printed (what `servolab schema` prints).

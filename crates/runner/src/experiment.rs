@@ -28,15 +28,20 @@ use servolab_control::scheme::{BuildContext, CompensatorSpec, RigModel, Scheme};
 use servolab_control::{AXES, ServoController};
 use servolab_hal::{Capabilities, CardConfig, DacSpec, MAX_AXES, MotionCard};
 use servolab_hal_sim::{SimCard, SimCardConfig};
-use servolab_loop::eval::EvalMode;
+use std::sync::Arc;
+
+use servolab_loop::eval::{EvalMode, EvalOptions};
 use servolab_loop::pacer::WallPacer;
-use servolab_loop::reference::Reference;
+use servolab_loop::reference::{RefSample, Reference, ToolPath};
 use servolab_loop::sink::Sink;
 use servolab_loop::supervisor::{Supervisor, SupervisorLimits};
 use servolab_loop::truth::TruthProbe;
 use servolab_loop::{LoopOutcome, LoopPlan, MissedTickPolicy, ServoLoop};
-use servolab_plant::{ArmParams, Motor, MotorParams, TwoLinkArm};
-use servolab_reference::{CircleToolPath, CircleTrajectory, VelocitySetpoint};
+use servolab_plant::{ArmParams, Elbow, Motor, MotorParams, TwoLinkArm};
+use servolab_reference::{
+    NominalModel, ReferenceContext, ReferenceRig, ReferenceSpec, ValidationLimits,
+    validate_reference,
+};
 
 use crate::backend::Backend;
 use crate::build::{self, BuildError};
@@ -48,16 +53,16 @@ use crate::record::Layout;
 pub enum ExperimentKind {
     /// One motor, velocity control (paper Sec. 4.1).
     Motor,
-    /// The two-link arm tracking a tool path (paper Sec. 4.2).
+    /// The two-link arm tracking a reference (paper Sec. 4.2: the circle).
     Arm,
 }
 
 impl ExperimentKind {
-    /// The name used in `summary.json` (`motor`, `circle`).
+    /// The name of the mechanism (`motor`, `arm`).
     pub fn as_str(self) -> &'static str {
         match self {
             ExperimentKind::Motor => "motor",
-            ExperimentKind::Arm => "circle",
+            ExperimentKind::Arm => "arm",
         }
     }
 
@@ -122,8 +127,15 @@ pub struct Experiment {
     pub limits: SupervisorLimits,
     /// The loop plan.
     pub plan: LoopPlan,
-    /// The commanded circle (arm experiments), for evaluation and plots.
-    pub circle: Option<CircleToolPath>,
+    /// The commanded tool path (Cartesian and joint-move references of the arm), for
+    /// contour error, lag and plots.
+    pub tool_path: Option<Arc<dyn ToolPath>>,
+    /// Where each reference segment comes from (the spec field, the file line), by
+    /// segment index: the names of the per-segment metrics.
+    pub segment_names: Vec<String>,
+    /// Warnings about the reference (a run much longer than the motion, ...), printed by
+    /// `validate` and logged at the start of a run.
+    pub reference_warnings: Vec<String>,
     /// The simulated plant and card (when the config has a `[card.sim]` section).
     pub sim: Option<SimParts>,
     /// The joint position the run starts from, rad: the reference's start pose (the
@@ -293,6 +305,22 @@ impl Checks<'_> {
                 ),
             );
         }
+        if let Some(end) = s.metrics_end_s {
+            if !end.is_finite() {
+                self.err(
+                    "scenario.metrics_end_s",
+                    format!("must be a finite number, got {end}"),
+                );
+            } else if s.metrics_start_s.is_finite() && end <= s.metrics_start_s {
+                self.err(
+                    "scenario.metrics_end_s",
+                    format!(
+                        "must be after scenario.metrics_start_s ({} s), got {end}",
+                        s.metrics_start_s
+                    ),
+                );
+            }
+        }
         if s.realtime.spin_us > 10_000 {
             self.err(
                 "scenario.realtime.spin_us",
@@ -375,6 +403,7 @@ impl Experiment {
                 link2,
                 gear_ratio,
                 rotor_inertia_kg_m2,
+                ..
             } => (
                 ExperimentKind::Arm,
                 c.take(build::nominal_arm(
@@ -476,60 +505,102 @@ impl Experiment {
         }
 
         // --- the reference -----------------------------------------------------------------
-        let mut circle = None;
-        let mut start_q = [0.0; AXES];
-        let reference: Option<Box<dyn Reference>> = match (&cfg.reference, kind) {
-            (
-                ReferenceSection::VelocitySetpoint {
-                    velocity_rad_s,
-                    ramp_s,
-                },
-                ExperimentKind::Motor,
-            ) => {
-                let ok_v = c.finite(
-                    "reference.velocity_setpoint.velocity_rad_s",
-                    *velocity_rad_s,
-                );
-                let ok_r = c.finite("reference.velocity_setpoint.ramp_s", *ramp_s);
-                if ok_r && *ramp_s < 0.0 {
-                    c.err(
-                        "reference.velocity_setpoint.ramp_s",
-                        format!("must be >= 0, got {ramp_s}"),
-                    );
-                }
-                (ok_v && ok_r).then(|| {
-                    Box::new(VelocitySetpoint::new(*velocity_rad_s, *ramp_s)) as Box<dyn Reference>
+        // Built once by the reference crate's spec (every field checked there, files read
+        // and paths planned), then validated on the loop's own tick grid against the
+        // supervisor's limits with the nominal model.
+        let ref_field = format!("reference.{}", cfg.reference.kind());
+        let ref_rig = match (kind, &nominal, &cfg.rig) {
+            (ExperimentKind::Motor, _, _) => Some(ReferenceRig::Motor),
+            (ExperimentKind::Arm, Some(arm), RigSection::Arm { elbow, .. }) => {
+                Some(ReferenceRig::Arm {
+                    arm: *arm,
+                    elbow: elbow.unwrap_or(Elbow::Down),
                 })
             }
-            (ReferenceSection::Circle(path), ExperimentKind::Arm) => {
-                let fields_ok = circle_fields(&mut c, path);
-                let traj = match nominal {
-                    Some(arm) if fields_ok => {
-                        circle_reference(&mut c, &arm, path, limits_ok.then_some(&limits))
+            // the rig's own errors are reported
+            _ => None,
+        };
+        let mut reference: Option<Box<dyn Reference>> = None;
+        if let Some(rig) = ref_rig {
+            let ctx = ReferenceContext {
+                rig,
+                // a bad rate is the scenario's error; build the spec's fields anyway
+                period_s: if period_s.is_finite() && period_s > 0.0 {
+                    period_s
+                } else {
+                    1e-3
+                },
+                base_dir: cfg.origin.base_dir.clone().unwrap_or_default(),
+                files: cfg.origin.files.clone(),
+            };
+            match cfg.reference.build(&ctx) {
+                Ok(r) => reference = Some(r),
+                Err(errs) => {
+                    for e in errs {
+                        let e = e.within(&ref_field);
+                        c.err(e.field, e.problem);
                     }
-                    _ => None,
-                };
-                match traj {
-                    Some(traj) => {
-                        circle = Some(traj.circle());
-                        start_q = traj.at(0.0).map(|p| p.q_rad).unwrap_or(start_q);
-                        Some(Box::new(traj))
-                    }
-                    None => None,
                 }
             }
-            (r, k) => {
-                let name = match r {
-                    ReferenceSection::VelocitySetpoint { .. } => "velocity_setpoint",
-                    ReferenceSection::Circle(_) => "circle",
-                };
-                c.err(
-                    "reference",
-                    format!("`{name}` does not fit a `{}` rig", cfg.rig.kind()),
-                );
-                let _ = k;
-                None
+        }
+        // The run starts where the reference does: the arm's references are absolute (the
+        // simulated arm is placed at their start pose), the motor's relative to the
+        // measured start.
+        let mut start_q = [0.0; AXES];
+        if kind == ExperimentKind::Arm
+            && let Some(r) = reference.as_mut()
+        {
+            let mut s = RefSample::default();
+            if r.sample(0.0, &mut s).is_ok() {
+                start_q = s.setpoint.pos_rad;
             }
+        }
+        let mut reference_warnings = Vec::new();
+        let scenario_ok = period_s.is_finite()
+            && period_s > 0.0
+            && cfg.scenario.duration_s.is_finite()
+            && cfg.scenario.duration_s > 0.0;
+        if let Some(r) = reference.as_mut()
+            && limits_ok
+            && scenario_ok
+        {
+            let vl = ValidationLimits {
+                period_s,
+                duration_s: cfg.scenario.duration_s,
+                metrics_end_s: cfg.scenario.metrics_end_s,
+                velocity_limit_rad_s: limits.velocity_limit_rad_s,
+                torque_limit_nm: limits.torque_limit_nm,
+                position_limit_rad: Some(limits.position_limit_rad),
+                nominal: match &nominal {
+                    Some(arm) => NominalModel::Arm(*arm),
+                    None => motor_nominal(&cfg.controller),
+                },
+                singularity_margin_rad: ValidationLimits::SINGULARITY_MARGIN_RAD,
+                start_pos_rad: start_q,
+            };
+            let check = validate_reference(r.as_mut(), &vl);
+            for e in check.errors {
+                let e = e.within(&ref_field);
+                c.err(e.field, e.problem);
+            }
+            if let NominalModel::None = vl.nominal {
+                c.d.lines.push(format!(
+                    "{ref_field}: planned torques not checked (no part of the scheme has a nominal inertia)"
+                ));
+            }
+            reference_warnings = check.warnings;
+            c.d.warnings.extend(reference_warnings.iter().cloned());
+        }
+        let tool_path = reference.as_ref().and_then(|r| r.tool_path());
+        let segment_names: Vec<String> = match &reference {
+            Some(r) => (0..r.segments().max(1))
+                .map(|i| match r.segment_origin(i) {
+                    Some(o) => o.to_string(),
+                    None if r.segments() > 1 => format!("segment {i}"),
+                    None => cfg.reference.kind().to_string(),
+                })
+                .collect(),
+            None => Vec::new(),
         };
 
         // --- the simulated plant (the sim backend) -----------------------------------------
@@ -575,6 +646,7 @@ impl Experiment {
 
         match (controller, reference, c.errors.is_empty()) {
             (Some(controller), Some(reference), true) => {
+                let mut reference = reference;
                 derive_lines(
                     &mut c,
                     cfg,
@@ -584,8 +656,7 @@ impl Experiment {
                     &limits,
                     nominal.as_ref(),
                     sim.as_ref(),
-                    circle.as_ref(),
-                    reference.as_ref(),
+                    reference.as_mut(),
                 );
                 Ok(Experiment {
                     kind,
@@ -596,7 +667,9 @@ impl Experiment {
                     reference,
                     limits,
                     plan,
-                    circle,
+                    tool_path,
+                    segment_names,
+                    reference_warnings,
                     sim,
                     start_pos_rad: start_q,
                     arm: nominal,
@@ -721,19 +794,38 @@ impl Experiment {
     pub fn layout(&self) -> Layout {
         match self.kind {
             ExperimentKind::Motor => Layout::Motor,
-            ExperimentKind::Arm => Layout::Circle,
+            ExperimentKind::Arm => Layout::Arm,
+        }
+    }
+
+    /// The experiment's name in `summary.json`: `motor`, `circle` (the paper's arm
+    /// experiment) or `arm` (the arm on any other reference).
+    pub fn experiment_name(&self) -> &'static str {
+        match (self.kind, &self.cfg.reference) {
+            (ExperimentKind::Arm, ReferenceSpec::Circle(_)) => "circle",
+            (k, _) => k.as_str(),
         }
     }
 
     /// What evaluation measures: the contour error of the commanded path (the arm) or
     /// the velocity error (the motor).
     pub fn eval_mode(&self) -> EvalMode {
-        match (self.arm, self.circle) {
-            (Some(arm), Some(circle)) => EvalMode::Contour {
+        match (self.arm, &self.tool_path) {
+            (Some(arm), Some(path)) => EvalMode::Contour {
                 fk: Box::new(move |q| arm.forward_kinematics(q)),
-                path: std::sync::Arc::new(circle),
+                path: Arc::clone(path),
             },
             _ => EvalMode::Velocity { axis: 0 },
+        }
+    }
+
+    /// The evaluator's window and per-segment table: from `scenario.metrics_start_s` to
+    /// `scenario.metrics_end_s` (or the end of the run), one entry per reference segment.
+    pub fn eval_options(&self) -> EvalOptions {
+        EvalOptions {
+            window_start_s: self.cfg.scenario.metrics_start_s,
+            metrics_end_s: self.cfg.scenario.metrics_end_s,
+            segments: self.reference.segments().max(1),
         }
     }
 
@@ -843,12 +935,12 @@ fn counter_checks(
             "the velocity limit",
         );
     }
-    if let ReferenceSection::VelocitySetpoint { velocity_rad_s, .. } = &cfg.reference {
+    if let ReferenceSpec::VelocitySetpoint(v) = &cfg.reference {
         speed(
             c,
             "reference.velocity_setpoint.velocity_rad_s".into(),
             0,
-            *velocity_rad_s,
+            v.velocity_rad_s,
             "the setpoint",
         );
     }
@@ -864,94 +956,25 @@ fn counter_checks(
     }
 }
 
-/// The circle's own fields: finite, and positive where they must be.
-fn circle_fields(c: &mut Checks<'_>, p: &servolab_reference::CirclePath) -> bool {
-    let before = c.errors.len();
-    c.finite("reference.circle.centre_m[0]", p.centre_m[0]);
-    c.finite("reference.circle.centre_m[1]", p.centre_m[1]);
-    for (field, x, strict) in [
-        ("reference.circle.radius_m", p.radius_m, true),
-        ("reference.circle.period_s", p.period_s, true),
-        ("reference.circle.revolutions", p.revolutions, false),
-        ("reference.circle.ramp_s", p.ramp_s, false),
-    ] {
-        if c.finite(field, x) && (x < 0.0 || (strict && x == 0.0)) {
-            c.err(
-                field,
-                format!("must be {} 0, got {x}", if strict { ">" } else { ">=" }),
-            );
+/// The nominal model a motor scheme's parts carry (the first of the compensator's
+/// nominal inertia), for the torque check of the planned reference; none for a scheme
+/// without one.
+fn motor_nominal(spec: &servolab_control::scheme::SchemeSpec) -> NominalModel {
+    let j = match &spec.compensator {
+        Some(CompensatorSpec::Dob(d)) => d.nominal_inertia_kg_m2.first().copied(),
+        Some(CompensatorSpec::Observer(o)) => o.nominal_inertia_kg_m2,
+        Some(CompensatorSpec::Eso(e)) => e
+            .nominal_inertia_kg_m2
+            .as_ref()
+            .and_then(|v| v.first().copied()),
+        _ => None,
+    };
+    match j {
+        Some(inertia_kg_m2) if inertia_kg_m2.is_finite() && inertia_kg_m2 > 0.0 => {
+            NominalModel::Motor { inertia_kg_m2 }
         }
+        _ => NominalModel::None,
     }
-    c.finite("reference.circle.start_angle_rad", p.start_angle_rad);
-    c.errors.len() == before
-}
-
-/// The circle reference on `arm` (its fields checked by [`circle_fields`]): the whole
-/// path must lie in the workspace (sampled densely: the reference is a pure function of
-/// time) and its joint speeds within the supervisor's limits.
-fn circle_reference(
-    c: &mut Checks<'_>,
-    arm: &ArmParams,
-    p: &servolab_reference::CirclePath,
-    limits: Option<&SupervisorLimits>,
-) -> Option<CircleTrajectory> {
-    let traj = CircleTrajectory::new(*arm, p);
-    let (rmin, rmax) = arm.reach_m();
-    let dist = (p.centre_m[0].powi(2) + p.centre_m[1].powi(2)).sqrt();
-    if dist + p.radius_m > rmax || dist - p.radius_m < rmin {
-        c.err(
-            "reference.circle.radius_m",
-            format!(
-                "the circle (centre {:?} m, radius {} m) leaves the workspace: the tool reaches {rmin:.4} to {rmax:.4} m from the base, the circle spans {:.4} to {:.4} m",
-                p.centre_m,
-                p.radius_m,
-                (dist - p.radius_m).max(0.0),
-                dist + p.radius_m
-            ),
-        );
-        return None;
-    }
-    let n = 720;
-    let t_end = traj.motion_end_s();
-    let mut qd_max = [0.0f64; 2];
-    for k in 0..=n {
-        let t = t_end * k as f64 / n as f64;
-        match traj.at(t) {
-            Ok(pt) => {
-                for (m, qd) in qd_max.iter_mut().zip(pt.qd_rad_s) {
-                    *m = m.max(qd.abs());
-                }
-            }
-            Err(e) => {
-                c.err(
-                    "reference.circle",
-                    format!("the circle leaves the workspace at t = {t:.3} s: {e}"),
-                );
-                return None;
-            }
-        }
-    }
-    if let Some(l) = limits {
-        for (j, (&need, &limit)) in qd_max.iter().zip(&l.velocity_limit_rad_s).enumerate() {
-            if need > limit {
-                c.err(
-                    format!("supervisor.velocity_limit_rad_s[{j}]"),
-                    format!(
-                        "the circle needs {need:.3} rad/s on joint {j}, above the limit {limit}"
-                    ),
-                );
-            }
-        }
-    }
-    c.d.lines.push(format!(
-        "circle: {:.3} s of motion ({} s ramps), {:.1} mm/s tool speed, peak joint speeds [{:.3}, {:.3}] rad/s",
-        t_end,
-        p.ramp_s,
-        1e3 * p.radius_m * traj.omega_rad_s,
-        qd_max[0],
-        qd_max[1]
-    ));
-    Some(traj)
 }
 
 /// The simulated plant and card of a `[card.sim]` section.
@@ -1055,14 +1078,15 @@ fn derive_lines(
     limits: &SupervisorLimits,
     nominal: Option<&ArmParams>,
     sim: Option<&SimParts>,
-    circle: Option<&CircleToolPath>,
-    reference: &dyn Reference,
+    reference: &mut dyn Reference,
 ) {
     let card = &cfg.card;
     let mut lines = vec![format!(
         "ticks: {} at {} Hz (T = {:.3e} s)",
         c.d.ticks, cfg.scenario.rate_hz, c.d.period_s
     )];
+    let probe = probe_reference(reference, nominal, cfg.scenario.duration_s);
+    lines.push(reference_line(cfg, reference, &probe));
     lines.append(&mut c.d.lines);
     c.d.lines = lines;
     for l in controller.describe() {
@@ -1107,38 +1131,12 @@ fn derive_lines(
         }
         ExperimentKind::Arm => {
             let Some(a) = nominal else { return };
-            let t_end = reference.motion_end_s();
-            if t_end > cfg.scenario.duration_s {
-                c.d.warnings.push(format!(
-                    "the circle needs {t_end:.3} s but the run lasts {} s: it will be cut short",
-                    cfg.scenario.duration_s
-                ));
-            }
-            // effective inertia seen by joint j alone, 1 / (M^-1)_jj, over the path
-            let (mut jeff_min, mut jeff_max) = ([f64::INFINITY; 2], [0.0f64; 2]);
-            let mut r = servolab_loop::reference::RefSample::default();
-            let mut probe: Box<dyn Reference> = match (cfg.reference.clone(), circle) {
-                (ReferenceSection::Circle(p), Some(_)) => Box::new(CircleTrajectory::new(*a, &p)),
-                _ => return,
-            };
-            let n = 720;
-            for k in 0..=n {
-                let t = t_end * k as f64 / n as f64;
-                if probe.sample(t, &mut r).is_ok() {
-                    let q = [r.setpoint.pos_rad[0], r.setpoint.pos_rad[1]];
-                    let m = a.mass_matrix(q);
-                    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-                    let je = [det / m[1][1], det / m[0][0]];
-                    for j in 0..2 {
-                        jeff_min[j] = jeff_min[j].min(je[j]);
-                        jeff_max[j] = jeff_max[j].max(je[j]);
-                    }
-                }
-            }
-            let _ = probe.sample(0.0, &mut r);
+            let (jeff_min, jeff_max) = (probe.jeff_min, probe.jeff_max);
+            let mut r = RefSample::default();
+            let _ = reference.sample(0.0, &mut r);
             let inertia = build::tuning_inertia(a, [r.setpoint.pos_rad[0], r.setpoint.pos_rad[1]]);
             c.d.lines.push(format!(
-                "joint inertia (incl. N^2 J_rotor): tuning M_jj = [{:.4e}, {:.4e}] kg m^2, effective 1/(M^-1)_jj over the circle [{:.4e}..{:.4e}], [{:.4e}..{:.4e}]",
+                "joint inertia (incl. N^2 J_rotor): tuning M_jj = [{:.4e}, {:.4e}] kg m^2, effective 1/(M^-1)_jj over the reference [{:.4e}..{:.4e}], [{:.4e}..{:.4e}]",
                 inertia[0], inertia[1], jeff_min[0], jeff_max[0], jeff_min[1], jeff_max[1]
             ));
             let reach = a.links[0].length_m + a.links[1].length_m;
@@ -1179,4 +1177,100 @@ fn derive_lines(
             }
         }
     }
+}
+
+/// What `validate` prints about the planned reference, from samples of it.
+struct Probe {
+    /// Samples taken over `[0, horizon_s]`.
+    horizon_s: f64,
+    /// Largest joint speed per axis, rad/s.
+    qd_max: [f64; AXES],
+    /// Largest tool speed (arm), m/s.
+    tool_speed_max_m_s: f64,
+    /// Effective joint inertia `1 / (M^-1)_jj` over the reference (arm), kg m^2.
+    jeff_min: [f64; 2],
+    jeff_max: [f64; 2],
+}
+
+/// Sample the built reference (720 points over its motion, or over the run for one
+/// that never ends) for the derived lines: peak joint and tool speeds, and the range of
+/// the arm's effective joint inertia.
+fn probe_reference(r: &mut dyn Reference, arm: Option<&ArmParams>, duration_s: f64) -> Probe {
+    let end = r.motion_end_s();
+    let horizon_s = if end.is_finite() {
+        end.min(duration_s)
+    } else {
+        duration_s
+    };
+    let mut p = Probe {
+        horizon_s,
+        qd_max: [0.0; AXES],
+        tool_speed_max_m_s: 0.0,
+        jeff_min: [f64::INFINITY; 2],
+        jeff_max: [0.0; 2],
+    };
+    let n = 720;
+    let mut s = RefSample::default();
+    for k in 0..=n {
+        let t = horizon_s * k as f64 / n as f64;
+        if r.sample(t, &mut s).is_err() {
+            continue;
+        }
+        for (m, v) in p.qd_max.iter_mut().zip(s.setpoint.vel_rad_s) {
+            *m = m.max(v.abs());
+        }
+        if let Some(a) = arm {
+            let q = [s.setpoint.pos_rad[0], s.setpoint.pos_rad[1]];
+            let qd = [s.setpoint.vel_rad_s[0], s.setpoint.vel_rad_s[1]];
+            // tool velocity J(q) q'
+            let (l1, l2) = (a.links[0].length_m, a.links[1].length_m);
+            let (s1, c1) = q[0].sin_cos();
+            let (s12, c12) = (q[0] + q[1]).sin_cos();
+            let vx = -(l1 * s1 + l2 * s12) * qd[0] - l2 * s12 * qd[1];
+            let vy = (l1 * c1 + l2 * c12) * qd[0] + l2 * c12 * qd[1];
+            p.tool_speed_max_m_s = p.tool_speed_max_m_s.max(vx.hypot(vy));
+            let m = a.mass_matrix(q);
+            let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+            let je = [det / m[1][1], det / m[0][0]];
+            for j in 0..2 {
+                p.jeff_min[j] = p.jeff_min[j].min(je[j]);
+                p.jeff_max[j] = p.jeff_max[j].max(je[j]);
+            }
+        }
+    }
+    p
+}
+
+/// One line on the reference: its kind, segments, motion and peak speeds.
+fn reference_line(cfg: &Config, r: &dyn Reference, p: &Probe) -> String {
+    let end = r.motion_end_s();
+    let motion = if end.is_finite() {
+        format!("{end:.3} s of motion")
+    } else {
+        "no end (a set-point held to the end of the run)".to_string()
+    };
+    let segs = r.segments();
+    let mut s = format!(
+        "reference `{}`: {segs} segment{}, {motion}",
+        cfg.reference.kind(),
+        if segs == 1 { "" } else { "s" }
+    );
+    if let Some(path) = r.tool_path() {
+        let l = path.length_m();
+        if l.is_finite() {
+            s += &format!(", path {:.1} mm", 1e3 * l);
+        }
+        s += &format!(
+            ", peak tool speed {:.1} mm/s, peak joint speeds [{:.3}, {:.3}] rad/s",
+            1e3 * p.tool_speed_max_m_s,
+            p.qd_max[0],
+            p.qd_max[1]
+        );
+    } else {
+        s += &format!(", peak speed {:.3} rad/s", p.qd_max[0]);
+    }
+    if p.horizon_s < end && end.is_finite() {
+        s += &format!(" (sampled to the end of the run at {} s)", p.horizon_s);
+    }
+    s
 }

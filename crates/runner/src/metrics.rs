@@ -1,6 +1,7 @@
 //! The metrics of `summary.json`: the loop's online error statistics
-//! ([`servolab_loop::metrics::ErrorStats`]) as contour (AIAE, RMS, MAX) and velocity
-//! (RMS, MAX) figures.
+//! ([`servolab_loop::metrics::ErrorStats`]) as AIAE / RMS / MAX figures (contour error,
+//! lag, following error, per segment) and velocity (RMS, MAX) figures. An empty window
+//! is `None` (`null` in the JSON), never zeros that would read as a perfect result.
 
 use serde::Serialize;
 use servolab_loop::metrics::ErrorStats;
@@ -23,7 +24,18 @@ pub fn rms_max(s: &ErrorStats) -> Option<RmsMax> {
     })
 }
 
-/// Contour-error metrics, micrometres.
+/// `{rms, aiae, max}` of `s` scaled by `scale`; `None` for an empty window (the same
+/// as [`contour`], for any error).
+pub fn aiae_rms_max(s: &ErrorStats, scale: f64) -> Option<ErrorMetrics> {
+    contour(s, scale)
+}
+
+/// AIAE, RMS and MAX of an error (the contour error in micrometres, the lag, the
+/// following error in rad, ...).
+pub type ErrorMetrics = ContourMetrics;
+
+/// AIAE, RMS and MAX of an error: contour-error metrics in micrometres, and the same
+/// figures of the other errors ([`ErrorMetrics`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct ContourMetrics {
     /// Root mean square.

@@ -4,8 +4,149 @@ use std::path::Path;
 
 use crate::record::{Layout, Series as Recorded};
 use crate::summary::Summary;
+use servolab_loop::reference::ToolPath;
 use servolab_plot::{PlotSpec, Series, line_plot, path_error_plot};
-use servolab_reference::CircleToolPath;
+
+/// The commanded path a run's `path.svg` draws.
+#[derive(Debug, Clone, Copy)]
+pub enum PathPlot<'a> {
+    /// The paper's circle: drawn exactly, the radial error magnified x100 (as every
+    /// servolab release has drawn it).
+    Circle {
+        /// Centre, m.
+        centre_m: [f64; 2],
+        /// Radius, m.
+        radius_m: f64,
+    },
+    /// Any other tool path: the commanded tool point as recorded, and the actual path
+    /// with its contour error magnified ([`magnify_contour_error`]).
+    Path(&'a dyn ToolPath),
+    /// No tool path (the motor).
+    None,
+}
+
+/// The tool points `(x[i], y[i])` with their contour error magnified `k` times, for a
+/// drawing: each point is moved to `n + k (p - n)`, where `n` is its nearest point on
+/// the commanded path (located from the segment active at the sample,
+/// `segment[i]`), so the drawn distance to the path is `k` times the contour error
+/// while the path keeps its true size. Non-finite points stay gaps. Also returns the
+/// largest contour error found, m. Non-realtime.
+pub fn magnify_contour_error(
+    path: &dyn ToolPath,
+    x: &[f64],
+    y: &[f64],
+    segment: &[f64],
+    k: f64,
+) -> (Vec<f64>, Vec<f64>, f64) {
+    let n = x.len().min(y.len());
+    let (mut mx, mut my) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut max_m = 0.0f64;
+    for i in 0..n {
+        let p = [x[i], y[i]];
+        let hint = segment.get(i).copied().unwrap_or(0.0);
+        let hint = if hint.is_finite() && hint >= 0.0 {
+            hint as u32
+        } else {
+            0
+        };
+        let loc = path.locate(p, hint);
+        let q = path.point_m(loc.along_m);
+        if !(p[0].is_finite() && p[1].is_finite() && q[0].is_finite() && q[1].is_finite()) {
+            mx.push(f64::NAN);
+            my.push(f64::NAN);
+            continue;
+        }
+        max_m = max_m.max(loc.contour_m);
+        mx.push(q[0] + k * (p[0] - q[0]));
+        my.push(q[1] + k * (p[1] - q[1]));
+    }
+    (mx, my, max_m)
+}
+
+/// A magnification for a path drawing: the 1-2-5 value at or below the one that draws
+/// the largest error `max_error_m` as 5 % of the path's extent `extent_m`, at least 1.
+pub fn path_magnification(max_error_m: f64, extent_m: f64) -> f64 {
+    let k = 0.05 * extent_m / max_error_m;
+    if !(k.is_finite() && k > 1.0) {
+        return 1.0;
+    }
+    let p = 10f64.powf(k.log10().floor());
+    let m = k / p;
+    let f = if m >= 5.0 {
+        5.0
+    } else if m >= 2.0 {
+        2.0
+    } else {
+        1.0
+    };
+    f * p
+}
+
+/// The larger side of the bounding box of the finite points, m.
+pub fn extent_m(x: &[f64], y: &[f64]) -> f64 {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for (&a, &b) in x.iter().zip(y) {
+        if a.is_finite() && b.is_finite() {
+            lo = [lo[0].min(a), lo[1].min(b)];
+            hi = [hi[0].max(a), hi[1].max(b)];
+        }
+    }
+    (hi[0] - lo[0]).max(hi[1] - lo[1]).max(0.0)
+}
+
+/// Write `path.svg` for a tool path that is not the circle: the commanded path and the
+/// actual one (`label`, true state) with its contour error magnified.
+pub fn write_path_plot(
+    file: &Path,
+    title: &str,
+    path: &dyn ToolPath,
+    commanded: (&[f64], &[f64]),
+    actual: &[(&str, &[f64], &[f64], &[f64])],
+    k: f64,
+) -> Result<(), String> {
+    let mut owned = Vec::with_capacity(actual.len());
+    for (label, x, y, seg) in actual {
+        let (mx, my, max_m) = magnify_contour_error(path, x, y, seg, k);
+        owned.push((
+            format!(
+                "{label} (contour error \u{d7}{}, max {:.1} um)",
+                fmt_k(k),
+                1e6 * max_m
+            ),
+            mx,
+            my,
+        ));
+    }
+    let mut series = vec![Series {
+        label: "commanded",
+        x: commanded.0,
+        y: commanded.1,
+    }];
+    for (label, mx, my) in &owned {
+        series.push(Series {
+            label,
+            x: mx,
+            y: my,
+        });
+    }
+    line_plot(
+        file,
+        &PlotSpec {
+            equal_aspect: true,
+            ..spec(title, "x (m)", "y (m)")
+        },
+        &series,
+    )
+    .map_err(plot_err)
+}
+
+fn fmt_k(k: f64) -> String {
+    if k >= 1.0 && k.fract() == 0.0 {
+        format!("{k:.0}")
+    } else {
+        format!("{k}")
+    }
+}
 
 /// Create the folder if needed and prove it is writable, before anything runs.
 pub fn prepare_dir(dir: &Path) -> Result<(), String> {
@@ -60,7 +201,7 @@ pub fn write_plots(
     dir: &Path,
     layout: Layout,
     s: &Recorded,
-    circle: Option<&CircleToolPath>,
+    path_plot: PathPlot<'_>,
     with_gains: bool,
 ) -> Result<Vec<String>, String> {
     let mut files = Vec::new();
@@ -102,25 +243,43 @@ pub fn write_plots(
                 ],
             )?;
         }
-        Layout::Circle => {
-            if let Some(c) = circle {
-                path_error_plot(
-                    &dir.join("path.svg"),
-                    &PlotSpec {
-                        equal_aspect: true,
-                        ..spec("Tool path (radial error x100)", "x (m)", "y (m)")
-                    },
-                    c.centre_m,
-                    c.radius_m,
-                    &[Series {
-                        label: "actual (true state)",
-                        x: s.get("x_true_m"),
-                        y: s.get("y_true_m"),
-                    }],
-                    100.0,
-                )
-                .map_err(plot_err)?;
-                files.push("path.svg".to_string());
+        Layout::Arm => {
+            match path_plot {
+                PathPlot::Circle { centre_m, radius_m } => {
+                    path_error_plot(
+                        &dir.join("path.svg"),
+                        &PlotSpec {
+                            equal_aspect: true,
+                            ..spec("Tool path (radial error x100)", "x (m)", "y (m)")
+                        },
+                        centre_m,
+                        radius_m,
+                        &[Series {
+                            label: "actual (true state)",
+                            x: s.get("x_true_m"),
+                            y: s.get("y_true_m"),
+                        }],
+                        100.0,
+                    )
+                    .map_err(plot_err)?;
+                    files.push("path.svg".to_string());
+                }
+                PathPlot::Path(path) => {
+                    let (x, y, seg) = (s.get("x_true_m"), s.get("y_true_m"), s.get("segment"));
+                    let (_, _, max_m) = magnify_contour_error(path, x, y, seg, 1.0);
+                    let (xr, yr) = (s.get("x_ref_m"), s.get("y_ref_m"));
+                    let k = path_magnification(max_m, extent_m(xr, yr));
+                    write_path_plot(
+                        &dir.join("path.svg"),
+                        &format!("Tool path (contour error x{})", fmt_k(k)),
+                        path,
+                        (xr, yr),
+                        &[("actual (true state)", x, y, seg)],
+                        k,
+                    )?;
+                    files.push("path.svg".to_string());
+                }
+                PathPlot::None => {}
             }
             time_plot(
                 dir,
@@ -142,7 +301,7 @@ pub fn write_plots(
         ];
         let columns: &[&str] = match layout {
             Layout::Motor => &["gamma_p", "gamma_i", "gamma_d"],
-            Layout::Circle => &[
+            Layout::Arm => &[
                 "gamma_p1", "gamma_i1", "gamma_d1", "gamma_p2", "gamma_i2", "gamma_d2",
             ],
         };

@@ -20,8 +20,8 @@ use servolab_loop::sink::{Sink, TickRecord};
 pub enum Layout {
     /// Motor velocity control (one axis).
     Motor,
-    /// Arm path tracking (two joints).
-    Circle,
+    /// The arm tracking a reference (two joints).
+    Arm,
 }
 
 /// How a column's values are written.
@@ -95,9 +95,12 @@ table!(MOTOR_COLUMNS, MOTOR_WIDTH, motor_row, |r| {
     "gamma_i" [""] Number "adaptive gain Gamma_i" => r.out.gains[0][1],
     "gamma_d" [""] Number "adaptive gain Gamma_d" => r.out.gains[0][2],
     "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "following_err_meas_rad" ["rad"] Number "following error: position reference minus the encoder position" => r.eval.following_meas_rad[0],
+    "following_err_true_rad" ["rad"] Number "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
 });
 
-table!(CIRCLE_COLUMNS, CIRCLE_WIDTH, circle_row, |r| {
+table!(ARM_COLUMNS, ARM_WIDTH, arm_row, |r| {
     "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
     "q1_ref_rad" ["rad"] Number "joint 1 angle reference" => r.setpoint.pos_rad[0],
     "q2_ref_rad" ["rad"] Number "joint 2 angle reference" => r.setpoint.pos_rad[1],
@@ -138,6 +141,13 @@ table!(CIRCLE_COLUMNS, CIRCLE_WIDTH, circle_row, |r| {
     "gamma_i2" ["N m/(rad s)"] Number "joint 2 adaptive gain Gamma_i" => r.out.gains[1][1],
     "gamma_d2" ["N m s/rad"] Number "joint 2 adaptive gain Gamma_d" => r.out.gains[1][2],
     "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "lag_meas_um" ["um"] Number "tracking error along the path from the encoders (the lag: arc length of the commanded point minus the tool point's; positive when behind; NaN without a commanded point)" => r.eval.lag_meas_m * 1e6,
+    "lag_true_um" ["um"] Number "the lag from the true joints (simulator only; NaN otherwise)" => r.eval.lag_true_m * 1e6,
+    "following_err1_meas_rad" ["rad"] Number "joint 1 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[0],
+    "following_err2_meas_rad" ["rad"] Number "joint 2 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[1],
+    "following_err1_true_rad" ["rad"] Number "joint 1 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
+    "following_err2_true_rad" ["rad"] Number "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
 });
 
 impl Layout {
@@ -145,7 +155,7 @@ impl Layout {
     pub fn columns(self) -> &'static [Column] {
         match self {
             Layout::Motor => &MOTOR_COLUMNS,
-            Layout::Circle => &CIRCLE_COLUMNS,
+            Layout::Arm => &ARM_COLUMNS,
         }
     }
 
@@ -179,8 +189,11 @@ pub const PLOT_COLUMNS: &[&str] = &[
     "gamma_i",
     "gamma_d",
     // arm
+    "x_ref_m",
+    "y_ref_m",
     "x_true_m",
     "y_true_m",
+    "segment",
     "contour_err_meas_um",
     "contour_err_true_um",
     "gamma_p1",
@@ -330,10 +343,10 @@ impl Sink for RunRecorder {
                     self.series.push(&vals);
                 }
             }
-            Layout::Circle => {
-                let vals = circle_row(r);
+            Layout::Arm => {
+                let vals = arm_row(r);
                 if let Some(w) = &mut self.csv {
-                    row(w, &CIRCLE_COLUMNS, &vals)?;
+                    row(w, &ARM_COLUMNS, &vals)?;
                 }
                 if keep {
                     self.series.push(&vals);
@@ -358,7 +371,7 @@ pub fn outputs_markdown() -> String {
     );
     for (title, layout) in [
         ("Motor experiments (`[rig.motor]`)", Layout::Motor),
-        ("Arm experiments (`[rig.arm]`)", Layout::Circle),
+        ("Arm experiments (`[rig.arm]`)", Layout::Arm),
     ] {
         s.push_str(&format!(
             "\n## {title}\n\n| # | column | unit | what |\n|---|---|---|---|\n"
@@ -443,7 +456,7 @@ mod tests {
             "V" => "_v",
             _ => "",
         };
-        for layout in [Layout::Motor, Layout::Circle] {
+        for layout in [Layout::Motor, Layout::Arm] {
             let cols = layout.columns();
             for (i, c) in cols.iter().enumerate() {
                 assert_eq!(layout.column(c.name), Some(i), "{} duplicated", c.name);
@@ -459,7 +472,7 @@ mod tests {
         }
         for name in PLOT_COLUMNS {
             assert!(
-                Layout::Motor.column(name).is_some() || Layout::Circle.column(name).is_some(),
+                Layout::Motor.column(name).is_some() || Layout::Arm.column(name).is_some(),
                 "{name}"
             );
         }

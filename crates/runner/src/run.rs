@@ -21,7 +21,7 @@ use crate::experiment::Experiment;
 use crate::metrics;
 use crate::output;
 use crate::record::RunRecorder;
-use crate::summary::{FaultJson, JitterJson, LoopJson, MetricsJson, Summary};
+use crate::summary::{FaultJson, JitterJson, LoopJson, MetricsJson, SegmentJson, Summary};
 
 /// Options from the command line that shape a run.
 #[derive(Debug, Clone)]
@@ -228,7 +228,12 @@ impl Experiment {
         let cfg = self.cfg.clone();
         let cfg = &cfg;
         let plan = self.plan.clone();
-        let circle = self.circle;
+        let tool_path = self.tool_path.clone();
+        let segment_names = self.segment_names.clone();
+        let experiment = self.experiment_name();
+        for w in &self.reference_warnings {
+            tracing::warn!("{}: {w}", self.file);
+        }
         let out = &opts.out_dir;
         let csv = if opts.write_files && cfg.output.csv {
             Some(
@@ -246,7 +251,7 @@ impl Experiment {
                 path: out.display().to_string(),
                 problem: format!("cannot write timeseries.csv: {e}"),
             })?;
-        let mut sink = Evaluator::new(self.eval_mode(), cfg.scenario.metrics_start_s, recorder);
+        let mut sink = Evaluator::with_options(self.eval_mode(), self.eval_options(), recorder);
         let rt = &cfg.scenario.realtime;
         let mut pacer = (opts.realtime && !card_paced).then(|| {
             WallPacer::new(
@@ -307,7 +312,8 @@ impl Experiment {
             pacer.as_ref(),
             loop_wall_s,
             self.scheme(),
-            self.kind.as_str(),
+            experiment,
+            &segment_names,
             with_gains,
             truth.is_some(),
             card_paced,
@@ -327,11 +333,21 @@ impl Experiment {
                 summary.files.push("timeseries.csv".into());
             }
             if cfg.output.plots {
+                let path_plot = match (&cfg.reference, tool_path.as_deref()) {
+                    (servolab_reference::ReferenceSpec::Circle(c), _) => {
+                        output::PathPlot::Circle {
+                            centre_m: c.centre_m,
+                            radius_m: c.radius_m,
+                        }
+                    }
+                    (_, Some(p)) => output::PathPlot::Path(p),
+                    (_, None) => output::PathPlot::None,
+                };
                 match output::write_plots(
                     out,
                     layout,
                     &sink.inner().series,
-                    circle.as_ref(),
+                    path_plot,
                     with_gains,
                 ) {
                     Ok(files) => summary.files.extend(files),
@@ -485,6 +501,7 @@ fn make_summary(
     loop_wall_s: f64,
     scheme: &str,
     experiment: &str,
+    segment_names: &[String],
     with_gains: bool,
     has_truth: bool,
     card_paced: bool,
@@ -501,18 +518,59 @@ fn make_summary(
             }),
         ),
     };
+    let window_end_s = cfg
+        .scenario
+        .metrics_end_s
+        .map_or(o.sim_time_s, |end| end.min(o.sim_time_s));
+    let arm = experiment != "motor";
+    let axes = plan.axes.min(AXES);
     let mut metrics = MetricsJson {
-        window_s: [cfg.scenario.metrics_start_s, o.sim_time_s],
+        window_s: [cfg.scenario.metrics_start_s, window_end_s],
         samples: eval.from_encoders.count(),
+        following_error_rad: eval.following_encoders[..axes]
+            .iter()
+            .map(|s| metrics::aiae_rms_max(s, 1.0))
+            .collect(),
+        following_error_true_rad: eval.following_truth[..axes]
+            .iter()
+            .map(|s| metrics::aiae_rms_max(s, 1.0))
+            .collect(),
         ..MetricsJson::default()
     };
-    if experiment == "circle" {
+    if arm {
         metrics.contour_error_um = metrics::contour(&eval.from_encoders, 1e6);
         metrics.contour_error_true_um = metrics::contour(&eval.from_truth, 1e6);
+        metrics.lag_um = Some(metrics::aiae_rms_max(&eval.lag_encoders, 1e6));
+        metrics.lag_true_um = Some(metrics::aiae_rms_max(&eval.lag_truth, 1e6));
     } else {
         metrics.velocity_error_rad_s = metrics::rms_max(&eval.from_encoders);
         metrics.velocity_error_true_rad_s = metrics::rms_max(&eval.from_truth);
     }
+    metrics.segments = eval
+        .segments()
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let mut j = SegmentJson {
+                segment: i as u32,
+                origin: segment_names.get(i).cloned().unwrap_or_default(),
+                window_s: (s.first_s.is_finite() && s.last_s.is_finite())
+                    .then_some([s.first_s, s.last_s]),
+                samples: s.from_encoders.count(),
+                ..SegmentJson::default()
+            };
+            if arm {
+                j.contour_error_um = Some(metrics::aiae_rms_max(&s.from_encoders, 1e6));
+                j.contour_error_true_um = Some(metrics::aiae_rms_max(&s.from_truth, 1e6));
+                j.lag_um = Some(metrics::aiae_rms_max(&s.lag_encoders, 1e6));
+                j.lag_true_um = Some(metrics::aiae_rms_max(&s.lag_truth, 1e6));
+            } else {
+                j.velocity_error_rad_s = Some(metrics::aiae_rms_max(&s.from_encoders, 1.0));
+                j.velocity_error_true_rad_s = Some(metrics::aiae_rms_max(&s.from_truth, 1.0));
+            }
+            j
+        })
+        .collect();
     let jitter_us = pacer.map(|p| JitterJson {
         p50: p.jitter.quantile_us(0.5),
         p99: p.jitter.quantile_us(0.99),
@@ -522,6 +580,7 @@ fn make_summary(
     Summary {
         scenario: cfg.scenario.name.clone(),
         experiment: experiment.to_string(),
+        reference: cfg.reference.kind().to_string(),
         controller: scheme.to_string(),
         status: status.to_string(),
         fault,

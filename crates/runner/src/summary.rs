@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::{ContourMetrics, RmsMax};
+use crate::metrics::{ContourMetrics, ErrorMetrics, RmsMax};
 
 /// A fault as reported in `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -16,7 +16,8 @@ pub struct FaultJson {
     pub message: String,
 }
 
-/// Metrics of a run. Circle runs fill the contour keys, motor runs the velocity keys.
+/// Metrics of a run. Arm runs fill the contour and lag keys, motor runs the velocity
+/// keys; both the following error and the per-segment table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct MetricsJson {
     /// Contour error from the encoder-measured joints, um.
@@ -35,6 +36,60 @@ pub struct MetricsJson {
     pub window_s: [f64; 2],
     /// Samples in the window.
     pub samples: u64,
+    /// Tracking error along the path (the lag) from the encoders, um: arm runs (`null`
+    /// without samples); absent for the motor.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub lag_um: Figure,
+    /// The lag from the true joint state, um (arm runs; `null` without truth).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub lag_true_um: Figure,
+    /// Following error per axis (position reference minus the encoder position), rad;
+    /// `null` for an axis without samples.
+    #[serde(default)]
+    pub following_error_rad: Vec<Option<ErrorMetrics>>,
+    /// Following error per axis from the true position, rad (`null` without truth).
+    #[serde(default)]
+    pub following_error_true_rad: Vec<Option<ErrorMetrics>>,
+    /// The same figures per reference segment (the segment the reference reports active
+    /// at each sample), in segment order.
+    #[serde(default)]
+    pub segments: Vec<SegmentJson>,
+}
+
+/// A figure that applies to some experiments only: `None` is left out of the JSON (not
+/// this experiment's), `Some(None)` is `null` (no samples), never zeros that would read
+/// as a perfect result.
+pub type Figure = Option<Option<ErrorMetrics>>;
+
+/// The metrics of one reference segment over the window.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct SegmentJson {
+    /// Segment index (the `segment` column of `timeseries.csv`).
+    pub segment: u32,
+    /// Where the segment comes from: the spec field, the file line, what it is.
+    pub origin: String,
+    /// First and last time counted in the segment, s (`null`: none).
+    pub window_s: Option<[f64; 2]>,
+    /// Samples counted in the segment.
+    pub samples: u64,
+    /// Contour error from the encoders, um (arm).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub contour_error_um: Figure,
+    /// Contour error from the true state, um (arm, simulation only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub contour_error_true_um: Figure,
+    /// Lag from the encoders, um (arm).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub lag_um: Figure,
+    /// Lag from the true state, um (arm, simulation only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub lag_true_um: Figure,
+    /// Velocity error from the encoder estimate, rad/s (motor).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub velocity_error_rad_s: Figure,
+    /// Velocity error from the true velocity, rad/s (motor, simulation only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub velocity_error_true_rad_s: Figure,
 }
 
 /// Wake-up jitter percentiles, us.
@@ -80,8 +135,12 @@ pub struct LoopJson {
 pub struct Summary {
     /// Scenario name.
     pub scenario: String,
-    /// Experiment: "motor" or "circle".
+    /// Experiment: "motor", "circle" (the paper's arm experiment) or "arm" (the arm on
+    /// another reference).
     pub experiment: String,
+    /// The reference's kind (`circle`, `path`, `gcode`, `velocity_setpoint`, `chirp`, ...).
+    #[serde(default)]
+    pub reference: String,
     /// Scheme, e.g. "pi+friction+proposed".
     pub controller: String,
     /// "completed", "faulted" or "interrupted".
@@ -149,10 +208,22 @@ impl Summary {
                 v.rms, v.max
             );
         }
+        if let Some(Some(l)) = &m.lag_um {
+            s += &format!(
+                "\n  lag along the path (encoders): AIAE {:.2} um, RMS {:.2} um, MAX {:.2} um",
+                l.aiae, l.rms, l.max
+            );
+        }
         s += &format!(
             "\n  window {:.3}..{:.3} s, {} samples",
             m.window_s[0], m.window_s[1], m.samples
         );
+        if m.segments.len() > 1 {
+            s += &format!(
+                "; {} segments (per-segment figures in summary.json)",
+                m.segments.len()
+            );
+        }
         if let Some(g) = &self.gains_final {
             let parts: Vec<String> = g
                 .iter()

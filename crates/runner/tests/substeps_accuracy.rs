@@ -10,7 +10,8 @@
 //! table behind the choice (1 to 64 sub-steps) is in docs/performance.md.
 
 use servolab::bundled;
-use servolab::config::{Config, ReferenceSection, RigSection, SimPlantSection};
+use servolab::config::{Config, RigSection, SimPlantSection};
+use servolab_reference::ReferenceSpec;
 use servolab::metrics::ContourMetrics;
 use servolab::run::{RunOptions, run};
 
@@ -48,7 +49,7 @@ fn run_with_substeps(cfg: &Config, name: &str, substeps: u32) -> Metrics {
 /// um: the step by which a single count flip moves the measured contour error (the
 /// elbow's count, on the shorter link, moves it less).
 fn tool_resolution_um(cfg: &Config) -> f64 {
-    let (RigSection::Arm { gear_ratio, .. }, ReferenceSection::Circle(path)) =
+    let (RigSection::Arm { gear_ratio, .. }, ReferenceSpec::Circle(path)) =
         (&cfg.rig, &cfg.reference)
     else {
         panic!("a circle config")
