@@ -59,9 +59,10 @@ fn default_run_completes_with_complete_outputs() {
     let ticks = s["loop"]["ticks"].as_u64().unwrap();
     assert_eq!(ticks, 10_000, "10 s at 1 kHz");
     assert_eq!(s["loop"]["rate_hz"], 1000.0);
-    for k in ["overruns", "missed_ticks", "saturated_ticks"] {
+    for k in ["overruns", "missed_ticks", "saturated_ticks", "timeouts"] {
         assert!(s["loop"][k].is_u64(), "loop.{k}");
     }
+    assert_eq!(s["loop"]["timeouts"], 0, "simulated time cannot time out");
     for k in ["rms", "aiae", "max"] {
         let v = s["metrics"]["contour_error_um"][k].as_f64().unwrap();
         assert!(v.is_finite() && v >= 0.0, "contour_error_um.{k} = {v}");

@@ -63,6 +63,10 @@ pub struct LoopJson {
     pub overruns: u64,
     /// Ticks the card reported missed.
     pub missed_ticks: u64,
+    /// `wait_tick` timeouts retried (a fault only past `supervisor.timeout_retries` in a
+    /// row; always 0 on the simulated card).
+    #[serde(default)]
+    pub timeouts: u64,
     /// Ticks with a saturated torque command.
     pub saturated_ticks: u64,
     /// "simulated" or "realtime".
