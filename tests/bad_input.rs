@@ -165,7 +165,7 @@ const TABLE: &[Bad] = &[
     // --- consistency
     c("metrics_start_s = 0.0", "metrics_start_s = 20.0", "scenario.metrics_start_s", ""),
     c("name = \"circle-pi-friction-proposed\"", "name = \"../escape\"", "scenario.name", ""),
-    c("velocity_limit_rad_s = [6.0, 6.0]", "velocity_limit_rad_s = [0.05, 6.0]", "supervisor.velocity_limit_rad_s[0]", "circle needs"),
+    c("velocity_limit_rad_s = [6.0, 6.0]", "velocity_limit_rad_s = [0.05, 6.0]", "reference.circle", "above the velocity limit 0.05 rad/s"),
     c(FE, "following_error_min_rad = 0.02", "supervisor.following_error_min_rad", "following_error_max_rad"),
     c(FE, "following_error_min_rad = 1.0e-5", "supervisor.following_error_min_rad", "counts"),
     c("torque_limit_nm = [190.0, 95.0]", "torque_limit_nm = [400.0, 95.0]", "supervisor.torque_limit_nm[0]", "dac"),

@@ -234,10 +234,7 @@ fn outputs_reference_is_in_sync() {
 #[test]
 fn csv_header_is_the_column_table() {
     use servolab::record::Layout;
-    for (name, layout) in [
-        ("circle-pi", Layout::Arm),
-        ("motor-pi-10hz", Layout::Motor),
-    ] {
+    for (name, layout) in [("circle-pi", Layout::Arm), ("motor-pi-10hz", Layout::Motor)] {
         let cfg = bundled::load(name).unwrap().unwrap();
         let out = tmp_dir(&format!("header-{name}"));
         let mut o = opts(&out);

@@ -517,7 +517,31 @@ impl Experiment {
                     elbow: elbow.unwrap_or(Elbow::Down),
                 })
             }
-            // the rig's own errors are reported
+            // The rig has errors of its own (reported above): the reference's fields are
+            // still checked, against a stand-in arm with the configured link lengths (the
+            // workspace depends on nothing else; the dynamic checks below need the real
+            // nominal model and are skipped). Without usable lengths, nothing is built.
+            (
+                ExperimentKind::Arm,
+                None,
+                RigSection::Arm {
+                    link1,
+                    link2,
+                    elbow,
+                    ..
+                },
+            ) => {
+                let ok = |l: f64| l.is_finite() && l > 0.0;
+                (ok(link1.length_m) && ok(link2.length_m)).then(|| {
+                    let mut arm = ArmParams::paper();
+                    arm.links[0].length_m = link1.length_m;
+                    arm.links[1].length_m = link2.length_m;
+                    ReferenceRig::Arm {
+                        arm,
+                        elbow: elbow.unwrap_or(Elbow::Down),
+                    }
+                })
+            }
             _ => None,
         };
         let mut reference: Option<Box<dyn Reference>> = None;
@@ -563,6 +587,7 @@ impl Experiment {
         if let Some(r) = reference.as_mut()
             && limits_ok
             && scenario_ok
+            && (kind == ExperimentKind::Motor || nominal.is_some())
         {
             let vl = ValidationLimits {
                 period_s,
@@ -1232,9 +1257,9 @@ fn probe_reference(r: &mut dyn Reference, arm: Option<&ArmParams>, duration_s: f
             let m = a.mass_matrix(q);
             let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
             let je = [det / m[1][1], det / m[0][0]];
-            for j in 0..2 {
-                p.jeff_min[j] = p.jeff_min[j].min(je[j]);
-                p.jeff_max[j] = p.jeff_max[j].max(je[j]);
+            for (j, e) in je.into_iter().enumerate() {
+                p.jeff_min[j] = p.jeff_min[j].min(e);
+                p.jeff_max[j] = p.jeff_max[j].max(e);
             }
         }
     }

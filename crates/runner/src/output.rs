@@ -94,6 +94,9 @@ pub fn extent_m(x: &[f64], y: &[f64]) -> f64 {
     (hi[0] - lo[0]).max(hi[1] - lo[1]).max(0.0)
 }
 
+/// A recorded tool path to draw: `(label, x_m, y_m, segment)` columns.
+pub type ActualPath<'a> = (&'a str, &'a [f64], &'a [f64], &'a [f64]);
+
 /// Write `path.svg` for a tool path that is not the circle: the commanded path and the
 /// actual one (`label`, true state) with its contour error magnified.
 pub fn write_path_plot(
@@ -101,7 +104,7 @@ pub fn write_path_plot(
     title: &str,
     path: &dyn ToolPath,
     commanded: (&[f64], &[f64]),
-    actual: &[(&str, &[f64], &[f64], &[f64])],
+    actual: &[ActualPath<'_>],
     k: f64,
 ) -> Result<(), String> {
     let mut owned = Vec::with_capacity(actual.len());

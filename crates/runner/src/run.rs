@@ -334,22 +334,15 @@ impl Experiment {
             }
             if cfg.output.plots {
                 let path_plot = match (&cfg.reference, tool_path.as_deref()) {
-                    (servolab_reference::ReferenceSpec::Circle(c), _) => {
-                        output::PathPlot::Circle {
-                            centre_m: c.centre_m,
-                            radius_m: c.radius_m,
-                        }
-                    }
+                    (servolab_reference::ReferenceSpec::Circle(c), _) => output::PathPlot::Circle {
+                        centre_m: c.centre_m,
+                        radius_m: c.radius_m,
+                    },
                     (_, Some(p)) => output::PathPlot::Path(p),
                     (_, None) => output::PathPlot::None,
                 };
-                match output::write_plots(
-                    out,
-                    layout,
-                    &sink.inner().series,
-                    path_plot,
-                    with_gains,
-                ) {
+                match output::write_plots(out, layout, &sink.inner().series, path_plot, with_gains)
+                {
                     Ok(files) => summary.files.extend(files),
                     Err(e) => tracing::warn!("plots not written: {e}"),
                 }

@@ -11,9 +11,9 @@
 
 use servolab::bundled;
 use servolab::config::{Config, RigSection, SimPlantSection};
-use servolab_reference::ReferenceSpec;
 use servolab::metrics::ContourMetrics;
 use servolab::run::{RunOptions, run};
+use servolab_reference::ReferenceSpec;
 
 struct Metrics {
     meas: ContourMetrics,
