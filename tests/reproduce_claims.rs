@@ -155,11 +155,12 @@ fn assert_links_resolve(text: &str, base: &Path) {
     assert!(n >= 10, "only {n} links found");
 }
 
-/// The full `reproduce`: results.json has one entry per bundled scenario with the
+/// The full `reproduce`: results.json has one entry per bundled paper scenario with the
 /// stable keys and scheme names, its metrics are those of the run's summary.json, the
 /// sweep covers 1..200 Hz for the DOB, ESO and proposed (and agrees with the paper
 /// runs at the paper's frequencies: same config, same numbers), and the report's links
-/// resolve both from DIR/report.md and from the copy beside DIR.
+/// resolve both from DIR/report.md and from the copy beside DIR; trajectories.json has
+/// both runs of every other bundled trajectory, with the metrics of their summaries.
 #[test]
 #[cfg_attr(
     debug_assertions,
@@ -180,7 +181,30 @@ fn full_reproduce_writes_a_consistent_report() {
     let text = std::fs::read_to_string(dir.join("results.json")).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let entries = v.as_array().expect("results.json is an array");
-    assert_eq!(entries.len(), bundled::BUNDLED.len());
+    // The other trajectories (trajectories.json): every bundled config that is not a
+    // paper scenario, with its scheme and without its compensator; each run's metrics
+    // are those of its summary.json, per segment too.
+    let traj: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("trajectories.json")).unwrap())
+            .unwrap();
+    let traj = traj.as_array().expect("trajectories.json is an array");
+    let traj_names: BTreeSet<&str> = traj.iter().map(|e| as_str(e, "scenario")).collect();
+    assert_eq!(traj_names.len(), 6, "{traj_names:?}");
+    assert_eq!(traj.len(), 2 * traj_names.len());
+    for e in traj {
+        let name = as_str(e, "scenario");
+        assert_eq!(as_str(e, "status"), "completed", "{name}");
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(as_str(e, "dir")).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["metrics"], e["metrics"], "{name}");
+        assert!(
+            !e["metrics"]["segments"].as_array().unwrap().is_empty(),
+            "{name}"
+        );
+    }
+    assert_eq!(entries.len() + traj_names.len(), bundled::BUNDLED.len());
     let mut seen: [BTreeSet<String>; 2] = Default::default();
     for e in entries {
         let scenario = as_str(e, "scenario");

@@ -124,8 +124,11 @@ fn motor_run_reports_velocity_metrics() {
 /// every file in configs/ is bundled.
 #[test]
 fn every_bundled_config_validates() {
-    for (name, text) in bundled::BUNDLED {
-        let cfg = servolab::config::parse(text, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+    for (name, _) in bundled::BUNDLED {
+        // as `servolab validate NAME` loads it: with the bundled data files attached
+        let cfg = bundled::load(name)
+            .unwrap()
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
         servolab::validate::validate(&cfg, name).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(
             &cfg.scenario.name, name,

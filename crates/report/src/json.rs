@@ -29,6 +29,30 @@ pub struct ResultEntry {
     pub gains_final: Option<Vec<[f64; 3]>>,
 }
 
+/// One run of the other trajectories (`trajectories.json`): a bundled trajectory
+/// beyond the paper with one scheme.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryEntry {
+    /// The bundled config's name.
+    pub scenario: String,
+    /// The reference's kind (`path`, `joint_move`, `waypoints`, `gcode`, `chirp`, ...).
+    pub reference: String,
+    /// "arm" or "motor" (as in `summary.json`).
+    pub experiment: String,
+    /// The scheme of this run: the bundled one, or the baseline without its compensator.
+    pub scheme: String,
+    /// "completed", "faulted" or "interrupted".
+    pub status: String,
+    /// The run's folder, relative to `DIR`.
+    pub dir: String,
+    /// The config the run came from.
+    pub config: String,
+    /// The files the run wrote (as in `summary.json`).
+    pub files: Vec<String>,
+    /// The same object as the run's `summary.json` `metrics` (with per-segment figures).
+    pub metrics: MetricsJson,
+}
+
 /// One point of the disturbance-frequency sweep (`sweep.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepPoint {

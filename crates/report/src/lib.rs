@@ -14,11 +14,14 @@
 //!    configs: a disturbance-frequency sweep (no files, metrics only) and an encoder
 //!    resolution study (`DIR/studies/encoder/<run>/`, CSV and summary only); and, on
 //!    in-memory copies of the circle configs, a rig-realism study (command latency,
-//!    encoder noise, a random joint torque, one at a time; metrics only).
+//!    encoder noise, a random joint torque, one at a time; metrics only); and the other
+//!    trajectories: every bundled config beyond the paper (square, point-to-point,
+//!    waypoints, G-code, motor chirp and step) with its scheme and without its
+//!    compensator, into `DIR/trajectories/<run>/`.
 //! 3. Reads the recorded series back from the runs' `timeseries.csv` (the report
 //!    figures are drawn from exactly what the runs wrote) and writes the report
 //!    figures into `DIR/`, `DIR/results.json`, `DIR/sweep.json`,
-//!    `DIR/encoder_study.json`, `DIR/realism_study.json`, `DIR/report.md` and, beside `DIR`, a copy of the
+//!    `DIR/encoder_study.json`, `DIR/realism_study.json`, `DIR/trajectories.json`, `DIR/report.md` and, beside `DIR`, a copy of the
 //!    report named after it (`--out docs/results` also writes `docs/results.md`)
 //!    whose links are relative to the parent folder.
 //!
@@ -38,6 +41,7 @@ mod json;
 mod report;
 mod scenarios;
 mod studies;
+mod trajectories;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -53,13 +57,14 @@ use claims::evaluate_claims;
 use figures::write_figures;
 use jobs::{CIRCLE_COLUMNS, Done, Job, MOTOR_COLUMNS, par_map, run_job};
 use report::report_markdown;
-use scenarios::{Scenario, motor_cases, paper_scenarios, sine_hz};
+use scenarios::{Scenario, all_scenarios, motor_cases, paper_scenarios, sine_hz};
 use studies::realism_run;
 
 pub use figures::nice_floor;
 pub use jobs::read_csv_columns;
 pub use json::{
     Claim, EncoderPoint, RealismEntry, RealismRun, RealismStudy, ResultEntry, SweepPoint,
+    TrajectoryEntry,
 };
 pub use studies::{
     ENCODER_COUNTS, ENCODER_STUDY_HZ, REALISM_LATENCY_TICKS, REALISM_NOISE_COUNTS,
@@ -168,6 +173,8 @@ pub struct Reproduction {
     pub encoder: Vec<EncoderPoint>,
     /// The rig-realism study, as in `realism_study.json`.
     pub realism: RealismStudy,
+    /// The other trajectories, as in `trajectories.json`.
+    pub trajectories: Vec<TrajectoryEntry>,
     /// The paper's claims and whether they hold.
     pub claims: Vec<Claim>,
     /// Report files written (`DIR/report.md` and, when written, its copy beside DIR).
@@ -219,6 +226,8 @@ struct Ctx<'a> {
     realism: &'a RealismStudy,
     claims: &'a [Claim],
     sweep_freqs: &'a [f64],
+    trajectory_scenarios: &'a [Scenario],
+    trajectories: &'a [TrajectoryEntry],
 }
 
 struct RunInfo {
@@ -241,6 +250,7 @@ pub fn reproduce(
         problem,
     })?;
     let scenarios = paper_scenarios()?;
+    let traj_scenarios = trajectories::trajectory_scenarios(all_scenarios()?);
 
     // ---- the job list: paper runs, encoder study, sweep ----
     let mut jobs: Vec<Job> = Vec::new();
@@ -348,6 +358,28 @@ pub fn reproduce(
         }
     }
 
+    let n_realism_end = jobs.len();
+
+    // Other trajectories: each bundled one with its scheme and without its compensator,
+    // into DIR/trajectories/<run>/ (CSV, summary and the runner's own plots).
+    let mut traj_meta = Vec::new();
+    for (i, s) in traj_scenarios.iter().enumerate() {
+        for (scheme, mut cfg) in trajectories::variants(s) {
+            let name = trajectories::run_name(&s.name, &scheme);
+            cfg.scenario.name = name.clone();
+            cfg.output.csv = true;
+            cfg.output.plots = true;
+            jobs.push(Job {
+                out_dir: Some(dir.join(trajectories::DIR).join(&name)),
+                label: format!("{} ({scheme})", s.label),
+                name,
+                cfg,
+                columns: &[],
+            });
+            traj_meta.push((i, scheme));
+        }
+    }
+
     // ---- run ----
     let threads = opts.threads.max(1);
     let done = par_map(&jobs, threads, |j| run_job(j, interrupted));
@@ -412,7 +444,7 @@ pub fn reproduce(
             .map(|&i| realism_run(&scenarios[i], &outs[i].summary))
             .collect(),
     )];
-    for ((cond, i), d) in realism_meta.iter().zip(&outs[n_sweep_end..]) {
+    for ((cond, i), d) in realism_meta.iter().zip(&outs[n_sweep_end..n_realism_end]) {
         let run = realism_run(&scenarios[*i], &d.summary);
         match realism_groups.iter_mut().find(|(c, _)| c == cond) {
             Some((_, runs)) => runs.push(run),
@@ -420,6 +452,11 @@ pub fn reproduce(
         }
     }
     let realism = RealismStudy::from_runs(realism_groups);
+    let trajectories: Vec<TrajectoryEntry> = traj_meta
+        .iter()
+        .zip(&outs[n_realism_end..])
+        .map(|((i, scheme), d)| trajectories::entry(&traj_scenarios[*i], scheme, &d.summary))
+        .collect();
 
     // ---- write ----
     let claims = evaluate_claims(&results);
@@ -434,12 +471,15 @@ pub fn reproduce(
         realism: &realism,
         claims: &claims,
         sweep_freqs: &freqs,
+        trajectory_scenarios: &traj_scenarios,
+        trajectories: &trajectories,
     };
     let figures = write_figures(&ctx)?;
     write_json(dir, "results.json", &results)?;
     write_json(dir, "sweep.json", &sweep)?;
     write_json(dir, "encoder_study.json", &encoder)?;
     write_json(dir, "realism_study.json", &realism)?;
+    write_json(dir, "trajectories.json", &trajectories)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\
@@ -477,6 +517,7 @@ pub fn reproduce(
         sweep,
         encoder,
         realism,
+        trajectories,
         claims,
         reports,
         incomplete,

@@ -193,7 +193,8 @@ fn header_section(s: &mut String, prefix: &str, info: &RunInfo) {
          ({} runs; the text and figures are deterministic, so re-running changes nothing). Every number and figure below comes from those runs; \
          the only numbers typed in are the paper's Table 3. Machine-readable: \
          [`results.json`]({prefix}results.json) (one object per paper scenario, `metrics` as in its `summary.json`), \
-         [`sweep.json`]({prefix}sweep.json), [`encoder_study.json`]({prefix}encoder_study.json), [`realism_study.json`]({prefix}realism_study.json). \
+         [`sweep.json`]({prefix}sweep.json), [`encoder_study.json`]({prefix}encoder_study.json), [`realism_study.json`]({prefix}realism_study.json), \
+         [`trajectories.json`]({prefix}trajectories.json) (the other trajectories of Sec. 3.4, with per-segment metrics). \
          Each paper scenario has its own folder with `summary.json`, its SVG plots and `timeseries.csv` \
          (the CSVs are not committed: they are tens of MB; re-run the command to get them).\n",
         env!("CARGO_PKG_VERSION"),
@@ -725,6 +726,7 @@ fn beyond_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
         "A linear extended-state observer (three poles at −2π f_o, b0 from the nominal inertia) is in both \
         tables above (`pi+eso`, `pi+friction+eso`); its bandwidths are in the assumptions table.\n"
     );
+    super::trajectories::trajectories_section(s, c.trajectory_scenarios, c.trajectories, prefix);
 }
 
 /// Section 5: the files of every run.

@@ -181,27 +181,13 @@ pub(super) fn scheme_rank(list: &[&str], s: &str) -> usize {
     list.iter().position(|x| *x == s).unwrap_or(list.len())
 }
 
-/// Every bundled config, parsed, motor first (by disturbance frequency, then scheme),
-/// then the circle (by scheme).
+/// The bundled paper scenarios (a motor or a circle view), parsed, motor first (by
+/// disturbance frequency, then scheme), then the circle (by scheme).
 pub(super) fn paper_scenarios() -> Result<Vec<Scenario>, ReproduceError> {
-    let mut v = Vec::new();
-    for (name, _) in bundled::BUNDLED {
-        let cfg = match bundled::load(name) {
-            Some(Ok(c)) => c,
-            Some(Err(e)) => {
-                return Err(ReproduceError::Config {
-                    name: name.to_string(),
-                    source: e,
-                });
-            }
-            None => continue,
-        };
-        v.push(Scenario {
-            name: name.to_string(),
-            label: bundled::label(name),
-            cfg,
-        });
-    }
+    let mut v: Vec<Scenario> = all_scenarios()?
+        .into_iter()
+        .filter(|s| s.motor().is_some() || s.circle().is_some())
+        .collect();
     let key = |s: &Scenario| -> (u8, i64, usize, String) {
         match (s.motor(), s.circle()) {
             (Some(m), _) => (
@@ -223,6 +209,29 @@ pub(super) fn paper_scenarios() -> Result<Vec<Scenario>, ReproduceError> {
     Ok(v)
 }
 
+/// Every bundled config, parsed, in bundled order.
+pub(super) fn all_scenarios() -> Result<Vec<Scenario>, ReproduceError> {
+    let mut v = Vec::new();
+    for (name, _) in bundled::BUNDLED {
+        let cfg = match bundled::load(name) {
+            Some(Ok(c)) => c,
+            Some(Err(e)) => {
+                return Err(ReproduceError::Config {
+                    name: name.to_string(),
+                    source: e,
+                });
+            }
+            None => continue,
+        };
+        v.push(Scenario {
+            name: name.to_string(),
+            label: bundled::label(name),
+            cfg,
+        });
+    }
+    Ok(v)
+}
+
 /// The distinct sine-disturbance frequencies of the motor scenarios, sorted.
 pub(super) fn motor_cases(scenarios: &[Scenario]) -> Vec<f64> {
     let mut f: Vec<f64> = scenarios
@@ -238,11 +247,18 @@ pub(super) fn motor_cases(scenarios: &[Scenario]) -> Vec<f64> {
 mod tests {
     use super::*;
 
-    /// Every bundled config is found and ordered motor (by frequency, scheme) then circle.
+    /// Every bundled paper config is found (the rest are the other trajectories) and
+    /// ordered motor (by frequency, scheme) then circle.
     #[test]
     fn scenario_order() {
         let s = paper_scenarios().unwrap();
-        assert_eq!(s.len(), bundled::BUNDLED.len());
+        let others = all_scenarios()
+            .unwrap()
+            .into_iter()
+            .filter(|x| x.motor().is_none() && x.circle().is_none())
+            .count();
+        assert_eq!(s.len() + others, bundled::BUNDLED.len());
+        assert_eq!(s.len(), 12, "the paper's 8 motor and 4 circle scenarios");
         let first_circle = s.iter().position(|x| x.circle().is_some()).unwrap();
         assert!(s[..first_circle].iter().all(|x| x.motor().is_some()));
         assert_eq!(s[first_circle].scheme(), "pi");

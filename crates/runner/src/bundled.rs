@@ -50,6 +50,17 @@ pub const BUNDLED: &[(&str, &str)] = &[
         "motor-pi-proposed-80hz",
         include_str!("../../../configs/motor-pi-proposed-80hz.toml"),
     ),
+    // Beyond the paper: other trajectories (docs/trajectories.md), each with the paper
+    // rig and the proposed observer's scheme.
+    ("square", include_str!("../../../configs/square.toml")),
+    (
+        "point-to-point",
+        include_str!("../../../configs/point-to-point.toml"),
+    ),
+    ("waypoints", include_str!("../../../configs/waypoints.toml")),
+    ("gcode", include_str!("../../../configs/gcode.toml")),
+    ("chirp", include_str!("../../../configs/chirp.toml")),
+    ("step", include_str!("../../../configs/step.toml")),
 ];
 
 /// The data files the bundled configs name, embedded under the path they write

@@ -177,6 +177,71 @@ fn motor_loop_allocates_nothing_per_tick() {
     assert_eq!(counted_run("motor", exp, card, 10_000), 10_000);
 }
 
+/// Every bundled trajectory beyond the paper (path with exact stops, joint moves,
+/// quintic waypoints, G-code, motor chirp and step), evaluated per segment as a run
+/// does: no tick after the first allocates (up to 40 000 ticks each, which covers the
+/// chirp's start at 0.3 s at 100 kHz).
+#[test]
+fn other_trajectories_allocate_nothing_per_tick() {
+    for name in [
+        "square",
+        "point-to-point",
+        "waypoints",
+        "gcode",
+        "chirp",
+        "step",
+    ] {
+        let cfg = bundled::load(name).unwrap().unwrap();
+        let exp = Experiment::from_config(&cfg, &bundled::label(name)).unwrap();
+        let ticks = exp.derived.ticks.min(40_000);
+        let n = match exp.sim_card().unwrap() {
+            SimBackendCard::Arm(card) => counted_run_with_segments(name, exp, card, ticks),
+            SimBackendCard::Motor(card) => counted_run_with_segments(name, exp, card, ticks),
+        };
+        assert_eq!(n, ticks, "{name}");
+    }
+}
+
+/// [`counted_run`] with the run's own evaluator options (window end, per-segment
+/// statistics).
+fn counted_run_with_segments<C: MotionCard>(
+    name: &str,
+    mut exp: Experiment,
+    mut card: C,
+    ticks: u64,
+) -> u64
+where
+    SimTruth: TruthProbe<C>,
+{
+    exp.plan.end_seq = ticks;
+    let (dir, csv) = tmp_csv(name);
+    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true).unwrap();
+    let counting = CountingRecorder {
+        inner,
+        last: None,
+        ticks: 0,
+        total: 0,
+        worst: (0, 0),
+    };
+    let mut sink = Evaluator::with_options(exp.eval_mode(), exp.eval_options(), counting);
+    let out = exp.run_loop(&mut card, Some(&SimTruth), &mut sink, None, &|| false);
+    let mut rec = sink.into_inner();
+    rec.inner.finish().unwrap();
+    let _ = std::fs::remove_dir_all(dir);
+    assert_eq!(out.end, LoopEnd::Completed, "{name}");
+    assert_eq!(rec.inner.rows, ticks);
+    assert_eq!(
+        rec.total,
+        0,
+        "{name}: {} allocations over {} ticks; worst tick {} with {}",
+        rec.total,
+        ticks - 1,
+        rec.worst.1,
+        rec.worst.0
+    );
+    rec.ticks
+}
+
 /// The counter works: the test would see an allocating tick (guards against a counter
 /// that silently reads 0).
 #[test]
