@@ -45,6 +45,23 @@ const fn c(
     }
 }
 
+/// A mutation of another bundled config (the trajectories beyond the paper).
+const fn on(
+    base: &'static str,
+    find: &'static str,
+    replace: &'static str,
+    field: &'static str,
+    problem: &'static str,
+) -> Bad {
+    Bad {
+        base,
+        find,
+        replace,
+        field,
+        problem,
+    }
+}
+
 const fn m(
     find: &'static str,
     replace: &'static str,
@@ -179,6 +196,25 @@ const TABLE: &[Bad] = &[
     c("[card.sim.plant.arm]", "[card.sim.faults]\nencoder_noise = { std_counts = nan }\n\n[card.sim.plant.arm]", "card.sim.faults.encoder_noise.std_counts", "finite"),
     c("[card.sim.plant.arm]", "[card.sim.faults]\nencoder_noise = { std_counts = 1.0e12 }\n\n[card.sim.plant.arm]", "card.sim.faults.encoder_noise.std_counts", ""),
     c("[card.sim.plant.arm]", "[card.sim.faults]\nadded_latency = { from_tick = 1, ticks = 100000 }\n\n[card.sim.plant.arm]", "card.sim.faults.added_latency.ticks", ""),
+    // --- the reference language (servolab-reference: fields, then the planned motion
+    //     checked on the loop's tick grid against the supervisor's limits)
+    c("metrics_start_s = 0.0", "metrics_start_s = 0.0\nmetrics_end_s = -1.0", "scenario.metrics_end_s", "after"),
+    on("square", "{ line = { to_m = [0.3, -0.05] } }", "{ line = { to_m = [0.5, -0.05] } }", "reference.path.segments[0]", "workspace"),
+    on("square", "{ line = { to_m = [0.3, -0.05] } }", "{ line = { to_m = [0.2, -0.05] } }", "reference.path.segments[0].line.to_m", "zero length"),
+    on("square", "{ line = { to_m = [0.3, -0.05] } }", "{ lin = { to_m = [0.3, -0.05] } }", "reference.path", "lin"),
+    on("square", "jerk_m_s3 = 20.0", "", "reference.path.jerk_m_s3", "s_curve"),
+    on("square", "velocity_m_s = 0.05", "velocity_m_s = nan", "reference.path.velocity_m_s", "finite"),
+    on("square", "velocity_limit_rad_s = [6.0, 6.0]", "velocity_limit_rad_s = [0.1, 6.0]", "reference.path.segments[", "above the velocity limit 0.1 rad/s"),
+    on("point-to-point", "[0.0, 2.0]", "[0.0, 0.01]", "reference.joint_move.points_rad[2]", "singularity"),
+    on("point-to-point", "torque_limit_nm = [190.0, 95.0]", "torque_limit_nm = [1.0, 95.0]", "reference.joint_move.points_rad[", "torque"),
+    on("point-to-point", "velocity_rad_s = [1.0, 1.5]", "velocity_rad_s = [1.0, 0.0]", "reference.joint_move.velocity_rad_s[1]", "> 0"),
+    on("waypoints", "figure_eight.csv", "no_such_file.csv", "reference.waypoints.file", "cannot read"),
+    on("gcode", "rounded_square.ngc", "no_such_program.ngc", "reference.gcode.file", "cannot read"),
+    on("gcode", "origin_m = [0.25, 0.0]", "origin_m = [0.45, 0.0]", "reference.gcode.file", "workspace"),
+    on("chirp", "end_frequency_hz = 20.0", "end_frequency_hz = -1.0", "reference.chirp.end_frequency_hz", "> 0"),
+    on("chirp", "amplitude_rad_s = 20.0", "amplitude_rad_s = 20.0\namplitude_rad = 1.0", "reference.chirp", "amplitude_rad"),
+    on("step", "amplitude_rad_s = 100.0", "amplitude_rad_s = 1000.0", "reference.step", "above the velocity limit 400 rad/s"),
+    on("step", "[reference.step]\nat_s = 0.1\namplitude_rad_s = 100.0", "[reference.joint_move]\npoints_rad = [[0.0, 1.0], [0.5, 1.0]]\nvelocity_rad_s = [1.0, 1.0]\nacceleration_rad_s2 = [1.0, 1.0]", "reference.joint_move", "reference for the arm; this experiment drives the motor"),
 ];
 
 fn mutated(b: &Bad) -> String {
@@ -187,18 +223,36 @@ fn mutated(b: &Bad) -> String {
     text.replacen(b.find, b.replace, 1)
 }
 
-/// Parse and validate: the errors, or `None` when the config is accepted.
+/// Parse and validate: the errors, or `None` when the config is accepted. The bundled
+/// data files are attached (as for a bundled config run by name), so a mutation of a
+/// config that names one is checked against the same file.
 fn errors(text: &str) -> Option<ConfigErrors> {
     match parse(text, FILE) {
         Err(e) => Some(e),
-        Ok(cfg) => servolab::validate::validate(&cfg, FILE).err(),
+        Ok(mut cfg) => {
+            cfg.origin.files = servolab::bundled::BUNDLED_FILES
+                .iter()
+                .map(|(p, t)| (p.to_string(), t.to_string()))
+                .collect();
+            servolab::validate::validate(&cfg, FILE).err()
+        }
     }
 }
 
 /// Both bundled bases are valid: every error below comes from its mutation.
 #[test]
 fn bases_are_valid() {
-    for base in [CIRCLE, MOTOR, "motor-pi-eso-10hz"] {
+    for base in [
+        CIRCLE,
+        MOTOR,
+        "motor-pi-eso-10hz",
+        "square",
+        "point-to-point",
+        "waypoints",
+        "gcode",
+        "chirp",
+        "step",
+    ] {
         assert!(
             errors(servolab::bundled::text(base).unwrap()).is_none(),
             "{base}"
