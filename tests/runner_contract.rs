@@ -233,6 +233,40 @@ fn outputs_reference_is_in_sync() {
     );
 }
 
+/// The `metrics` keys docs/outputs.md lists are exactly those of real runs: an arm run
+/// on a multi-segment path and a motor run, at the top level and in each segment.
+#[test]
+fn summary_metrics_keys_are_documented() {
+    use std::collections::BTreeSet;
+    let documented: BTreeSet<&str> = servolab::record::METRICS_KEYS.iter().map(|k| k.0).collect();
+    let mut seen = BTreeSet::new();
+    for name in ["square", "step"] {
+        let cfg = bundled::load(name).unwrap().unwrap();
+        let out = tmp_dir(&format!("metrics-keys-{name}"));
+        let mut o = opts(&out);
+        o.duration_s = Some(0.3);
+        let r = run(&cfg, name, &o, &|| false).unwrap();
+        let m = serde_json::to_value(&r.summary.metrics).unwrap();
+        let m = m.as_object().unwrap();
+        seen.extend(m.keys().cloned());
+        let segs = m["segments"].as_array().unwrap();
+        assert!(!segs.is_empty(), "{name}");
+        for seg in segs {
+            for k in seg.as_object().unwrap().keys() {
+                let top =
+                    ["segment", "origin"].contains(&k.as_str()) || documented.contains(k.as_str());
+                assert!(top, "{name}: segment key {k} is not documented");
+            }
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    let seen: BTreeSet<&str> = seen.iter().map(String::as_str).collect();
+    assert_eq!(
+        seen, documented,
+        "summary.json metrics keys vs docs/outputs.md"
+    );
+}
+
 /// The header of a written `timeseries.csv` is the column table of its layout.
 #[test]
 fn csv_header_is_the_column_table() {

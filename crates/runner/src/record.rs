@@ -387,8 +387,85 @@ pub fn outputs_markdown() -> String {
             ));
         }
     }
+    s.push_str(
+        "\n# `summary.json`: the `metrics` object\n\n\
+         Every error figure is an object `{aiae, rms, max}` (the whole-run velocity errors \
+         `{rms, max}`) over the metrics window; a figure that is not defined for the run (no \
+         samples in the window, no truth on a real card) is `null` or left out, never zeros; \
+         a key that does not apply to the experiment is left out. (`cargo test` checks this list against the \
+         keys of real arm and motor runs.)\n\n| key | unit | experiment | what |\n|---|---|---|---|\n",
+    );
+    for (key, unit, exp, what) in METRICS_KEYS {
+        s.push_str(&format!("| `{key}` | {unit} | {exp} | {what} |\n"));
+    }
     s
 }
+
+/// The keys of `summary.json`'s `metrics` object (and of each entry of its
+/// `segments`), for docs/outputs.md: `(key, unit, experiment, what)`.
+pub const METRICS_KEYS: &[(&str, &str, &str, &str)] = &[
+    (
+        "window_s",
+        "s",
+        "all",
+        "`[start, end]` of the metrics window: `scenario.metrics_start_s` to `scenario.metrics_end_s` or the end of the run",
+    ),
+    ("samples", "–", "all", "ticks counted in the window"),
+    (
+        "contour_error_um",
+        "um",
+        "arm",
+        "contour error from the encoders: distance of the tool point to the commanded path",
+    ),
+    (
+        "contour_error_true_um",
+        "um",
+        "arm",
+        "the contour error from the true joints (simulator only)",
+    ),
+    (
+        "lag_um",
+        "um",
+        "arm",
+        "tracking error along the path (the lag): arc length of the commanded point minus the tool point's, from the encoders",
+    ),
+    (
+        "lag_true_um",
+        "um",
+        "arm",
+        "the lag from the true joints (simulator only)",
+    ),
+    (
+        "velocity_error_rad_s",
+        "rad/s",
+        "motor",
+        "velocity reference minus the encoder estimate",
+    ),
+    (
+        "velocity_error_true_rad_s",
+        "rad/s",
+        "motor",
+        "velocity reference minus the true velocity (simulator only)",
+    ),
+    (
+        "following_error_rad",
+        "rad",
+        "all",
+        "one entry per axis: position reference minus the encoder position",
+    ),
+    (
+        "following_error_true_rad",
+        "rad",
+        "all",
+        "one entry per axis: the following error from the true position (simulator only)",
+    ),
+    (
+        "segments",
+        "–",
+        "all",
+        "one object per reference segment, in order, with `segment` (the CSV column's index), `origin` (the spec field or file line it comes from), `window_s` (its first and last counted time, `null` if none), `samples`, and its own `contour_error_um`, `contour_error_true_um`, `lag_um`, `lag_true_um` (arm) or `velocity_error_rad_s`, `velocity_error_true_rad_s` (motor)",
+    ),
+];
 
 #[cfg(test)]
 mod tests {
