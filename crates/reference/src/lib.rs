@@ -2,7 +2,7 @@
 //!
 //! Every reference servolab runs, each behind the loop's one
 //! [`servolab_loop::reference::Reference`] trait, and the spec layer that builds them
-//! from a config's `[reference]` table ([`ReferenceSpec`], [`ReferenceSpec::build`]),
+//! from a config's `[reference.<kind>]` table ([`ReferenceSpec`], [`ReferenceSpec::build`]),
 //! with a validation pass over the planned motion ([`validate_reference`]).
 //!
 //! * the arm (through the inverse kinematics with the configured elbow): the circle

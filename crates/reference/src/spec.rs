@@ -1,4 +1,4 @@
-//! The reference language of a config's `[reference]` table: [`ReferenceSpec`], an
+//! The reference language of a config's `[reference.<kind>]` table: [`ReferenceSpec`], an
 //! externally tagged enum over every reference (`[reference.path]`, `[reference.chirp]`,
 //! the segments of a path likewise `{ line = { .. } }`), each a plain serde struct with its fields in
 //! SI units (units in the names, unknown fields rejected), and [`ReferenceSpec::build`],

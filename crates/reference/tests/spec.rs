@@ -1,5 +1,5 @@
 //! The spec layer and the validation pass, through the public API as the runner uses
-//! them: TOML `[reference]` tables to running references, errors naming fields and
+//! them: TOML `[reference.<kind>]` tables to running references, errors naming fields and
 //! lines, and validation naming the segment.
 
 use std::path::PathBuf;
