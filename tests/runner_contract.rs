@@ -267,6 +267,43 @@ fn summary_metrics_keys_are_documented() {
     );
 }
 
+/// `scenario.metrics_end_s` ends the window, and a figure without samples is `null`,
+/// never 0: the square run for 1 s with the window ending at 0.5 s counts only the
+/// first side; the other three sides have no samples, no window and `null` figures.
+#[test]
+fn metrics_end_s_ends_the_window_and_empty_figures_are_null() {
+    let mut cfg = bundled::load("square").unwrap().unwrap();
+    cfg.scenario.metrics_end_s = Some(0.5);
+    let out = tmp_dir("metrics-end");
+    let mut o = opts(&out);
+    o.duration_s = Some(1.0);
+    let r = run(&cfg, "square", &o, &|| false).unwrap();
+    let m = serde_json::to_value(&r.summary.metrics).unwrap();
+    assert_eq!(m["window_s"], serde_json::json!([0.0, 0.5]));
+    let n = m["samples"].as_u64().unwrap();
+    assert!(
+        (500..=501).contains(&n),
+        "{n} samples in [0, 0.5] s at 1 kHz"
+    );
+    let segs = m["segments"].as_array().unwrap();
+    assert_eq!(segs.len(), 4);
+    assert_eq!(segs[0]["samples"].as_u64(), Some(n));
+    assert!(segs[0]["contour_error_um"]["rms"].as_f64().unwrap() > 0.0);
+    for seg in &segs[1..] {
+        assert_eq!(seg["samples"], 0, "{seg}");
+        for k in [
+            "window_s",
+            "contour_error_um",
+            "contour_error_true_um",
+            "lag_um",
+            "lag_true_um",
+        ] {
+            assert!(seg[k].is_null(), "{k}: {seg}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 /// The header of a written `timeseries.csv` is the column table of its layout.
 #[test]
 fn csv_header_is_the_column_table() {
