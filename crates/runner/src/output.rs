@@ -325,3 +325,65 @@ pub fn write_plots(
     }
     Ok(files)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use servolab_plant::{ArmParams, Elbow};
+    use servolab_reference::{ReferenceContext, ReferenceRig, ReferenceSpec};
+
+    /// A straight line from (0.2, 0) to (0.3, 0) m as a commanded tool path.
+    fn line_path() -> std::sync::Arc<dyn ToolPath> {
+        let spec: ReferenceSpec = toml::from_str(
+            "[path]\nstart_m = [0.2, 0.0]\nvelocity_m_s = 0.05\nacceleration_m_s2 = 0.5\n\
+             segments = [{ line = { to_m = [0.3, 0.0] } }]\n",
+        )
+        .unwrap();
+        let ctx = ReferenceContext {
+            rig: ReferenceRig::Arm {
+                arm: ArmParams::paper(),
+                elbow: Elbow::Down,
+            },
+            period_s: 1e-3,
+            base_dir: Default::default(),
+            files: Vec::new(),
+        };
+        spec.build(&ctx).unwrap().tool_path().unwrap()
+    }
+
+    /// Magnifying moves each point k times its contour error away from its nearest
+    /// path point, along the same direction: on a line, (x, e) becomes (x, k e); the
+    /// largest error is returned unmagnified; a non-finite point stays a gap.
+    #[test]
+    fn magnified_distance_is_k_times_the_contour_error() {
+        let path = line_path();
+        let x = [0.21, 0.25, 0.29, f64::NAN];
+        let y = [1e-5, -2e-5, 0.0, 0.0];
+        let seg = [0.0; 4];
+        let (mx, my, max_m) = magnify_contour_error(path.as_ref(), &x, &y, &seg, 100.0);
+        for i in 0..3 {
+            assert!((mx[i] - x[i]).abs() < 1e-12, "{i}: {}", mx[i]);
+            assert!((my[i] - 100.0 * y[i]).abs() < 1e-12, "{i}: {}", my[i]);
+        }
+        assert!(mx[3].is_nan() && my[3].is_nan());
+        assert!((max_m - 2e-5).abs() < 1e-15, "{max_m}");
+    }
+
+    /// The magnification is the 1-2-5 value at or below the one that draws the largest
+    /// error as 5 % of the extent, and 1 when the error is already that large or zero.
+    #[test]
+    fn magnification_is_a_1_2_5_value_drawing_the_error_within_5_percent() {
+        assert_eq!(path_magnification(1e-5, 0.1), 500.0);
+        assert_eq!(path_magnification(3e-5, 0.1), 100.0);
+        assert_eq!(path_magnification(2e-5, 0.1), 200.0);
+        assert_eq!(path_magnification(0.01, 0.1), 1.0);
+        assert_eq!(path_magnification(0.0, 0.1), 1.0);
+        for e in [1.7e-6, 4.2e-5, 9.9e-4] {
+            let k = path_magnification(e, 0.1);
+            assert!(k * e <= 0.05 * 0.1 * (1.0 + 1e-12), "{e}: {k}");
+            assert!(k * e > 0.05 * 0.1 / 2.5, "{e}: {k}");
+        }
+        let ext = extent_m(&[0.2, 0.3, f64::NAN], &[0.0, 0.05, 1.0]);
+        assert!((ext - 0.1).abs() < 1e-15, "{ext}");
+    }
+}
