@@ -127,6 +127,11 @@ const TABLE: &[Bad] = &[
     c("encoder_counter_bits = 32", "encoder_counter_bits = 0", "card.encoder_counter_bits", ""),
     m("inertia_kg_m2 = 3.2964e-4", "inertia_kg_m2 = 0.0", "card.sim.plant.motor.inertia_kg_m2", "> 0"),
     m("substeps = 1", "substeps = 0", "card.sim.plant.motor.substeps", ""),
+    // --- work bounded: a mistyped sub-step count would hang the run for hours
+    m("substeps = 1", "substeps = 1000000", "card.sim.plant.motor.substeps", "1..=1000"),
+    c("substeps = 4", "substeps = 1001", "card.sim.plant.arm.substeps", "1..=1000"),
+    // --- what the simulated card would refuse at configure, validate refuses
+    c("watchdog_ticks = 5", "watchdog_ticks = 500000000", "card.watchdog_ticks", "at most 1000000"),
     m("velocity_filter_hz = 20000.0", "velocity_filter_hz = 60000.0", "controller.feedback.velocity_pi.velocity_filter_hz", "nyquist"),
     // --- per-axis lists must have one entry per axis, no more, no fewer
     c("torque_limit_nm = [190.0, 95.0]", "torque_limit_nm = [190.0, 95.0, 10.0]", "supervisor.torque_limit_nm", "2 entries"),

@@ -267,8 +267,12 @@ fn judge_with_deadline(text: String) -> Verdict {
 
 proptest! {
     #![proptest_config(ProptestConfig {
-        cases: 64,
+        // PROPTEST_CASES overrides the default (an explicit `cases` would shadow it)
+        cases: std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(64),
         failure_persistence: None,
+        // a hang costs a full deadline per shrink step: bound the shrinking so a
+        // failure is reported in minutes, not the half hour it took once
+        max_shrink_time: 120_000,
         ..ProptestConfig::default()
     })]
 

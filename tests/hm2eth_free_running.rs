@@ -16,8 +16,9 @@ const ATTEMPTS: usize = 3;
 
 /// A 2 s circle run in free-running mode completes in about 2 s of wall time (the card's
 /// clock, not a simulated one), with every missed tick counted: the rows logged plus the
-/// ticks the card reported missed make up exactly the planned 2000 periods, the last row
-/// is at the end of the run, and the summary says `clock: "realtime"` (the card paced
+/// ticks the card reported missed make up exactly the planned 2000 periods (the last
+/// row is at the end of the run unless the final periods were missed: a tick past the end
+/// is not executed), and the summary says `clock: "realtime"` (the card paced
 /// the loop: no runner jitter figures) with no truth.
 ///
 /// The test shares two cores with the rest of the suite (and whatever else runs), so a
@@ -27,8 +28,8 @@ const ATTEMPTS: usize = 3;
 /// faults counts as inconclusive only if the host was demonstrably late first (missed
 /// ticks reported, or the timeout fault itself); it is rerun, up to three attempts, and
 /// three inconclusive attempts are reported, not failed. A fault with no lateness fails
-/// the test, and the accounting (`ticks + missed_ticks` = the last row's tick, one row
-/// per tick) is checked on every attempt.
+/// the test, and the accounting (one row per tick; `ticks + missed_ticks` covers the last
+/// row's tick) is checked on every attempt.
 #[test]
 fn the_circle_runs_free_running_to_completion_with_missed_ticks_counted() {
     let (mut cfg, file) = twelve_bit("circle-pi-friction-proposed");
@@ -64,7 +65,14 @@ fn the_circle_runs_free_running_to_completion_with_missed_ticks_counted() {
         assert_eq!(csv.rows.len() as u64, l.ticks, "one row per tick");
         let t = csv.col("time_s");
         let last_tick = (csv.rows.last().unwrap()[t] * 1e3).round() as u64;
-        assert_eq!(l.ticks + l.missed_ticks, last_tick, "{}", s.human());
+        // every period up to the last row is a row or a missed tick; a completed run
+        // also counts the periods it missed after its last row up to the end
+        if s.status == "completed" {
+            assert_eq!(l.ticks + l.missed_ticks, 2_000, "{}", s.human());
+            assert!(last_tick <= 2_000, "{}", s.human());
+        } else {
+            assert!(l.ticks + l.missed_ticks >= last_tick, "{}", s.human());
+        }
         let json = read_summary(&out);
         assert_eq!(json["loop"]["missed_ticks"], l.missed_ticks);
         eprintln!(
@@ -72,7 +80,6 @@ fn the_circle_runs_free_running_to_completion_with_missed_ticks_counted() {
             s.status, l.ticks, l.missed_ticks, l.loop_wall_s
         );
         if s.status == "completed" {
-            assert_eq!(last_tick, 2_000);
             assert!(
                 (1.95..3.0).contains(&l.loop_wall_s),
                 "the loop took {} s for 2 s of card time",

@@ -321,8 +321,10 @@ fn a_hung_board_times_out_after_the_retries_and_the_card_is_made_safe() {
     let (s, seen) = run_until_the_board_gets("-STOP", "hm2eth-hang");
     let msg = s["fault"]["message"].as_str().unwrap();
     assert!(msg.contains("4 consecutive timeouts"), "{msg}");
-    // each retried timeout is counted in the summary, the faulting one included
-    assert_eq!(s["loop"]["timeouts"], 4, "{}", s["loop"]);
+    // each retried timeout is counted in the summary, the faulting one included (a
+    // loaded host may add an isolated, recovered timeout before the hang: at least 4)
+    let timeouts = s["loop"]["timeouts"].as_u64().unwrap();
+    assert!(timeouts >= 4, "{}", s["loop"]);
     let n = seen.tick_errors.len();
     assert!(n >= 4, "{seen:?}");
     assert!(

@@ -111,6 +111,11 @@ impl Link {
 
     /// Sends `request` and waits for a reply of exactly `reply_len` bytes for which
     /// `accept` returns true, discarding others (bounded), until `timeout` has passed.
+    ///
+    /// A datagram of the right length that `accept` refuses is a stale reply to an
+    /// earlier transaction (a reply that came after its own deadline): it is discarded
+    /// and, if nothing better arrives, the transaction times out (retryable). Only a
+    /// datagram of the wrong length makes the failure a malformed reply.
     pub(crate) fn transact(
         &mut self,
         op: &'static str,
@@ -127,7 +132,12 @@ impl Link {
         let mut last_bad: Option<usize> = None;
         for _ in 0..MAX_DISCARDS {
             match self.recv(op, deadline)? {
-                Received::Datagram(n) if n == reply_len && accept(&self.rx[..n]) => return Ok(()),
+                Received::Datagram(n) if n == reply_len => {
+                    if accept(&self.rx[..n]) {
+                        return Ok(());
+                    }
+                    self.discarded += 1;
+                }
                 Received::Datagram(n) => {
                     self.discarded += 1;
                     last_bad = Some(n);
@@ -148,5 +158,73 @@ impl Link {
                 waited_us: start.elapsed().as_micros().min(u128::from(u64::MAX)) as u64,
             }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::net::{Ipv4Addr, SocketAddr};
+
+    /// A peer on the loopback that answers one request with `replies`.
+    fn peer_answering(replies: Vec<Vec<u8>>) -> (Link, std::thread::JoinHandle<()>) {
+        let peer = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).unwrap();
+        let SocketAddr::V4(addr) = peer.local_addr().unwrap() else {
+            unreachable!("bound to an IPv4 address")
+        };
+        let mut link = Link::open(addr).unwrap();
+        // the peer answers whoever sent the request
+        let h = std::thread::spawn(move || {
+            let mut buf = [0u8; 64];
+            let (_, from) = peer.recv_from(&mut buf).unwrap();
+            for r in replies {
+                peer.send_to(&r, from).unwrap();
+            }
+        });
+        link.discarded = 0;
+        (link, h)
+    }
+
+    /// A reply of the right length that the caller refuses (a stale reply to an earlier
+    /// request) is discarded, and with nothing else arriving the transaction times out
+    /// (retryable), not a malformed-reply error.
+    #[test]
+    fn only_stale_replies_time_out() {
+        let (mut link, h) = peer_answering(vec![vec![1, 0, 0, 0], vec![2, 0, 0, 0]]);
+        let r = link.transact("t", 7, &[0], 4, Duration::from_millis(300), |r| r[0] == 9);
+        h.join().unwrap();
+        assert!(matches!(r, Err(Hm2Error::Timeout { tick: 7, .. })), "{r:?}");
+        assert_eq!(link.discarded, 2);
+    }
+
+    /// A stale reply followed by the expected one: the expected one is taken.
+    #[test]
+    fn a_stale_reply_then_the_right_one_succeeds() {
+        let (mut link, h) = peer_answering(vec![vec![1, 0, 0, 0], vec![9, 0, 0, 0]]);
+        let r = link.transact("t", 7, &[0], 4, Duration::from_secs(5), |r| r[0] == 9);
+        h.join().unwrap();
+        assert!(r.is_ok(), "{r:?}");
+        assert_eq!(link.discarded, 1);
+        assert_eq!(link.rx[0], 9);
+    }
+
+    /// A datagram of the wrong length is malformed: the transaction fails with a bad
+    /// reply naming both lengths.
+    #[test]
+    fn a_short_reply_is_malformed() {
+        let (mut link, h) = peer_answering(vec![vec![9, 0, 0]]);
+        let r = link.transact("t", 7, &[0], 4, Duration::from_millis(300), |r| r[0] == 9);
+        h.join().unwrap();
+        assert!(
+            matches!(
+                r,
+                Err(Hm2Error::BadReply {
+                    got: 3,
+                    expected: 4,
+                    ..
+                })
+            ),
+            "{r:?}"
+        );
     }
 }

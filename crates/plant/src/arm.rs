@@ -452,9 +452,7 @@ impl TwoLinkArm {
         substeps: u32,
     ) -> Result<Self, PlantError> {
         params.validate()?;
-        if substeps == 0 {
-            return Err(PlantError::invalid("substeps", "must be >= 1, got 0"));
-        }
+        crate::check_substeps(substeps)?;
         let d0 = DisturbanceSource::new(disturbance[0]).map_err(|e| e.within("disturbance[0]"))?;
         let d1 = DisturbanceSource::new(disturbance[1]).map_err(|e| e.within("disturbance[1]"))?;
         let gear = [params.drives[0].gear_ratio, params.drives[1].gear_ratio];

@@ -63,6 +63,23 @@ pub use rk4::rk4_step;
 /// The most axes any plant in this crate has (the two-link arm).
 pub const MAX_AXES: usize = 2;
 
+/// Upper bound on RK4 sub-steps per `advance`, for every plant. At the 1 kHz loop this
+/// is a 1 us step, three orders of magnitude below the fastest mode of the bundled
+/// models; more only multiplies the work (a mistyped `substeps = 1000000` at 100 kHz
+/// would take hours per simulated second), so it is refused at construction.
+pub const MAX_SUBSTEPS: u32 = 1000;
+
+/// `substeps` within `1..=MAX_SUBSTEPS`.
+pub(crate) fn check_substeps(substeps: u32) -> Result<(), PlantError> {
+    if substeps == 0 || substeps > MAX_SUBSTEPS {
+        return Err(PlantError::invalid(
+            "substeps",
+            format!("must be in 1..={MAX_SUBSTEPS}, got {substeps}"),
+        ));
+    }
+    Ok(())
+}
+
 /// A plant that a simulated card can host.
 ///
 /// Axis `i` is one motor (and, for the arm, the joint it drives through gear ratio

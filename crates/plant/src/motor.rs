@@ -65,9 +65,7 @@ impl Motor {
         substeps: u32,
     ) -> Result<Self, PlantError> {
         params.validate()?;
-        if substeps == 0 {
-            return Err(PlantError::invalid("substeps", "must be >= 1, got 0"));
-        }
+        crate::check_substeps(substeps)?;
         let disturbance =
             DisturbanceSource::new(disturbance).map_err(|e| e.within("disturbance"))?;
         Ok(Self {

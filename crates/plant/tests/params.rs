@@ -116,6 +116,22 @@ fn invalid_parameters_are_rejected_with_field_names() {
     }
     let err = TwoLinkArm::new(ArmParams::paper(), [Disturbance::None; 2], 0).unwrap_err();
     assert_eq!(field_of(err), "substeps");
+    // the upper bound keeps the work per tick bounded
+    let err = TwoLinkArm::new(
+        ArmParams::paper(),
+        [Disturbance::None; 2],
+        servolab_plant::MAX_SUBSTEPS + 1,
+    )
+    .unwrap_err();
+    assert_eq!(field_of(err), "substeps");
+    assert!(
+        TwoLinkArm::new(
+            ArmParams::paper(),
+            [Disturbance::None; 2],
+            servolab_plant::MAX_SUBSTEPS
+        )
+        .is_ok()
+    );
     let err = Motor::new(
         MotorParams {
             inertia_kg_m2: 0.0,

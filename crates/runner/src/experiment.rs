@@ -587,7 +587,7 @@ impl Experiment {
                     circle.as_ref(),
                     reference.as_ref(),
                 );
-                Ok(Experiment {
+                let mut exp = Experiment {
                     kind,
                     cfg: cfg.clone(),
                     file: file.to_string(),
@@ -600,7 +600,17 @@ impl Experiment {
                     sim,
                     start_pos_rad: start_q,
                     arm: nominal,
-                })
+                };
+                // The `sim` backend's card is known now: build it and fit the run to it,
+                // so what the card would refuse at `configure` is refused by `validate`.
+                if matches!(cfg.card.backend, Backend::Sim) {
+                    let caps = match exp.build_sim_card(false)? {
+                        SimBackendCard::Motor(card) => card.capabilities(),
+                        SimBackendCard::Arm(card) => card.capabilities(),
+                    };
+                    exp.fit_card(&caps)?;
+                }
+                Ok(exp)
             }
             _ => Err(ConfigErrors(c.errors)),
         }
@@ -741,6 +751,11 @@ impl Experiment {
     /// backend), with the plant at the start of the reference. Announces every injected
     /// fault in the log.
     pub fn sim_card(&self) -> Result<SimBackendCard, ConfigErrors> {
+        self.build_sim_card(true)
+    }
+
+    /// [`Experiment::sim_card`], announcing the fault plan only when `announce`.
+    fn build_sim_card(&self, announce: bool) -> Result<SimBackendCard, ConfigErrors> {
         let Some(sim) = &self.sim else {
             return Err(ConfigErrors(vec![ConfigError {
                 file: self.file.clone(),
@@ -750,7 +765,9 @@ impl Experiment {
                 line_col: None,
             }]));
         };
-        crate::faults::log_fault_plan(&sim.card.faults, self.cfg.scenario.stop_writing_at_tick);
+        if announce {
+            crate::faults::log_fault_plan(&sim.card.faults, self.cfg.scenario.stop_writing_at_tick);
+        }
         let err = |e: servolab_hal_sim::SimError| {
             ConfigErrors(vec![ConfigError {
                 file: self.file.clone(),
