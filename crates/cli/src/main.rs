@@ -12,6 +12,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use servolab::config::{Config, ConfigErrors};
+use servolab::overrides::{self, Override};
 use servolab::{bundled, config, run, validate};
 use servolab_report as reproduce;
 
@@ -53,6 +54,11 @@ enum Command {
         /// the loop and `--realtime` is redundant.
         #[arg(long, value_name = "BACKEND")]
         card: Option<servolab::backend::Backend>,
+        /// Set a config value before the run, by its path in the config (repeatable):
+        /// `--set scenario.duration_s=2 --set card.sim.plant.arm.substeps=8`. The value
+        /// is TOML (`[30.0, 30.0]`, `"text"`); a bare word is a string.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<Override>,
     },
     /// Serve a simulated Mesa 7I97 board (HostMot2 over LBP16/UDP) hosting the plant of
     /// CONFIG's `[card.sim]` section behind its encoders and 12-bit analog outputs, for
@@ -78,9 +84,25 @@ enum Command {
     Validate {
         /// A config file or a bundled scenario name.
         config: String,
+        /// Set a config value first, as `run --set` does (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<Override>,
     },
     /// List the bundled scenarios.
     List,
+    /// Print a bundled scenario's config (a starting point for your own).
+    Show {
+        /// A bundled scenario name (see `servolab list`).
+        name: String,
+    },
+    /// Write a bundled scenario's config to FILE to start your own (an existing FILE is
+    /// not overwritten).
+    Init {
+        /// A bundled scenario name (see `servolab list`).
+        name: String,
+        /// The file to write.
+        file: PathBuf,
+    },
     /// Print the JSON Schema of the config format.
     Schema,
     /// Run every paper scenario (bundled configs) and the studies beyond the paper, and
@@ -106,15 +128,56 @@ macro_rules! out {
 
 mod board_sim;
 
-/// Load a config given as a path or a bundled name.
-fn load(arg: &str) -> Result<(Config, String), ConfigErrors> {
+/// Load a config given as a path or a bundled name, with `sets` applied.
+fn load(arg: &str, sets: &[Override]) -> Result<(Config, String), ConfigErrors> {
     let path = Path::new(arg);
-    if !path.exists()
-        && let Some(r) = bundled::load(arg)
-    {
-        return r.map(|c| (c, bundled::label(arg)));
+    if !path.exists() {
+        if let Some(text) = bundled::text(arg) {
+            let file = bundled::label(arg);
+            return overrides::parse_with(text, &file, sets).map(|c| (c, file));
+        }
+        return Err(not_found(arg));
     }
-    config::load(path).map(|c| (c, path.display().to_string()))
+    let file = path.display().to_string();
+    if sets.is_empty() {
+        return config::load(path).map(|c| (c, file));
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| one_error(&file, format!("cannot read the file: {e}")))?;
+    overrides::parse_with(&text, &file, sets).map(|c| (c, file))
+}
+
+fn one_error(file: &str, problem: String) -> ConfigErrors {
+    ConfigErrors(vec![config::ConfigError {
+        file: file.to_string(),
+        field: String::new(),
+        problem,
+        line_col: None,
+    }])
+}
+
+/// Neither a file nor a bundled name: say so, with the closest bundled name.
+fn not_found(arg: &str) -> ConfigErrors {
+    let hint = match bundled::suggest(arg) {
+        Some(n) => format!("did you mean the bundled scenario `{n}`? (`servolab list` lists them)"),
+        None => "`servolab list` lists the bundled scenarios".to_string(),
+    };
+    one_error(
+        arg,
+        format!("no such file, and no bundled scenario of that name; {hint}"),
+    )
+}
+
+/// The text of bundled scenario `name`, or an error with a suggestion (exit 2).
+fn bundled_text(name: &str) -> Result<&'static str, ExitCode> {
+    bundled::text(name).ok_or_else(|| {
+        let hint = match bundled::suggest(name) {
+            Some(n) => format!("; did you mean `{n}`?"),
+            None => String::new(),
+        };
+        eprintln!("error: no bundled scenario `{name}`{hint} (`servolab list` lists them)");
+        ExitCode::from(2)
+    })
 }
 
 fn report_config_errors(e: &ConfigErrors) -> ExitCode {
@@ -149,13 +212,15 @@ fn main() -> ExitCode {
             duration,
             seed,
             card,
+            set,
         } => {
             let loaded = match &config {
-                Some(arg) => load(arg),
-                None => match bundled::load(bundled::DEFAULT) {
-                    Some(r) => r.map(|c| (c, bundled::label(bundled::DEFAULT))),
-                    None => unreachable!("the default scenario is bundled"),
-                },
+                Some(arg) => load(arg, &set),
+                None => {
+                    let file = bundled::label(bundled::DEFAULT);
+                    let text = bundled::text(bundled::DEFAULT).unwrap_or_default();
+                    overrides::parse_with(text, &file, &set).map(|c| (c, file))
+                }
             };
             let (cfg, file) = match loaded {
                 Ok(x) => x,
@@ -203,7 +268,7 @@ fn main() -> ExitCode {
             clock,
             interface,
         } => {
-            let loaded = match load(&config) {
+            let loaded = match load(&config, &[]) {
                 Ok(x) => x,
                 Err(e) => return report_config_errors(&e),
             };
@@ -214,8 +279,8 @@ fn main() -> ExitCode {
                 interface,
             })
         }
-        Command::Validate { config } => {
-            let (cfg, file) = match load(&config) {
+        Command::Validate { config, set } => {
+            let (cfg, file) = match load(&config, &set) {
                 Ok(x) => x,
                 Err(e) => return report_config_errors(&e),
             };
@@ -241,6 +306,35 @@ fn main() -> ExitCode {
                 }
             }
             ExitCode::SUCCESS
+        }
+        Command::Show { name } => match bundled_text(&name) {
+            Ok(text) => {
+                out!("{}", text.trim_end());
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
+        Command::Init { name, file } => {
+            let text = match bundled_text(&name) {
+                Ok(t) => t,
+                Err(code) => return code,
+            };
+            let written = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&file)
+                .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()));
+            match written {
+                Ok(()) => {
+                    out!("wrote {} (from the bundled `{name}`)", file.display());
+                    out!("  check it with: servolab validate {}", file.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: cannot write {}: {e}", file.display());
+                    ExitCode::from(2)
+                }
+            }
         }
         Command::Schema => {
             out!("{}", config::json_schema().trim_end());

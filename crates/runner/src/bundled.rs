@@ -82,3 +82,46 @@ pub fn default_config() -> (Config, String) {
         None => panic!("bundled default config missing"),
     }
 }
+
+/// The bundled name closest to `name` by edit distance, if close enough to be a typo
+/// (at most 2 edits, or a quarter of the name's length for long names).
+pub fn suggest(name: &str) -> Option<&'static str> {
+    let limit = (name.chars().count() / 4).max(2);
+    BUNDLED
+        .iter()
+        .map(|(n, _)| (edit_distance(name, n), *n))
+        .filter(|(d, _)| *d <= limit)
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, n)| n)
+}
+
+/// Levenshtein distance (insertions, deletions, substitutions), by characters.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diag = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let up = row[j + 1];
+            row[j + 1] = (diag + usize::from(ca != *cb)).min(up + 1).min(row[j] + 1);
+            diag = up;
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod suggest_tests {
+    use super::*;
+
+    /// A typo of a bundled name suggests it; an unrelated word suggests nothing.
+    #[test]
+    fn typos_suggest_the_bundled_name() {
+        assert_eq!(suggest("circle-pi-frction"), Some("circle-pi-friction"));
+        assert_eq!(suggest("motor-pi-dob-80"), Some("motor-pi-dob-80hz"));
+        assert_eq!(suggest("my-rig.toml"), None);
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
+    }
+}

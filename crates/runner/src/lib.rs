@@ -41,6 +41,7 @@ pub mod experiment;
 pub mod faults;
 pub mod metrics;
 pub mod output;
+pub mod overrides;
 pub mod record;
 pub mod run;
 pub mod summary;

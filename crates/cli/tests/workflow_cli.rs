@@ -1,0 +1,145 @@
+//! The small workflow commands of the `servolab` binary: `--set` overrides on `run` and
+//! `validate` (same field paths and errors as the file), `show` and `init` for the
+//! bundled scenarios, and a "did you mean" for a mistyped scenario name.
+
+#[path = "../../../tests/faults_support/mod.rs"]
+mod faults_support;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use faults_support::*;
+
+fn servolab(args: &[&str]) -> Output {
+    Command::new(servolab_binary())
+        .args(args)
+        .env("NO_COLOR", "1")
+        .env_remove("RUST_LOG")
+        .output()
+        .expect("spawn servolab")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// A mistyped bundled name exits 2 and suggests the name it is closest to; an
+/// unrelated one points at `servolab list`.
+#[test]
+fn a_mistyped_scenario_name_gets_a_suggestion() {
+    let o = servolab(&["run", "circle-pi-frction"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("did you mean the bundled scenario `circle-pi-friction`?"),
+        "{}",
+        stderr(&o)
+    );
+    let o = servolab(&["validate", "no-such-thing-at-all.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("no-such-thing-at-all.toml") && e.contains("servolab list"),
+        "{e}"
+    );
+    assert!(!e.contains("did you mean"), "{e}");
+}
+
+/// `run --set` changes what runs: the summary's planned ticks follow the duration
+/// set, and the seed set is the seed recorded.
+#[test]
+fn set_overrides_what_runs() {
+    let out = scratch("workflow-set-run");
+    let o = servolab(&[
+        "run",
+        "motor-pi-10hz",
+        "--set",
+        "scenario.duration_s=0.75",
+        "--set",
+        "scenario.seed=17",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let s = read_summary(&out);
+    let rate = s["loop"]["rate_hz"].as_f64().unwrap();
+    assert_eq!(
+        s["loop"]["ticks_planned"].as_u64().unwrap(),
+        (0.75 * rate).round() as u64
+    );
+    assert_eq!(s["seed"], 17, "{s}");
+}
+
+/// `--set` errors are config errors (exit 2) naming the file and the key: an unknown
+/// key, a path through a number, an index past an array's end, an invalid value, and a
+/// malformed KEY=VALUE (refused by the argument parser, also exit 2).
+#[test]
+fn set_errors_name_the_key() {
+    let cases: &[(&str, &str)] = &[
+        ("scenario.nope=2", "scenario.nope: unknown field `nope`"),
+        (
+            "scenario.duration_s.x=2",
+            "`scenario.duration_s` is a float, not a table",
+        ),
+        (
+            "supervisor.torque_limit_nm[7]=2",
+            "index 7 out of range (the array has 2 entries)",
+        ),
+        ("scenario.duration_s=-1", "scenario.duration_s"),
+        ("scenario.duration_s", "KEY=VALUE"),
+    ];
+    for (set, want) in cases {
+        let o = servolab(&["validate", "circle-pi", "--set", set]);
+        assert_eq!(o.status.code(), Some(2), "{set}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains(want), "{set}: {e}");
+        if !want.contains("KEY=VALUE") {
+            assert!(e.contains("configs/circle-pi.toml"), "{set}: {e}");
+        }
+    }
+    // and a set that is fine validates
+    let o = servolab(&[
+        "validate",
+        "circle-pi",
+        "--set",
+        "card.sim.plant.arm.substeps=8",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+/// `show` prints the bundled text, which parses to the same config; `init` writes it
+/// to a new file that validates, and refuses to overwrite an existing one (exit 2,
+/// file untouched). Unknown names exit 2 with a suggestion.
+#[test]
+fn show_and_init_give_the_bundled_config() {
+    let o = servolab(&["show", "circle-pi-friction"]);
+    assert_eq!(o.status.code(), Some(0));
+    let shown = stdout(&o);
+    let bundled = servolab::bundled::text("circle-pi-friction").unwrap();
+    assert_eq!(shown.trim_end(), bundled.trim_end());
+
+    let dir = scratch("workflow-init");
+    let file = dir.join("mine.toml");
+    let f = file.to_str().unwrap();
+    let o = servolab(&["init", "circle-pi-friction", f]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), bundled);
+    let o = servolab(&["validate", f]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    std::fs::write(&file, "# mine\n").unwrap();
+    let o = servolab(&["init", "circle-pi", f]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "# mine\n");
+
+    let o = servolab(&["show", "circle-pi-frction"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("did you mean `circle-pi-friction`?"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!Path::new("circle-pi-frction").exists());
+}
