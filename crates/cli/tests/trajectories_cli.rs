@@ -58,6 +58,40 @@ fn a_bundled_trajectory_runs_by_name_from_any_folder() {
     assert_eq!(s["metrics"]["segments"].as_array().unwrap().len(), 8);
     assert!(s["metrics"]["contour_error_um"]["rms"].is_number());
     assert!(s["metrics"]["lag_um"]["rms"].is_number());
+    // with an override (`--set`), and as a file in another folder with an override:
+    // the bundled files, and the file next to the config, are still found
+    let o = servolab(
+        &cwd,
+        &["validate", "gcode", "--set", "scenario.duration_s=13.0"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let sub = cwd.join("rig");
+    std::fs::create_dir_all(&sub).unwrap();
+    std::fs::write(
+        sub.join("w.toml"),
+        bundled_text("waypoints").replace("../crates/reference/data/figure_eight.csv", "w.csv"),
+    )
+    .unwrap();
+    std::fs::write(
+        sub.join("w.csv"),
+        "t_s,x_m,y_m\n0,0.25,0.0\n1,0.26,0.01\n2,0.25,0.0\n",
+    )
+    .unwrap();
+    let o = servolab(
+        &cwd,
+        &["validate", "rig/w.toml", "--set", "scenario.duration_s=3.0"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let _ = std::fs::remove_dir_all(&cwd);
 }
 

@@ -455,11 +455,16 @@ pub fn load(path: &Path) -> Result<Config, ConfigErrors> {
         }])
     })?;
     let mut cfg = parse(&src, &file)?;
-    cfg.origin.base_dir = Some(match path.parent() {
+    cfg.origin.base_dir = Some(base_dir_of(path));
+    Ok(cfg)
+}
+
+/// The folder a config file's relative data files resolve against: the file's own.
+pub fn base_dir_of(path: &Path) -> PathBuf {
+    match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
-    });
-    Ok(cfg)
+    }
 }
 
 /// The JSON Schema of [`Config`], pretty-printed (what `servolab schema` prints).
