@@ -50,6 +50,32 @@ pub const BUNDLED: &[(&str, &str)] = &[
         "motor-pi-proposed-80hz",
         include_str!("../../../configs/motor-pi-proposed-80hz.toml"),
     ),
+    // Beyond the paper: other trajectories (docs/trajectories.md), each with the paper
+    // rig and the proposed observer's scheme.
+    ("square", include_str!("../../../configs/square.toml")),
+    (
+        "point-to-point",
+        include_str!("../../../configs/point-to-point.toml"),
+    ),
+    ("waypoints", include_str!("../../../configs/waypoints.toml")),
+    ("gcode", include_str!("../../../configs/gcode.toml")),
+    ("chirp", include_str!("../../../configs/chirp.toml")),
+    ("step", include_str!("../../../configs/step.toml")),
+];
+
+/// The data files the bundled configs name, embedded under the path they write
+/// (relative to `configs/`): a bundled scenario run by name finds them in memory from
+/// any folder ([`crate::config::ConfigOrigin::files`]); run as a file from `configs/`,
+/// the same files are read from disk.
+pub const BUNDLED_FILES: &[(&str, &str)] = &[
+    (
+        "../crates/reference/data/figure_eight.csv",
+        include_str!("../../reference/data/figure_eight.csv"),
+    ),
+    (
+        "../crates/reference/data/rounded_square.ngc",
+        include_str!("../../reference/data/rounded_square.ngc"),
+    ),
 ];
 
 /// Name of the embedded default: the circle with PI + friction + the proposed observer.
@@ -65,9 +91,19 @@ pub fn label(name: &str) -> String {
     format!("configs/{name}.toml (bundled)")
 }
 
-/// Parse a bundled config by name.
+/// Parse a bundled config by name, with the bundled data files attached.
 pub fn load(name: &str) -> Option<Result<Config, crate::config::ConfigErrors>> {
-    text(name).map(|t| parse(t, &label(name)))
+    text(name).map(|t| parse(t, &label(name)).map(with_files))
+}
+
+/// `cfg` (parsed from a bundled config's text, e.g. with overrides) with the bundled
+/// data files attached, so that its reference finds them from any folder.
+pub fn with_files(mut cfg: Config) -> Config {
+    cfg.origin.files = BUNDLED_FILES
+        .iter()
+        .map(|(p, t)| (p.to_string(), t.to_string()))
+        .collect();
+    cfg
 }
 
 /// The embedded default config and its label.
