@@ -1,0 +1,285 @@
+//! What an identification does, as plain typed parameters with stated defaults.
+//!
+//! Units: joint-side quantities carry the joint's units (`_rad`, `_rad_s2`, joint N m);
+//! the friction map and the LuGre parameters are on the MOTOR shaft (`_motor_rad`,
+//! `_motor_rad_s`, motor N m), as the paper's Table 2 is (`tau_joint = N F(N q')`).
+
+/// The friction-velocity map experiment (per joint, both directions).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapSettings {
+    /// Lowest map velocity, motor rad/s (> 0). Default 0.5: near the start of the
+    /// Stribeck region of Table 2 (`exp(-alpha v)` is 0.94 and 0.97 there).
+    pub min_velocity_motor_rad_s: f64,
+    /// Highest map velocity, motor rad/s. Default 50 (1 rad/s at the joint through
+    /// N = 50, twice the circle's peak joint speed).
+    pub max_velocity_motor_rad_s: f64,
+    /// Log-spaced velocity magnitudes from min to max (>= 2); each is held in both
+    /// directions. Default 10.
+    pub velocity_points: usize,
+    /// Peak joint acceleration of the raised-cosine velocity ramps, rad/s^2. Default 4.
+    pub acceleration_rad_s2: f64,
+    /// Least time a velocity is held before its measuring window, s. Default 0.3
+    /// (the velocity loop settles in about 5 time constants of the 6 Hz position loop).
+    pub settle_time_s: f64,
+    /// Least motor-shaft travel before the measuring window, motor rad. The LuGre
+    /// bristles relax over a distance, not a time (`s(v) / sigma0`, 0.3 motor rad for
+    /// Table 2), so slow points settle by distance. Default 2.0.
+    pub settle_distance_motor_rad: f64,
+    /// Least length of the measuring window, s. Default 0.5.
+    pub measure_time_s: f64,
+    /// Least motor-shaft travel in the measuring window, motor rad. Default 1.0.
+    pub measure_distance_motor_rad: f64,
+}
+
+impl Default for MapSettings {
+    fn default() -> Self {
+        MapSettings {
+            min_velocity_motor_rad_s: 0.5,
+            max_velocity_motor_rad_s: 50.0,
+            velocity_points: 10,
+            acceleration_rad_s2: 4.0,
+            settle_time_s: 0.3,
+            settle_distance_motor_rad: 2.0,
+            measure_time_s: 0.5,
+            measure_distance_motor_rad: 1.0,
+        }
+    }
+}
+
+impl MapSettings {
+    /// The map's velocity magnitudes, motor rad/s, ascending and log-spaced.
+    pub fn velocities_motor_rad_s(&self) -> Vec<f64> {
+        let n = self.velocity_points.max(2);
+        let (lo, hi) = (self.min_velocity_motor_rad_s, self.max_velocity_motor_rad_s);
+        (0..n)
+            .map(|k| lo * (hi / lo).powf(k as f64 / (n - 1) as f64))
+            .collect()
+    }
+}
+
+/// Gains of the identification's own stiff velocity loop (a position/velocity cascade
+/// per joint, tuned by bandwidth against the nominal `M_jj` at the start pose).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopGains {
+    /// Position-loop bandwidth, Hz. Default 6.
+    pub position_bandwidth_hz: f64,
+    /// Velocity-loop bandwidth, Hz. Default 30.
+    pub velocity_bandwidth_hz: f64,
+    /// Encoder-difference velocity filter, Hz. Default 150.
+    pub velocity_filter_hz: f64,
+}
+
+impl Default for LoopGains {
+    fn default() -> Self {
+        LoopGains {
+            position_bandwidth_hz: 6.0,
+            velocity_bandwidth_hz: 30.0,
+            velocity_filter_hz: 150.0,
+        }
+    }
+}
+
+/// The pre-sliding experiment: open-loop torque steps below break-away on one joint
+/// while the other is held.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreslidingSettings {
+    /// Step height as a fraction of the fitted Coulomb level `Fc` (0 < f < 1). Default
+    /// 0.5: half way to sliding, so the bristle deflection is large in counts while the
+    /// joint stays stuck.
+    pub torque_fraction: f64,
+    /// Zero torque before the steps, s: the bristles relax from the holding torque to
+    /// `z = 0`, the state the model starts from. Default 2.0.
+    pub relax_s: f64,
+    /// Length of each step (+A, 0, -A, 0), s. Default 0.8.
+    pub step_s: f64,
+    /// Largest motor-shaft excursion allowed while the joint is in open loop, motor rad
+    /// (the supervisor's position window for the run). Default 1.0.
+    pub max_excursion_motor_rad: f64,
+}
+
+impl Default for PreslidingSettings {
+    fn default() -> Self {
+        PreslidingSettings {
+            torque_fraction: 0.5,
+            relax_s: 2.0,
+            step_s: 0.8,
+            max_excursion_motor_rad: 1.0,
+        }
+    }
+}
+
+/// The tests a result must pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QualitySettings {
+    /// Settling test: the mean torques of the two halves of a point's measuring window
+    /// may differ by this fraction of the mean (or by three standard errors of the
+    /// difference, whichever is larger). Default 0.01.
+    pub settle_tolerance: f64,
+    /// Settling test: the encoder's mean velocity over the window must be within this
+    /// fraction of the commanded one. Default 0.02.
+    pub velocity_tolerance: f64,
+    /// Static fit: the residual RMS may be at most this fraction of the RMS of the
+    /// measured friction. Default 0.05.
+    pub max_residual_fraction: f64,
+    /// Static and dynamic fits: the relative standard error of `Fc`, `Fs`, `sigma2`,
+    /// `sigma0` and `sigma1` may be at most this. Default 0.1.
+    pub max_relative_se: f64,
+    /// Pre-sliding: the steps must deflect the joint by at least this many encoder
+    /// counts, or the bristle stiffness is not resolved. Default 20.
+    pub min_presliding_counts: f64,
+    /// Pre-sliding: the residual RMS may be at most this fraction of the largest
+    /// deflection (and is always allowed one count). Default 0.1.
+    pub max_presliding_residual_fraction: f64,
+}
+
+impl Default for QualitySettings {
+    fn default() -> Self {
+        QualitySettings {
+            settle_tolerance: 0.01,
+            velocity_tolerance: 0.02,
+            max_residual_fraction: 0.05,
+            max_relative_se: 0.1,
+            min_presliding_counts: 20.0,
+            max_presliding_residual_fraction: 0.1,
+        }
+    }
+}
+
+/// Everything an identification does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// The friction-velocity map.
+    pub map: MapSettings,
+    /// The velocity loop that holds the map's velocities.
+    pub gains: LoopGains,
+    /// The pre-sliding experiment.
+    pub presliding: PreslidingSettings,
+    /// The quality tests.
+    pub quality: QualitySettings,
+    /// Largest joint travel either side of the start pose during the map, rad.
+    /// Default 1.2.
+    pub travel_rad: f64,
+    /// Fraction of the supervisor's torque limit the identification may command
+    /// (0 < f <= 1). Default 0.25.
+    pub torque_limit_fraction: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            map: MapSettings::default(),
+            gains: LoopGains::default(),
+            presliding: PreslidingSettings::default(),
+            quality: QualitySettings::default(),
+            travel_rad: 1.2,
+            torque_limit_fraction: 0.25,
+        }
+    }
+}
+
+/// A setting that cannot be used: the field (as named in the `[identify]` config
+/// section) and the problem.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {problem}")]
+pub struct SettingError {
+    /// Field, e.g. `max_velocity_motor_rad_s`.
+    pub field: String,
+    /// What is wrong.
+    pub problem: String,
+}
+
+fn err(field: &str, problem: String) -> SettingError {
+    SettingError {
+        field: field.into(),
+        problem,
+    }
+}
+
+impl Settings {
+    /// Check every field on its own; every problem found, in field order.
+    pub fn check(&self) -> Vec<SettingError> {
+        let mut e = Vec::new();
+        let pos = |e: &mut Vec<SettingError>, f: &str, x: f64| {
+            if !(x.is_finite() && x > 0.0) {
+                e.push(err(f, format!("must be finite and > 0, got {x}")));
+            }
+        };
+        let nonneg = |e: &mut Vec<SettingError>, f: &str, x: f64| {
+            if !(x.is_finite() && x >= 0.0) {
+                e.push(err(f, format!("must be finite and >= 0, got {x}")));
+            }
+        };
+        let frac = |e: &mut Vec<SettingError>, f: &str, x: f64, hi_inclusive: bool| {
+            let ok = x.is_finite() && x > 0.0 && (x < 1.0 || (hi_inclusive && x == 1.0));
+            if !ok {
+                let hi = if hi_inclusive { "<= 1" } else { "< 1" };
+                e.push(err(f, format!("must be > 0 and {hi}, got {x}")));
+            }
+        };
+        let m = &self.map;
+        pos(&mut e, "min_velocity_motor_rad_s", m.min_velocity_motor_rad_s);
+        pos(&mut e, "max_velocity_motor_rad_s", m.max_velocity_motor_rad_s);
+        if m.min_velocity_motor_rad_s.is_finite()
+            && m.max_velocity_motor_rad_s.is_finite()
+            && m.max_velocity_motor_rad_s <= m.min_velocity_motor_rad_s
+        {
+            e.push(err(
+                "max_velocity_motor_rad_s",
+                format!(
+                    "must be above min_velocity_motor_rad_s ({}), got {}",
+                    m.min_velocity_motor_rad_s, m.max_velocity_motor_rad_s
+                ),
+            ));
+        }
+        if !(2..=100).contains(&m.velocity_points) {
+            e.push(err(
+                "velocity_points",
+                format!(
+                    "must be 2..=100 (the static fit has 5 parameters and uses both directions), got {}",
+                    m.velocity_points
+                ),
+            ));
+        }
+        pos(&mut e, "acceleration_rad_s2", m.acceleration_rad_s2);
+        nonneg(&mut e, "settle_time_s", m.settle_time_s);
+        nonneg(&mut e, "settle_distance_motor_rad", m.settle_distance_motor_rad);
+        pos(&mut e, "measure_time_s", m.measure_time_s);
+        nonneg(
+            &mut e,
+            "measure_distance_motor_rad",
+            m.measure_distance_motor_rad,
+        );
+        let g = &self.gains;
+        pos(&mut e, "position_bandwidth_hz", g.position_bandwidth_hz);
+        pos(&mut e, "velocity_bandwidth_hz", g.velocity_bandwidth_hz);
+        pos(&mut e, "velocity_filter_hz", g.velocity_filter_hz);
+        let p = &self.presliding;
+        frac(&mut e, "presliding_torque_fraction", p.torque_fraction, false);
+        pos(&mut e, "presliding_relax_s", p.relax_s);
+        pos(&mut e, "presliding_step_s", p.step_s);
+        pos(
+            &mut e,
+            "presliding_max_excursion_motor_rad",
+            p.max_excursion_motor_rad,
+        );
+        let q = &self.quality;
+        pos(&mut e, "settle_tolerance", q.settle_tolerance);
+        pos(&mut e, "velocity_tolerance", q.velocity_tolerance);
+        pos(&mut e, "max_residual_fraction", q.max_residual_fraction);
+        pos(&mut e, "max_relative_se", q.max_relative_se);
+        nonneg(&mut e, "min_presliding_counts", q.min_presliding_counts);
+        pos(
+            &mut e,
+            "max_presliding_residual_fraction",
+            q.max_presliding_residual_fraction,
+        );
+        pos(&mut e, "travel_rad", self.travel_rad);
+        frac(
+            &mut e,
+            "torque_limit_fraction",
+            self.torque_limit_fraction,
+            true,
+        );
+        e
+    }
+}
