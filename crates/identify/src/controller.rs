@@ -34,6 +34,8 @@ pub struct IdentController {
     cascade: [Cascade; AXES],
     vel_est: [VelocityEstimator; AXES],
     open: [bool; AXES],
+    release_rad: [f64; AXES],
+    max_open_excursion_rad: [f64; AXES],
     tick: u64,
     hint: usize,
 }
@@ -41,13 +43,18 @@ pub struct IdentController {
 impl IdentController {
     /// A controller for `schedule` on the arm whose nominal rigid body is `nominal`
     /// (friction ignored): per joint a cascade tuned by `gains` against `M_jj` at
-    /// `tuning_pose_rad`, its torque clamped to `torque_limit_nm`.
+    /// `tuning_pose_rad`, its torque clamped to `torque_limit_nm`. A joint in open loop
+    /// that moves more than `max_open_excursion_rad` (joint rad) from where it was
+    /// released stops the run (the step returns an error and the loop puts the card in
+    /// its safe state).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         schedule: Arc<Schedule>,
         nominal: ArmParams,
         tuning_pose_rad: [f64; AXES],
         gains: &LoopGains,
         torque_limit_nm: [f64; AXES],
+        max_open_excursion_rad: [f64; AXES],
         period_s: f64,
     ) -> Result<Self, ControlError> {
         let m = nominal.mass_matrix(tuning_pose_rad);
@@ -71,6 +78,8 @@ impl IdentController {
             cascade: [mk(0)?, mk(1)?],
             vel_est: [est()?, est()?],
             open: [false; AXES],
+            release_rad: [0.0; AXES],
+            max_open_excursion_rad,
             tick: 0,
             hint: 0,
         })
@@ -110,6 +119,7 @@ impl ServoController for IdentController {
         _applied_nm: &[f64; AXES],
         out: &mut ControlOutput,
     ) -> Result<(), ControlError> {
+        #![allow(clippy::needless_range_loop)] // axis-indexed parallel arrays
         // The loop's tick k happens at t = k T (the reference is sampled there too).
         self.tick += 1;
         let t = self.tick as f64 * self.period_s;
@@ -120,7 +130,20 @@ impl ServoController for IdentController {
             out.vel_est_rad_s[a] = self.vel_est[a].update(meas.pos_rad[a]);
             let torque = match cmd.open_loop_nm[a] {
                 Some(u) => {
-                    self.open[a] = true;
+                    if !self.open[a] {
+                        self.release_rad[a] = meas.pos_rad[a];
+                        self.open[a] = true;
+                    }
+                    let moved = (meas.pos_rad[a] - self.release_rad[a]).abs();
+                    if !crate::at_most(moved, self.max_open_excursion_rad[a]) {
+                        return Err(ControlError::InvalidParameter {
+                            field: "presliding_max_excursion_motor_rad",
+                            problem: format!(
+                                "axis {a} moved {moved:.5} joint rad in open loop, more than the {:.5} allowed: the joint slid (lower presliding_torque_fraction)",
+                                self.max_open_excursion_rad[a]
+                            ),
+                        });
+                    }
                     u
                 }
                 None => {

@@ -201,7 +201,10 @@ mod tests {
         }
         let mean = estimates.iter().sum::<f64>() / 40.0;
         let sd = (estimates.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / 39.0).sqrt();
-        assert!((mean - 1.5).abs() < 3.0 * sd / 40f64.sqrt() + 1e-3, "{mean}");
+        assert!(
+            (mean - 1.5).abs() < 3.0 * sd / 40f64.sqrt() + 1e-3,
+            "{mean}"
+        );
         assert!(se / sd > 1.0 / 1.5 && se / sd < 1.5, "se {se} vs sd {sd}");
     }
 }

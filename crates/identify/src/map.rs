@@ -104,7 +104,12 @@ fn velocity(rows: &[Row], g: &Geometry, axis: usize) -> f64 {
 }
 
 /// Analyse one planned point.
-pub(crate) fn point(rows: &[Row], plan: &MapPointPlan, g: &Geometry, q: &QualitySettings) -> MapPoint {
+pub(crate) fn point(
+    rows: &[Row],
+    plan: &MapPointPlan,
+    g: &Geometry,
+    q: &QualitySettings,
+) -> MapPoint {
     let a = plan.axis;
     let n = g.gear_ratio[a];
     let w = window(rows, g.period_s, plan.measure_t0_s, plan.measure_t1_s);
@@ -138,8 +143,8 @@ pub(crate) fn point(rows: &[Row], plan: &MapPointPlan, g: &Geometry, q: &Quality
     let mut qd = [0.0; AXES];
     let mut qdd = [0.0; AXES];
     for j in 0..g.axes.min(AXES) {
-        qm[j] = w.iter().map(|r| r.counts[j] as f64).sum::<f64>() / w.len() as f64
-            * g.rad_per_count[j];
+        qm[j] =
+            w.iter().map(|r| r.counts[j] as f64).sum::<f64>() / w.len() as f64 * g.rad_per_count[j];
         qd[j] = velocity(w, g, j);
         let dt = 0.5 * (h2.len() + h1.len()) as f64 * g.period_s;
         qdd[j] = (velocity(h2, g, j) - velocity(h1, g, j)) / dt;
@@ -163,12 +168,12 @@ pub(crate) fn point(rows: &[Row], plan: &MapPointPlan, g: &Geometry, q: &Quality
     let v_lim = q.velocity_tolerance * plan.velocity_motor_rad_s.abs();
     if !(p.friction_nm.is_finite() && p.velocity_motor_rad_s.is_finite()) {
         p.reason = Some("non-finite torque or velocity in the window".into());
-    } else if !(p.drift_nm.abs() <= p.drift_limit_nm) {
+    } else if !crate::at_most(p.drift_nm.abs(), p.drift_limit_nm) {
         p.reason = Some(format!(
             "not settled: the window's halves differ by {:.3e} N m, more than {:.3e} N m",
             p.drift_nm, p.drift_limit_nm
         ));
-    } else if !(v_err <= v_lim) {
+    } else if !crate::at_most(v_err, v_lim) {
         p.reason = Some(format!(
             "velocity not held: {:.4} motor rad/s measured for {:.4} commanded (tolerance {:.4})",
             p.velocity_motor_rad_s, plan.velocity_motor_rad_s, v_lim

@@ -205,26 +205,17 @@ impl Schedule {
         let m = &settings.map;
         let mut b = Builder::new(axes);
         let mut points = Vec::new();
-        for axis in 0..axes.min(AXES) {
-            let n = gear_ratio[axis];
+        for (axis, &n) in gear_ratio.iter().enumerate().take(axes.min(AXES)) {
             b.push(axis, Motion::Hold, HOLD_S);
             for v_motor in m.velocities_motor_rad_s() {
                 let settle = m.settle_time_s.max(m.settle_distance_motor_rad / v_motor);
-                let measure = m
-                    .measure_time_s
-                    .max(m.measure_distance_motor_rad / v_motor);
+                let measure = m.measure_time_s.max(m.measure_distance_motor_rad / v_motor);
                 let v = v_motor / n;
                 let acc = m.acceleration_rad_s2;
                 b.ramp(axis, 0.0, v, acc);
                 for sign in [1.0, -1.0] {
                     let t0 = b.t;
-                    b.push(
-                        axis,
-                        Motion::Cruise {
-                            v_rad_s: sign * v,
-                        },
-                        settle + measure,
-                    );
+                    b.push(axis, Motion::Cruise { v_rad_s: sign * v }, settle + measure);
                     points.push(MapPointPlan {
                         axis,
                         velocity_motor_rad_s: sign * v_motor,
@@ -434,6 +425,7 @@ mod tests {
     /// plateau in time order, the ramps respect the acceleration setting, and the
     /// position reference is the integral of the velocity reference.
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn map_schedule_is_consistent() {
         let s = Settings::default();
         let sch = Schedule::map(&s, 2, [50.0, 50.0]).unwrap();
@@ -461,16 +453,17 @@ mod tests {
                 );
             }
         }
-        assert!(max_acc <= s.map.acceleration_rad_s2 * (1.0 + 1e-9), "{max_acc}");
+        assert!(
+            max_acc <= s.map.acceleration_rad_s2 * (1.0 + 1e-9),
+            "{max_acc}"
+        );
         let end = sch.at(sch.duration_s() + 1.0, &mut hint);
         assert!(end.setpoint.pos_rad.iter().all(|p| p.abs() < 1e-9));
         for p in &sch.map_points {
             assert!(p.plateau_t0_s < p.measure_t0_s && p.measure_t0_s < p.measure_t1_s);
             let mid = 0.5 * (p.measure_t0_s + p.measure_t1_s);
             let c = sch.at(mid, &mut 0);
-            assert!(
-                (c.setpoint.vel_rad_s[p.axis] * 50.0 - p.velocity_motor_rad_s).abs() < 1e-9
-            );
+            assert!((c.setpoint.vel_rad_s[p.axis] * 50.0 - p.velocity_motor_rad_s).abs() < 1e-9);
         }
         for a in 0..2 {
             assert!(sch.max_excursion_rad(a).0 <= s.travel_rad);
@@ -480,8 +473,10 @@ mod tests {
     /// A plan that needs more travel than allowed is refused, naming `travel_rad`.
     #[test]
     fn too_much_travel_is_refused() {
-        let mut s = Settings::default();
-        s.travel_rad = 0.2;
+        let s = Settings {
+            travel_rad: 0.2,
+            ..Settings::default()
+        };
         let e = Schedule::map(&s, 2, [50.0, 50.0]).unwrap_err();
         assert_eq!(e.field, "travel_rad");
         assert!(e.problem.contains("motor rad/s"), "{}", e.problem);

@@ -23,7 +23,9 @@ pub struct MapSettings {
     pub settle_time_s: f64,
     /// Least motor-shaft travel before the measuring window, motor rad. The LuGre
     /// bristles relax over a distance, not a time (`s(v) / sigma0`, 0.3 motor rad for
-    /// Table 2), so slow points settle by distance. Default 2.0.
+    /// Table 2 joint 1, 0.5 for joint 2), so slow points settle by distance: the
+    /// transient left by the reversal decays as `exp(-x sigma0 / s)`. Default 4.0
+    /// (eight relaxation distances of joint 2: a bias below 1e-3 of the friction).
     pub settle_distance_motor_rad: f64,
     /// Least length of the measuring window, s. Default 0.5.
     pub measure_time_s: f64,
@@ -39,7 +41,7 @@ impl Default for MapSettings {
             velocity_points: 10,
             acceleration_rad_s2: 4.0,
             settle_time_s: 0.3,
-            settle_distance_motor_rad: 2.0,
+            settle_distance_motor_rad: 4.0,
             measure_time_s: 0.5,
             measure_distance_motor_rad: 1.0,
         }
@@ -61,9 +63,9 @@ impl MapSettings {
 /// per joint, tuned by bandwidth against the nominal `M_jj` at the start pose).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopGains {
-    /// Position-loop bandwidth, Hz. Default 6.
+    /// Position-loop bandwidth, Hz. Default 10.
     pub position_bandwidth_hz: f64,
-    /// Velocity-loop bandwidth, Hz. Default 30.
+    /// Velocity-loop bandwidth, Hz. Default 50.
     pub velocity_bandwidth_hz: f64,
     /// Encoder-difference velocity filter, Hz. Default 150.
     pub velocity_filter_hz: f64,
@@ -72,8 +74,8 @@ pub struct LoopGains {
 impl Default for LoopGains {
     fn default() -> Self {
         LoopGains {
-            position_bandwidth_hz: 6.0,
-            velocity_bandwidth_hz: 30.0,
+            position_bandwidth_hz: 10.0,
+            velocity_bandwidth_hz: 50.0,
             velocity_filter_hz: 150.0,
         }
     }
@@ -157,7 +159,7 @@ pub struct Settings {
     /// The quality tests.
     pub quality: QualitySettings,
     /// Largest joint travel either side of the start pose during the map, rad.
-    /// Default 1.2.
+    /// Default 1.5 (the supervisor allows +-3.1 rad on the bundled rig).
     pub travel_rad: f64,
     /// Fraction of the supervisor's torque limit the identification may command
     /// (0 < f <= 1). Default 0.25.
@@ -171,7 +173,7 @@ impl Default for Settings {
             gains: LoopGains::default(),
             presliding: PreslidingSettings::default(),
             quality: QualitySettings::default(),
-            travel_rad: 1.2,
+            travel_rad: 1.5,
             torque_limit_fraction: 0.25,
         }
     }
@@ -217,8 +219,16 @@ impl Settings {
             }
         };
         let m = &self.map;
-        pos(&mut e, "min_velocity_motor_rad_s", m.min_velocity_motor_rad_s);
-        pos(&mut e, "max_velocity_motor_rad_s", m.max_velocity_motor_rad_s);
+        pos(
+            &mut e,
+            "min_velocity_motor_rad_s",
+            m.min_velocity_motor_rad_s,
+        );
+        pos(
+            &mut e,
+            "max_velocity_motor_rad_s",
+            m.max_velocity_motor_rad_s,
+        );
         if m.min_velocity_motor_rad_s.is_finite()
             && m.max_velocity_motor_rad_s.is_finite()
             && m.max_velocity_motor_rad_s <= m.min_velocity_motor_rad_s
@@ -242,7 +252,11 @@ impl Settings {
         }
         pos(&mut e, "acceleration_rad_s2", m.acceleration_rad_s2);
         nonneg(&mut e, "settle_time_s", m.settle_time_s);
-        nonneg(&mut e, "settle_distance_motor_rad", m.settle_distance_motor_rad);
+        nonneg(
+            &mut e,
+            "settle_distance_motor_rad",
+            m.settle_distance_motor_rad,
+        );
         pos(&mut e, "measure_time_s", m.measure_time_s);
         nonneg(
             &mut e,
@@ -254,7 +268,12 @@ impl Settings {
         pos(&mut e, "velocity_bandwidth_hz", g.velocity_bandwidth_hz);
         pos(&mut e, "velocity_filter_hz", g.velocity_filter_hz);
         let p = &self.presliding;
-        frac(&mut e, "presliding_torque_fraction", p.torque_fraction, false);
+        frac(
+            &mut e,
+            "presliding_torque_fraction",
+            p.torque_fraction,
+            false,
+        );
         pos(&mut e, "presliding_relax_s", p.relax_s);
         pos(&mut e, "presliding_step_s", p.step_s);
         pos(

@@ -90,7 +90,7 @@ impl StaticFit {
             v.push(format!("sigma2 = {s2} N m s/rad is negative"));
         }
         let frac = self.residual_rms_nm / self.friction_rms_nm;
-        if !(frac <= q.max_residual_fraction) {
+        if !crate::at_most(frac, q.max_residual_fraction) {
             v.push(format!(
                 "the static fit's residual RMS is {:.1} % of the friction's RMS (at most {:.1} % allowed): the map does not follow the LuGre static curve",
                 100.0 * frac,
@@ -103,7 +103,7 @@ impl StaticFit {
             ("sigma2", self.sigma2_nm_s_per_rad),
         ] {
             let rel = se / x.abs();
-            if !(rel <= q.max_relative_se) {
+            if !crate::at_most(rel, q.max_relative_se) {
                 v.push(format!(
                     "{name} is not determined: relative standard error {:.1} % (at most {:.1} % allowed)",
                     100.0 * rel,
