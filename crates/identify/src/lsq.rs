@@ -8,7 +8,12 @@
 //! `p*`; a standard error is the square root of a diagonal entry. This is the usual
 //! Gauss-Newton (linearised) covariance: it assumes independent, equal-variance
 //! residuals, which encoder quantisation and low-pass noise are not exactly, so it is a
-//! measure of precision, not a guarantee.
+//! measure of precision, not a guarantee. For a time series whose residuals are
+//! correlated from sample to sample (a disturbance acting on the pre-sliding
+//! response), [`solve_series`] inflates the covariance by the integrated
+//! autocorrelation time `tau = 1 + 2 sum_k rho_k` of the residuals (summed while
+//! `rho_k > 0`): `m` correlated samples carry the information of about `m / tau`
+//! independent ones.
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
@@ -118,6 +123,42 @@ pub(crate) fn rms(x: &[f64]) -> f64 {
         return f64::NAN;
     }
     (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+/// Integrated autocorrelation time of `r`, samples (1 for white residuals): `1 + 2 sum
+/// rho_k` over the lags while `rho_k > 0`, at most `len / 4` lags.
+pub(crate) fn autocorrelation_time(r: &[f64]) -> f64 {
+    let m = r.len();
+    let mean = r.iter().sum::<f64>() / m.max(1) as f64;
+    let c0: f64 = r.iter().map(|x| (x - mean).powi(2)).sum();
+    if !crate::at_most(f64::MIN_POSITIVE, c0) {
+        return 1.0;
+    }
+    let mut tau = 1.0;
+    for k in 1..m / 4 {
+        let ck: f64 = r[..m - k]
+            .iter()
+            .zip(&r[k..])
+            .map(|(a, b)| (a - mean) * (b - mean))
+            .sum();
+        let rho = ck / c0;
+        if rho <= 0.0 {
+            break;
+        }
+        tau += 2.0 * rho;
+    }
+    tau
+}
+
+/// [`solve`] for a time series: the covariance is inflated by the residuals'
+/// autocorrelation time (see the module docs); also returns that time, samples.
+pub(crate) fn solve_series<M: Model + ?Sized>(model: &M, p0: &[f64]) -> (Fit, f64) {
+    let mut f = solve(model, p0);
+    let tau = autocorrelation_time(&f.residuals);
+    if let Some(c) = f.covariance.as_mut() {
+        *c *= tau;
+    }
+    (f, tau)
 }
 
 /// Minimise `|r(p)|^2` from `p0`.

@@ -46,6 +46,9 @@ pub struct DynamicFit {
     pub residual_rms_counts: f64,
     /// Ticks fitted.
     pub samples: usize,
+    /// Integrated autocorrelation time of the residual, ticks: the standard errors
+    /// count `samples / correlation_ticks` independent samples.
+    pub correlation_ticks: f64,
     /// Whether Levenberg-Marquardt reported convergence.
     pub converged: bool,
     /// Why it stopped.
@@ -202,7 +205,7 @@ pub(crate) fn fit(
         period_s: g.period_s,
         stat: stat.clone(),
     };
-    let r = lsq::solve(&model, &[s0.ln(), s1.ln()]);
+    let (r, tau) = lsq::solve_series(&model, &[s0.ln(), s1.ln()]);
     let (sigma0, sigma1) = (r.params[0].exp(), r.params[1].exp());
     Some(DynamicFit {
         axis: a,
@@ -212,6 +215,7 @@ pub(crate) fn fit(
         max_deflection_counts: max_defl / motor_per_count,
         residual_rms_counts: r.rms() / motor_per_count,
         samples: model.x_rad.len(),
+        correlation_ticks: tau,
         converged: r.converged,
         termination: r.termination,
     })

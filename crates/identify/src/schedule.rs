@@ -133,6 +133,12 @@ const BETWEEN_POINTS_S: f64 = 0.2;
 /// Closed-loop hold before releasing an axis, and after its steps, s.
 const PRESLIDING_HOLD_S: f64 = 0.5;
 
+/// Fastest centring move, joint rad/s: the map's slowest point or 0.5 rad/s at the
+/// joint, whichever is faster (a centring move is not measured).
+fn v_move_max(m: &crate::settings::MapSettings, n: f64) -> f64 {
+    (m.min_velocity_motor_rad_s / n).max(0.5)
+}
+
 struct Builder {
     axes: usize,
     t: f64,
@@ -148,6 +154,19 @@ impl Builder {
             offset: [0.0; AXES],
             segments: Vec::new(),
         }
+    }
+
+    /// Lowest and highest offset of `axis` over the segments so far (sampled).
+    fn reach(&self, axis: usize) -> (f64, f64) {
+        let mut r = (0.0f64, 0.0f64);
+        for seg in self.segments.iter().filter(|s| s.axis == axis) {
+            for k in 0..=64 {
+                let (p, _, _) = seg.kinematics(seg.dur_s * f64::from(k) / 64.0);
+                let x = seg.offset0_rad[axis] + p;
+                r = (r.0.min(x), r.1.max(x));
+            }
+        }
+        r
     }
 
     fn push(&mut self, axis: usize, motion: Motion, dur_s: f64) -> Segment {
@@ -180,6 +199,24 @@ impl Builder {
         }
     }
 
+    /// Move `axis` by `dist_rad` from rest to rest: raised-cosine ramps of peak
+    /// acceleration `acc` to at most `v_max` and a cruise between them.
+    fn move_by(&mut self, axis: usize, dist_rad: f64, v_max: f64, acc: f64) {
+        if dist_rad.abs() < 1e-12 {
+            return;
+        }
+        // Each ramp covers u d / 2 with d = pi u / (2 acc): u^2 pi / (2 acc) in all.
+        let u = v_max.min((2.0 * acc * dist_rad.abs() / PI).sqrt());
+        let ramps = PI * u * u / (2.0 * acc);
+        let s = dist_rad.signum();
+        self.ramp(axis, 0.0, s * u, acc);
+        let cruise = (dist_rad.abs() - ramps).max(0.0) / u;
+        if cruise > 0.0 {
+            self.push(axis, Motion::Cruise { v_rad_s: s * u }, cruise);
+        }
+        self.ramp(axis, s * u, 0.0, acc);
+    }
+
     fn finish(self, map_points: Vec<MapPointPlan>, presliding: Vec<PreslidingPlan>) -> Schedule {
         Schedule {
             axes: self.axes,
@@ -194,7 +231,9 @@ impl Builder {
 impl Schedule {
     /// The friction-velocity map of every axis in turn: for each velocity magnitude, a
     /// ramp to `+v`, a plateau, a ramp through zero to `-v`, a plateau and a ramp back
-    /// to rest (so each point returns to the start pose). `gear_ratio` converts the
+    /// to rest. The whole sequence is centred on the start pose (a move to its start
+    /// before, and back to the start pose after), so the travel it needs is shared
+    /// between both sides. `gear_ratio` converts the
     /// motor-shaft velocities of the settings to the joint. The plan is refused, naming
     /// the setting, when a point would travel further than `settings.travel_rad`.
     pub fn map(
@@ -212,6 +251,20 @@ impl Schedule {
                 let measure = m.measure_time_s.max(m.measure_distance_motor_rad / v_motor);
                 let v = v_motor / n;
                 let acc = m.acceleration_rad_s2;
+                // The sequence's reach on its own, to centre it.
+                let (lo, hi, end) = {
+                    let mut s = Builder::new(axes);
+                    s.ramp(axis, 0.0, v, acc);
+                    s.push(axis, Motion::Cruise { v_rad_s: v }, settle + measure);
+                    s.ramp(axis, v, -v, acc);
+                    s.push(axis, Motion::Cruise { v_rad_s: -v }, settle + measure);
+                    s.ramp(axis, -v, 0.0, acc);
+                    let (lo, hi) = s.reach(axis);
+                    (lo, hi, s.offset[axis])
+                };
+                let centre = -0.5 * (lo + hi);
+                let v_move = v.max(m.min_velocity_motor_rad_s / n).min(v_move_max(m, n));
+                b.move_by(axis, centre, v_move, acc);
                 b.ramp(axis, 0.0, v, acc);
                 for sign in [1.0, -1.0] {
                     let t0 = b.t;
@@ -228,6 +281,7 @@ impl Schedule {
                     }
                 }
                 b.ramp(axis, -v, 0.0, acc);
+                b.move_by(axis, -(centre + end), v_move, acc);
                 b.push(axis, Motion::Hold, BETWEEN_POINTS_S);
             }
             b.push(axis, Motion::Hold, HOLD_S);
@@ -256,7 +310,7 @@ impl Schedule {
     }
 
     /// The pre-sliding experiment of every axis in turn: hold, release to zero torque
-    /// for `relax_s`, then steps of `+A, 0, -A, 0` (`A = torque_nm[axis]`, joint N m)
+    /// for `relax_s`, then `cycles` times the steps `+A, 0, -A, 0` (`A = torque_nm[axis]`, joint N m)
     /// of `step_s` each, then hold again. Axes with `torque_nm = None` are skipped.
     pub fn presliding(settings: &Settings, axes: usize, torque_nm: [Option<f64>; AXES]) -> Self {
         let p = &settings.presliding;
@@ -268,8 +322,10 @@ impl Schedule {
             let release_t0 = b.t;
             b.push(axis, Motion::Torque { torque_nm: 0.0 }, p.relax_s);
             let steps_t0 = b.t;
-            for u in [a, 0.0, -a, 0.0] {
-                b.push(axis, Motion::Torque { torque_nm: u }, p.step_s);
+            for _ in 0..p.cycles {
+                for u in [a, 0.0, -a, 0.0] {
+                    b.push(axis, Motion::Torque { torque_nm: u }, p.step_s);
+                }
             }
             plans.push(PreslidingPlan {
                 axis,

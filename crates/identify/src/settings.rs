@@ -10,13 +10,15 @@ pub struct MapSettings {
     /// Lowest map velocity, motor rad/s (> 0). Default 0.5: near the start of the
     /// Stribeck region of Table 2 (`exp(-alpha v)` is 0.94 and 0.97 there).
     pub min_velocity_motor_rad_s: f64,
-    /// Highest map velocity, motor rad/s. Default 50 (1 rad/s at the joint through
-    /// N = 50, twice the circle's peak joint speed).
+    /// Highest map velocity, motor rad/s. Default 100 (2 rad/s at the joint through
+    /// N = 50). The map must reach where the Stribeck term has died out
+    /// (`alpha v_max >= 5`, 84 motor rad/s for Table 2's joint 2), or `Fc` cannot be
+    /// told apart from the Stribeck tail and `sigma2`.
     pub max_velocity_motor_rad_s: f64,
     /// Log-spaced velocity magnitudes from min to max (>= 2); each is held in both
-    /// directions. Default 10.
+    /// directions. Default 12.
     pub velocity_points: usize,
-    /// Peak joint acceleration of the raised-cosine velocity ramps, rad/s^2. Default 4.
+    /// Peak joint acceleration of the raised-cosine velocity ramps, rad/s^2. Default 10.
     pub acceleration_rad_s2: f64,
     /// Least time a velocity is held before its measuring window, s. Default 0.3
     /// (the velocity loop settles in about 5 time constants of the 6 Hz position loop).
@@ -37,9 +39,9 @@ impl Default for MapSettings {
     fn default() -> Self {
         MapSettings {
             min_velocity_motor_rad_s: 0.5,
-            max_velocity_motor_rad_s: 50.0,
-            velocity_points: 10,
-            acceleration_rad_s2: 4.0,
+            max_velocity_motor_rad_s: 100.0,
+            velocity_points: 12,
+            acceleration_rad_s2: 10.0,
             settle_time_s: 0.3,
             settle_distance_motor_rad: 4.0,
             measure_time_s: 0.5,
@@ -94,6 +96,9 @@ pub struct PreslidingSettings {
     pub relax_s: f64,
     /// Length of each step (+A, 0, -A, 0), s. Default 0.8.
     pub step_s: f64,
+    /// Cycles of the four steps (1..=20): more average a torque disturbance down.
+    /// Default 3.
+    pub cycles: usize,
     /// Largest motor-shaft excursion allowed while the joint is in open loop, motor rad
     /// (the supervisor's position window for the run). Default 1.0.
     pub max_excursion_motor_rad: f64,
@@ -105,6 +110,7 @@ impl Default for PreslidingSettings {
             torque_fraction: 0.5,
             relax_s: 2.0,
             step_s: 0.8,
+            cycles: 3,
             max_excursion_motor_rad: 1.0,
         }
     }
@@ -276,6 +282,12 @@ impl Settings {
         );
         pos(&mut e, "presliding_relax_s", p.relax_s);
         pos(&mut e, "presliding_step_s", p.step_s);
+        if !(1..=20).contains(&p.cycles) {
+            e.push(err(
+                "presliding_cycles",
+                format!("must be 1..=20, got {}", p.cycles),
+            ));
+        }
         pos(
             &mut e,
             "presliding_max_excursion_motor_rad",

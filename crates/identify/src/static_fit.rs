@@ -11,7 +11,9 @@
 //! ```
 //!
 //! fitted by Levenberg-Marquardt over `p = [Fc, dF, ln alpha, sigma2, b]` (`ln alpha`
-//! keeps the decay rate positive) with the analytic Jacobian, from a linear start
+//! keeps the decay rate positive) with the analytic Jacobian, each point weighted by
+//! `1 / se` (its batch-means standard error: a point with a short or disturbed window
+//! counts less), from a linear start
 //! (`Fc`, `sigma2`, `b` by linear least squares on the faster half of the points; `dF`
 //! from the slowest point; `alpha = 2 / v` at the geometric mean of the velocities).
 //! Standard errors come from `s^2 (J^T J)^-1` ([`crate::lsq`]); that of `Fs` adds the
@@ -130,6 +132,20 @@ pub fn static_map(fc: f64, fs: f64, alpha: f64, sigma2: f64, v: f64) -> f64 {
 struct MapModel {
     v: Vec<f64>,
     f: Vec<f64>,
+    /// Weight of each point, `1 / se` normalised to a mean of 1.
+    w: Vec<f64>,
+}
+
+impl MapModel {
+    /// The unweighted residuals (model minus measured), N m.
+    fn plain_residuals(&self, p: &[f64]) -> Vec<f64> {
+        let (fc, df, alpha, s2, b) = (p[0], p[1], p[2].exp(), p[3], p[4]);
+        self.v
+            .iter()
+            .zip(&self.f)
+            .map(|(&v, &f)| static_map(fc, fc + df, alpha, s2, v) + b - f)
+            .collect()
+    }
 }
 
 impl Model for MapModel {
@@ -137,14 +153,8 @@ impl Model for MapModel {
         5
     }
     fn residuals(&self, p: &[f64]) -> Option<Vec<f64>> {
-        let (fc, df, alpha, s2, b) = (p[0], p[1], p[2].exp(), p[3], p[4]);
-        Some(
-            self.v
-                .iter()
-                .zip(&self.f)
-                .map(|(&v, &f)| static_map(fc, fc + df, alpha, s2, v) + b - f)
-                .collect(),
-        )
+        let r = self.plain_residuals(p);
+        Some(r.iter().zip(&self.w).map(|(r, w)| r * w).collect())
     }
     fn jacobian(&self, p: &[f64]) -> Option<DMatrix<f64>> {
         let (df, alpha) = (p[1], p[2].exp());
@@ -152,15 +162,35 @@ impl Model for MapModel {
             let v = self.v[i];
             let sg = v.signum();
             let e = (-alpha * v.abs()).exp();
-            match j {
-                0 => sg,
-                1 => sg * e,
-                2 => -sg * df * e * alpha * v.abs(),
-                3 => v,
-                _ => 1.0,
-            }
+            self.w[i]
+                * match j {
+                    0 => sg,
+                    1 => sg * e,
+                    2 => -sg * df * e * alpha * v.abs(),
+                    3 => v,
+                    _ => 1.0,
+                }
         }))
     }
+}
+
+/// Weights `1 / se` of the points, normalised to a mean of 1. A standard error is
+/// floored at a tenth of the median (a batch-means estimate can come out near zero by
+/// chance); without usable standard errors every weight is 1.
+fn weights(se: &[f64]) -> Vec<f64> {
+    let mut s: Vec<f64> = se
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .collect();
+    if s.len() < se.len() || s.is_empty() {
+        return vec![1.0; se.len()];
+    }
+    s.sort_by(f64::total_cmp);
+    let floor = 0.1 * s[s.len() / 2];
+    let w: Vec<f64> = se.iter().map(|x| 1.0 / x.max(floor)).collect();
+    let mean = w.iter().sum::<f64>() / w.len() as f64;
+    w.iter().map(|x| x / mean).collect()
 }
 
 /// Fit the static map to the settled points of one axis (`None` with fewer than 6).
@@ -200,7 +230,11 @@ pub fn fit(points: &[&MapPoint]) -> Option<StaticFit> {
     let df0 = (slowest - fc0).max(0.05 * fc0);
     let vgeo = (speeds.iter().map(|x| x.ln()).sum::<f64>() / speeds.len() as f64).exp();
     let p0 = [fc0, df0, (2.0 / vgeo).ln(), s20, b0];
-    let model = MapModel { v, f };
+    let model = MapModel {
+        v,
+        f,
+        w: weights(&pts.iter().map(|p| p.se_nm).collect::<Vec<_>>()),
+    };
     let r = lsq::solve(&model, &p0);
     let (fc, df, la, s2, b) = (
         r.params[0],
@@ -224,7 +258,7 @@ pub fn fit(points: &[&MapPoint]) -> Option<StaticFit> {
         alpha_s_per_rad: (alpha, alpha * r.se(2)),
         sigma2_nm_s_per_rad: (s2, r.se(3)),
         offset_nm: (b, r.se(4)),
-        residual_rms_nm: r.rms(),
+        residual_rms_nm: lsq::rms(&model.plain_residuals(&r.params)),
         friction_rms_nm: lsq::rms(&model.f),
         points: model.v.len(),
         converged: r.converged,

@@ -3,7 +3,7 @@
 //! sigma2 +50 %), and the identified parameters are compared with it.
 
 use servolab_hal::{CardConfig, DacSpec};
-use servolab_hal_sim::{SimCard, SimCardConfig};
+use servolab_hal_sim::{AddedLatency, EncoderNoise, FaultPlan, SimCard, SimCardConfig};
 use servolab_identify::{Identification, Rig, Settings, identify, static_map};
 use servolab_loop::supervisor::SupervisorLimits;
 use servolab_loop::{LoopPlan, MissedTickPolicy};
@@ -69,12 +69,12 @@ fn rig() -> Rig {
     }
 }
 
-fn card(cfg: SimCardConfig) -> SimCard<TwoLinkArm> {
+fn card(cfg: SimCardConfig, disturbance: [Disturbance; 2]) -> SimCard<TwoLinkArm> {
     let mut p = ArmParams::paper();
     let f = true_friction();
     p.drives[0].friction = Some(f[0]);
     p.drives[1].friction = Some(f[1]);
-    let arm = TwoLinkArm::new(p, [Disturbance::None, Disturbance::None], 4).unwrap();
+    let arm = TwoLinkArm::new(p, disturbance, 4).unwrap();
     SimCard::new(
         arm,
         SimCardConfig {
@@ -85,8 +85,8 @@ fn card(cfg: SimCardConfig) -> SimCard<TwoLinkArm> {
     .unwrap()
 }
 
-fn run(cfg: SimCardConfig) -> Identification {
-    let mut c = card(cfg);
+fn run(cfg: SimCardConfig, disturbance: [Disturbance; 2]) -> Identification {
+    let mut c = card(cfg, disturbance);
     identify(&mut c, &rig(), &Settings::default(), &|| false).unwrap()
 }
 
@@ -106,7 +106,7 @@ fn alpha(p: &LuGreParams) -> f64 {
 /// one's largest value over the measured range, and sigma0, sigma1 within 5 % and 20 %.
 #[test]
 fn identifies_the_true_friction_within_tolerance() {
-    let id = run(SimCardConfig::default());
+    let id = run(SimCardConfig::default(), [Disturbance::None; 2]);
     assert!(id.problems.is_empty(), "{:?}", id.problems);
     let truth = true_friction();
     let got = id.lugre().expect("both fits on both axes");
@@ -147,4 +147,87 @@ fn identifies_the_true_friction_within_tolerance() {
             "sigma1 axis {a}"
         );
     }
+}
+
+/// Relative errors of the identified parameters against the truth, per axis:
+/// `[Fc, Fs, sigma2, sigma0, sigma1]`.
+fn errors(id: &Identification) -> Vec<[f64; 5]> {
+    let truth = true_friction();
+    let got = id.lugre().expect("both fits on both axes");
+    (0..2)
+        .map(|a| {
+            let (t, g) = (&truth[a], &got[a]);
+            [
+                rel(g.coulomb_nm, t.coulomb_nm),
+                rel(g.stiction_nm, t.stiction_nm),
+                rel(g.sigma2_nm_s_per_rad, t.sigma2_nm_s_per_rad),
+                rel(g.sigma0_nm_per_rad, t.sigma0_nm_per_rad),
+                rel(g.sigma1_nm_s_per_rad, t.sigma1_nm_s_per_rad),
+            ]
+        })
+        .collect()
+}
+
+/// With 1 count of encoder noise, 1 ms of extra command latency and a random torque
+/// disturbance at each joint (0.1 and 0.05 N m std at the joint, 3 % and 2 % of the
+/// sliding friction there, 20 Hz band), the identification still passes its quality
+/// tests; Fc, Fs, sigma2 and sigma0 stay within 5 % of the truth, sigma1 within 50 %
+/// (the unmeasured disturbance dithers the bristles, which the deterministic
+/// pre-sliding model does not describe: sigma1 is the parameter it biases most, see
+/// docs/identification.md).
+#[test]
+fn degrades_gracefully_with_noise_latency_and_disturbance() {
+    let cfg = SimCardConfig {
+        faults: FaultPlan {
+            encoder_noise: Some(EncoderNoise { std_counts: 1.0 }),
+            added_latency: Some(AddedLatency {
+                from_tick: 0,
+                ticks: 1,
+            }),
+            ..FaultPlan::default()
+        },
+        seed: 7,
+        ..SimCardConfig::default()
+    };
+    let dist = [
+        Disturbance::Random {
+            std_nm: 0.1,
+            bandwidth_hz: 20.0,
+            seed: 11,
+        },
+        Disturbance::Random {
+            std_nm: 0.05,
+            bandwidth_hz: 20.0,
+            seed: 12,
+        },
+    ];
+    let id = run(cfg, dist);
+    assert!(id.problems.is_empty(), "{:?}", id.problems);
+    for (a, e) in errors(&id).iter().enumerate() {
+        eprintln!("axis {a}: relative errors Fc, Fs, sigma2, sigma0, sigma1 = {e:.4?}");
+        assert!(e[0] < 0.05 && e[1] < 0.05 && e[2] < 0.05, "axis {a}: {e:?}");
+        assert!(e[3] < 0.05, "axis {a} sigma0: {e:?}");
+        assert!(e[4] < 0.50, "axis {a} sigma1: {e:?}");
+    }
+}
+
+/// A torque disturbance as large as the friction itself (3 N m std at joint 1) makes
+/// the map too noisy to determine the LuGre curve: the identification says so in its
+/// problems instead of returning parameters that look fine.
+#[test]
+fn a_map_drowned_in_disturbance_fails_its_quality_test() {
+    let dist = [
+        Disturbance::Random {
+            std_nm: 3.0,
+            bandwidth_hz: 5.0,
+            seed: 3,
+        },
+        Disturbance::None,
+    ];
+    let id = run(SimCardConfig::default(), dist);
+    assert!(
+        id.problems.iter().any(|p| p.starts_with("axis 0:")),
+        "{:?}",
+        id.problems
+    );
 }
