@@ -79,6 +79,23 @@ enum Command {
         /// A config file or a bundled scenario name.
         config: String,
     },
+    /// Identify the LuGre friction of the arm CONFIG describes, on its card, through the
+    /// card interface only: a friction-velocity map (constant-velocity plateaus in both
+    /// directions), the static fit, and a pre-sliding experiment for sigma0 and sigma1.
+    /// CONFIG's optional [identify] section sets the experiment. Writes
+    /// friction_map.csv, friction_map.svg, identified.toml and summary.json. Exit 0
+    /// identified, 2 bad config, 3 a run faulted or a fit failed its quality test
+    /// (outputs written, the reason printed), 130 interrupted.
+    Identify {
+        /// A config file or a bundled scenario name (an arm experiment).
+        config: String,
+        /// Output folder (default: out/identify-<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The card backend, overriding the config's `[card] backend`.
+        #[arg(long, value_name = "BACKEND")]
+        card: Option<servolab::backend::Backend>,
+    },
     /// List the bundled scenarios.
     List,
     /// Print the JSON Schema of the config format.
@@ -231,6 +248,53 @@ fn main() -> ExitCode {
                     ExitCode::SUCCESS
                 }
                 Err(e) => report_config_errors(&e),
+            }
+        }
+        Command::Identify { config, out, card } => {
+            let (cfg, file) = match load(&config) {
+                Ok(x) => x,
+                Err(e) => return report_config_errors(&e),
+            };
+            let opts = servolab::identify::IdentifyOptions {
+                out_dir: out.unwrap_or_else(|| {
+                    PathBuf::from(format!("out/identify-{}", cfg.scenario.name))
+                }),
+                backend: card,
+            };
+            let interrupted = signal::interrupt_flag();
+            match servolab::identify::identify(&cfg, &file, &opts, &interrupted) {
+                Ok(r) => {
+                    out!("{}", r.human());
+                    out!("  outputs in {}", r.out_dir.display());
+                    if r.passed() {
+                        ExitCode::SUCCESS
+                    } else {
+                        eprintln!("error: the identification failed its quality tests (see above)");
+                        ExitCode::from(3)
+                    }
+                }
+                Err(servolab::identify::IdentifyRunError::Config(e)) => report_config_errors(&e),
+                Err(servolab::identify::IdentifyRunError::Run(
+                    e @ servolab_identify::IdentifyError::Run { .. },
+                )) => {
+                    eprintln!("error: {e}");
+                    match &e {
+                        servolab_identify::IdentifyError::Run { kind, .. }
+                            if kind == "interrupted" =>
+                        {
+                            ExitCode::from(130)
+                        }
+                        _ => ExitCode::from(3),
+                    }
+                }
+                Err(e @ servolab::identify::IdentifyRunError::Output { .. }) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(3)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
             }
         }
         Command::List => {

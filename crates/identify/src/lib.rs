@@ -56,6 +56,10 @@ pub struct Rig {
     pub limits: SupervisorLimits,
     /// The nominal rigid body (its friction, if any, is ignored).
     pub nominal: ArmParams,
+    /// Where the rig stands when the identification starts, joint rad: the loops are
+    /// tuned against the nominal inertia there, and every planned excursion from it
+    /// must stay inside the supervisor's position limits.
+    pub start_pos_rad: [f64; AXES],
 }
 
 /// Why an identification stopped without a result.
@@ -167,7 +171,7 @@ fn run_schedule<C: MotionCard>(
     let mut controller = IdentController::new(
         schedule.clone(),
         rig.nominal,
-        [0.0; AXES],
+        rig.start_pos_rad,
         &settings.gains,
         torque,
         excursion,
@@ -242,6 +246,19 @@ pub fn identify<C: MotionCard>(
     };
     // 1. The friction-velocity map and the static fits.
     let sched = Schedule::map(settings, axes, gear).map_err(IdentifyError::Setting)?;
+    for a in 0..axes {
+        let (reach, _) = sched.max_excursion_rad(a);
+        let q = rig.start_pos_rad[a];
+        let [lo, hi] = rig.limits.position_limit_rad[a];
+        if !(q - reach > lo && q + reach < hi) {
+            return Err(IdentifyError::Setting(SettingError {
+                field: "travel_rad".into(),
+                problem: format!(
+                    "the map moves joint {a} up to {reach:.3} rad either side of its start pose {q:.3} rad, outside the supervisor's position limits [{lo}, {hi}] rad (lower travel_rad or max_velocity_motor_rad_s, or start elsewhere)"
+                ),
+            }));
+        }
+    }
     let map_duration_s = sched.duration_s();
     let plans = sched.map_points.clone();
     let rows = run_schedule(card, rig, settings, sched, "map", interrupted)?;

@@ -66,6 +66,7 @@ fn rig() -> Rig {
         plan,
         limits,
         nominal: ArmParams::paper().without_friction(),
+        start_pos_rad: [0.0; 2],
     }
 }
 

@@ -47,6 +47,10 @@ pub struct Config {
     /// What to write. Optional; defaults: CSV and plots on.
     #[serde(default)]
     pub output: OutputSection,
+    /// Friction identification settings (`servolab identify`). Optional; a run ignores
+    /// it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identify: Option<crate::identify::IdentifySection>,
 }
 
 /// Identity, timing and seed of a run.

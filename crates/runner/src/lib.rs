@@ -14,6 +14,8 @@
 //!   [`build`] and [`faults`] map config sections onto library types.
 //! * [`backend`]: the card backends by name (`[card] backend`, `--card`), and the
 //!   simulator's truth probe.
+//! * [`identify`]: `servolab identify`, friction identification on the config's card
+//!   (`servolab-identify`) and its outputs.
 //! * [`run`]: one run end to end ([`experiment::Experiment::run_on`] any card);
 //!   [`record`], [`summary`], [`output`], [`metrics`]: what a run writes.
 //!
@@ -39,6 +41,7 @@ pub mod config;
 pub mod controller;
 pub mod experiment;
 pub mod faults;
+pub mod identify;
 pub mod metrics;
 pub mod output;
 pub mod record;
