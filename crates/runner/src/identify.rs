@@ -620,3 +620,21 @@ pub fn static_curve_nm(p: &LuGreParams, v_motor_rad_s: f64) -> f64 {
         v_motor_rad_s,
     )
 }
+
+/// `cfg` with its friction compensation's parameters replaced by `params` (one per
+/// axis): its mode is kept, `feed_forward` if it had no friction compensation. The
+/// closing step of identification: identify, then compensate, then run.
+pub fn with_friction_params(cfg: &Config, params: &[LuGreParams]) -> Config {
+    let mut c = cfg.clone();
+    let mode = c
+        .controller
+        .friction
+        .as_ref()
+        .map(|f| f.mode)
+        .unwrap_or_default();
+    c.controller.friction = Some(servolab_control::scheme::FrictionSpec {
+        mode,
+        identified: params.to_vec(),
+    });
+    c
+}
