@@ -33,6 +33,7 @@ mod assumptions;
 mod claims;
 mod discussion;
 mod figures;
+mod identification;
 mod jobs;
 mod json;
 mod report;
@@ -219,6 +220,7 @@ struct Ctx<'a> {
     realism: &'a RealismStudy,
     claims: &'a [Claim],
     sweep_freqs: &'a [f64],
+    ident: Option<&'a identification::IdentStudy>,
 }
 
 struct RunInfo {
@@ -420,6 +422,7 @@ pub fn reproduce(
         }
     }
     let realism = RealismStudy::from_runs(realism_groups);
+    let ident = identification::run_study(dir, &scenarios, interrupted)?;
 
     // ---- write ----
     let claims = evaluate_claims(&results);
@@ -434,12 +437,14 @@ pub fn reproduce(
         realism: &realism,
         claims: &claims,
         sweep_freqs: &freqs,
+        ident: ident.as_ref(),
     };
     let figures = write_figures(&ctx)?;
     write_json(dir, "results.json", &results)?;
     write_json(dir, "sweep.json", &sweep)?;
     write_json(dir, "encoder_study.json", &encoder)?;
     write_json(dir, "realism_study.json", &realism)?;
+    write_json(dir, "identification.json", &ident)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\

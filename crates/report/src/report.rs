@@ -178,6 +178,7 @@ pub(super) fn report_markdown(c: &Ctx, figs: &Figures, prefix: &str, info: &RunI
     motor_section(&mut s, c, figs, prefix);
     circle_section(&mut s, c, figs, prefix);
     beyond_section(&mut s, c, figs, prefix);
+    super::identification::section(&mut s, c.ident, prefix);
     assumptions(&mut s, c);
     files_section(&mut s, c, prefix);
     s
