@@ -7,12 +7,12 @@
 //! `z' = x' - sigma0 |x'| z / s(x')`, the static part (`s`, `sigma2`, the offset `b`) from
 //! the friction-velocity map and `J = M_jj / N^2` from the nominal rigid body.
 //!
-//! The method is output-error identification of the whole LuGre model on the measured
-//! micro-displacement (as in Canudas de Wit and Lischinsky, "Adaptive friction
-//! compensation with partially known dynamic friction model", 1997, and the two-step
-//! static-then-dynamic procedure of Madi et al. / Altpeter): the model is simulated
-//! tick by tick with the recorded applied torque, and `[ln sigma0, ln sigma1]` are fitted
-//! by Levenberg-Marquardt to the encoder positions (motor rad). The steady deflection
+//! The method is the second step of the usual two-step LuGre identification (the
+//! static map from constant-velocity runs, then the dynamic parameters from pre-sliding
+//! motion; Canudas de Wit and Lischinsky 1997, see docs/identification.md), done as an
+//! output-error fit: the model is simulated tick by tick with the recorded applied
+//! torque, and `[ln sigma0, ln sigma1]` are fitted by Levenberg-Marquardt to the
+//! encoder positions (motor rad). The steady deflection
 //! of each step fixes `sigma0` (to within the count resolution over the deflection);
 //! the rise of each step, whose time constant is about `(sigma1 + sigma2) / sigma0`
 //! when the spring is over-damped, fixes `sigma1`.
