@@ -307,7 +307,7 @@ pub fn identify<C: MotionCard>(
     }
     let mut presliding_duration_s = 0.0;
     if amp.iter().any(Option::is_some) {
-        let sched = Schedule::presliding(settings, axes, amp);
+        let sched = Schedule::presliding(settings, axes, amp).map_err(IdentifyError::Setting)?;
         presliding_duration_s = sched.duration_s();
         let plans = sched.presliding.clone();
         let rows = run_schedule(card, rig, settings, sched, "presliding", interrupted)?;

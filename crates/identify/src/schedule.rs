@@ -126,6 +126,10 @@ pub struct Schedule {
     pub presliding: Vec<PreslidingPlan>,
 }
 
+/// Longest experiment accepted, s of card time (the recording is sized for it before
+/// the run).
+pub const MAX_DURATION_S: f64 = 1800.0;
+
 /// Rest at the start and end of each axis' part, s.
 const HOLD_S: f64 = 0.3;
 /// Rest between two map points, s.
@@ -287,6 +291,15 @@ impl Schedule {
             b.push(axis, Motion::Hold, HOLD_S);
         }
         let s = b.finish(points, Vec::new());
+        if !crate::at_most(s.duration_s, MAX_DURATION_S) {
+            return Err(SettingError {
+                field: "min_velocity_motor_rad_s".into(),
+                problem: format!(
+                    "the map would take {:.0} s of card time, more than {MAX_DURATION_S} s (raise min_velocity_motor_rad_s, or lower settle_distance_motor_rad, measure_distance_motor_rad or velocity_points)",
+                    s.duration_s
+                ),
+            });
+        }
         for axis in 0..axes.min(AXES) {
             let (reach, at_s) = s.max_excursion_rad(axis);
             if reach > settings.travel_rad {
@@ -312,7 +325,11 @@ impl Schedule {
     /// The pre-sliding experiment of every axis in turn: hold, release to zero torque
     /// for `relax_s`, then `cycles` times the steps `+A, 0, -A, 0` (`A = torque_nm[axis]`, joint N m)
     /// of `step_s` each, then hold again. Axes with `torque_nm = None` are skipped.
-    pub fn presliding(settings: &Settings, axes: usize, torque_nm: [Option<f64>; AXES]) -> Self {
+    pub fn presliding(
+        settings: &Settings,
+        axes: usize,
+        torque_nm: [Option<f64>; AXES],
+    ) -> Result<Self, SettingError> {
         let p = &settings.presliding;
         let mut b = Builder::new(axes);
         let mut plans = Vec::new();
@@ -336,7 +353,17 @@ impl Schedule {
             });
             b.push(axis, Motion::Hold, PRESLIDING_HOLD_S);
         }
-        b.finish(Vec::new(), plans)
+        let s = b.finish(Vec::new(), plans);
+        if !crate::at_most(s.duration_s, MAX_DURATION_S) {
+            return Err(SettingError {
+                field: "presliding_relax_s".into(),
+                problem: format!(
+                    "the pre-sliding experiment would take {:.0} s of card time, more than {MAX_DURATION_S} s (lower presliding_relax_s, presliding_step_s or presliding_cycles)",
+                    s.duration_s
+                ),
+            });
+        }
+        Ok(s)
     }
 
     /// Total duration, s.
@@ -526,6 +553,20 @@ mod tests {
         }
     }
 
+    /// A plan that would run for hours (a near-zero slowest velocity settled by
+    /// distance) is refused before anything is allocated, naming the setting.
+    #[test]
+    fn endless_map_is_refused() {
+        let mut s = Settings::default();
+        s.map.min_velocity_motor_rad_s = 1e-9;
+        let e = Schedule::map(&s, 2, [50.0, 50.0]).unwrap_err();
+        assert_eq!(e.field, "min_velocity_motor_rad_s");
+        let mut s = Settings::default();
+        s.presliding.relax_s = 1e12;
+        let e = Schedule::presliding(&s, 2, [Some(1.0), None]).unwrap_err();
+        assert_eq!(e.field, "presliding_relax_s");
+    }
+
     /// A plan that needs more travel than allowed is refused, naming `travel_rad`.
     #[test]
     fn too_much_travel_is_refused() {
@@ -543,7 +584,7 @@ mod tests {
     #[test]
     fn presliding_schedule() {
         let s = Settings::default();
-        let sch = Schedule::presliding(&s, 2, [Some(1.5), Some(0.7)]);
+        let sch = Schedule::presliding(&s, 2, [Some(1.5), Some(0.7)]).unwrap();
         assert_eq!(sch.presliding.len(), 2);
         let p = sch.presliding[1];
         let step = s.presliding.step_s;
