@@ -44,6 +44,7 @@ pub mod faults;
 pub mod identify;
 pub mod metrics;
 pub mod output;
+pub mod overrides;
 pub mod record;
 pub mod run;
 pub mod summary;
