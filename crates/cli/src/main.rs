@@ -104,6 +104,10 @@ enum Command {
         /// The card backend, overriding the config's `[card] backend`.
         #[arg(long, value_name = "BACKEND")]
         card: Option<servolab::backend::Backend>,
+        /// Set a config value first, as `run --set` does (repeatable), e.g.
+        /// `--set identify.velocity_points=8`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<Override>,
     },
     /// List the bundled scenarios.
     List,
@@ -315,8 +319,13 @@ fn main() -> ExitCode {
                 Err(e) => report_config_errors(&e),
             }
         }
-        Command::Identify { config, out, card } => {
-            let (cfg, file) = match load(&config) {
+        Command::Identify {
+            config,
+            out,
+            card,
+            set,
+        } => {
+            let (cfg, file) = match load(&config, &set) {
                 Ok(x) => x,
                 Err(e) => return report_config_errors(&e),
             };
