@@ -36,6 +36,7 @@ mod assumptions;
 mod claims;
 mod discussion;
 mod figures;
+mod identification;
 mod jobs;
 mod json;
 mod report;
@@ -228,6 +229,7 @@ struct Ctx<'a> {
     sweep_freqs: &'a [f64],
     trajectory_scenarios: &'a [Scenario],
     trajectories: &'a [TrajectoryEntry],
+    ident: Option<&'a identification::IdentStudy>,
 }
 
 struct RunInfo {
@@ -457,6 +459,7 @@ pub fn reproduce(
         .zip(&outs[n_realism_end..])
         .map(|((i, scheme), d)| trajectories::entry(&traj_scenarios[*i], scheme, &d.summary))
         .collect();
+    let ident = identification::run_study(dir, &scenarios, interrupted)?;
 
     // ---- write ----
     let claims = evaluate_claims(&results);
@@ -473,6 +476,7 @@ pub fn reproduce(
         sweep_freqs: &freqs,
         trajectory_scenarios: &traj_scenarios,
         trajectories: &trajectories,
+        ident: ident.as_ref(),
     };
     let figures = write_figures(&ctx)?;
     write_json(dir, "results.json", &results)?;
@@ -480,6 +484,7 @@ pub fn reproduce(
     write_json(dir, "encoder_study.json", &encoder)?;
     write_json(dir, "realism_study.json", &realism)?;
     write_json(dir, "trajectories.json", &trajectories)?;
+    write_json(dir, "identification.json", &ident)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\
