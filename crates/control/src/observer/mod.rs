@@ -35,6 +35,7 @@ mod motor;
 
 pub use arm::{ArmObserver, ArmObserverConfig, ArmObserverOutput};
 pub use motor::{MotorObserver, MotorObserverConfig, MotorOutput, ObserverOutput};
+pub(crate) use motor::MotorZoh;
 
 use serde::{Deserialize, Serialize};
 

@@ -179,15 +179,15 @@ pub struct ObserverOutput {
 /// over one period with `u` held:
 /// `w+ = a w + b u`, `theta+ = theta + c w + d u`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct MotorZoh {
-    a: f64,
-    b: f64,
-    c: f64,
-    d: f64,
+pub(crate) struct MotorZoh {
+    pub(crate) a: f64,
+    pub(crate) b: f64,
+    pub(crate) c: f64,
+    pub(crate) d: f64,
 }
 
 impl MotorZoh {
-    fn new(j: f64, bv: f64, t: f64) -> Self {
+    pub(crate) fn new(j: f64, bv: f64, t: f64) -> Self {
         // x = (B_n / J_n) T. g1 = (1 - e^-x)/x, g2 = (x - 1 + e^-x)/x^2, both smooth at 0;
         // a short series avoids the cancellation in g2 for the tiny x of the paper's case
         // (x ~ 1e-5).
