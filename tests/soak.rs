@@ -170,7 +170,10 @@ fn soak(duration_s: f64) -> (LoopOutcome, SoakCheck, Option<u64>, ErrorStats) {
     let g3 = |v: &[f64]| [v[0], v[1], v[2]];
     let check = SoakCheck {
         gamma_min: [g3(&obs.gamma_min[0]), g3(&obs.gamma_min[1])],
-        gamma_max: [g3(&obs.gamma_max[0]), g3(&obs.gamma_max[1])],
+        gamma_max: [
+            g3(&obs.gamma_max.values()[0]),
+            g3(&obs.gamma_max.values()[1]),
+        ],
         gains_used: 3,
         last_seq: 0,
         ticks: 0,

@@ -326,3 +326,106 @@ mod tests {
         }
     }
 }
+
+/// A type-2 tracking velocity estimator on the encoder angle: the current observer of a
+/// double integrator `[q, v]` (constant velocity between samples) with both discrete
+/// poles at `p = exp(-2 pi f T)`:
+///
+/// ```text
+/// xbar  = [q_hat + T v_hat, v_hat]
+/// r     = q_k - xbar_1
+/// x_hat = xbar + [l1, l2] r,      l1 = 1 - p^2,  l2 = (1 - p)^2 / T
+/// ```
+///
+/// `(I - L C) Phi` has trace `2 - l1 - l2 T = 2p` and determinant `1 - l1 = p^2`. A ramp
+/// is tracked with zero error (type 2), so at low frequency the estimate has almost no
+/// lag, where a first-order filter on the encoder difference lags by `1 / (2 pi f_c)`.
+/// No model torque is used: the estimator needs nothing but the angle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingVelocity {
+    l1: f64,
+    l2_per_s: f64,
+    period_s: f64,
+    q_hat_rad: f64,
+    v_hat_rad_s: f64,
+    /// Periods since the last accepted angle (1 normally).
+    periods_since: u32,
+    rejected: u64,
+}
+
+impl TrackingVelocity {
+    /// An estimator with bandwidth `bandwidth_hz` (> 0, below Nyquist) at `period_s`.
+    pub fn new(bandwidth_hz: f64, period_s: f64) -> Result<Self, ControlError> {
+        positive("period_s", period_s)?;
+        below_nyquist("bandwidth_hz", bandwidth_hz, period_s)?;
+        let [l1, l2_per_s] = Self::gains(bandwidth_hz, period_s);
+        Ok(Self {
+            l1,
+            l2_per_s,
+            period_s,
+            q_hat_rad: 0.0,
+            v_hat_rad_s: 0.0,
+            periods_since: 1,
+            rejected: 0,
+        })
+    }
+
+    /// The gains `[l1, l2]` (l2 in 1/s) for a bandwidth and period.
+    pub fn gains(bandwidth_hz: f64, period_s: f64) -> [f64; 2] {
+        let p = (-2.0 * core::f64::consts::PI * bandwidth_hz * period_s).exp();
+        [1.0 - p * p, (1.0 - p) * (1.0 - p) / period_s]
+    }
+
+    /// Restart at `pos_rad` moving at `vel_rad_s` (non-finite values taken as 0).
+    pub fn reset(&mut self, pos_rad: f64, vel_rad_s: f64) {
+        let f = |v: f64| if v.is_finite() { v } else { 0.0 };
+        self.q_hat_rad = f(pos_rad);
+        self.v_hat_rad_s = f(vel_rad_s);
+        self.periods_since = 1;
+        self.rejected = 0;
+    }
+
+    /// Take the angle sampled now, return the velocity estimate, rad/s. A non-finite
+    /// angle is rejected (the estimate held; the next angle is predicted over the gap).
+    pub fn update(&mut self, pos_rad: f64) -> f64 {
+        if !pos_rad.is_finite() {
+            self.rejected = self.rejected.saturating_add(1);
+            self.periods_since = self.periods_since.saturating_add(1);
+            return self.v_hat_rad_s;
+        }
+        let n = f64::from(self.periods_since);
+        let q_bar = self.q_hat_rad + n * self.period_s * self.v_hat_rad_s;
+        let r = pos_rad - q_bar;
+        let q_new = q_bar + self.l1 * r;
+        let v_new = self.v_hat_rad_s + self.l2_per_s * r / n;
+        if !(q_new.is_finite() && v_new.is_finite()) {
+            self.rejected = self.rejected.saturating_add(1);
+            return self.v_hat_rad_s;
+        }
+        self.q_hat_rad = q_new;
+        self.v_hat_rad_s = v_new;
+        self.periods_since = 1;
+        self.v_hat_rad_s
+    }
+
+    /// `periods` periods passed without a sample.
+    pub fn skip_periods(&mut self, periods: u64) {
+        let n = u32::try_from(periods).unwrap_or(u32::MAX);
+        self.periods_since = self.periods_since.saturating_add(n);
+    }
+
+    /// The current estimate, rad/s.
+    pub fn velocity_rad_s(&self) -> f64 {
+        self.v_hat_rad_s
+    }
+
+    /// This estimator's gains `[l1, l2]` (l2 in 1/s).
+    pub fn gain_pair(&self) -> [f64; 2] {
+        [self.l1, self.l2_per_s]
+    }
+
+    /// Angles rejected since construction or the last reset.
+    pub fn non_finite_inputs(&self) -> u64 {
+        self.rejected
+    }
+}

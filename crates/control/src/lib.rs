@@ -12,6 +12,7 @@
 
 #![deny(missing_docs)]
 
+pub mod analysis;
 pub mod cascade;
 pub mod delay;
 pub mod dob;

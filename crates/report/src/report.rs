@@ -357,7 +357,7 @@ fn motor_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
             let b = |k: usize| {
                 obs.as_ref().map(|o| {
                     let at = |g: &[Vec<f64>]| g.first().and_then(|v| v.get(k)).copied();
-                    (at(&o.gamma_min), at(&o.gamma_max))
+                    (at(&o.gamma_min), at(o.gamma_max.values()))
                 })
             };
             let _ = writeln!(
@@ -560,7 +560,7 @@ fn circle_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
                 obs.map(|o| {
                     (
                         o.gamma_min.get(j).and_then(|v| v.get(k).copied()),
-                        o.gamma_max.get(j).and_then(|v| v.get(k).copied()),
+                        o.gamma_max.values().get(j).and_then(|v| v.get(k).copied()),
                     )
                 })
             };

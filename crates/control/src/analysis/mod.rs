@@ -23,11 +23,9 @@
 //!   nalgebra's real Schur form). For a velocity loop (no position feedback) the absolute
 //!   position is a pure integrator nothing depends on; that exact eigenvalue 1 is removed
 //!   by working on the quotient by the translation of every position-like state.
-//! * Margins ([`Margins`]) from the loop transfer function broken at the plant input,
-//!   `L(z) = -(torque reaching the plant) / (torque injected at the plant)`, evaluated on
-//!   the unit circle: gain margins (the factors by which the plant's input gain, i.e.
-//!   `1 / J`, may grow or shrink before the loop goes unstable), phase margin and the
-//!   delay margin it implies, in ticks.
+//! * Margins ([`MarginTarget`]): the loop must stay stable when the plant's input gain
+//!   (`1 / J`) is multiplied by any factor in `[1 / g, g]` (a gain margin `g`), checked
+//!   on a log-spaced grid of factors.
 //! * The largest box of observer gains meeting a margin target ([`largest_box_scale`]).
 //!
 //! The arm is analysed per joint with the diagonal inertia `M_jj` (with the paper's
@@ -35,9 +33,10 @@
 //! changes the effective inertia by about 1 %; see `docs/algorithm.md`).
 
 mod bounds;
-mod margins;
 mod model;
 
-pub use bounds::{BoxSearch, BoxVerdict, MarginTarget, box_vertices, largest_box_scale};
-pub use margins::Margins;
+pub use bounds::{
+    BoxSearch, BoxVerdict, GainBox, MarginTarget, box_vertices, check_box, largest_box_scale,
+    largest_gain_scale, stable_with_margin,
+};
 pub use model::{EstimatorModel, FeedbackModel, LoopModel, ObserverForm, ObserverModel};

@@ -34,8 +34,8 @@ mod arm;
 mod motor;
 
 pub use arm::{ArmObserver, ArmObserverConfig, ArmObserverOutput};
-pub use motor::{MotorObserver, MotorObserverConfig, MotorOutput, ObserverOutput};
 pub(crate) use motor::MotorZoh;
+pub use motor::{MotorObserver, MotorObserverConfig, MotorOutput, ObserverOutput};
 
 use serde::{Deserialize, Serialize};
 

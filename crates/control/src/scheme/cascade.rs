@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{BuildContext, BuildFeedback, FeedbackLaw, FeedbackOutput, SpecError, per_axis};
+use crate::analysis::FeedbackModel;
 use crate::cascade::{Cascade, CascadeConfig};
 use crate::filter::below_nyquist;
 use crate::servo::{AXES, Measurement, Setpoint};
@@ -118,6 +119,21 @@ impl FeedbackLaw for CascadeFeedback {
         for c in self.cascade.iter_mut().take(self.axes) {
             c.skip_periods(periods);
         }
+    }
+
+    fn loop_model(&self, axis: usize) -> Option<FeedbackModel> {
+        let c = self
+            .cascade
+            .get(axis)
+            .filter(|_| axis < self.axes)?
+            .config();
+        Some(FeedbackModel::Cascade {
+            kp_pos_per_s: c.kp_pos_per_s,
+            ki_pos_per_s2: c.ki_pos_per_s2,
+            kp_vel_nm_s_per_rad: c.kp_vel_nm_s_per_rad,
+            ki_vel_nm_per_rad: c.ki_vel_nm_per_rad,
+            velocity_filter_hz: c.velocity_filter_hz,
+        })
     }
 
     fn velocity_gain_nm_s_per_rad(&self) -> [f64; AXES] {

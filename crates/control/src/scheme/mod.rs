@@ -31,13 +31,18 @@ pub use cascade::{CascadeFeedback, CascadeSpec};
 pub use dob::{DobCompensator, DobSpec};
 pub use eso::{EsoCompensator, EsoSpec};
 pub use friction::{FrictionFeedForward, FrictionSpec};
-pub use observer::{ObserverCompensator, ObserverSpec};
+pub use observer::{
+    AutoKeyword, GammaMax, ObserverCompensator, ObserverSpec, ObserverVelocitySpec,
+};
 pub use velocity_pi::{VelocityPiFeedback, VelocityPiSpec};
 
 use serde::{Deserialize, Serialize};
 use servolab_plant::ArmParams;
 
 use crate::ControlError;
+use crate::analysis::{
+    BoxSearch, FeedbackModel, GainBox, LoopModel, MarginTarget, ObserverModel, largest_box_scale,
+};
 use crate::servo::{AXES, ControlOutput, Measurement, ServoController, Setpoint};
 
 /// A spec field that does not build: the field path inside the spec (e.g.
@@ -195,6 +200,12 @@ pub trait FeedbackLaw: Send + core::fmt::Debug {
     /// `periods` servo periods passed without a sample (the card missed ticks): the
     /// velocity estimate of the next step spans the whole gap.
     fn skip_periods(&mut self, periods: u64);
+    /// The law on axis `axis`, linearised for the sampled-loop analysis
+    /// ([`crate::analysis`]). `None`: not modelled.
+    fn loop_model(&self, axis: usize) -> Option<FeedbackModel> {
+        let _ = axis;
+        None
+    }
 }
 
 /// What a disturbance compensator sees at one tick.
@@ -234,6 +245,14 @@ pub trait Compensator: Send + core::fmt::Debug {
     /// N m s/rad (adds to the feedback's in the sampled-loop margin).
     fn velocity_gain_nm_s_per_rad(&self) -> [f64; AXES] {
         [0.0; AXES]
+    }
+    /// The compensator on axis `axis` linearised at frozen gains (its upper bounds) for the
+    /// sampled-loop analysis, with its gain box; `inertia_kg_m2` is the nominal inertia
+    /// of the axis for compensators that take it from the rig's model (the arm: `M_jj`).
+    /// `None`: not modelled.
+    fn loop_model(&self, axis: usize, inertia_kg_m2: f64) -> Option<(ObserverModel, GainBox)> {
+        let _ = (axis, inertia_kg_m2);
+        None
     }
     /// Derived quantities worth showing before a run (e.g. the Lyapunov matrix `P`).
     fn describe(&self, lines: &mut Vec<String>) {
@@ -371,7 +390,21 @@ impl SchemeSpec {
                 .unwrap_or(None),
             None => None,
         };
-        let compensator = match &self.compensator {
+        let resolved = match (&self.compensator, &feedback) {
+            (Some(CompensatorSpec::Observer(o)), Some(fb))
+                if matches!(o.gamma_max, GammaMax::Auto(_)) =>
+            {
+                match resolve_auto_gamma_max(o, fb.as_ref(), ctx) {
+                    Ok(o) => Some(CompensatorSpec::Observer(o)),
+                    Err(e) => {
+                        errors.push(e.within("compensator.observer"));
+                        None
+                    }
+                }
+            }
+            _ => None,
+        };
+        let compensator = match resolved.as_ref().or(self.compensator.as_ref()) {
             Some(c) => c
                 .build(ctx)
                 .map(Some)
@@ -386,6 +419,92 @@ impl SchemeSpec {
             _ => Err(errors),
         }
     }
+}
+
+/// Nominal inertia of axis `a` the analysis uses: the arm's `M_jj` at the tuning pose;
+/// for the motor, `motor_j` (the observer's nominal inertia).
+fn analysis_inertia(ctx: &BuildContext, a: usize, motor_j: Option<f64>) -> Option<f64> {
+    match ctx.tuning_inertia_kg_m2() {
+        Some(j) => Some(j[a]),
+        None => motor_j,
+    }
+}
+
+/// `gamma_max = "auto"`: per axis, the largest box `[gamma_min, s gamma_min]` the
+/// sampled-loop analysis finds stable with the spec's gain margin, on the nominal
+/// plant, with the delay the observer is told about.
+fn resolve_auto_gamma_max(
+    spec: &ObserverSpec,
+    feedback: &dyn FeedbackLaw,
+    ctx: &BuildContext,
+) -> Result<ObserverSpec, SpecError> {
+    let provisional = spec.build(ctx)?;
+    let target = MarginTarget {
+        gain_factor: spec
+            .auto_gain_margin
+            .unwrap_or(MarginTarget::DEFAULT.gain_factor),
+        ..MarginTarget::DEFAULT
+    };
+    let delay = spec.nominal_input_delay_ticks.max(spec.predictor_ticks) as usize;
+    let mut out = spec.clone();
+    let mut max = Vec::with_capacity(ctx.axes);
+    for a in 0..ctx.axes {
+        let j = analysis_inertia(ctx, a, spec.nominal_inertia_kg_m2)
+            .ok_or_else(|| SpecError::new("gamma_max", "auto: no nominal inertia to analyse"))?;
+        let (fb, (obs, gbox)) = match (feedback.loop_model(a), provisional.loop_model(a, j)) {
+            (Some(f), Some(o)) => (f, o),
+            _ => {
+                return Err(SpecError::new(
+                    "gamma_max",
+                    "auto: this feedback law has no sampled-loop model",
+                ));
+            }
+        };
+        let model = LoopModel {
+            period_s: ctx.period_s,
+            plant_inertia_kg_m2: j,
+            plant_viscous_nm_s_per_rad: obs.nominal_viscous_nm_s_per_rad,
+            transport_delay_ticks: delay,
+            feedback: fb,
+            observer: Some(obs),
+        };
+        let search = BoxSearch {
+            gamma_min: gbox.min,
+            direction: gbox.min,
+            active: gbox.active,
+            max_scale: 1e3,
+        };
+        let lo_ok = gbox
+            .min
+            .iter()
+            .zip(gbox.active)
+            .any(|(g, on)| on && *g > 0.0);
+        let s = largest_box_scale(&model, &search, &target).filter(|s| lo_ok && *s >= 1.0);
+        let Some(s) = s else {
+            return Err(SpecError::new(
+                format!("gamma_max[{a}]"),
+                format!(
+                    "auto: no box above gamma_min[{a}] is stable with a gain margin of {} at this \
+                     rate and {delay} ticks of delay (gamma_min must be > 0 and itself stable: lower it)",
+                    target.gain_factor
+                ),
+            ));
+        };
+        let n = spec.gamma_min[a].len();
+        let hi: Vec<f64> = (0..n).map(|i| s * gbox.min[i]).collect();
+        if let Some(i) = (0..n).find(|&i| spec.gamma_init[a].get(i).is_some_and(|g| *g > hi[i])) {
+            return Err(SpecError::new(
+                format!("gamma_init[{a}][{i}]"),
+                format!(
+                    "above the automatic bound gamma_max[{a}][{i}] = {:.4}: lower it",
+                    hi[i]
+                ),
+            ));
+        }
+        max.push(hi);
+    }
+    out.gamma_max = GammaMax::Values(max);
+    Ok(out)
 }
 
 /// A composed servo controller: `tau = u + tau_ff - c`.
@@ -444,6 +563,41 @@ impl Scheme {
             .as_ref()
             .map_or([0.0; AXES], |c| c.velocity_gain_nm_s_per_rad());
         [f[0] + c[0], f[1] + c[1]]
+    }
+
+    /// Axis `axis` of this scheme closed around a plant of inertia `plant_inertia_kg_m2`
+    /// (viscous `plant_viscous_nm_s_per_rad`) with `transport_delay_ticks` of command
+    /// latency, linearised for the sampled-loop analysis, with the observer's gain box
+    /// (the observer's gains frozen at its upper bounds). `nominal_inertia_kg_m2` is the
+    /// axis inertia of the rig's model (the arm: `M_jj`). `None` if a part has no model.
+    pub fn loop_model(
+        &self,
+        axis: usize,
+        nominal_inertia_kg_m2: f64,
+        plant_inertia_kg_m2: f64,
+        plant_viscous_nm_s_per_rad: f64,
+        transport_delay_ticks: usize,
+        period_s: f64,
+    ) -> Option<(LoopModel, Option<GainBox>)> {
+        let feedback = self.feedback.loop_model(axis)?;
+        let (observer, gain_box) = match &self.compensator {
+            None => (None, None),
+            Some(c) => {
+                let (o, b) = c.loop_model(axis, nominal_inertia_kg_m2)?;
+                (Some(o), Some(b))
+            }
+        };
+        Some((
+            LoopModel {
+                period_s,
+                plant_inertia_kg_m2,
+                plant_viscous_nm_s_per_rad,
+                transport_delay_ticks,
+                feedback,
+                observer,
+            },
+            gain_box,
+        ))
     }
 
     /// Derived quantities of the parts, for `validate`.

@@ -5,7 +5,9 @@ use serde::{Deserialize, Serialize};
 
 use super::{BuildCompensator, BuildContext, Compensator, CompensatorInput, RigModel, SpecError};
 use crate::ControlError;
+use crate::analysis::{EstimatorModel, GainBox, ObserverForm, ObserverModel};
 use crate::delay::{DelayLine, MAX_DELAY_TICKS};
+use crate::filter::TrackingVelocity;
 use crate::observer::{
     AdaptiveLawConfig, ArmObserver, ArmObserverConfig, GammaType, MotorObserver,
     MotorObserverConfig, MotorOutput,
@@ -22,8 +24,12 @@ pub struct ObserverSpec {
     /// 4]]`; motor: `[[10, 5]]`).
     pub gamma_min: Vec<Vec<f64>>,
     /// Upper bounds per axis (paper, arm: `[[60, 30, 50], [50, 20, 40]]`; motor:
-    /// `[[60, 40]]`).
-    pub gamma_max: Vec<Vec<f64>>,
+    /// `[[60, 40]]`), or `"auto"`: the largest box `[gamma_min, s gamma_min]` that the
+    /// sampled-loop analysis finds stable with the gain margin `auto_gain_margin`, for the
+    /// configured rate, feedback, velocity estimate and known delay (the larger of
+    /// `nominal_input_delay_ticks` and `predictor_ticks`). Resolved when the scheme is
+    /// built ([`crate::scheme::SchemeSpec::build`]); `validate` prints the result.
+    pub gamma_max: GammaMax,
     /// Initial gains per axis, within the box.
     pub gamma_init: Vec<Vec<f64>>,
     /// Known command-path latency, ticks, by which the feedback output is delayed on its
@@ -31,6 +37,21 @@ pub struct ObserverSpec {
     /// gets). Optional; default 0 (the paper's structure). At most 16.
     #[serde(default)]
     pub nominal_input_delay_ticks: u32,
+    /// Predict the measured state over this many ticks of known command latency before
+    /// it is compared with the nominal model (a Smith-predictor-style compensation: the
+    /// commands `u - c` sent but not yet applied are run through the nominal inertia).
+    /// Optional; default 0 (none, the paper's structure). At most 16. Use it with
+    /// `nominal_input_delay_ticks = 0`: the prediction already aligns the two.
+    #[serde(default)]
+    pub predictor_ticks: u32,
+    /// The velocity the observer compares with the nominal model's. Optional; default:
+    /// the feedback law's filtered encoder difference (the paper's structure).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity_estimator: Option<ObserverVelocitySpec>,
+    /// Gain margin (a factor, >= 1) that `gamma_max = "auto"` keeps on the observer's
+    /// gains. Optional; default 2 (6 dB).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto_gain_margin: Option<f64>,
     /// Motor rig only: nominal inertia `J_n`, kg m^2 (paper: 2.747e-4).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nominal_inertia_kg_m2: Option<f64>,
@@ -45,6 +66,49 @@ pub struct ObserverSpec {
     pub law: AdaptiveLawConfig,
 }
 
+/// The upper corner of the gain box: given, or found by the sampled-loop analysis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(untagged)]
+pub enum GammaMax {
+    /// `"auto"`.
+    Auto(AutoKeyword),
+    /// Per-axis gain lists.
+    Values(Vec<Vec<f64>>),
+}
+
+impl GammaMax {
+    /// The per-axis lists (empty for an unresolved `"auto"`).
+    pub fn values(&self) -> &[Vec<f64>] {
+        match self {
+            GammaMax::Values(v) => v,
+            GammaMax::Auto(_) => &[],
+        }
+    }
+}
+
+/// The keyword `"auto"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum AutoKeyword {
+    /// Let the analysis choose.
+    Auto,
+}
+
+/// The velocity source of the observer.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+pub enum ObserverVelocitySpec {
+    /// The type-2 tracking estimator on the encoder angle ([`TrackingVelocity`]): less
+    /// lag than the feedback's filtered difference at the same noise bandwidth.
+    Tracking {
+        /// Bandwidth (both discrete poles at `exp(-2 pi f T)`), Hz, below Nyquist.
+        bandwidth_hz: f64,
+    },
+}
+
 /// How many `[p, i, d]` entries a gain structure uses.
 fn gamma_len(t: GammaType) -> usize {
     t.active().iter().filter(|a| **a).count()
@@ -55,9 +119,29 @@ impl ObserverSpec {
     fn boxes(&self, axes: usize) -> Result<[[[f64; 3]; AXES]; 3], SpecError> {
         let n = gamma_len(self.law.gamma_type);
         let mut out = [[[0.0; 3]; AXES]; 3];
+        // With `gamma_max = "auto"` not yet resolved, the box is built up to the larger of
+        // gamma_min and gamma_init (the scheme resolves it before the final build).
+        let provisional: Vec<Vec<f64>>;
+        let max = match &self.gamma_max {
+            GammaMax::Values(v) => v,
+            GammaMax::Auto(_) => {
+                provisional = self
+                    .gamma_min
+                    .iter()
+                    .zip(self.gamma_init.iter().chain(std::iter::repeat(&Vec::new())))
+                    .map(|(lo, init)| {
+                        lo.iter()
+                            .enumerate()
+                            .map(|(i, x)| x.max(init.get(i).copied().unwrap_or(*x)))
+                            .collect()
+                    })
+                    .collect();
+                &provisional
+            }
+        };
         for (k, (name, g)) in [
             ("gamma_min", &self.gamma_min),
-            ("gamma_max", &self.gamma_max),
+            ("gamma_max", max),
             ("gamma_init", &self.gamma_init),
         ]
         .into_iter()
@@ -123,19 +207,80 @@ pub struct ObserverCompensator {
     /// Delays the feedback output on its way into the nominal model by the command
     /// path's known latency (0 ticks: `u_k` drives the nominal over `[k, k+1]`).
     nominal_delay: DelayLine,
+    /// The commands `u - c` of the last `predictor.ticks` ticks, for the prediction.
+    predictor: Predictor,
+    /// The observer's own velocity estimator, per axis (None: the feedback's estimate).
+    tracking: Option<[TrackingVelocity; AXES]>,
+    axes: usize,
+    gamma_min: [[f64; 3]; AXES],
+    gamma_max: [[f64; 3]; AXES],
+    active: [bool; 3],
+}
+
+/// The commands sent but not yet applied, newest first, and the prediction over them.
+#[derive(Debug, Clone, Copy)]
+struct Predictor {
+    ticks: usize,
+    /// Ring of the last `ticks` commands; `head` is where the next one goes.
+    buf: [[f64; AXES]; MAX_DELAY_TICKS],
+    head: usize,
+}
+
+impl Predictor {
+    fn new(ticks: usize) -> Self {
+        Predictor {
+            ticks: ticks.min(MAX_DELAY_TICKS),
+            buf: [[0.0; AXES]; MAX_DELAY_TICKS],
+            head: 0,
+        }
+    }
+
+    fn push(&mut self, tau: [f64; AXES]) {
+        if self.ticks == 0 {
+            return;
+        }
+        self.buf[self.head] = tau;
+        self.head = (self.head + 1) % self.ticks;
+    }
+
+    /// The `j`-th oldest pending command (`j = 0`: the one sent `ticks` ticks ago).
+    fn oldest(&self, j: usize) -> [f64; AXES] {
+        self.buf[(self.head + j) % self.ticks]
+    }
 }
 
 impl BuildCompensator for ObserverSpec {
     fn build(&self, ctx: &BuildContext) -> Result<Box<dyn Compensator>, SpecError> {
-        if self.nominal_input_delay_ticks as usize > MAX_DELAY_TICKS {
+        for (name, v) in [
+            ("nominal_input_delay_ticks", self.nominal_input_delay_ticks),
+            ("predictor_ticks", self.predictor_ticks),
+        ] {
+            if v as usize > MAX_DELAY_TICKS {
+                return Err(SpecError::new(
+                    name,
+                    format!("at most {MAX_DELAY_TICKS} ticks (the delay line's length), got {v}"),
+                ));
+            }
+        }
+        if let Some(g) = self.auto_gain_margin
+            && !(g.is_finite() && g >= 1.0)
+        {
             return Err(SpecError::new(
-                "nominal_input_delay_ticks",
-                format!(
-                    "at most {MAX_DELAY_TICKS} ticks (the delay line's length), got {}",
-                    self.nominal_input_delay_ticks
-                ),
+                "auto_gain_margin",
+                format!("must be a finite factor >= 1, got {g}"),
             ));
         }
+        let tracking = match self.velocity_estimator {
+            None => None,
+            Some(ObserverVelocitySpec::Tracking { bandwidth_hz }) => {
+                let t = TrackingVelocity::new(bandwidth_hz, ctx.period_s).map_err(|e| {
+                    SpecError::from_control(e, |_| {
+                        Some("velocity_estimator.tracking.bandwidth_hz".into())
+                    })
+                })?;
+                Some([t.clone(), t])
+            }
+        };
         let [min, max, init] = self.boxes(ctx.axes)?;
         let motor_only = |field: &str, present: bool| {
             if present {
@@ -201,6 +346,12 @@ impl BuildCompensator for ObserverSpec {
         Ok(Box::new(ObserverCompensator {
             inner,
             nominal_delay: DelayLine::new(self.nominal_input_delay_ticks as usize),
+            predictor: Predictor::new(self.predictor_ticks as usize),
+            tracking,
+            axes: ctx.axes.min(AXES),
+            gamma_min: min,
+            gamma_max: max,
+            active: self.law.gamma_type.active(),
         }))
     }
 }
@@ -216,6 +367,12 @@ impl Compensator for ObserverCompensator {
             Inner::Arm(o) => o.reset(meas.pos_rad, [0.0; 2]),
         }
         self.nominal_delay.reset();
+        self.predictor = Predictor::new(self.predictor.ticks);
+        if let Some(t) = &mut self.tracking {
+            for (a, est) in t.iter_mut().enumerate() {
+                est.reset(meas.pos_rad[a], 0.0);
+            }
+        }
     }
 
     fn step(
@@ -223,18 +380,85 @@ impl Compensator for ObserverCompensator {
         input: &CompensatorInput<'_>,
         comp_nm: &mut [f64; AXES],
     ) -> Result<(), ControlError> {
-        let u_nominal = self.nominal_delay.push(input.u_nm);
-        match &mut self.inner {
-            Inner::Motor(o) => {
-                let r = o.step(input.meas.pos_rad[0], input.vel_est_rad_s[0], u_nominal[0])?;
-                comp_nm[0] = r.compensation_nm;
-            }
-            Inner::Arm(o) => {
-                let r = o.step(input.meas.pos_rad, input.vel_est_rad_s, u_nominal)?;
-                *comp_nm = r.compensation_nm;
+        // Work on copies: a rejected step must leave every part unchanged.
+        let mut tracking = self.tracking.clone();
+        let mut vel = input.vel_est_rad_s;
+        if let Some(t) = &mut tracking {
+            for a in 0..self.axes {
+                vel[a] = t[a].update(input.meas.pos_rad[a]);
             }
         }
+        let mut pos = input.meas.pos_rad;
+        if self.predictor.ticks > 0 {
+            self.predict(&mut pos, &mut vel);
+        }
+        let mut nominal_delay = self.nominal_delay;
+        let u_nominal = nominal_delay.push(input.u_nm);
+        let mut comp = [0.0; AXES];
+        match &mut self.inner {
+            Inner::Motor(o) => {
+                let r = o.step(pos[0], vel[0], u_nominal[0])?;
+                comp[0] = r.compensation_nm;
+            }
+            Inner::Arm(o) => {
+                let r = o.step(pos, vel, u_nominal)?;
+                comp = r.compensation_nm;
+            }
+        }
+        self.tracking = tracking;
+        self.nominal_delay = nominal_delay;
+        let mut pending = [0.0; AXES];
+        for a in 0..self.axes {
+            pending[a] = input.u_nm[a] - comp[a];
+        }
+        self.predictor.push(pending);
+        *comp_nm = comp;
         Ok(())
+    }
+
+    fn loop_model(&self, axis: usize, inertia_kg_m2: f64) -> Option<(ObserverModel, GainBox)> {
+        if axis >= self.axes {
+            return None;
+        }
+        let (law, form, j_n, b_n) = match &self.inner {
+            Inner::Motor(o) => {
+                let c = o.config();
+                let form = match c.output {
+                    MotorOutput::Velocity => ObserverForm::Velocity,
+                    MotorOutput::Position => ObserverForm::Position,
+                };
+                (
+                    c.law,
+                    form,
+                    c.nominal_inertia_kg_m2,
+                    c.nominal_viscous_nm_s_per_rad,
+                )
+            }
+            Inner::Arm(o) => (o.config().law, ObserverForm::Position, inertia_kg_m2, 0.0),
+        };
+        let velocity = match &self.tracking {
+            None => EstimatorModel::Feedback,
+            Some(t) => {
+                let [l1, l2_per_s] = t[axis].gain_pair();
+                EstimatorModel::Tracking { l1, l2_per_s }
+            }
+        };
+        let model = ObserverModel {
+            form,
+            gains: self.gamma_max[axis],
+            robust_a_k_lower_row: law.robust_term.then_some(law.a_k_lower_row),
+            nominal_inertia_kg_m2: j_n,
+            nominal_viscous_nm_s_per_rad: b_n,
+            nominal_input_delay_ticks: self.nominal_delay.delay_ticks(),
+            predictor_ticks: self.predictor.ticks,
+            velocity,
+        };
+        let gain_box = GainBox {
+            min: self.gamma_min[axis],
+            max: self.gamma_max[axis],
+            active: self.active,
+        };
+        Some((model, gain_box))
     }
 
     fn gains(&self) -> Option<[[f64; 3]; AXES]> {
@@ -262,11 +486,66 @@ impl Compensator for ObserverCompensator {
             "observer: A_k = [[0, 1], [{}, {}]], Q = [[{}, {}], [{}, {}]], P = [[{:.4}, {:.4}], [{:.4}, {:.4}]]",
             a[0], a[1], q[0][0], q[0][1], q[1][0], q[1][1], p[0][0], p[0][1], p[1][0], p[1][1]
         ));
+        if self.predictor.ticks > 0 {
+            lines.push(format!(
+                "observer: measured state predicted over {} ticks of pending commands",
+                self.predictor.ticks
+            ));
+        }
+        if let Some(t) = &self.tracking {
+            let [l1, l2] = t[0].gain_pair();
+            lines.push(format!(
+                "observer: velocity from a tracking estimator (l1 = {l1:.4}, l2 = {l2:.1} 1/s)"
+            ));
+        }
         if self.nominal_delay.delay_ticks() > 0 {
             lines.push(format!(
                 "observer: nominal model driven by the feedback output delayed {} ticks",
                 self.nominal_delay.delay_ticks()
             ));
+        }
+    }
+}
+
+impl ObserverCompensator {
+    /// Predict `(pos, vel)` over the pending commands, oldest first, through the nominal
+    /// inertia (the arm: `M_r(q)^-1` at the measured pose; the motor: the exact ZOH of
+    /// `J_n`, `B_n`). The friction feed-forward is left out of the commands: it is
+    /// meant to cancel the friction it models, which the prediction leaves out too.
+    fn predict(&self, pos: &mut [f64; AXES], vel: &mut [f64; AXES]) {
+        let t = match &self.inner {
+            Inner::Motor(o) => o.config().period_s,
+            Inner::Arm(o) => o.config().period_s,
+        };
+        match &self.inner {
+            Inner::Motor(o) => {
+                let c = o.config();
+                let z = crate::observer::MotorZoh::new(
+                    c.nominal_inertia_kg_m2,
+                    c.nominal_viscous_nm_s_per_rad,
+                    t,
+                );
+                for j in 0..self.predictor.ticks {
+                    let p = self.predictor.oldest(j)[0];
+                    pos[0] += z.c * vel[0] + z.d * p;
+                    vel[0] = z.a * vel[0] + z.b * p;
+                }
+            }
+            Inner::Arm(o) => {
+                let m = o.config().nominal.mass_matrix(*pos);
+                let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+                for j in 0..self.predictor.ticks {
+                    let p = self.predictor.oldest(j);
+                    let acc = [
+                        (m[1][1] * p[0] - m[0][1] * p[1]) / det,
+                        (m[0][0] * p[1] - m[1][0] * p[0]) / det,
+                    ];
+                    for a in 0..2 {
+                        pos[a] += t * vel[a] + 0.5 * t * t * acc[a];
+                        vel[a] += t * acc[a];
+                    }
+                }
+            }
         }
     }
 }

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{BuildContext, BuildFeedback, FeedbackLaw, FeedbackOutput, SpecError};
+use crate::analysis::FeedbackModel;
 use crate::filter::VelocityEstimator;
 use crate::pi::{VelocityPi, VelocityPiConfig};
 use crate::servo::{AXES, Measurement, Setpoint};
@@ -29,6 +30,8 @@ pub struct VelocityPiFeedback {
     estimator: [VelocityEstimator; AXES],
     pi: [VelocityPi; AXES],
     kp_nm_s_per_rad: f64,
+    ki_nm_per_rad: f64,
+    velocity_filter_hz: f64,
 }
 
 impl BuildFeedback for VelocityPiSpec {
@@ -56,6 +59,8 @@ impl BuildFeedback for VelocityPiSpec {
             estimator: [e0, e1],
             pi: [p0, p1],
             kp_nm_s_per_rad: self.kp_nm_s_per_rad,
+            ki_nm_per_rad: self.ki_nm_per_rad,
+            velocity_filter_hz: self.velocity_filter_hz,
         }))
     }
 }
@@ -84,6 +89,14 @@ impl FeedbackLaw for VelocityPiFeedback {
         for e in self.estimator.iter_mut().take(self.axes) {
             e.skip_periods(periods);
         }
+    }
+
+    fn loop_model(&self, axis: usize) -> Option<FeedbackModel> {
+        (axis < self.axes).then_some(FeedbackModel::VelocityPi {
+            kp_nm_s_per_rad: self.kp_nm_s_per_rad,
+            ki_nm_per_rad: self.ki_nm_per_rad,
+            velocity_filter_hz: self.velocity_filter_hz,
+        })
     }
 
     fn velocity_gain_nm_s_per_rad(&self) -> [f64; AXES] {

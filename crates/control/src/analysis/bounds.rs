@@ -1,0 +1,179 @@
+//! Margins and the largest stable box of observer gains.
+
+use super::model::LoopModel;
+
+/// A projection box of observer gains, `[p, i, d]` per entry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GainBox {
+    /// Lower corner.
+    pub min: [f64; 3],
+    /// Upper corner.
+    pub max: [f64; 3],
+    /// Entries the observer uses (its `gamma_type`).
+    pub active: [bool; 3],
+}
+
+/// What "stable with margin" means for [`stable_with_margin`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarginTarget {
+    /// Gain margin on the observer, as a factor (>= 1; 2 = 6 dB): the loop must stay
+    /// stable when the observer's adaptive gains are multiplied by any factor in
+    /// `[1, g]` (the robust term and the feedback law unchanged).
+    pub gain_factor: f64,
+    /// Largest allowed spectral radius of the closed loop (<= 1; below 1 asks for a
+    /// minimum decay per tick).
+    pub max_spectral_radius: f64,
+}
+
+impl MarginTarget {
+    /// Bare stability: factor 1, spectral radius below 1.
+    pub const STABLE: MarginTarget = MarginTarget {
+        gain_factor: 1.0,
+        max_spectral_radius: 1.0,
+    };
+
+    /// The default target of `gamma_max = "auto"` and of `validate`: 6 dB of gain margin
+    /// on the observer's gains.
+    pub const DEFAULT: MarginTarget = MarginTarget {
+        gain_factor: 2.0,
+        max_spectral_radius: 1.0,
+    };
+}
+
+/// Gain factors checked for a target: `g^(i/4)`, `i = 0..=4`.
+fn gain_factors(target: &MarginTarget) -> impl Iterator<Item = f64> + '_ {
+    (0..=4).map(move |i| target.gain_factor.max(1.0).powf(f64::from(i) / 4.0))
+}
+
+/// Whether `model` meets `target`: with the observer's gains multiplied by every checked
+/// factor in `[1, g]` (5 points, log-spaced), the spectral radius is below
+/// `max_spectral_radius`.
+pub fn stable_with_margin(model: &LoopModel, target: &MarginTarget) -> bool {
+    let rho_max = target.max_spectral_radius.min(1.0 - 1e-9);
+    let gains = model.observer.map_or([0.0; 3], |o| o.gains);
+    gain_factors(target).all(|k| model.with_gains(gains.map(|g| k * g)).spectral_radius() < rho_max)
+}
+
+/// The vertices of the box `[lo, hi]` over the entries `active` (inactive entries 0).
+pub fn box_vertices(lo: [f64; 3], hi: [f64; 3], active: [bool; 3]) -> Vec<[f64; 3]> {
+    let mut out = vec![[0.0; 3]];
+    for i in 0..3 {
+        if !active[i] {
+            continue;
+        }
+        let mut next = Vec::with_capacity(out.len() * 2);
+        for v in &out {
+            for x in [lo[i], hi[i]] {
+                let mut w = *v;
+                w[i] = x;
+                if !next.contains(&w) {
+                    next.push(w);
+                }
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+/// The verdict on one gain box.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxVerdict {
+    /// Every vertex meets the target.
+    pub ok: bool,
+    /// The largest spectral radius over the vertices (nominal plant gain).
+    pub worst_spectral_radius: f64,
+}
+
+/// Check every vertex of the box `[lo, hi]` (active entries) against `target`.
+pub fn check_box(
+    model: &LoopModel,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    active: [bool; 3],
+    target: &MarginTarget,
+) -> BoxVerdict {
+    let mut ok = true;
+    let mut worst = 0.0_f64;
+    for v in box_vertices(lo, hi, active) {
+        let m = model.with_gains(v);
+        worst = worst.max(m.spectral_radius());
+        ok &= stable_with_margin(&m, target);
+    }
+    BoxVerdict {
+        ok,
+        worst_spectral_radius: worst,
+    }
+}
+
+/// Where to search for the largest box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxSearch {
+    /// Lower corner of the box (kept fixed), per entry.
+    pub gamma_min: [f64; 3],
+    /// Direction of the upper corner: the box is `[min(gamma_min, s dir), s dir]`.
+    pub direction: [f64; 3],
+    /// Active entries (the observer's `gamma_type`).
+    pub active: [bool; 3],
+    /// Largest scale tried.
+    pub max_scale: f64,
+}
+
+/// The largest scale `s` in `[0, max_scale]` for which every vertex of
+/// `[min(gamma_min, s dir), s dir]` meets `target` (bisection to 0.1 %, assuming the
+/// stable set of scales is an interval from 0). `None`: not even `s = 0` does (the lower
+/// corner or the loop without observer gains is already past the target).
+pub fn largest_box_scale(
+    model: &LoopModel,
+    search: &BoxSearch,
+    target: &MarginTarget,
+) -> Option<f64> {
+    let ok = |s: f64| {
+        let hi = search.direction.map(|d| s * d);
+        let lo = [0, 1, 2].map(|i| search.gamma_min[i].min(hi[i]));
+        check_box(model, lo, hi, search.active, target).ok
+    };
+    if !ok(0.0) {
+        return None;
+    }
+    if ok(search.max_scale) {
+        return Some(search.max_scale);
+    }
+    let (mut lo, mut hi) = (0.0, search.max_scale);
+    while hi - lo > 1e-3 * hi {
+        let mid = 0.5 * (lo + hi);
+        if ok(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(lo)
+}
+
+/// The largest scale `s` for which the single gain vector `s dir` meets `target`
+/// (bisection to 0.1 %): the stability boundary along a ray of fixed gains.
+pub fn largest_gain_scale(
+    model: &LoopModel,
+    dir: [f64; 3],
+    max_scale: f64,
+    target: &MarginTarget,
+) -> Option<f64> {
+    let ok = |s: f64| stable_with_margin(&model.with_gains(dir.map(|d| s * d)), target);
+    if !ok(0.0) {
+        return None;
+    }
+    if ok(max_scale) {
+        return Some(max_scale);
+    }
+    let (mut lo, mut hi) = (0.0, max_scale);
+    while hi - lo > 1e-3 * hi {
+        let mid = 0.5 * (lo + hi);
+        if ok(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(lo)
+}

@@ -1,0 +1,288 @@
+//! The sampled-loop analysis (`servolab_control::analysis`): its linear tick model is the
+//! real control laws, its predicted stability boundary is where a simulation of the real
+//! laws starts to diverge, and `gamma_max = "auto"` resolves to a box the analysis finds
+//! stable with its margin.
+
+use servolab_control::analysis::{LoopModel, MarginTarget, largest_gain_scale, stable_with_margin};
+use servolab_control::scheme::{BuildContext, GammaMax, RigModel, Scheme, SchemeSpec};
+use servolab_control::{ControlOutput, Measurement, ServoController, Setpoint};
+use servolab_plant::ArmParams;
+
+const T: f64 = 1e-3;
+/// The joint-2 diagonal inertia of the paper arm (N = 50) at a mid pose, kg m^2.
+const J: f64 = 0.1141;
+
+fn motor_ctx() -> BuildContext {
+    BuildContext {
+        axes: 1,
+        period_s: T,
+        torque_limit_nm: [1e9, 0.0],
+        rig: RigModel::Motor,
+    }
+}
+
+/// A cascade + observer (position output, like the arm's joints) on a one-axis rig with
+/// inertia `J`, at fixed gains `gains`.
+fn cascade_observer(gains: [f64; 3], extra: &str, nominal_delay: u32) -> SchemeSpec {
+    let text = format!(
+        r#"
+[feedback.cascade]
+position_bandwidth_hz = [6.0]
+ki_pos_per_s2 = [0.0]
+velocity_bandwidth_hz = [30.0]
+velocity_filter_hz = 150.0
+velocity_limit_rad_s = [1e9]
+inertia_kg_m2 = [{J}]
+
+[compensator.observer]
+gamma_min = [[0.0, 0.0, 0.0]]
+gamma_max = [[{g0}, {g1}, {g2}]]
+gamma_init = [[{g0}, {g1}, {g2}]]
+nominal_inertia_kg_m2 = {J}
+nominal_viscous_nm_s_per_rad = 0.0
+output = "position"
+nominal_input_delay_ticks = {nominal_delay}
+{extra}
+
+[compensator.observer.law]
+gamma_type = "pid"
+adaptive = false
+adaptation_rate = 100.0
+adaptation_sign = "corrected"
+robust_term = true
+a_k_lower_row = [-0.5, -0.7]
+q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
+backstepping_c1_per_s = 0.3
+"#,
+        g0 = gains[0],
+        g1 = gains[1],
+        g2 = gains[2],
+    );
+    toml::from_str(&text).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The real laws on a linear plant `J q'' = p`, `p_k = tau_{k-d}` (exact ZOH, the
+/// simulated card's timing), started `q0` away from the set-point 0. Returns `q_k`.
+fn simulate(scheme: &mut Scheme, d: usize, q0: f64, ticks: usize) -> Vec<f64> {
+    let (mut q, mut w) = (q0, 0.0);
+    let mut pending = vec![0.0; d];
+    let mut meas = Measurement::default();
+    meas.pos_rad[0] = q;
+    scheme.reset(&meas);
+    let setpoint = Setpoint::default();
+    let mut out = ControlOutput::default();
+    let mut applied = [0.0; 2];
+    let mut traj = Vec::with_capacity(ticks);
+    for _ in 0..ticks {
+        meas.pos_rad[0] = q;
+        traj.push(q);
+        scheme.step(&meas, &setpoint, &applied, &mut out).unwrap();
+        let tau = out.torque_nm[0];
+        let p = if d == 0 {
+            tau
+        } else {
+            pending.insert(0, tau);
+            pending.pop().unwrap()
+        };
+        applied[0] = tau;
+        q += T * w + T * T / (2.0 * J) * p;
+        w += T / J * p;
+    }
+    traj
+}
+
+fn loop_model(scheme: &Scheme, d: usize) -> LoopModel {
+    scheme.loop_model(0, J, J, 0.0, d, T).expect("modelled").0
+}
+
+/// The model's trajectory of `q` from rest at `q0` (after a bumpless reset).
+fn model_trajectory(model: &LoopModel, q0: f64, ticks: usize) -> Vec<f64> {
+    let mut state = model.rest_state(q0);
+    let mut traj = Vec::with_capacity(ticks);
+    for _ in 0..ticks {
+        traj.push(state[0]);
+        model.step_state(&mut state);
+    }
+    traj
+}
+
+/// The analysis's tick model is the real laws: a cascade + observer (with nominal delay,
+/// the state predictor and the tracking velocity estimator all switched on) on a plant
+/// with two ticks of latency follows the model's trajectory to rounding.
+#[test]
+fn tick_model_matches_the_real_laws() {
+    let extra = "predictor_ticks = 2\n[compensator.observer.velocity_estimator.tracking]\nbandwidth_hz = 200.0";
+    for (extra, nominal_delay) in [("", 0), ("", 2), (extra, 0)] {
+        let spec = cascade_observer([15.0, 6.0, 12.0], extra, nominal_delay);
+        let mut scheme = spec.build(&motor_ctx()).unwrap();
+        let model = loop_model(&scheme, 2);
+        let real = simulate(&mut scheme, 2, 1e-3, 600);
+        let lin = model_trajectory(&model, 1e-3, 600);
+        let scale = real.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for (k, (r, l)) in real.iter().zip(&lin).enumerate() {
+            assert!(
+                (r - l).abs() <= 1e-9 * scale,
+                "tick {k} ({extra:?}, nominal delay {nominal_delay}): laws {r}, model {l}"
+            );
+        }
+    }
+}
+
+/// Growth of `|q|` over a run: the peak of the last fifth over the peak of the second
+/// fifth (> 1: diverging), or infinite once `|q|` has grown a thousandfold over its
+/// start (before the torque limit of the test rig can bound it).
+fn growth(traj: &[f64]) -> f64 {
+    let n = traj.len() / 5;
+    let peak = |s: &[f64]| s.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if peak(traj) > 1e3 * traj[0].abs() {
+        return f64::INFINITY;
+    }
+    peak(&traj[4 * n..]) / peak(&traj[n..2 * n])
+}
+
+/// The predicted stability boundary along the ray of the paper's joint-2 upper bounds
+/// (`s [50, 20, 40]`, fixed gains) agrees with the simulated divergence boundary of the
+/// real laws within 20 % at d = 0, 1, 2: 20 % below the predicted scale the simulation
+/// decays, 20 % above it grows.
+#[test]
+fn predicted_boundary_agrees_with_simulated_divergence() {
+    let ray = [50.0, 20.0, 40.0];
+    for d in 0..=2 {
+        let base = cascade_observer(ray, "", d as u32)
+            .build(&motor_ctx())
+            .unwrap();
+        let s = largest_gain_scale(&loop_model(&base, d), ray, 100.0, &MarginTarget::STABLE)
+            .expect("the loop without observer gains is stable");
+        for (factor, diverges) in [(0.8, false), (1.2, true)] {
+            let g = ray.map(|x| x * s * factor);
+            let mut scheme = cascade_observer(g, "", d as u32)
+                .build(&motor_ctx())
+                .unwrap();
+            let traj = simulate(&mut scheme, d, 1e-6, 5_000);
+            let r = growth(&traj);
+            let rho = loop_model(&scheme, d).spectral_radius();
+            println!("d = {d}: s = {s:.4}, factor {factor}: growth {r:.3e} rho {rho:.6}");
+            assert_eq!(
+                r > 1.0,
+                diverges,
+                "d = {d}: predicted boundary s = {s:.3}; at {factor} s the growth is {r:.3e}"
+            );
+        }
+    }
+}
+
+/// The paper's joint-2 box is linearly unstable at two ticks of latency (the analysis
+/// and the simulation agree), and the state predictor restores a stable loop with the
+/// same box.
+#[test]
+fn paper_box_fails_at_two_ticks_and_the_predictor_restores_it() {
+    let ray = [50.0, 20.0, 40.0];
+    let plain = cascade_observer(ray, "", 2).build(&motor_ctx()).unwrap();
+    assert!(!stable_with_margin(
+        &loop_model(&plain, 2),
+        &MarginTarget::STABLE
+    ));
+    let mut plain = plain;
+    assert!(growth(&simulate(&mut plain, 2, 1e-6, 5_000)) > 1.0);
+    let pred = cascade_observer(ray, "predictor_ticks = 2", 0)
+        .build(&motor_ctx())
+        .unwrap();
+    assert!(stable_with_margin(
+        &loop_model(&pred, 2),
+        &MarginTarget::DEFAULT
+    ));
+    let mut pred = pred;
+    assert!(growth(&simulate(&mut pred, 2, 1e-6, 5_000)) < 1.0);
+}
+
+/// `gamma_max = "auto"` resolves to a box `[gamma_min, s gamma_min]` with `s >= 1` whose
+/// upper corner is stable with the default 6 dB margin, and at twice that corner
+/// (the margin used up) still stable only marginally: beyond about twice it is not.
+#[test]
+fn auto_gamma_max_is_stable_with_its_margin() {
+    let ctx = BuildContext {
+        axes: 2,
+        period_s: T,
+        torque_limit_nm: [190.0, 95.0],
+        rig: RigModel::Arm {
+            nominal: ArmParams::paper().without_friction(),
+            tuning_pose_rad: [0.3, 1.48],
+        },
+    };
+    let text = r#"
+[feedback.cascade]
+position_bandwidth_hz = [6.0, 6.0]
+ki_pos_per_s2 = [0.0, 0.0]
+velocity_bandwidth_hz = [30.0, 30.0]
+velocity_filter_hz = 150.0
+velocity_limit_rad_s = [5.0, 5.0]
+
+[compensator.observer]
+gamma_min = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
+gamma_max = "auto"
+gamma_init = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
+nominal_input_delay_ticks = 1
+
+[compensator.observer.law]
+gamma_type = "pid"
+adaptive = true
+adaptation_rate = 100.0
+adaptation_sign = "corrected"
+robust_term = true
+a_k_lower_row = [-0.5, -0.7]
+q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
+backstepping_c1_per_s = 0.3
+"#;
+    let spec: SchemeSpec = toml::from_str(text).unwrap();
+    assert!(matches!(
+        spec.compensator.as_ref().map(|c| match c {
+            servolab_control::scheme::CompensatorSpec::Observer(o) => o.gamma_max.clone(),
+            _ => unreachable!(),
+        }),
+        Some(GammaMax::Auto(_))
+    ));
+    let scheme = spec.build(&ctx).unwrap();
+    let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
+    for (a, row) in m.iter().enumerate() {
+        let (model, gbox) = scheme.loop_model(a, row[a], row[a], 0.0, 1, T).unwrap();
+        let gbox = gbox.unwrap();
+        let s = gbox.max[0] / gbox.min[0];
+        assert!(s >= 1.0, "axis {a}: scale {s}");
+        for i in 0..3 {
+            assert!((gbox.max[i] - s * gbox.min[i]).abs() < 1e-9 * gbox.max[i]);
+        }
+        assert!(
+            stable_with_margin(&model, &MarginTarget::DEFAULT),
+            "axis {a}"
+        );
+        let beyond = model.with_gains(gbox.max.map(|g| 2.2 * g));
+        assert!(
+            !stable_with_margin(&beyond, &MarginTarget::STABLE),
+            "axis {a}"
+        );
+    }
+}
+
+/// The tracking velocity estimator is type 2: on a ramp it converges to the exact
+/// velocity (zero steady-state error), where the filtered difference does too but with
+/// a lag `v / (2 pi f_c)` in its position-equivalent; and its error dynamics have the
+/// double pole `exp(-2 pi f T)` (trace `2p`, determinant `p^2`).
+#[test]
+fn tracking_estimator_is_type_two_with_the_designed_poles() {
+    use servolab_control::filter::TrackingVelocity;
+    let (f, t) = (200.0, 1e-3);
+    let mut est = TrackingVelocity::new(f, t).unwrap();
+    est.reset(0.0, 0.0);
+    let v = 0.37;
+    let mut last = 0.0;
+    for k in 1..=400 {
+        last = est.update(v * t * f64::from(k));
+    }
+    assert!((last - v).abs() < 1e-9, "estimate {last}");
+    let [l1, l2] = est.gain_pair();
+    let p = (-2.0 * std::f64::consts::PI * f * t).exp();
+    // (I - L C) Phi = [[1 - l1, (1 - l1) T], [-l2, 1 - l2 T]]
+    let trace = (1.0 - l1) + (1.0 - l2 * t);
+    let det = (1.0 - l1) * (1.0 - l2 * t) + l2 * t * (1.0 - l1);
+    assert!((trace - 2.0 * p).abs() < 1e-12 && (det - p * p).abs() < 1e-12);
+}
