@@ -1082,6 +1082,24 @@ fn derive_lines(
             if let Some(j) = j_true {
                 c.margin("velocity PI Kp on J", fb[0], j);
             }
+            let j_n = match &cfg.controller.compensator {
+                Some(CompensatorSpec::Observer(o)) => o.nominal_inertia_kg_m2,
+                _ => None,
+            };
+            if let Some(jn) = j_true.or(j_n) {
+                let b = match sim.map(|s| &s.plant) {
+                    Some(SimPlant::Motor(m)) => m.params().viscous_nm_s_per_rad,
+                    _ => 0.0,
+                };
+                let axis = crate::stability::AxisPlant {
+                    nominal_inertia_kg_m2: j_n.unwrap_or(jn),
+                    plant_inertia_kg_m2: jn,
+                    plant_viscous_nm_s_per_rad: b,
+                };
+                let d = sim.map(|s| s.card.transport_delay_ticks as usize);
+                let (l, w) = (&mut c.d.lines, &mut c.d.warnings);
+                crate::stability::analysis_lines(controller, c.d.period_s, &[axis], d, l, w);
+            }
             if let Some(CompensatorSpec::Observer(o)) = &cfg.controller.compensator {
                 // The observer's largest velocity-error gain (Gamma bound + J_n k2 of the
                 // robust term) adds to the PI's Kp on the same velocity error.
@@ -1141,6 +1159,14 @@ fn derive_lines(
                 "joint inertia (incl. N^2 J_rotor): tuning M_jj = [{:.4e}, {:.4e}] kg m^2, effective 1/(M^-1)_jj over the circle [{:.4e}..{:.4e}], [{:.4e}..{:.4e}]",
                 inertia[0], inertia[1], jeff_min[0], jeff_max[0], jeff_min[1], jeff_max[1]
             ));
+            let axes = inertia.map(|j| crate::stability::AxisPlant {
+                nominal_inertia_kg_m2: j,
+                plant_inertia_kg_m2: j,
+                plant_viscous_nm_s_per_rad: 0.0,
+            });
+            let d = sim.map(|s| s.card.transport_delay_ticks as usize);
+            let (l, w) = (&mut c.d.lines, &mut c.d.warnings);
+            crate::stability::analysis_lines(controller, c.d.period_s, &axes, d, l, w);
             let reach = a.links[0].length_m + a.links[1].length_m;
             let gear_min = a.drives[0].gear_ratio.min(a.drives[1].gear_ratio);
             c.d.lines.push(format!(

@@ -43,5 +43,6 @@ pub mod metrics;
 pub mod output;
 pub mod record;
 pub mod run;
+pub mod stability;
 pub mod summary;
 pub mod validate;

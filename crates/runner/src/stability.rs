@@ -1,0 +1,103 @@
+//! The sampled-loop analysis lines of `servolab validate`: per axis, the closed loop of
+//! the configured scheme (feedback, observer at its upper bounds, velocity estimate,
+//! command delay) in discrete time, its spectral radius, and the largest stable scale of
+//! the observer's gain box with and without the default 6 dB gain margin
+//! (`servolab_control::analysis`, docs/algorithm.md section 12).
+
+use servolab_control::analysis::{BoxSearch, MarginTarget, check_box, largest_box_scale};
+use servolab_control::scheme::Scheme;
+
+/// What the analysis needs to know of one axis.
+pub struct AxisPlant {
+    /// The rig model's inertia of the axis (arm: `M_jj` at the tuning pose), kg m^2.
+    pub nominal_inertia_kg_m2: f64,
+    /// The plant's inertia the loop is closed around, kg m^2.
+    pub plant_inertia_kg_m2: f64,
+    /// The plant's viscous friction, N m s/rad.
+    pub plant_viscous_nm_s_per_rad: f64,
+}
+
+/// Append the analysis of each axis to `lines` (and `warnings` when the configured box
+/// is past the stable range or past the margin target). `delay_ticks`: the command
+/// latency to analyse with (`None`: the delay the observer is told about).
+pub fn analysis_lines(
+    controller: &Scheme,
+    period_s: f64,
+    axes: &[AxisPlant],
+    delay_ticks: Option<usize>,
+    lines: &mut Vec<String>,
+    warnings: &mut Vec<String>,
+) {
+    for (a, ax) in axes.iter().enumerate() {
+        // The delay the observer knows about, for the analysis when the card's is unknown.
+        let known = controller
+            .loop_model(a, ax.nominal_inertia_kg_m2, 1.0, 0.0, 0, period_s)
+            .and_then(|(m, _)| m.observer)
+            .map_or(0, |o| o.nominal_input_delay_ticks.max(o.predictor_ticks));
+        let d = delay_ticks.unwrap_or(known);
+        let Some((model, gain_box)) = controller.loop_model(
+            a,
+            ax.nominal_inertia_kg_m2,
+            ax.plant_inertia_kg_m2,
+            ax.plant_viscous_nm_s_per_rad,
+            d,
+            period_s,
+        ) else {
+            lines.push(format!(
+                "sampled-loop analysis, axis {a}: not available for this scheme"
+            ));
+            continue;
+        };
+        let rho = model.spectral_radius();
+        let Some(b) = gain_box else {
+            lines.push(format!(
+                "sampled-loop analysis, axis {a} ({d} ticks delay): spectral radius {rho:.5} ({})",
+                if rho < 1.0 { "stable" } else { "UNSTABLE" }
+            ));
+            if rho >= 1.0 {
+                warnings.push(format!(
+                    "axis {a}: the sampled feedback loop is unstable with {d} ticks of delay (spectral radius {rho:.4})"
+                ));
+            }
+            continue;
+        };
+        let verdict = check_box(&model, b.min, b.max, b.active, &MarginTarget::STABLE);
+        let search = BoxSearch {
+            gamma_min: b.min,
+            direction: b.max,
+            active: b.active,
+            max_scale: 100.0,
+        };
+        let s_stable = largest_box_scale(&model, &search, &MarginTarget::STABLE);
+        let s_margin = largest_box_scale(&model, &search, &MarginTarget::DEFAULT);
+        let fmt = |s: Option<f64>| match s {
+            None => "none (gamma_min or the feedback alone is past it)".to_string(),
+            Some(s) if s >= search.max_scale => format!(">= {s:.0} x gamma_max"),
+            Some(s) => {
+                let g: Vec<String> = (0..3)
+                    .filter(|&i| b.active[i])
+                    .map(|i| format!("{:.4}", s * b.max[i]))
+                    .collect();
+                format!("{s:.3} x gamma_max = [{}]", g.join(", "))
+            }
+        };
+        lines.push(format!(
+            "sampled-loop analysis, axis {a} ({d} ticks delay): worst spectral radius over the box vertices {:.5} ({}); stable up to {}; with 6 dB gain margin up to {}",
+            verdict.worst_spectral_radius,
+            if verdict.ok { "stable" } else { "UNSTABLE" },
+            fmt(s_stable),
+            fmt(s_margin)
+        ));
+        if !verdict.ok {
+            warnings.push(format!(
+                "axis {a}: the observer's gain box is past the sampled-loop stability limit with {d} ticks of delay (stable up to {}): lower gamma_max, or use gamma_max = \"auto\"",
+                fmt(s_stable)
+            ));
+        } else if s_margin.is_none_or(|s| s < 1.0) {
+            warnings.push(format!(
+                "axis {a}: the observer's gain box has less than 6 dB of gain margin with {d} ticks of delay (6 dB up to {})",
+                fmt(s_margin)
+            ));
+        }
+    }
+}
