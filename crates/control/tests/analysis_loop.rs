@@ -3,7 +3,9 @@
 //! laws starts to diverge, and `gamma_max = "auto"` resolves to a box the analysis finds
 //! stable with its margin.
 
-use servolab_control::analysis::{LoopModel, MarginTarget, largest_gain_scale, stable_with_margin};
+use servolab_control::analysis::{
+    LoopModel, MarginTarget, check_box, largest_gain_scale, stable_with_margin,
+};
 use servolab_control::scheme::{BuildContext, GammaMax, RigModel, Scheme, SchemeSpec};
 use servolab_control::{ControlOutput, Measurement, ServoController, Setpoint};
 use servolab_plant::ArmParams;
@@ -160,8 +162,6 @@ fn predicted_boundary_agrees_with_simulated_divergence() {
                 .unwrap();
             let traj = simulate(&mut scheme, d, 1e-6, 5_000);
             let r = growth(&traj);
-            let rho = loop_model(&scheme, d).spectral_radius();
-            println!("d = {d}: s = {s:.4}, factor {factor}: growth {r:.3e} rho {rho:.6}");
             assert_eq!(
                 r > 1.0,
                 diverges,
@@ -187,7 +187,14 @@ fn paper_box_fails_at_two_ticks_and_the_predictor_restores_it() {
     let pred = cascade_observer(ray, "predictor_ticks = 2", 0)
         .build(&motor_ctx())
         .unwrap();
-    assert!(stable_with_margin(
+    // 6 dB of gain margin; the damping target is not met (a 50 Hz mode at zeta 0.11),
+    // which is why `gamma_max = "auto"` picks a smaller box.
+    let gain_only = MarginTarget {
+        min_damping_ratio: 0.0,
+        ..MarginTarget::DEFAULT
+    };
+    assert!(stable_with_margin(&loop_model(&pred, 2), &gain_only));
+    assert!(!stable_with_margin(
         &loop_model(&pred, 2),
         &MarginTarget::DEFAULT
     ));
@@ -196,8 +203,8 @@ fn paper_box_fails_at_two_ticks_and_the_predictor_restores_it() {
 }
 
 /// `gamma_max = "auto"` resolves to a box `[gamma_min, s gamma_min]` with `s >= 1` whose
-/// upper corner is stable with the default 6 dB margin, and at twice that corner
-/// (the margin used up) still stable only marginally: beyond about twice it is not.
+/// upper corner meets the default target (6 dB gain margin, damping ratio 0.3), and it
+/// is the largest such box.
 #[test]
 fn auto_gamma_max_is_stable_with_its_margin() {
     let ctx = BuildContext {
@@ -255,10 +262,12 @@ backstepping_c1_per_s = 0.3
             stable_with_margin(&model, &MarginTarget::DEFAULT),
             "axis {a}"
         );
-        let beyond = model.with_gains(gbox.max.map(|g| 2.2 * g));
+        // ... and it is the largest such box: 1 % more fails the target.
+        let hi = gbox.max.map(|g| 1.01 * g);
+        let larger = check_box(&model, gbox.min, hi, gbox.active, &MarginTarget::DEFAULT);
         assert!(
-            !stable_with_margin(&beyond, &MarginTarget::STABLE),
-            "axis {a}"
+            !larger.ok,
+            "axis {a}: a 1 % larger box still meets the target"
         );
     }
 }

@@ -23,6 +23,10 @@ pub struct MarginTarget {
     /// Largest allowed spectral radius of the closed loop (<= 1; below 1 asks for a
     /// minimum decay per tick).
     pub max_spectral_radius: f64,
+    /// Smallest allowed damping ratio of the oscillatory closed-loop poles (0: none).
+    /// A loop whose feedback law alone is less damped is held to the feedback's own
+    /// damping instead (the observer must not make it worse).
+    pub min_damping_ratio: f64,
 }
 
 impl MarginTarget {
@@ -30,13 +34,16 @@ impl MarginTarget {
     pub const STABLE: MarginTarget = MarginTarget {
         gain_factor: 1.0,
         max_spectral_radius: 1.0,
+        min_damping_ratio: 0.0,
     };
 
     /// The default target of `gamma_max = "auto"` and of `validate`: 6 dB of gain margin
-    /// on the observer's gains.
+    /// on the observer's gains, and a damping ratio of at least 0.3 at the gains
+    /// themselves.
     pub const DEFAULT: MarginTarget = MarginTarget {
         gain_factor: 2.0,
         max_spectral_radius: 1.0,
+        min_damping_ratio: 0.3,
     };
 }
 
@@ -51,6 +58,17 @@ fn gain_factors(target: &MarginTarget) -> impl Iterator<Item = f64> + '_ {
 pub fn stable_with_margin(model: &LoopModel, target: &MarginTarget) -> bool {
     let rho_max = target.max_spectral_radius.min(1.0 - 1e-9);
     let gains = model.observer.map_or([0.0; 3], |o| o.gains);
+    if target.min_damping_ratio > 0.0 {
+        let alone = LoopModel {
+            observer: None,
+            ..*model
+        }
+        .min_damping_ratio();
+        let zeta_min = target.min_damping_ratio.min(alone - 1e-6);
+        if model.min_damping_ratio() < zeta_min {
+            return false;
+        }
+    }
     gain_factors(target).all(|k| model.with_gains(gains.map(|g| k * g)).spectral_radius() < rho_max)
 }
 

@@ -403,6 +403,26 @@ impl LoopModel {
             .fold(0.0, f64::max)
     }
 
+    /// The smallest damping ratio `zeta = sigma / |s|` over the oscillatory closed-loop
+    /// poles (`s = ln(z) / T`, `arg z != 0`); 1 if there are none. A pole on the negative
+    /// real axis counts as oscillating at the Nyquist frequency.
+    pub fn min_damping_ratio(&self) -> f64 {
+        let a = self.state_matrix();
+        if a.iter().any(|v| !v.is_finite()) {
+            return f64::NEG_INFINITY;
+        }
+        let t = self.period_s;
+        a.complex_eigenvalues()
+            .iter()
+            .filter(|z| z.im.abs() > 1e-12 || z.re < 0.0)
+            .map(|z| {
+                let sigma = -z.norm().ln() / t;
+                let omega = z.arg().abs() / t;
+                sigma / sigma.hypot(omega)
+            })
+            .fold(1.0, f64::min)
+    }
+
     /// The same loop with the plant's input gain `1 / J` multiplied by `k`.
     pub fn with_plant_gain(&self, k: f64) -> Self {
         LoopModel {
