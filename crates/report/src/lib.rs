@@ -36,6 +36,7 @@ mod figures;
 mod jobs;
 mod json;
 mod report;
+mod rig;
 mod scenarios;
 mod studies;
 
@@ -348,6 +349,11 @@ pub fn reproduce(
         }
     }
 
+    let n_realism_end = jobs.len();
+    // Rig-realistic conditions (issue 19): latency and encoder noise, three configurations.
+    let (rig_job_list, rig_meta) = rig::rig_jobs(&scenarios);
+    jobs.extend(rig_job_list);
+
     // ---- run ----
     let threads = opts.threads.max(1);
     let done = par_map(&jobs, threads, |j| run_job(j, interrupted));
@@ -412,7 +418,7 @@ pub fn reproduce(
             .map(|&i| realism_run(&scenarios[i], &outs[i].summary))
             .collect(),
     )];
-    for ((cond, i), d) in realism_meta.iter().zip(&outs[n_sweep_end..]) {
+    for ((cond, i), d) in realism_meta.iter().zip(&outs[n_sweep_end..n_realism_end]) {
         let run = realism_run(&scenarios[*i], &d.summary);
         match realism_groups.iter_mut().find(|(c, _)| c == cond) {
             Some((_, runs)) => runs.push(run),
@@ -420,6 +426,9 @@ pub fn reproduce(
         }
     }
     let realism = RealismStudy::from_runs(realism_groups);
+    let rig_summaries: Vec<&servolab::summary::Summary> =
+        outs[n_realism_end..].iter().map(|d| &d.summary).collect();
+    let rig_runs = rig::rig_runs(rig_meta, &rig_summaries);
 
     // ---- write ----
     let claims = evaluate_claims(&results);
@@ -440,6 +449,7 @@ pub fn reproduce(
     write_json(dir, "sweep.json", &sweep)?;
     write_json(dir, "encoder_study.json", &encoder)?;
     write_json(dir, "realism_study.json", &realism)?;
+    write_json(dir, "rig_conditions.json", &rig_runs)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\
@@ -452,7 +462,14 @@ pub fn reproduce(
         runs,
         threads: threads.min(runs.max(1)),
     };
-    let text = report_markdown(&ctx, &figures, "", &info);
+    let with_rig = |text: String, prefix: &str| {
+        let section = rig::rig_section(&rig_runs, prefix);
+        match text.find("## 4. ") {
+            Some(i) => format!("{}{section}{}", &text[..i], &text[i..]),
+            None => text + &section,
+        }
+    };
+    let text = with_rig(report_markdown(&ctx, &figures, "", &info), "");
     let report = dir.join("report.md");
     write_text(&report, &text)?;
     reports.push(report);
@@ -462,7 +479,8 @@ pub fn reproduce(
             Err(_) => !sibling.exists(),
         };
         if ours {
-            write_text(&sibling, &report_markdown(&ctx, &figures, &prefix, &info))?;
+            let text = with_rig(report_markdown(&ctx, &figures, &prefix, &info), &prefix);
+            write_text(&sibling, &text)?;
             reports.push(sibling);
         } else {
             tracing::warn!(

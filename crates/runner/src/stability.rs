@@ -17,6 +17,72 @@ pub struct AxisPlant {
     pub plant_viscous_nm_s_per_rad: f64,
 }
 
+/// The analysis of one axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisAnalysis {
+    /// Delay analysed, ticks.
+    pub delay_ticks: usize,
+    /// Spectral radius with the observer at its upper bounds (or the feedback alone).
+    pub spectral_radius: f64,
+    /// Smallest damping ratio of the oscillatory poles, same gains.
+    pub min_damping_ratio: f64,
+    /// Largest stable scale of the gain box's upper corner (`None`: no observer, or not
+    /// even the lower corner is stable).
+    pub stable_scale: Option<f64>,
+    /// The same with the default margin target (6 dB, damping 0.3).
+    pub margin_scale: Option<f64>,
+}
+
+/// The analysis of each axis of `controller` (see [`analysis_lines`]); `None` for an axis
+/// the scheme has no model of.
+pub fn analyse(
+    controller: &Scheme,
+    period_s: f64,
+    axes: &[AxisPlant],
+    delay_ticks: Option<usize>,
+) -> Vec<Option<AxisAnalysis>> {
+    axes.iter()
+        .enumerate()
+        .map(|(a, ax)| {
+            let known = controller
+                .loop_model(a, ax.nominal_inertia_kg_m2, 1.0, 0.0, 0, period_s)
+                .and_then(|(m, _)| m.observer)
+                .map_or(0, |o| o.nominal_input_delay_ticks.max(o.predictor_ticks));
+            let d = delay_ticks.unwrap_or(known);
+            let (model, gain_box) = controller.loop_model(
+                a,
+                ax.nominal_inertia_kg_m2,
+                ax.plant_inertia_kg_m2,
+                ax.plant_viscous_nm_s_per_rad,
+                d,
+                period_s,
+            )?;
+            let (stable_scale, margin_scale) = match gain_box {
+                None => (None, None),
+                Some(b) => {
+                    let search = BoxSearch {
+                        gamma_min: b.min,
+                        direction: b.max,
+                        active: b.active,
+                        max_scale: 100.0,
+                    };
+                    (
+                        largest_box_scale(&model, &search, &MarginTarget::STABLE),
+                        largest_box_scale(&model, &search, &MarginTarget::DEFAULT),
+                    )
+                }
+            };
+            Some(AxisAnalysis {
+                delay_ticks: d,
+                spectral_radius: model.spectral_radius(),
+                min_damping_ratio: model.min_damping_ratio(),
+                stable_scale,
+                margin_scale,
+            })
+        })
+        .collect()
+}
+
 /// Append the analysis of each axis to `lines` (and `warnings` when the configured box
 /// is past the stable range or past the margin target). `delay_ticks`: the command
 /// latency to analyse with (`None`: the delay the observer is told about).
@@ -82,9 +148,10 @@ pub fn analysis_lines(
             }
         };
         lines.push(format!(
-            "sampled-loop analysis, axis {a} ({d} ticks delay): worst spectral radius over the box vertices {:.5} ({}); stable up to {}; with 6 dB gain margin up to {}",
+            "sampled-loop analysis, axis {a} ({d} ticks delay): worst spectral radius over the box vertices {:.5} ({}), damping ratio {:.3} at gamma_max; stable up to {}; with 6 dB gain margin and damping 0.3 up to {}",
             verdict.worst_spectral_radius,
             if verdict.ok { "stable" } else { "UNSTABLE" },
+            model.min_damping_ratio(),
             fmt(s_stable),
             fmt(s_margin)
         ));
@@ -95,7 +162,7 @@ pub fn analysis_lines(
             ));
         } else if s_margin.is_none_or(|s| s < 1.0) {
             warnings.push(format!(
-                "axis {a}: the observer's gain box has less than 6 dB of gain margin with {d} ticks of delay (6 dB up to {})",
+                "axis {a}: the observer's gain box misses the margin target (6 dB gain margin, damping ratio 0.3) with {d} ticks of delay (met up to {})",
                 fmt(s_margin)
             ));
         }
