@@ -486,6 +486,13 @@ impl Compensator for ObserverCompensator {
             "observer: A_k = [[0, 1], [{}, {}]], Q = [[{}, {}], [{}, {}]], P = [[{:.4}, {:.4}], [{:.4}, {:.4}]]",
             a[0], a[1], q[0][0], q[0][1], q[1][0], q[1][1], p[0][0], p[0][1], p[1][0], p[1][1]
         ));
+        for a in 0..self.axes {
+            lines.push(format!(
+                "observer: axis {a} gain box [{}] .. [{}]",
+                fmt_gains(self.gamma_min[a], self.active),
+                fmt_gains(self.gamma_max[a], self.active)
+            ));
+        }
         if self.predictor.ticks > 0 {
             lines.push(format!(
                 "observer: measured state predicted over {} ticks of pending commands",
@@ -548,4 +555,13 @@ impl ObserverCompensator {
             }
         }
     }
+}
+
+/// The active entries of a gain vector, `p, i, d` order.
+fn fmt_gains(g: [f64; 3], active: [bool; 3]) -> String {
+    (0..3)
+        .filter(|&i| active[i])
+        .map(|i| format!("{:.4}", g[i]))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
