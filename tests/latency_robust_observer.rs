@@ -1,0 +1,94 @@
+//! The latency-robust observer configuration of docs/algorithm.md section 12 on the
+//! simulated card (driven through the `MotionCard` trait by the runner): the state
+//! predictor over the known delay with `gamma_max = "auto"`. With one tick of command
+//! latency it meets issue 19's targets against PI + friction and against the paper's
+//! settings; and the sampled-loop analysis's verdict on the paper's box at two ticks
+//! (unstable) shows in the simulation as a contour error far above PI + friction.
+
+use servolab::bundled;
+use servolab::config::Config;
+use servolab::run::{RunOptions, run};
+use servolab_control::scheme::{AutoKeyword, CompensatorSpec, GammaMax};
+
+fn with_delay(name: &str, d: u32) -> Config {
+    let mut cfg = bundled::load(name).unwrap().unwrap();
+    cfg.card.sim.as_mut().unwrap().transport_delay_ticks = d;
+    cfg
+}
+
+fn robust(d: u32) -> Config {
+    let mut cfg = with_delay("circle-pi-friction-proposed", d);
+    let Some(CompensatorSpec::Observer(o)) = cfg.controller.compensator.as_mut() else {
+        panic!("the default runs the observer")
+    };
+    o.predictor_ticks = d;
+    o.gamma_max = GammaMax::Auto(AutoKeyword::Auto);
+    cfg
+}
+
+fn contour_rms_um(cfg: &Config) -> f64 {
+    let opts = RunOptions {
+        backend: None,
+        out_dir: std::env::temp_dir(),
+        realtime: false,
+        duration_s: None,
+        seed: None,
+        write_files: false,
+    };
+    let r = run(cfg, "latency", &opts, &|| false).unwrap();
+    assert_eq!(r.summary.status, "completed");
+    r.summary.metrics.contour_error_um.unwrap().rms
+}
+
+/// At one tick of latency the robust configuration is at least 30 % better than PI +
+/// friction and at least 3x better than the paper's settings (measured: 3.75 um against
+/// 9.80 and 42.1 um).
+#[test]
+fn robust_configuration_meets_the_targets_at_one_tick() {
+    let pf = contour_rms_um(&with_delay("circle-pi-friction", 1));
+    let paper = contour_rms_um(&with_delay("circle-pi-friction-proposed", 1));
+    let rob = contour_rms_um(&robust(1));
+    assert!(
+        rob < 0.7 * pf,
+        "robust {rob:.2} um vs PI + friction {pf:.2} um"
+    );
+    assert!(
+        rob * 3.0 < paper,
+        "robust {rob:.2} um vs paper {paper:.2} um"
+    );
+}
+
+/// The analysis predicts the paper's box unstable at two ticks (validate warns), and the
+/// simulated circle is then far worse than PI + friction (measured: 108 against 13.2 um).
+#[test]
+fn paper_box_predicted_unstable_at_two_ticks_is_bad_in_simulation() {
+    let cfg = with_delay("circle-pi-friction-proposed", 2);
+    let d = servolab::validate::validate(&cfg, "d2.toml").unwrap();
+    assert!(
+        d.warnings
+            .iter()
+            .any(|w| w.contains("past the sampled-loop stability limit")),
+        "{:?}",
+        d.warnings
+    );
+    let pf = contour_rms_um(&with_delay("circle-pi-friction", 2));
+    let paper = contour_rms_um(&cfg);
+    assert!(
+        paper > 3.0 * pf,
+        "paper {paper:.2} um vs PI + friction {pf:.2} um"
+    );
+}
+
+/// `gamma_max = "auto"` that no box satisfies (three ticks, predictor on) is refused by
+/// the validator with the field named.
+#[test]
+fn auto_box_without_a_solution_is_refused() {
+    let cfg = robust(3);
+    let e = servolab::validate::validate(&cfg, "d3.toml").unwrap_err();
+    assert!(
+        e.0.iter().any(|e| e
+            .field
+            .starts_with("controller.compensator.observer.gamma_max")),
+        "{e}"
+    );
+}
