@@ -484,9 +484,10 @@ fn resolve_auto_gamma_max(
             return Err(SpecError::new(
                 format!("gamma_max[{a}]"),
                 format!(
-                    "auto: no box above gamma_min[{a}] is stable with a gain margin of {} at this \
-                     rate and {delay} ticks of delay (gamma_min must be > 0 and itself stable: lower it)",
-                    target.gain_factor
+                    "auto: no box above gamma_min[{a}] meets the margin target (gain margin {}, \
+                     damping ratio {}) at this rate and {delay} ticks of delay (gamma_min must be \
+                     > 0 and meet it itself: lower it)",
+                    target.gain_factor, target.min_damping_ratio
                 ),
             ));
         };
