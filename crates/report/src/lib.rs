@@ -40,6 +40,7 @@ mod identification;
 mod jobs;
 mod json;
 mod report;
+mod rig;
 mod scenarios;
 mod studies;
 mod trajectories;
@@ -381,6 +382,11 @@ pub fn reproduce(
             traj_meta.push((i, scheme));
         }
     }
+    let n_traj_end = jobs.len();
+
+    // Rig-realistic conditions (issue 19): latency and encoder noise, three configurations.
+    let (rig_job_list, rig_meta) = rig::rig_jobs(&scenarios);
+    jobs.extend(rig_job_list);
 
     // ---- run ----
     let threads = opts.threads.max(1);
@@ -456,9 +462,12 @@ pub fn reproduce(
     let realism = RealismStudy::from_runs(realism_groups);
     let trajectories: Vec<TrajectoryEntry> = traj_meta
         .iter()
-        .zip(&outs[n_realism_end..])
+        .zip(&outs[n_realism_end..n_traj_end])
         .map(|((i, scheme), d)| trajectories::entry(&traj_scenarios[*i], scheme, &d.summary))
         .collect();
+    let rig_summaries: Vec<&servolab::summary::Summary> =
+        outs[n_traj_end..].iter().map(|d| &d.summary).collect();
+    let rig_runs = rig::rig_runs(rig_meta, &rig_summaries);
     let ident = identification::run_study(dir, &scenarios, interrupted)?;
 
     // ---- write ----
@@ -485,6 +494,7 @@ pub fn reproduce(
     write_json(dir, "realism_study.json", &realism)?;
     write_json(dir, "trajectories.json", &trajectories)?;
     write_json(dir, "identification.json", &ident)?;
+    write_json(dir, "rig_conditions.json", &rig_runs)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\
@@ -497,7 +507,14 @@ pub fn reproduce(
         runs,
         threads: threads.min(runs.max(1)),
     };
-    let text = report_markdown(&ctx, &figures, "", &info);
+    let with_rig = |text: String, prefix: &str| {
+        let section = rig::rig_section(&rig_runs, prefix);
+        match text.find("## 4. ") {
+            Some(i) => format!("{}{section}{}", &text[..i], &text[i..]),
+            None => text + &section,
+        }
+    };
+    let text = with_rig(report_markdown(&ctx, &figures, "", &info), "");
     let report = dir.join("report.md");
     write_text(&report, &text)?;
     reports.push(report);
@@ -507,7 +524,8 @@ pub fn reproduce(
             Err(_) => !sibling.exists(),
         };
         if ours {
-            write_text(&sibling, &report_markdown(&ctx, &figures, &prefix, &info))?;
+            let text = with_rig(report_markdown(&ctx, &figures, &prefix, &info), &prefix);
+            write_text(&sibling, &text)?;
             reports.push(sibling);
         } else {
             tracing::warn!(

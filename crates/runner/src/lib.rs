@@ -47,5 +47,6 @@ pub mod output;
 pub mod overrides;
 pub mod record;
 pub mod run;
+pub mod stability;
 pub mod summary;
 pub mod validate;

@@ -34,6 +34,7 @@ mod arm;
 mod motor;
 
 pub use arm::{ArmObserver, ArmObserverConfig, ArmObserverOutput};
+pub(crate) use motor::MotorZoh;
 pub use motor::{MotorObserver, MotorObserverConfig, MotorOutput, ObserverOutput};
 
 use serde::{Deserialize, Serialize};
