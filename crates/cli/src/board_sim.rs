@@ -71,7 +71,7 @@ pub fn hosted_card(cfg: &Config, file: &str) -> Result<(HostedSimCard, u64), Con
         ));
     }
     if sim.card.dac_bits != ANALOG_BITS {
-        eprintln!(
+        err!(
             "note: {file}: card.dac_bits = {}, but the board's analog outputs are {ANALOG_BITS}-bit PWM: the plant is hosted behind a {ANALOG_BITS}-bit DAC (run the host with card.dac_bits = {ANALOG_BITS}; `servolab run` refuses another width against this board)",
             sim.card.dac_bits
         );
@@ -101,14 +101,14 @@ pub fn run(args: BoardSimArgs) -> ExitCode {
     let mut server = match BoardServer::bind(server_cfg, card) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("error: board-sim: {e}");
+            err!("error: board-sim: {e}");
             return ExitCode::from(2);
         }
     };
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
-        eprintln!("error: board-sim: cannot install the SIGINT/SIGTERM handler: {e}");
+        err!("error: board-sim: cannot install the SIGINT/SIGTERM handler: {e}");
         return ExitCode::from(2);
     }
     let caps = servolab_hal::MotionCard::capabilities(server.board().card());

@@ -104,6 +104,18 @@ macro_rules! out {
     }};
 }
 
+/// `eprintln!` that ignores a closed or full stderr (`2>&1 | true`, `2>/dev/full`):
+/// `eprintln!` panics when the write fails, which would turn a finished run into exit
+/// code 101 with no summary.
+macro_rules! err {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
+mod log;
+
 mod board_sim;
 
 /// Load a config given as a path or a bundled name.
@@ -118,21 +130,28 @@ fn load(arg: &str) -> Result<(Config, String), ConfigErrors> {
 }
 
 fn report_config_errors(e: &ConfigErrors) -> ExitCode {
-    eprintln!("error: invalid configuration");
+    err!("error: invalid configuration");
     for err in &e.0 {
-        eprintln!("  {err}");
+        err!("  {err}");
     }
     ExitCode::from(2)
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    log::init();
+    // The last line of defence: a panic anywhere outside the servo loop (which catches
+    // its own, with the card made safe and the run's summary written as an `internal`
+    // fault) is a bug; report it with an exit code of the contract, never Rust's 101.
+    match std::panic::catch_unwind(real_main) {
+        Ok(code) => code,
+        Err(_) => {
+            err!("error: internal error (a bug in servolab; the message is above)");
+            ExitCode::from(3)
+        }
+    }
+}
+
+fn real_main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -164,7 +183,7 @@ fn main() -> ExitCode {
             if let Some(d) = duration
                 && !(d.is_finite() && d > 0.0)
             {
-                eprintln!("error: --duration must be a positive number of seconds, got {d}");
+                err!("error: --duration must be a positive number of seconds, got {d}");
                 return ExitCode::from(2);
             }
             let opts = run::RunOptions {
@@ -188,11 +207,11 @@ fn main() -> ExitCode {
                 }
                 Err(run::RunError::Config(e)) => report_config_errors(&e),
                 Err(e @ run::RunError::SummaryLost { .. }) => {
-                    eprintln!("error: {e}");
+                    err!("error: {e}");
                     ExitCode::from(3)
                 }
                 Err(e) => {
-                    eprintln!("error: {e}");
+                    err!("error: {e}");
                     ExitCode::from(2)
                 }
             }
@@ -262,11 +281,11 @@ fn main() -> ExitCode {
                     }
                 }
                 Err(reproduce::ReproduceError::Interrupted) => {
-                    eprintln!("error: interrupted; the report was not written");
+                    err!("error: interrupted; the report was not written");
                     ExitCode::from(130)
                 }
                 Err(e) => {
-                    eprintln!("error: {e}");
+                    err!("error: {e}");
                     ExitCode::from(2)
                 }
             }

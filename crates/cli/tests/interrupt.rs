@@ -84,9 +84,12 @@ fn signals_stop_the_binary_in_order_with_exit_130() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        // wait until the loop is running (rows reach the CSV through its 64 KiB buffer
-        // only later, so wait on the file's creation, then a little longer)
-        let csv_path = out.join("timeseries.csv");
+        // wait until the loop is running (the run writes into `<out>~incomplete` until
+        // it is over, and rows reach the CSV through its 64 KiB buffer only later, so
+        // wait on the file's creation there, then a little longer)
+        let mut work = out.clone().into_os_string();
+        work.push("~incomplete");
+        let csv_path = std::path::PathBuf::from(work).join("timeseries.csv");
         let t0 = Instant::now();
         while !csv_path.exists() && t0.elapsed() < Duration::from_secs(10) {
             std::thread::sleep(Duration::from_millis(20));

@@ -289,8 +289,39 @@ where
             pacer,
             interrupted,
             outcome: &mut outcome,
+            rows: 0,
         };
-        let end = ticker.run(&mut guard);
+        // A panic anywhere in a tick (a controller, a reference, a sink, a card driver)
+        // is caught here, at the loop boundary: the guard below still puts the card in
+        // its safe state, and the run ends as a fault of kind `internal`, so the caller
+        // still writes its outputs and says why. (With `panic = "abort"` nothing runs:
+        // that is what the card's watchdog is for.)
+        let caught =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ticker.run(&mut guard)));
+        let rows = ticker.rows;
+        drop(ticker);
+        let end = match caught {
+            Ok(end) => end,
+            Err(payload) => {
+                // The tick that panicked was counted but its row never reached the sink.
+                outcome.ticks = rows;
+                let tick = if plan.period_s > 0.0 {
+                    (outcome.sim_time_s / plan.period_s).round() as u64
+                } else {
+                    outcome.ticks
+                };
+                let f = LoopFault {
+                    kind: "internal".into(),
+                    tick,
+                    message: format!(
+                        "a panic in the servo loop (a bug): {}; the card was put in its safe state",
+                        panic_message(payload.as_ref())
+                    ),
+                };
+                tracing::error!(kind = %f.kind, tick = f.tick, "safe stop: {}", f.message);
+                LoopEnd::Faulted(f)
+            }
+        };
         // Every exit path: outputs to zero, amplifiers off. A failure here is reported
         // but cannot be acted on further.
         let safe = guard.finish();
@@ -299,6 +330,17 @@ where
             (end, _) => end,
         };
         outcome
+    }
+}
+
+/// The text of a panic's payload (`panic!("...")` gives a `&str` or a `String`).
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(no message)".to_string()
     }
 }
 
@@ -313,6 +355,8 @@ struct Ticker<'a, 'o, C: MotionCard, K: ?Sized, R: ?Sized, S: ?Sized> {
     pacer: Option<&'a mut WallPacer>,
     interrupted: &'a dyn Fn() -> bool,
     outcome: &'o mut LoopOutcome,
+    /// Rows the sink accepted.
+    rows: u64,
 }
 
 /// Feedback state carried from tick to tick.
@@ -639,6 +683,7 @@ where
                     message: format!("cannot write outputs: {e}"),
                 });
             }
+            self.rows += 1;
         }
         LoopEnd::Completed
     }
@@ -705,6 +750,7 @@ where
         rec.torque_cmd_nm = [0.0; AXES];
         rec.dac_v = [0.0; AXES];
         let _ = self.sink.record(rec);
+        self.rows += 1;
     }
 
     /// Stop on a fault detected in the current tick: outputs to zero in this tick, log
@@ -721,6 +767,7 @@ where
         rec.dac_v = [0.0; AXES];
         rec.fault = true;
         let _ = self.sink.record(rec);
+        self.rows += 1;
         LoopEnd::Faulted(LoopFault {
             kind: kind.to_string(),
             tick: rec.seq,

@@ -395,11 +395,12 @@ impl ServoController for Panics {
     }
 }
 
-/// A panic in the middle of a run unwinds through the loop's guard: the card ends in
-/// Configured with its DAC at zero and the amplifiers off, not Running with the last
-/// command latched.
+/// A panic in the middle of a run is caught at the loop boundary: the guard has put
+/// the card in Configured with its DAC at zero and the amplifiers off (not Running with
+/// the last command latched), and the run ends as a fault of kind `internal` at the tick
+/// that panicked, with the panic's message, so the caller can still write its outputs.
 #[test]
-fn a_panic_leaves_the_card_safe() {
+fn a_panic_leaves_the_card_safe_and_ends_as_an_internal_fault() {
     let mut card = motor_card(FaultPlan::default());
     let p = plan(&card, 1000, MissedTickPolicy::STRICT, 0);
     let mut ctrl = Panics {
@@ -407,12 +408,22 @@ fn a_panic_leaves_the_card_safe() {
         at_tick: 300,
         ticks: 0,
     };
+    let mut seqs = Seqs::default();
     let r = catch_unwind(AssertUnwindSafe(|| {
-        run(&mut card, &mut ctrl, &p, &mut Seqs::default())
+        run(&mut card, &mut ctrl, &p, &mut seqs)
     }));
-    assert!(r.is_err(), "the panic propagates");
+    let outcome = r.expect("the loop catches the panic");
+    match &outcome.end {
+        LoopEnd::Faulted(f) => {
+            assert_eq!(f.kind, "internal");
+            assert_eq!(f.tick, 300);
+            assert!(f.message.contains("injected panic"), "{}", f.message);
+        }
+        other => panic!("expected an internal fault, got {other:?}"),
+    }
     assert_eq!(card.state(), CardState::Configured);
     assert!(!card.amplifiers_enabled());
     assert_eq!(card.latched_dac_v(0), 0.0);
     assert_eq!(ctrl.ticks, 300);
+    assert_eq!(outcome.ticks, 299, "rows of the ticks before the panic");
 }

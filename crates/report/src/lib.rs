@@ -240,6 +240,22 @@ pub fn reproduce(
         path: dir.display().to_string(),
         problem,
     })?;
+    // One reproduction per folder at a time (each run also locks its own folder).
+    let lock_path = match (dir.parent(), dir.file_name()) {
+        (Some(p), Some(n)) => p.join(format!(".{}.lock", n.to_string_lossy())),
+        _ => dir.join(".reproduce.lock"),
+    };
+    let _lock = servolab::run_dir::lock_file(&lock_path, "reproduce").map_err(|problem| {
+        ReproduceError::Output {
+            path: dir.display().to_string(),
+            problem,
+        }
+    })?;
+    // The report of an earlier reproduction describes run folders this one is about to
+    // replace: remove it now, so that an interrupted or failed reproduction leaves no
+    // report claiming results of runs that are no longer there. The report is written
+    // again at the end, only from the runs of this invocation.
+    remove_stale_reports(dir)?;
     let scenarios = paper_scenarios()?;
 
     // ---- the job list: paper runs, encoder study, sweep ----
@@ -496,11 +512,55 @@ fn sibling_report(dir: &Path) -> Option<(PathBuf, String)> {
     Some((parent.join(format!("{name}.md")), format!("{name}/")))
 }
 
+/// The files of a reproduction's report (besides the figures and the runs' folders).
+pub const REPORT_FILES: &[&str] = &[
+    "report.md",
+    "results.json",
+    "sweep.json",
+    "encoder_study.json",
+    "realism_study.json",
+];
+
+/// Remove an earlier reproduction's report from `dir` (and its copy beside `dir`, when
+/// that copy is ours).
+fn remove_stale_reports(dir: &Path) -> Result<(), ReproduceError> {
+    let mut stale: Vec<PathBuf> = REPORT_FILES.iter().map(|f| dir.join(f)).collect();
+    if let Some((sibling, _)) = sibling_report(dir)
+        && std::fs::read_to_string(&sibling).is_ok_and(|t| t.starts_with(REPORT_MARKER))
+    {
+        stale.push(sibling);
+    }
+    for p in stale {
+        match std::fs::remove_file(&p) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => {
+                return Err(ReproduceError::Output {
+                    path: p.display().to_string(),
+                    problem: format!("cannot remove the earlier report: {e}"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Write `path` whole or not at all: into `path~incomplete`, flushed, then renamed.
 fn write_text(path: &Path, text: &str) -> Result<(), ReproduceError> {
-    std::fs::write(path, text).map_err(|e| ReproduceError::Output {
+    let err = |e: std::io::Error| ReproduceError::Output {
         path: path.display().to_string(),
         problem: format!("cannot write: {e}"),
-    })
+    };
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push("~incomplete");
+    let tmp = PathBuf::from(tmp);
+    {
+        use std::io::Write as _;
+        let mut f = std::fs::File::create(&tmp).map_err(err)?;
+        f.write_all(text.as_bytes()).map_err(err)?;
+        f.sync_all().map_err(err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(err)
 }
 
 fn write_json<T: Serialize>(dir: &Path, name: &str, v: &T) -> Result<(), ReproduceError> {

@@ -15,7 +15,8 @@
 //! * [`backend`]: the card backends by name (`[card] backend`, `--card`), and the
 //!   simulator's truth probe.
 //! * [`run`]: one run end to end ([`experiment::Experiment::run_on`] any card);
-//!   [`record`], [`summary`], [`output`], [`metrics`]: what a run writes.
+//!   [`record`], [`summary`], [`output`], [`metrics`]: what a run writes;
+//!   [`run_dir`]: the run folder, locked and written atomically.
 //!
 //! ```no_run
 //! let (cfg, file) = servolab::bundled::default_config();
@@ -43,5 +44,6 @@ pub mod metrics;
 pub mod output;
 pub mod record;
 pub mod run;
+pub mod run_dir;
 pub mod summary;
 pub mod validate;

@@ -241,8 +241,11 @@ pub struct RunRecorder {
     stride: u64,
     /// The series kept for plotting.
     pub series: Series,
-    /// Rows written.
+    /// Rows recorded (each written whole to the CSV, when there is one).
     pub rows: u64,
+    /// One CSV line, formatted before it is handed to the writer in one piece (sized
+    /// once: a row is at most a few kB), so a row is written whole or not at all.
+    line: Vec<u8>,
 }
 
 impl RunRecorder {
@@ -282,12 +285,13 @@ impl RunRecorder {
                 Series::default()
             },
             rows: 0,
+            line: Vec::with_capacity(64 * 40),
         })
     }
 
-    /// Flush the CSV. Called on every exit path of a run.
+    /// Flush and close the CSV. Called once, on every exit path of a run.
     pub fn finish(&mut self) -> std::io::Result<()> {
-        if let Some(w) = &mut self.csv {
+        if let Some(mut w) = self.csv.take() {
             w.flush()?;
         }
         Ok(())
@@ -318,13 +322,14 @@ fn row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> std::io::Result<
 
 impl Sink for RunRecorder {
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
-        self.rows += 1;
-        let keep = self.keep_series && (self.rows - 1).is_multiple_of(self.stride);
+        let keep = self.keep_series && self.rows.is_multiple_of(self.stride);
         match self.layout {
             Layout::Motor => {
                 let vals = motor_row(r);
                 if let Some(w) = &mut self.csv {
-                    row(w, &MOTOR_COLUMNS, &vals)?;
+                    self.line.clear();
+                    row(&mut self.line, &MOTOR_COLUMNS, &vals)?;
+                    w.write_all(&self.line)?;
                 }
                 if keep {
                     self.series.push(&vals);
@@ -333,13 +338,16 @@ impl Sink for RunRecorder {
             Layout::Circle => {
                 let vals = circle_row(r);
                 if let Some(w) = &mut self.csv {
-                    row(w, &CIRCLE_COLUMNS, &vals)?;
+                    self.line.clear();
+                    row(&mut self.line, &CIRCLE_COLUMNS, &vals)?;
+                    w.write_all(&self.line)?;
                 }
                 if keep {
                     self.series.push(&vals);
                 }
             }
         }
+        self.rows += 1;
         Ok(())
     }
 }

@@ -21,6 +21,7 @@ use crate::experiment::Experiment;
 use crate::metrics;
 use crate::output;
 use crate::record::RunRecorder;
+use crate::run_dir::RunDir;
 use crate::summary::{FaultJson, JitterJson, LoopJson, MetricsJson, Summary};
 
 /// Options from the command line that shape a run.
@@ -217,28 +218,32 @@ impl Experiment {
                 self.cfg.card.backend
             );
         }
-        if opts.write_files {
-            output::prepare_dir(&opts.out_dir).map_err(|problem| RunError::Output {
-                path: opts.out_dir.display().to_string(),
+        let out = &opts.out_dir;
+        // The run folder: locked, written beside its place and renamed into it at the
+        // end (crate::run_dir). Refused here, before anything runs, when busy or foreign.
+        let mut run_dir = if opts.write_files {
+            Some(RunDir::create(out).map_err(|problem| RunError::Output {
+                path: out.display().to_string(),
                 problem,
-            })?;
-        }
+            })?)
+        } else {
+            None
+        };
+        let work = run_dir.as_ref().map(|d| d.work().to_path_buf());
         let layout = self.layout();
         let with_gains = self.with_gains();
         let cfg = self.cfg.clone();
         let cfg = &cfg;
         let plan = self.plan.clone();
         let circle = self.circle;
-        let out = &opts.out_dir;
-        let csv = if opts.write_files && cfg.output.csv {
-            Some(
-                File::create(out.join("timeseries.csv")).map_err(|e| RunError::Output {
+        let csv = match &work {
+            Some(w) if cfg.output.csv => Some(File::create(w.join("timeseries.csv")).map_err(
+                |e| RunError::Output {
                     path: out.display().to_string(),
                     problem: format!("cannot create timeseries.csv: {e}"),
-                })?,
-            )
-        } else {
-            None
+                },
+            )?),
+            _ => None,
         };
         let keep_series = opts.write_files && cfg.output.plots;
         let recorder = RunRecorder::new(layout, csv, plan.end_seq, keep_series, with_gains)
@@ -256,6 +261,9 @@ impl Experiment {
                 rt.overrun_fault_after,
             )
         });
+        if let Some(d) = run_dir.as_mut() {
+            d.keep_on_failure();
+        }
         let mut timed_loop = |interrupted: &dyn Fn() -> bool| {
             let loop_start = Instant::now();
             let outcome = self.run_loop(&mut card, truth, &mut sink, pacer.as_mut(), interrupted);
@@ -322,28 +330,50 @@ impl Experiment {
                 message: format!("cannot write timeseries.csv: {e}"),
             });
         }
-        if opts.write_files {
+        if let Some(dir) = run_dir {
+            let w = dir.work().to_path_buf();
             if cfg.output.csv {
                 summary.files.push("timeseries.csv".into());
             }
             if cfg.output.plots {
-                match output::write_plots(
-                    out,
-                    layout,
-                    &sink.inner().series,
-                    circle.as_ref(),
-                    with_gains,
-                ) {
+                // A plot that cannot be drawn (or a plotting bug) costs the plot, not the
+                // run's summary.
+                let plots = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    output::write_plots(
+                        &w,
+                        layout,
+                        &sink.inner().series,
+                        circle.as_ref(),
+                        with_gains,
+                    )
+                }))
+                .unwrap_or_else(|_| Err("the plot writer panicked".into()));
+                match plots {
                     Ok(files) => summary.files.extend(files),
-                    Err(e) => tracing::warn!("plots not written: {e}"),
+                    Err(e) => {
+                        tracing::warn!("plots not written: {e}");
+                        // Keep only the files the summary lists (no half-drawn plot).
+                        if let Ok(entries) = std::fs::read_dir(&w) {
+                            for e in entries.flatten() {
+                                let name = e.file_name().to_string_lossy().into_owned();
+                                if !summary.files.contains(&name) {
+                                    let _ = std::fs::remove_file(e.path());
+                                }
+                            }
+                        }
+                    }
                 }
             }
-            summary.files.push("summary.json".into());
             summary.wall_s = wall.elapsed().as_secs_f64();
-            output::write_summary(out, &summary).map_err(|e| RunError::SummaryLost {
-                path: out.display().to_string(),
-                problem: format!("cannot write summary.json: {e}"),
-            })?;
+            let rows = cfg.output.csv.then_some(sink.inner().rows);
+            dir.commit(&mut summary, rows)
+                .map_err(|e| RunError::SummaryLost {
+                    path: out.display().to_string(),
+                    problem: format!(
+                        "cannot finish the output folder (its files are in {}): {e}",
+                        w.display()
+                    ),
+                })?;
         } else {
             summary.wall_s = wall.elapsed().as_secs_f64();
         }
@@ -560,6 +590,7 @@ fn make_summary(
         truth: has_truth.then(|| cfg.card.backend.to_string()),
         max_following_error_rad: o.max_following_error_rad[..plan.axes].to_vec(),
         files: Vec::new(),
+        manifest: Vec::new(),
     }
 }
 

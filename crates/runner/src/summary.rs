@@ -110,8 +110,24 @@ pub struct Summary {
     pub truth: Option<String>,
     /// Largest following error per axis, rad.
     pub max_following_error_rad: Vec<f64>,
-    /// Files written, relative to the output folder.
+    /// Files written, relative to the output folder (`summary.json` last).
     pub files: Vec<String>,
+    /// Every file beside `summary.json`, with its size and row count, as it was on disk
+    /// when the summary was written (see [`crate::run_dir`]): the summary matches the
+    /// folder exactly when every entry does.
+    #[serde(default)]
+    pub manifest: Vec<ManifestEntry>,
+}
+
+/// One file of a run folder, as `summary.json` lists it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ManifestEntry {
+    /// File name, relative to the folder.
+    pub file: String,
+    /// Size, bytes.
+    pub bytes: u64,
+    /// Data rows (lines after the header) of a CSV file; `null` for other files.
+    pub rows: Option<u64>,
 }
 
 impl Summary {
