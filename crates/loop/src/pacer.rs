@@ -25,7 +25,9 @@ pub enum OverrunPolicy {
     Skip,
     /// Keep the deadline grid and run late ticks back to back until caught up.
     CatchUp,
-    /// As `skip`, but stop with a fault after `fault_after` overruns in a row.
+    /// As `skip`, but stop with a fault after `fault_after` overruns in a row, or once
+    /// `fault_after` periods in a row were lost (one long stall counts every period it
+    /// lost, not one overrun).
     Fault,
 }
 
@@ -141,12 +143,20 @@ pub struct WallPacer<C: PaceClock = MonotonicClock> {
     policy: OverrunPolicy,
     fault_after: u32,
     consecutive_overruns: u32,
+    /// Periods lost in the current run of overruns (reset by an on-time tick).
+    consecutive_lost: u64,
     /// Wake-up lateness of every tick.
     pub jitter: JitterHistogram,
     /// Ticks that started more than one period late.
     pub overruns: u64,
     /// Deadlines dropped by the `skip`/`fault` policies.
     pub skipped_deadlines: u64,
+    /// Servo periods lost by wall time: every period whose tick did not start within it.
+    /// Under `skip`/`fault`, the dropped deadlines (a stall of `n` periods loses about
+    /// `n`, however few overruns it makes); under
+    /// `catch_up`, each tick that started more than one period late (no deadline is
+    /// dropped, but each of those ran outside its period).
+    pub missed_periods: u64,
 }
 
 impl WallPacer<MonotonicClock> {
@@ -178,9 +188,11 @@ impl<C: PaceClock> WallPacer<C> {
             policy,
             fault_after,
             consecutive_overruns: 0,
+            consecutive_lost: 0,
             jitter: JitterHistogram::new(),
             overruns: 0,
             skipped_deadlines: 0,
+            missed_periods: 0,
         }
     }
 
@@ -189,6 +201,7 @@ impl<C: PaceClock> WallPacer<C> {
         self.start_ns = self.clock.now_ns();
         self.next_deadline_ns = self.start_ns + self.period_ns;
         self.consecutive_overruns = 0;
+        self.consecutive_lost = 0;
     }
 
     /// Wait for the next deadline: sleep to `spin` before it, then spin; record the
@@ -220,16 +233,23 @@ impl<C: PaceClock> WallPacer<C> {
                     // Keep the grid: the following ticks run back to back until the
                     // loop is on time again, so no period of control is dropped.
                     self.next_deadline_ns = deadline + self.period_ns;
+                    self.missed_periods += 1;
                 }
                 OverrunPolicy::Skip | OverrunPolicy::Fault => {
                     // Drop the deadlines that passed and re-align to the first future
                     // grid point: `deadline + (missed + 1) T > now`.
                     let missed = late / self.period_ns;
                     self.skipped_deadlines += missed;
+                    // the periods of the dropped deadlines had no tick start in them
+                    // (the late tick runs in the last passed deadline's period)
+                    self.missed_periods += missed;
+                    self.consecutive_lost = self.consecutive_lost.saturating_add(missed);
                     ev.skipped = missed;
                     self.next_deadline_ns = deadline + self.period_ns * (missed + 1);
+                    let limit = u64::from(self.fault_after);
                     if self.policy == OverrunPolicy::Fault
-                        && self.consecutive_overruns >= self.fault_after
+                        && (self.consecutive_overruns >= self.fault_after
+                            || self.consecutive_lost >= limit)
                     {
                         ev.fault = true;
                     }
@@ -237,6 +257,7 @@ impl<C: PaceClock> WallPacer<C> {
             }
         } else {
             self.consecutive_overruns = 0;
+            self.consecutive_lost = 0;
             self.next_deadline_ns = deadline + self.period_ns;
         }
         ev
@@ -407,6 +428,34 @@ mod tests {
             );
         }
         assert_eq!(p.overruns, 5);
+    }
+
+    /// One long stall (a SIGSTOP, a swapped-out process) is one overrun but loses every
+    /// period it covered: 1500 periods are counted as missed, and `fault` with a
+    /// threshold of 3 trips on it although only one overrun happened; `skip` does not
+    /// trip but counts the same periods.
+    #[test]
+    fn a_long_stall_counts_every_lost_period_and_trips_the_fault_policy() {
+        for policy in [OverrunPolicy::Fault, OverrunPolicy::Skip] {
+            let mut p = pacer(policy, 3);
+            p.wait();
+            p.clock_mut().stall(1501 * T_NS);
+            let ev = p.wait();
+            assert!(ev.overrun);
+            assert_eq!(ev.fault, policy == OverrunPolicy::Fault, "{policy:?}");
+            assert_eq!(p.overruns, 1);
+            assert_eq!(p.missed_periods, 1500, "{policy:?}");
+        }
+        // catch_up: no deadline is dropped; each tick run more than a period late
+        // counts once
+        let mut p = pacer(OverrunPolicy::CatchUp, 3);
+        p.wait();
+        p.clock_mut().stall(3 * T_NS + T_NS / 2);
+        for _ in 0..4 {
+            p.wait();
+        }
+        assert_eq!(p.missed_periods, p.overruns);
+        assert_eq!(p.missed_periods, 2);
     }
 
     /// Lateness up to one period is jitter, not an overrun, under every policy.

@@ -476,7 +476,10 @@ where
                     return LoopEnd::Faulted(LoopFault {
                         kind: "overrun".into(),
                         tick: tr.last_seq + 1,
-                        message: "too many consecutive overruns of the servo period".into(),
+                        message: format!(
+                            "the loop fell behind the wall clock: {} overruns, {} servo periods lost (overrun_policy = \"fault\")",
+                            p.overruns, p.missed_periods
+                        ),
                     });
                 }
             }

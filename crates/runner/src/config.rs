@@ -83,7 +83,8 @@ pub enum OverrunPolicy {
     Skip,
     /// Keep the deadline grid and run late ticks back to back until caught up.
     CatchUp,
-    /// As `skip`, but stop with a fault after `overrun_fault_after` overruns in a row.
+    /// As `skip`, but stop with a fault after `overrun_fault_after` overruns in a row,
+    /// or after `overrun_fault_after` servo periods lost in a row (one long stall).
     Fault,
 }
 
@@ -94,7 +95,8 @@ pub struct RealtimeSection {
     /// Overrun policy. Default `skip`.
     #[serde(default = "default_overrun_policy")]
     pub overrun_policy: OverrunPolicy,
-    /// Consecutive overruns that fault the run under policy `fault`. Default 10.
+    /// Consecutive overruns, or consecutive lost periods, that fault the run under
+    /// policy `fault`. Default 10.
     #[serde(default = "default_overrun_fault_after")]
     pub overrun_fault_after: u32,
     /// The pacer sleeps until this long before the deadline, then spins, us. Default 150.

@@ -563,6 +563,7 @@ fn make_summary(
             ticks_planned: plan.end_seq,
             overruns: pacer.map_or(0, |p| p.overruns),
             missed_ticks: o.missed_ticks,
+            missed_periods: pacer.map(|p| p.missed_periods),
             timeouts: o.timeouts,
             saturated_ticks: o.saturated_ticks,
             clock: if pacer.is_some() || card_paced {

@@ -131,13 +131,16 @@ fn check_replaceable(dir: &Path) -> Result<(), String> {
     } else {
         ("entries", "them")
     };
-    let more = if foreign.len() > shown.len() { ", ..." } else { "" };
+    let more = if foreign.len() > shown.len() {
+        ", ..."
+    } else {
+        ""
+    };
     Err(format!(
         "holds {what} that no servolab run writes ({}{more}): a run replaces its folder whole, so it will not replace this one (move {pronoun} away or choose another --out)",
         shown.join(", ")
     ))
 }
-
 
 fn remove_stale(path: &Path) -> Result<(), String> {
     match fs::symlink_metadata(path) {

@@ -63,6 +63,12 @@ pub struct LoopJson {
     pub overruns: u64,
     /// Ticks the card reported missed.
     pub missed_ticks: u64,
+    /// Servo periods lost by wall time under the runner's pacer (`--realtime`): a stall
+    /// of `n` periods counts `n` here however few overruns it makes. Absent in
+    /// simulated time and when the card paces itself (its own lost ticks are
+    /// `missed_ticks`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub missed_periods: Option<u64>,
     /// `wait_tick` timeouts retried (a fault only past `supervisor.timeout_retries` in a
     /// row; always 0 on the simulated card).
     #[serde(default)]
@@ -187,8 +193,13 @@ impl Summary {
         );
         if let Some(j) = &l.jitter_us {
             s += &format!(
-                "\n  jitter: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; {} overruns",
-                j.p50, j.p99, j.p999, j.max, l.overruns
+                "\n  jitter: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; {} overruns, {} periods missed",
+                j.p50,
+                j.p99,
+                j.p999,
+                j.max,
+                l.overruns,
+                l.missed_periods.unwrap_or(0)
             );
         }
         s += &format!("\n  wall {:.3} s", self.wall_s);
