@@ -37,6 +37,9 @@ enum Call {
 struct Spy<C> {
     inner: C,
     calls: Vec<Call>,
+    /// Panic in the `read` of this many'th call (a driver bug), when set.
+    panic_at_read: Option<usize>,
+    reads: usize,
 }
 
 impl<C: MotionCard> MotionCard for Spy<C> {
@@ -66,6 +69,10 @@ impl<C: MotionCard> MotionCard for Spy<C> {
     }
     fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
         self.calls.push(Call::Read);
+        self.reads += 1;
+        if self.panic_at_read == Some(self.reads) {
+            panic!("injected driver panic in read #{}", self.reads);
+        }
         self.inner.read(feedback)
     }
     fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
@@ -114,6 +121,8 @@ fn spy_run(name: &str) -> (LoopEnd, Vec<Call>, Vec<TickRecord>, CardState) {
     let mut card = Spy {
         inner: rig.card,
         calls: Vec::new(),
+        panic_at_read: None,
+        reads: 0,
     };
     let mut keep = Keep::default();
     let outcome = rig
@@ -264,4 +273,39 @@ fn start_is_bumpless() {
             );
         }
     }
+}
+
+/// A panic inside the card driver in the middle of a run, through the runner's seam
+/// (`Experiment::run_on`): the run does not unwind past the loop (whose guard makes
+/// the card safe, checked in crates/loop's loop_semantics), the run ends `faulted` with kind
+/// `internal` and the panic's message, and its folder is written and consistent (a CSV
+/// row per tick before the panic, `summary.json` matching the files).
+#[test]
+fn a_panic_in_the_driver_is_an_internal_fault_with_outputs_written() {
+    let (cfg, file) = load_fault_config("ok-added-latency");
+    let rig = CircleRig::new(&cfg, &file);
+    let card = Spy {
+        inner: rig.card,
+        calls: Vec::new(),
+        panic_at_read: Some(800),
+        reads: 0,
+    };
+    let out = scratch("panic-driver").join("r");
+    let opts = servolab::run::RunOptions::new(&out);
+    let r = rig
+        .exp
+        .run_on(card, None, &opts, &|| false)
+        .expect("a panicking run still returns its result");
+    let s = &r.summary;
+    assert_eq!(s.status, "faulted");
+    let f = s.fault.as_ref().unwrap();
+    assert_eq!(f.kind, "internal");
+    assert!(f.message.contains("injected driver panic"), "{}", f.message);
+    let on_disk = servolab::run_dir::verify(&out)
+        .unwrap()
+        .expect("summary.json written");
+    assert_eq!(on_disk.status, "faulted");
+    let csv = Csv::read(&out);
+    assert_eq!(csv.rows.len() as u64, s.loop_stats.ticks);
+    assert!(s.loop_stats.ticks > 700 && s.loop_stats.ticks < 800);
 }

@@ -277,3 +277,32 @@ fn no_file_of_an_earlier_run_survives_beside_a_new_one() {
     let s = assert_never_lies(&out, "the csv-less run").unwrap();
     assert_eq!(s["controller"], "pi");
 }
+
+/// Logging never takes a run down: with stderr a closed pipe (`2>&1 | true`) or a full
+/// device (`2>/dev/full`), a run whose log warns (a brief DAC saturation) exits with the
+/// contract's code (0, not Rust's 101 for a panic) and writes a consistent folder.
+#[test]
+fn a_broken_stderr_does_not_lose_the_run() {
+    let cfg = fault_config_path("ok-brief-dac-saturation");
+    for how in ["closed-pipe", "dev-full"] {
+        let out = scratch(&format!("crash-stderr-{how}")).join("r");
+        let mut cmd = Command::new(servolab_binary());
+        cmd.args(["run", cfg.to_str().unwrap(), "--out"])
+            .arg(&out)
+            .stdout(Stdio::null());
+        let status = if how == "closed-pipe" {
+            let mut child = cmd.stderr(Stdio::piped()).spawn().unwrap();
+            drop(child.stderr.take());
+            child.wait().unwrap()
+        } else {
+            let full = std::fs::OpenOptions::new()
+                .write(true)
+                .open("/dev/full")
+                .unwrap();
+            cmd.stderr(full).status().unwrap()
+        };
+        assert_eq!(status.code(), Some(0), "{how}");
+        let s = assert_never_lies(&out, how).expect("summary.json written");
+        assert_eq!(s["status"], "completed", "{how}");
+    }
+}

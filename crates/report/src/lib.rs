@@ -584,4 +584,40 @@ mod tests {
         assert_eq!(pre, "results/");
         assert!(sibling_report(Path::new(".")).is_none());
     }
+
+    /// An interrupted reproduction leaves no report of an earlier one behind: the
+    /// earlier `report.md`, `results.json` (and the sibling `DIR.md` it wrote) claim
+    /// results of run folders this invocation was replacing, so they are removed before
+    /// any run starts, and nothing is written when the runs are interrupted.
+    #[test]
+    fn an_interrupted_reproduction_leaves_no_stale_report() {
+        let base = std::env::temp_dir()
+            .join("servolab-report-tests")
+            .join(format!("stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        let dir = base.join("paper");
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in REPORT_FILES {
+            std::fs::write(dir.join(f), "{\"status\": \"completed\"}").unwrap();
+        }
+        let sibling = base.join("paper.md");
+        std::fs::write(&sibling, format!("{REPORT_MARKER}\nold")).unwrap();
+        let mine = base.join("notes.md");
+        std::fs::write(&mine, "the user's own file").unwrap();
+        let opts = ReproduceOptions {
+            out_dir: dir.clone(),
+            threads: 1,
+        };
+        let r = reproduce(&opts, &|| true);
+        assert!(matches!(r, Err(ReproduceError::Interrupted)));
+        for f in REPORT_FILES {
+            assert!(
+                !dir.join(f).exists(),
+                "{f} of the earlier reproduction is gone"
+            );
+        }
+        assert!(!sibling.exists());
+        assert!(mine.exists(), "a file that is not a report is kept");
+        let _ = std::fs::remove_dir_all(&base);
+    }
 }
