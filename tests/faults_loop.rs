@@ -309,3 +309,31 @@ fn a_panic_in_the_driver_is_an_internal_fault_with_outputs_written() {
     assert_eq!(csv.rows.len() as u64, s.loop_stats.ticks);
     assert!(s.loop_stats.ticks > 700 && s.loop_stats.ticks < 800);
 }
+
+/// The log records what the card applies: from tick 1500 the hung controller writes
+/// nothing, so every row until the watchdog trips shows the command the card holds
+/// (tick 1499's), not the one computed and never sent; the tick that trips shows the
+/// zeroed outputs. The call log agrees: no `write` after tick 1499.
+#[test]
+fn a_hung_controller_logs_the_held_command_not_the_unsent_one() {
+    let (end, calls, recs, _) = spy_run("watchdog");
+    assert!(
+        matches!(&end, LoopEnd::Faulted(f) if f.kind == "watchdog"),
+        "{end:?}"
+    );
+    let held = recs.iter().find(|r| r.seq == 1499).unwrap().dac_v;
+    assert!(held.iter().any(|v| *v != 0.0), "a non-zero command is held");
+    let after: Vec<&TickRecord> = recs.iter().filter(|r| r.seq >= 1500).collect();
+    assert!(after.len() >= 5, "{} rows after the hang", after.len());
+    let (last, before_trip) = after.split_last().unwrap();
+    for r in before_trip {
+        assert_eq!(r.dac_v, held, "tick {}", r.seq);
+        assert_ne!(r.torque_cmd_nm, [0.0; 2], "the controller still computes");
+    }
+    assert!(last.fault);
+    assert_eq!(last.dac_v, [0.0; 2]);
+    let writes = calls.iter().filter(|c| **c == Call::Write).count();
+    let ticks_before = recs.iter().filter(|r| r.seq < 1500).count();
+    // one zero command at start-up, then one per tick before the hang
+    assert_eq!(writes, ticks_before + 1);
+}

@@ -457,6 +457,8 @@ where
 
         let mut rec = TickRecord::default();
         let mut applied = [0.0; AXES];
+        // The command the card holds: the last one written (zero at the start).
+        let mut latched_dac_v = [0.0; AXES];
         let mut warned_saturation = false;
         let mut warned_missed = false;
         let mut consecutive_timeouts = 0u32;
@@ -672,11 +674,18 @@ where
                 );
             }
             rec.torque_cmd_nm = torque;
-            rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
             let hung = plan.stop_writing_at_tick.is_some_and(|k| tick.seq >= k);
-            if !hung && let Err(e) = card.write(&cmd) {
-                let f = card_fault(&e, tick.seq);
-                return self.fault_tick(card, &mut rec, &f.kind, f.message);
+            if hung {
+                // Nothing is written: the card goes on applying the last command it
+                // got, and the log says so (not the command that never left the host).
+                rec.dac_v = latched_dac_v;
+            } else {
+                if let Err(e) = card.write(&cmd) {
+                    let f = card_fault(&e, tick.seq);
+                    return self.fault_tick(card, &mut rec, &f.kind, f.message);
+                }
+                rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
+                latched_dac_v = rec.dac_v;
             }
             self.outcome.gains_final = out.gains;
             if let Err(e) = self.sink.record(&mut rec) {
