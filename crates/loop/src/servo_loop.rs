@@ -32,6 +32,10 @@ use crate::sink::{Sink, TickRecord};
 use crate::supervisor::{LimitError, Supervisor, SupervisorLimits};
 use crate::truth::TruthProbe;
 
+/// Fewest DAC codes between zero and the supervisor's torque limit: below this the
+/// command is too coarse to control with (16 codes: a 6 % torque step).
+pub const MIN_DAC_CODES_TO_LIMIT: f64 = 16.0;
+
 /// How many missed ticks the loop tolerates before it faults (kind `missed_ticks`).
 ///
 /// A wall-clock card on a host without a real-time kernel misses a period now and then;
@@ -153,6 +157,21 @@ impl LoopPlan {
                     format!("torque_limit_nm[{k}]"),
                     format!(
                         "{limit} N m is more than the DAC can command on axis {k} (dac_range_v x torque_constant_nm_per_v x gear = {span_nm:.6} N m): the DAC would clip silently below the limit"
+                    ),
+                );
+            }
+            // ... and resolve it: a DAC whose code step is a large part of the limit
+            // (a huge dac_range_v) rounds every command to zero or a few steps, and the
+            // motor is driven by the disturbance alone.
+            let codes = limit * vpn / dac.lsb_v();
+            let too_coarse = codes.is_nan() || codes < MIN_DAC_CODES_TO_LIMIT;
+            if limit.is_finite() && limit > 0.0 && too_coarse {
+                err(
+                    &mut errs,
+                    format!("torque_limit_nm[{k}]"),
+                    format!(
+                        "the DAC resolves the torque limit of {limit} N m on axis {k} in {codes:.3e} codes; at least {MIN_DAC_CODES_TO_LIMIT} are needed (one code is {:.5e} N m: check dac_range_v, dac_bits and torque_constant_nm_per_v)",
+                        dac.lsb_v() / vpn
                     ),
                 );
             }
@@ -299,7 +318,7 @@ where
         let caught =
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ticker.run(&mut guard)));
         let rows = ticker.rows;
-        drop(ticker);
+        // `ticker` borrows `outcome` mutably; its last use is above.
         let end = match caught {
             Ok(end) => end,
             Err(payload) => {

@@ -629,14 +629,35 @@ fn read_file(ctx: &ReferenceContext, file: &str) -> Result<(PathBuf, String), Ve
         return Ok((PathBuf::from(name), text.clone()));
     }
     let path = ctx.base_dir.join(file);
-    std::fs::read_to_string(&path)
-        .map(|t| (path.clone(), t))
-        .map_err(|e| {
-            vec![SpecError::new(
-                "file",
-                format!("cannot read `{}`: {e}", path.display()),
-            )]
-        })
+    read_program(&path).map(|t| (path.clone(), t)).map_err(|e| {
+        vec![SpecError::new(
+            "file",
+            format!("cannot read `{}`: {e}", path.display()),
+        )]
+    })
+}
+
+/// Largest program file read (a G-code or waypoint file), bytes.
+pub const MAX_PROGRAM_BYTES: u64 = 8 << 20;
+
+/// A program file's text: a regular file (a FIFO would block, a device never ends) of
+/// at most [`MAX_PROGRAM_BYTES`], read no further than one byte past the limit.
+fn read_program(path: &std::path::Path) -> Result<String, String> {
+    use std::io::Read as _;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file (a folder, FIFO, socket or device)".into());
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_PROGRAM_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > MAX_PROGRAM_BYTES {
+        return Err(format!(
+            "larger than {MAX_PROGRAM_BYTES} bytes (8 MiB), the limit for a program file"
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))
 }
 
 fn plan_errors(

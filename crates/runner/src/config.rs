@@ -23,6 +23,79 @@ pub const MAX_TICKS: f64 = 1e8;
 pub const MAX_RATE_HZ: f64 = 1e6;
 /// Lowest loop rate accepted, Hz.
 pub const MIN_RATE_HZ: f64 = 10.0;
+/// Longest scenario name (it names the output folder).
+pub const MAX_NAME_LEN: usize = 100;
+/// Largest config file read, bytes: the bundled configs are a few kB; a larger file is
+/// not a config (and a device like /dev/zero never ends).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// `text` cut to 60 characters for a message (a name or value quoted back).
+pub fn shorten(text: &str) -> String {
+    if text.chars().count() <= 60 {
+        text.to_string()
+    } else {
+        let head: String = text.chars().take(57).collect();
+        format!("{head}...")
+    }
+}
+
+/// A message with every number written with more than 6 significant digits (Rust
+/// prints `1e308` as 309 digits) rewritten to 6 significant digits, e.g. `1.00000e308`.
+pub fn tidy_numbers(msg: &str) -> String {
+    let b = msg.as_bytes();
+    let mut out = String::with_capacity(msg.len());
+    let mut i = 0;
+    while i < b.len() {
+        let start = i;
+        let word_before =
+            start > 0 && (b[start - 1].is_ascii_alphanumeric() || b[start - 1] == b'_');
+        if b[i].is_ascii_digit() && !word_before {
+            while i < b.len() && (b[i].is_ascii_digit() || b[i] == b'.') {
+                i += 1;
+            }
+            if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
+                let mut j = i + 1;
+                if j < b.len() && (b[j] == b'-' || b[j] == b'+') {
+                    j += 1;
+                }
+                if j < b.len() && b[j].is_ascii_digit() {
+                    i = j;
+                    while i < b.len() && b[i].is_ascii_digit() {
+                        i += 1;
+                    }
+                }
+            }
+            let lit = msg[start..i].trim_end_matches('.');
+            let digits = lit
+                .split(['e', 'E'])
+                .next()
+                .unwrap_or("")
+                .chars()
+                .filter(char::is_ascii_digit)
+                .collect::<String>();
+            let significant = digits.trim_start_matches('0').len();
+            // an integer of up to 15 digits is an exact count (ticks, bytes): kept
+            let fractional = lit.contains(['.', 'e', 'E']);
+            let too_long = if fractional {
+                significant > 6
+            } else {
+                significant > 15
+            };
+            match lit.parse::<f64>() {
+                Ok(x) if too_long && x.is_finite() => {
+                    out += &format!("{x:.5e}");
+                    out += &msg[start + lit.len()..i];
+                }
+                _ => out += &msg[start..i],
+            }
+        } else {
+            let ch = msg[i..].chars().next().unwrap_or(' ');
+            out.push(ch);
+            i += ch.len_utf8();
+        }
+    }
+    out
+}
 
 /// A whole experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -306,6 +379,18 @@ pub struct OutputSection {
     /// Write SVG plots. Default true.
     #[serde(default = "default_true")]
     pub plots: bool,
+    /// Most bytes the run may write, bytes: the CSV's worst-case size (ticks x the
+    /// widest row) must fit, or the run is refused before it starts. Default 1e10
+    /// (10 GB); raise it for a longer run, or set `csv = false`.
+    #[serde(default = "default_max_output_bytes")]
+    pub max_output_bytes: u64,
+}
+
+/// Default [`OutputSection::max_output_bytes`]: 10 GB.
+pub const DEFAULT_MAX_OUTPUT_BYTES: u64 = 10_000_000_000;
+
+fn default_max_output_bytes() -> u64 {
+    DEFAULT_MAX_OUTPUT_BYTES
 }
 
 fn default_true() -> bool {
@@ -317,6 +402,7 @@ impl Default for OutputSection {
         OutputSection {
             csv: true,
             plots: true,
+            max_output_bytes: DEFAULT_MAX_OUTPUT_BYTES,
         }
     }
 }
@@ -410,7 +496,7 @@ pub fn parse(src: &str, file: &str) -> Result<Config, ConfigErrors> {
             line_col: e.span().map(|s| line_col(src, s.start)),
         }])
     })?;
-    serde_path_to_error::deserialize::<_, Config>(de).map_err(|e| {
+    let cfg = serde_path_to_error::deserialize::<_, Config>(de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let mut problem = inner.message().to_string();
@@ -427,21 +513,147 @@ pub fn parse(src: &str, file: &str) -> Result<Config, ConfigErrors> {
             problem,
             line_col: inner.span().map(|s| line_col(src, s.start)),
         }])
-    })
+    })?;
+    let mut ignored = Vec::new();
+    if let (Ok(source), Ok(toml::Value::Table(kept))) =
+        (src.parse::<toml::Table>(), toml::Value::try_from(&cfg))
+    {
+        unused_content(&source, &kept, "", &mut ignored);
+    }
+    if ignored.is_empty() {
+        Ok(cfg)
+    } else {
+        Err(ConfigErrors(
+            ignored
+                .into_iter()
+                .map(|(field, problem)| ConfigError {
+                    file: file.to_string(),
+                    field,
+                    line_col: None,
+                    problem,
+                })
+                .collect(),
+        ))
+    }
+}
+
+/// Content of the file that the parsed config does not hold: serde drops the extra
+/// elements of a fixed-length array (`centre_m = [x, y, z]`, a third
+/// `[[...friction]]`) and the keys of an internally tagged variant that takes no
+/// settings (`kind = "none"` with `amplitude_nm`) without an error. The config is
+/// serialised back and every key and array element of the source must be in it;
+/// `(field, problem)` for each one that is not. Empty arrays and tables are skipped
+/// (an optional list left empty is not serialised back).
+fn unused_content(
+    source: &toml::Table,
+    kept: &toml::Table,
+    path: &str,
+    out: &mut Vec<(String, String)>,
+) {
+    for (key, value) in source {
+        let field = if path.is_empty() {
+            key.clone()
+        } else {
+            format!("{path}.{key}")
+        };
+        match kept.get(key) {
+            Some(k) => unused_value(value, k, &field, out),
+            None if is_empty(value) => {}
+            None => out.push((
+                field,
+                format!(
+                    "`{key}` is not a setting of this section or of the kind chosen here (it would be ignored); remove it"
+                ),
+            )),
+        }
+    }
+}
+
+fn unused_value(
+    source: &toml::Value,
+    kept: &toml::Value,
+    field: &str,
+    out: &mut Vec<(String, String)>,
+) {
+    match (source, kept) {
+        (toml::Value::Table(s), toml::Value::Table(k)) => unused_content(s, k, field, out),
+        (toml::Value::Array(s), toml::Value::Array(k)) => {
+            if s.len() > k.len() {
+                out.push((
+                    field.to_string(),
+                    format!(
+                        "has {} entries, but exactly {} are used: remove the extra ones",
+                        s.len(),
+                        k.len()
+                    ),
+                ));
+            }
+            for (i, (sv, kv)) in s.iter().zip(k).enumerate() {
+                unused_value(sv, kv, &format!("{field}[{i}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+fn is_empty(v: &toml::Value) -> bool {
+    match v {
+        toml::Value::Array(a) => a.is_empty(),
+        toml::Value::Table(t) => t.is_empty(),
+        _ => false,
+    }
 }
 
 /// Read and parse a config file.
+///
+/// Only a regular file of at most [`MAX_CONFIG_BYTES`] is read: a FIFO (which would
+/// block for a writer), a device (`/dev/zero` never ends) or a huge file is refused
+/// before anything is read, and the read itself stops one byte past the limit.
 pub fn load(path: &Path) -> Result<Config, ConfigErrors> {
     let file = path.display().to_string();
-    let src = std::fs::read_to_string(path).map_err(|e| {
+    let fail = |problem: String| {
         ConfigErrors(vec![ConfigError {
             file: file.clone(),
             field: String::new(),
-            problem: format!("cannot read the file: {e}"),
+            problem,
             line_col: None,
         }])
-    })?;
+    };
+    let src = read_bounded(path).map_err(fail)?;
     parse(&src, &file)
+}
+
+/// The text of a regular file of at most [`MAX_CONFIG_BYTES`], or why not.
+pub fn read_bounded(path: &Path) -> Result<String, String> {
+    use std::io::Read as _;
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read the file: {e}"))?;
+    if !meta.is_file() {
+        return Err(format!(
+            "is not a regular file ({}): a config is read from a regular file only",
+            if meta.is_dir() {
+                "a folder"
+            } else {
+                "a FIFO, socket or device"
+            }
+        ));
+    }
+    if meta.len() > MAX_CONFIG_BYTES {
+        return Err(format!(
+            "is {} bytes; a config is at most {MAX_CONFIG_BYTES} bytes (1 MiB)",
+            meta.len()
+        ));
+    }
+    let f = std::fs::File::open(path).map_err(|e| format!("cannot read the file: {e}"))?;
+    let mut bytes = Vec::new();
+    f.take(MAX_CONFIG_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read the file: {e}"))?;
+    if bytes.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(format!(
+            "grew past {MAX_CONFIG_BYTES} bytes (1 MiB) while being read; a config is at most that"
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("is not UTF-8 text: {e}"))
 }
 
 /// The JSON Schema of [`Config`], pretty-printed (what `servolab schema` prints).

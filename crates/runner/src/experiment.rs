@@ -191,7 +191,7 @@ impl Checks<'_> {
         self.errors.push(ConfigError {
             file: self.file.to_string(),
             field: field.into(),
-            problem: problem.into(),
+            problem: crate::config::tidy_numbers(&problem.into()),
             line_col: None,
         });
     }
@@ -232,7 +232,8 @@ impl Checks<'_> {
 
     /// The scenario's own rules (the runner's: what a run may be).
     fn scenario(&mut self, s: &Scenario) {
-        if s.name.trim().is_empty()
+        if !s.name.starts_with(|c: char| c.is_ascii_alphanumeric())
+            || s.name.len() > MAX_NAME_LEN
             || !s
                 .name
                 .chars()
@@ -241,8 +242,8 @@ impl Checks<'_> {
             self.err(
                 "scenario.name",
                 format!(
-                    "must be non-empty and use only letters, digits and - _ . + (it names the output folder), got {:?}",
-                    s.name
+                    "must start with a letter or digit, use only letters, digits and - _ . + and be at most {MAX_NAME_LEN} characters (it names the output folder), got {:?}",
+                    crate::config::shorten(&s.name)
                 ),
             );
         }
@@ -305,6 +306,55 @@ impl Checks<'_> {
         } else {
             0
         };
+        if s.duration_s.is_finite() && s.duration_s > 0.0 && s.rate_hz.is_finite() {
+            // The run has ticks at k T, k = 1..=ticks, and the metrics cover those at or
+            // after metrics_start_s: no tick, or none in the window, is no result.
+            let last_tick_s = self.d.ticks as f64 / s.rate_hz;
+            if self.d.ticks == 0 {
+                self.err(
+                    "scenario.duration_s",
+                    format!(
+                        "{} s at {} Hz is less than one tick: nothing would run (give at least one period, {} s)",
+                        s.duration_s,
+                        s.rate_hz,
+                        1.0 / s.rate_hz
+                    ),
+                );
+            } else if s.metrics_start_s.is_finite()
+                && s.metrics_start_s < s.duration_s
+                && s.metrics_start_s > last_tick_s
+            {
+                self.err(
+                    "scenario.metrics_start_s",
+                    format!(
+                        "the metrics window starts at {} s, after the last tick ({last_tick_s} s): it would hold no sample",
+                        s.metrics_start_s
+                    ),
+                );
+            }
+        }
+    }
+
+    /// The output budget: the CSV's worst-case size must fit `output.max_output_bytes`.
+    fn output_budget(&mut self, cfg: &Config) {
+        let bytes =
+            crate::record::csv_bytes_bound(self.layout_of(cfg), self.d.ticks, cfg.output.csv);
+        if bytes > cfg.output.max_output_bytes {
+            self.err(
+                "output.max_output_bytes",
+                format!(
+                    "the run would write up to {:.3e} bytes of CSV ({} ticks), more than the cap of {:.3e} bytes: shorten the run, raise output.max_output_bytes, or set output.csv = false",
+                    bytes as f64, self.d.ticks, cfg.output.max_output_bytes as f64
+                ),
+            );
+        }
+    }
+
+    fn layout_of(&self, cfg: &Config) -> crate::record::Layout {
+        match cfg.rig {
+            RigSection::Motor {} => crate::record::Layout::Motor,
+            _ => crate::record::Layout::Circle,
+        }
     }
 
     /// A margin line `g T / J` and its warning (see docs/algorithm.md): a proportional
@@ -366,6 +416,7 @@ impl Experiment {
         };
         c.scenario(&cfg.scenario);
         let period_s = c.d.period_s;
+        c.output_budget(cfg);
 
         // --- the rig: the experiment kind and the controller's model -------------------
         let (kind, nominal) = match &cfg.rig {

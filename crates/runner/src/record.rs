@@ -161,6 +161,27 @@ impl Layout {
     }
 }
 
+/// Widest a number is written, bytes: the shortest round-trip form of an `f64` is at
+/// most 24 characters (`-1.2345678901234567e-308`), plus its comma.
+const MAX_NUMBER_BYTES: u64 = 25;
+
+/// An upper bound on the size of `timeseries.csv` for `ticks` rows (0 without a CSV),
+/// bytes: the header and the widest possible row per tick.
+pub fn csv_bytes_bound(layout: Layout, ticks: u64, csv: bool) -> u64 {
+    if !csv {
+        return 0;
+    }
+    let row: u64 = layout
+        .columns()
+        .iter()
+        .map(|c| match c.kind {
+            ColumnKind::Number => MAX_NUMBER_BYTES,
+            ColumnKind::Flag => 2,
+        })
+        .sum();
+    (layout.header().len() as u64 + 1).saturating_add(ticks.saturating_mul(row))
+}
+
 /// Most samples per plot series; longer runs are thinned by a fixed stride.
 pub const MAX_PLOT_SAMPLES: usize = 200_000;
 
@@ -246,6 +267,23 @@ pub struct RunRecorder {
     /// One CSV line, formatted before it is handed to the writer in one piece (sized
     /// once: a row is at most a few kB), so a row is written whole or not at all.
     line: Vec<u8>,
+    /// The first row holding a value that is not finite where a number was computed
+    /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
+    /// column of a run without truth is by design and not counted.
+    pub first_non_finite: Option<(u64, &'static str)>,
+}
+
+/// The first column of `vals` that is not finite where a value is expected: every
+/// column, except the `_true` ones of a run without truth (NaN by design).
+fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Option<&'static str> {
+    if vals.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    columns
+        .iter()
+        .zip(vals)
+        .find(|(c, v)| !v.is_finite() && (has_truth || !v.is_nan() || !c.name.contains("_true")))
+        .map(|(c, _)| c.name)
 }
 
 impl RunRecorder {
@@ -286,6 +324,7 @@ impl RunRecorder {
             },
             rows: 0,
             line: Vec::with_capacity(64 * 40),
+            first_non_finite: None,
         })
     }
 
@@ -326,6 +365,11 @@ impl Sink for RunRecorder {
         match self.layout {
             Layout::Motor => {
                 let vals = motor_row(r);
+                if self.first_non_finite.is_none()
+                    && let Some(c) = non_finite(&MOTOR_COLUMNS, &vals, r.has_truth)
+                {
+                    self.first_non_finite = Some((r.seq, c));
+                }
                 if let Some(w) = &mut self.csv {
                     self.line.clear();
                     row(&mut self.line, &MOTOR_COLUMNS, &vals)?;
@@ -337,6 +381,11 @@ impl Sink for RunRecorder {
             }
             Layout::Circle => {
                 let vals = circle_row(r);
+                if self.first_non_finite.is_none()
+                    && let Some(c) = non_finite(&CIRCLE_COLUMNS, &vals, r.has_truth)
+                {
+                    self.first_non_finite = Some((r.seq, c));
+                }
                 if let Some(w) = &mut self.csv {
                     self.line.clear();
                     row(&mut self.line, &CIRCLE_COLUMNS, &vals)?;

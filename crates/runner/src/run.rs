@@ -231,6 +231,23 @@ impl Experiment {
         };
         let work = run_dir.as_ref().map(|d| d.work().to_path_buf());
         let layout = self.layout();
+        if let Some(w) = &work {
+            // The CSV's worst case must fit the file system (the cap was checked with
+            // the config): refused before anything moves, not a full disk mid-run.
+            let need =
+                crate::record::csv_bytes_bound(layout, self.plan.end_seq, self.cfg.output.csv);
+            if let Ok(free) = fs4::available_space(w)
+                && need > free
+            {
+                return Err(RunError::Output {
+                    path: out.display().to_string(),
+                    problem: format!(
+                        "the run would write up to {:.3e} bytes of CSV, but only {:.3e} bytes are free there: free space, shorten the run or set output.csv = false",
+                        need as f64, free as f64
+                    ),
+                });
+            }
+        }
         let with_gains = self.with_gains();
         let cfg = self.cfg.clone();
         let cfg = &cfg;
@@ -320,6 +337,20 @@ impl Experiment {
             truth.is_some(),
             card_paced,
         );
+        if summary.status == "completed"
+            && let Some((tick, column)) = sink.inner().first_non_finite
+        {
+            // The loop ran to its end, but its log holds a value that is not a number:
+            // a model or controller that overflowed is not a completed run.
+            summary.status = "faulted".into();
+            summary.fault = Some(FaultJson {
+                kind: "non_finite".into(),
+                tick,
+                message: format!(
+                    "timeseries.csv holds a non-finite value from tick {tick} on (column {column}): a model or controller setting overflowed; check the config's values"
+                ),
+            });
+        }
         if let Err(e) = flush
             && summary.fault.is_none()
         {
