@@ -184,6 +184,26 @@ const TABLE: &[Bad] = &[
     c("[card.sim.plant.arm]", "[card.sim.faults]\nencoder_noise = { std_counts = nan }\n\n[card.sim.plant.arm]", "card.sim.faults.encoder_noise.std_counts", "finite"),
     c("[card.sim.plant.arm]", "[card.sim.faults]\nencoder_noise = { std_counts = 1.0e12 }\n\n[card.sim.plant.arm]", "card.sim.faults.encoder_noise.std_counts", ""),
     c("[card.sim.plant.arm]", "[card.sim.faults]\nadded_latency = { from_tick = 1, ticks = 100000 }\n\n[card.sim.plant.arm]", "card.sim.faults.added_latency.ticks", ""),
+    // --- nothing silently ignored: extra elements of fixed-length arrays, extra list
+    //     entries, keys of a variant that takes no settings (issue 15, class 3)
+    c("centre_m = [0.25, 0.0]", "centre_m = [0.25, 0.0, 1.0]", "reference.circle.centre_m", "exactly 2"),
+    c("gear_ratio = [50.0, 50.0]", "gear_ratio = [50, 50, 7]", "rig.arm.gear_ratio", "2 entries"),
+    c("[[card.sim.plant.arm.disturbance]]", "[[card.sim.plant.arm.friction]]\nsigma0_nm_per_rad = 0.1\nsigma1_nm_s_per_rad = 0.01\nsigma2_nm_s_per_rad = 0.001\ncoulomb_nm = 0.02\nstiction_nm = 0.05\nstribeck = { kind = \"exponential\", alpha_s_per_rad = 0.05 }\n\n[[card.sim.plant.arm.disturbance]]", "card.sim.plant.arm.friction", "got 3"),
+    c("kind = \"none\"", "kind = \"none\"\namplitude_nm = 50.0", "card.sim.plant.arm.disturbance[0].amplitude_nm", "not a setting"),
+    // --- names that reach the file system (class 4)
+    c("name = \"circle-pi-friction-proposed\"", "name = \"..\"", "scenario.name", "letter or digit"),
+    c("name = \"circle-pi-friction-proposed\"", "name = \".hidden\"", "scenario.name", "letter or digit"),
+    c("name = \"circle-pi-friction-proposed\"", "name = \"a/b\"", "scenario.name", "only letters"),
+    // --- empty results (class 2): no tick, or no tick in the metrics window
+    c("duration_s = 10.0", "duration_s = 0.0001", "scenario.duration_s", "less than one tick"),
+    c("duration_s = 10.0\nrate_hz = 1000.0           # the paper's rig: an EPCIO-6000 card at 1 kHz\nmetrics_start_s = 0.0", "duration_s = 10.0004\nrate_hz = 1000.0\nmetrics_start_s = 10.0002", "scenario.metrics_start_s", "no sample"),
+    // --- physical sanity (class 6): the DAC must resolve the torque limit
+    c("dac_range_v = 10.0", "dac_range_v = 1.0e308", "supervisor.torque_limit_nm[0]", "codes"),
+    m("dac_range_v = 10.0", "dac_range_v = 1.0e308", "supervisor.torque_limit_nm[0]", "codes"),
+    m("torque_constant_nm_per_v = [4.0]", "torque_constant_nm_per_v = [1.0e-300]", "supervisor.torque_limit_nm[0]", ""),
+    // --- output budget and work multipliers (class 7): refused before running
+    m("duration_s = 1.5", "duration_s = 900.0", "output.max_output_bytes", "cap"),
+    c("[reference.circle]", "[output]\nmax_output_bytes = 1000\n\n[reference.circle]", "output.max_output_bytes", "cap"),
 ];
 
 fn mutated(b: &Bad) -> String {
@@ -355,4 +375,29 @@ fn unwritable_output_folder_is_an_error_before_running() {
         servolab::run::run(&cfg, &file, &opts, &flag),
         Err(RunError::Config(_))
     ));
+}
+
+/// Work multipliers bounded together: each of duration x rate (ticks) and sub-steps is
+/// within its own limit, but a long run with many sub-steps would run for hours; it is
+/// refused naming the sub-steps and the product, while the same sub-steps on a short
+/// run are accepted.
+#[test]
+fn ticks_times_substeps_is_bounded() {
+    let base = servolab::bundled::text(CIRCLE).unwrap();
+    let long = base
+        .replacen("duration_s = 10.0", "duration_s = 90000.0", 1)
+        .replacen("substeps = 4", "substeps = 500", 1)
+        .replace(
+            "[reference.circle]",
+            "[output]\ncsv = false\n\n[reference.circle]",
+        );
+    let errs = errors(&long).expect("refused");
+    assert!(
+        errs.0
+            .iter()
+            .any(|e| e.field == "card.sim.plant.arm.substeps" && e.problem.contains("plant steps")),
+        "{errs}"
+    );
+    let short = base.replacen("substeps = 4", "substeps = 500", 1);
+    assert!(errors(&short).is_none());
 }

@@ -306,3 +306,75 @@ fn a_broken_stderr_does_not_lose_the_run() {
         assert_eq!(s["status"], "completed", "{how}");
     }
 }
+
+/// Only regular files are read as configs, at most 1 MiB: `/dev/zero` (which never
+/// ends), a FIFO with no writer (which would block forever) and a 2 MB file are refused
+/// at once with exit 2, naming the file and the problem.
+#[test]
+fn devices_fifos_and_huge_files_are_refused_with_exit_2() {
+    let base = scratch("input-bounded");
+    let fifo = base.join("fifo.toml");
+    assert!(
+        Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let big = base.join("big.toml");
+    std::fs::write(&big, vec![b'#'; 2_000_000]).unwrap();
+    for (path, problem) in [
+        (PathBuf::from("/dev/zero"), "not a regular file"),
+        (fifo, "not a regular file"),
+        (big, "at most 1048576 bytes"),
+    ] {
+        let t0 = Instant::now();
+        let o = Command::new(servolab_binary())
+            .arg("validate")
+            .arg(&path)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{}: {stderr}", path.display());
+        assert!(stderr.contains(&path.display().to_string()), "{stderr}");
+        assert!(stderr.contains(problem), "{stderr}");
+        // refused before reading: no 8 GB of /dev/zero, no wait for a FIFO writer
+        assert!(t0.elapsed() < Duration::from_secs(30));
+    }
+}
+
+/// A model setting that overflows (`sigma0 = 1e308` in the true friction) makes the
+/// logged truth infinite: the run is not "completed" but faulted (`non_finite`, exit 3)
+/// at the first such tick, naming the column, with its files written.
+#[test]
+fn a_run_whose_log_holds_non_finite_values_is_a_fault() {
+    let base = scratch("input-non-finite");
+    let text =
+        std::fs::read_to_string(root().join("configs/circle-pi-friction-proposed.toml")).unwrap();
+    let text = text.replacen(
+        "sigma0_nm_per_rad = 0.18535",
+        "sigma0_nm_per_rad = 1e308",
+        1,
+    );
+    let cfg = base.join("overflow.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let out = base.join("r");
+    let o = spawn_run(&out, &[cfg.to_str().unwrap(), "--duration", "1"])
+        .wait_with_output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let s = assert_never_lies(&out, "overflow").unwrap();
+    assert_eq!(s["status"], "faulted");
+    assert_eq!(s["fault"]["kind"], "non_finite");
+    assert!(
+        s["fault"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("friction1_true_nm")
+    );
+}

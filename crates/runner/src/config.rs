@@ -23,6 +23,9 @@ pub const MAX_TICKS: f64 = 1e8;
 pub const MAX_RATE_HZ: f64 = 1e6;
 /// Lowest loop rate accepted, Hz.
 pub const MIN_RATE_HZ: f64 = 10.0;
+/// Most simulated plant steps per run (ticks x RK4 sub-steps): about 10^3 s of
+/// computing for the arm, whatever the rate and sub-step count.
+pub const MAX_PLANT_STEPS: f64 = 1e9;
 /// Longest scenario name (it names the output folder).
 pub const MAX_NAME_LEN: usize = 100;
 /// Largest config file read, bytes: the bundled configs are a few kB; a larger file is
@@ -662,4 +665,28 @@ pub fn json_schema() -> String {
     let mut s = serde_json::to_string_pretty(&schema).unwrap_or_default();
     s.push('\n');
     s
+}
+
+#[cfg(test)]
+mod tidy_tests {
+    use super::*;
+
+    /// Numbers longer than 6 significant digits (1e308 printed whole is 309 digits) are
+    /// cut to 6 in messages; exact counts up to 15 digits, short numbers, and digits
+    /// inside names (`q1`, `0x`) are kept.
+    #[test]
+    fn long_numbers_are_cut_to_six_digits() {
+        let big = format!("got {}", 1e308);
+        assert_eq!(tidy_numbers(&big), "got 1.00000e308");
+        assert_eq!(
+            tidy_numbers("must be > 0, got 0.123456789 rad"),
+            "must be > 0, got 1.23457e-1 rad"
+        );
+        assert_eq!(
+            tidy_numbers("at 1000 Hz, 90000000 ticks"),
+            "at 1000 Hz, 90000000 ticks"
+        );
+        assert_eq!(tidy_numbers("gamma_p1 = 2.5, 1e-3"), "gamma_p1 = 2.5, 1e-3");
+        assert_eq!(tidy_numbers("x 1.2345678e-12."), "x 1.23457e-12.");
+    }
 }

@@ -350,6 +350,26 @@ impl Checks<'_> {
         }
     }
 
+    /// The simulator's work: ticks x RK4 sub-steps, each bounded alone, must stay below
+    /// [`MAX_PLANT_STEPS`] together (a long run with many sub-steps would run for hours).
+    fn work_budget(&mut self, cfg: &Config) {
+        let Some(sim) = &cfg.card.sim else { return };
+        let (substeps, field) = match &sim.plant {
+            SimPlantSection::Motor { substeps, .. } => (*substeps, "card.sim.plant.motor.substeps"),
+            SimPlantSection::Arm { substeps, .. } => (*substeps, "card.sim.plant.arm.substeps"),
+        };
+        let steps = self.d.ticks as f64 * f64::from(substeps);
+        if steps > MAX_PLANT_STEPS {
+            self.err(
+                field,
+                format!(
+                    "{substeps} sub-steps per tick over {} ticks is {steps:.3e} plant steps; at most {MAX_PLANT_STEPS:.0e} per run (fewer sub-steps, or a shorter run)",
+                    self.d.ticks
+                ),
+            );
+        }
+    }
+
     fn layout_of(&self, cfg: &Config) -> crate::record::Layout {
         match cfg.rig {
             RigSection::Motor {} => crate::record::Layout::Motor,
@@ -417,6 +437,7 @@ impl Experiment {
         c.scenario(&cfg.scenario);
         let period_s = c.d.period_s;
         c.output_budget(cfg);
+        c.work_budget(cfg);
 
         // --- the rig: the experiment kind and the controller's model -------------------
         let (kind, nominal) = match &cfg.rig {
