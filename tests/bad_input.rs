@@ -151,8 +151,14 @@ const TABLE: &[Bad] = &[
     c("q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]", "q_lyapunov = [[50.0, 0.0], [0.0, -1.0]]", "controller.compensator.observer.law.q_lyapunov", "positive definite"),
     // --- caught by building the objects of the run (validation builds them once)
     Bad { base: "motor-pi-eso-10hz", find: "observer_bandwidth_hz = 300.0", replace: "observer_bandwidth_hz = 3.0e5", field: "controller.compensator.eso.observer_bandwidth_hz", problem: "nyquist" },
-    c("mass_kg = 0.751", "mass_kg = 7.51e17", "rig.arm", "positive definite"),
-    c("velocity_bandwidth_hz = [30.0, 30.0]", "velocity_bandwidth_hz = [1.0e300, 30.0]", "controller.feedback.cascade.velocity_bandwidth_hz[0]", "nyquist"),
+    c("velocity_bandwidth_hz = [30.0, 30.0]", "velocity_bandwidth_hz = [1.0e8, 30.0]", "controller.feedback.cascade.velocity_bandwidth_hz[0]", "nyquist"),
+    // --- magnitudes beyond any physical meaning, named at their own field (not at a
+    //     derived gain or another part's check), printed in 6 digits
+    c("mass_kg = 0.751", "mass_kg = 7.51e17", "rig.arm.link2.mass_kg", "physically meaningful"),
+    c("inertia_kg_m2 = 0.01238", "inertia_kg_m2 = 1.0e30", "rig.arm.link1.inertia_kg_m2", "1.00000e30"),
+    c("q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]", "q_lyapunov = [[1.0e300, 0.0], [0.0, 50.0]]", "controller.compensator.observer.law.q_lyapunov[0][0]", "1.00000e300"),
+    c("sigma0_nm_per_rad = 0.18535", "sigma0_nm_per_rad = 1.0e308", "card.sim.plant.arm.friction[0].sigma0_nm_per_rad", "physically meaningful"),
+    c("velocity_bandwidth_hz = [30.0, 30.0]", "velocity_bandwidth_hz = [1.0e300, 30.0]", "controller.feedback.cascade.velocity_bandwidth_hz[0]", "physically meaningful"),
     c("position_bandwidth_hz = [6.0, 6.0]", "position_bandwidth_hz = [6.0, 600.0]", "controller.feedback.cascade.position_bandwidth_hz[1]", "nyquist"),
     // --- the circle must lie in the workspace
     c("radius_m = 0.05", "radius_m = 0.3", "reference.circle", "workspace"),
@@ -198,8 +204,9 @@ const TABLE: &[Bad] = &[
     c("duration_s = 10.0", "duration_s = 0.0001", "scenario.duration_s", "less than one tick"),
     c("duration_s = 10.0\nrate_hz = 1000.0           # the paper's rig: an EPCIO-6000 card at 1 kHz\nmetrics_start_s = 0.0", "duration_s = 10.0004\nrate_hz = 1000.0\nmetrics_start_s = 10.0002", "scenario.metrics_start_s", "no sample"),
     // --- physical sanity (class 6): the DAC must resolve the torque limit
-    c("dac_range_v = 10.0", "dac_range_v = 1.0e308", "supervisor.torque_limit_nm[0]", "codes"),
-    m("dac_range_v = 10.0", "dac_range_v = 1.0e308", "supervisor.torque_limit_nm[0]", "codes"),
+    c("dac_range_v = 10.0", "dac_range_v = 1.0e308", "card.dac_range_v", "physically meaningful"),
+    c("dac_range_v = 10.0", "dac_range_v = 1.0e6", "supervisor.torque_limit_nm[0]", "codes"),
+    m("dac_range_v = 10.0", "dac_range_v = 1.0e6", "supervisor.torque_limit_nm[0]", "codes"),
     m("torque_constant_nm_per_v = [4.0]", "torque_constant_nm_per_v = [1.0e-300]", "supervisor.torque_limit_nm[0]", ""),
     // --- output budget and work multipliers (class 7): refused before running
     m("duration_s = 1.5", "duration_s = 900.0", "output.max_output_bytes", "cap"),

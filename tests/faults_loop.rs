@@ -337,3 +337,54 @@ fn a_hung_controller_logs_the_held_command_not_the_unsent_one() {
     // one zero command at start-up, then one per tick before the hang
     assert_eq!(writes, ticks_before + 1);
 }
+
+/// Truth that turns infinite from a given call on (an overflowing model).
+struct Overflows {
+    from_call: u64,
+    calls: std::sync::atomic::AtomicU64,
+}
+
+impl TruthProbe<SimCard<TwoLinkArm>> for Overflows {
+    fn true_state(&self, card: &SimCard<TwoLinkArm>, out: &mut TrueState) -> bool {
+        let ok = SimTruth.true_state(card, out);
+        let n = self
+            .calls
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+            + 1;
+        if n >= self.from_call {
+            out.friction_nm[0] = f64::NEG_INFINITY;
+        }
+        ok
+    }
+}
+
+/// A run whose log holds a non-finite value (here the true friction of an overflowing
+/// model) is not "completed": it ends `faulted`, kind `non_finite`, at the first such
+/// tick, naming the column, with its folder written and consistent.
+#[test]
+fn a_run_whose_log_holds_non_finite_values_is_a_fault() {
+    let (mut cfg, file) = load_fault_config("ok-added-latency");
+    cfg.card.sim.as_mut().unwrap().faults = Default::default();
+    let rig = CircleRig::new(&cfg, &file);
+    let truth = Overflows {
+        from_call: 500,
+        calls: std::sync::atomic::AtomicU64::new(0),
+    };
+    let out = scratch("non-finite").join("r");
+    let r = rig
+        .exp
+        .run_on(
+            rig.card,
+            Some(&truth),
+            &servolab::run::RunOptions::new(&out),
+            &|| false,
+        )
+        .unwrap();
+    let s = &r.summary;
+    assert_eq!(s.status, "faulted");
+    let f = s.fault.as_ref().unwrap();
+    assert_eq!(f.kind, "non_finite");
+    assert!(f.message.contains("friction1_true_nm"), "{}", f.message);
+    assert!(f.tick > 0 && f.tick <= 500, "{}", f.tick);
+    assert!(servolab::run_dir::verify(&out).unwrap().is_some());
+}

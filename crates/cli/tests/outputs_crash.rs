@@ -342,39 +342,3 @@ fn devices_fifos_and_huge_files_are_refused_with_exit_2() {
         assert!(t0.elapsed() < Duration::from_secs(30));
     }
 }
-
-/// A model setting that overflows (`sigma0 = 1e308` in the true friction) makes the
-/// logged truth infinite: the run is not "completed" but faulted (`non_finite`, exit 3)
-/// at the first such tick, naming the column, with its files written.
-#[test]
-fn a_run_whose_log_holds_non_finite_values_is_a_fault() {
-    let base = scratch("input-non-finite");
-    let text =
-        std::fs::read_to_string(root().join("configs/circle-pi-friction-proposed.toml")).unwrap();
-    let text = text.replacen(
-        "sigma0_nm_per_rad = 0.18535",
-        "sigma0_nm_per_rad = 1e308",
-        1,
-    );
-    let cfg = base.join("overflow.toml");
-    std::fs::write(&cfg, text).unwrap();
-    let out = base.join("r");
-    let o = spawn_run(&out, &[cfg.to_str().unwrap(), "--duration", "1"])
-        .wait_with_output()
-        .unwrap();
-    assert_eq!(
-        o.status.code(),
-        Some(3),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let s = assert_never_lies(&out, "overflow").unwrap();
-    assert_eq!(s["status"], "faulted");
-    assert_eq!(s["fault"]["kind"], "non_finite");
-    assert!(
-        s["fault"]["message"]
-            .as_str()
-            .unwrap()
-            .contains("friction1_true_nm")
-    );
-}

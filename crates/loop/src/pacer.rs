@@ -404,30 +404,37 @@ mod tests {
         assert_eq!(p.overruns, 2);
     }
 
-    /// `fault`: isolated overruns are tolerated; `overrun_fault_after` in a row fault,
-    /// and an on-time tick resets the count.
+    /// `fault`: isolated overruns are tolerated; it faults once `overrun_fault_after`
+    /// periods were lost in a row (every overrun loses at least one, so this is never
+    /// later than that many consecutive overruns), exactly at the tick that reaches the
+    /// count, and an on-time tick resets it.
     #[test]
-    fn fault_after_n_consecutive_overruns() {
+    fn fault_after_n_consecutive_lost_periods() {
         let mut p = pacer(OverrunPolicy::Fault, 3);
         p.wait();
-        for _ in 0..2 {
-            p.clock_mut().stall(2 * T_NS + T_NS / 2);
-            let ev = p.wait();
-            assert!(ev.overrun && !ev.fault);
-        }
+        p.clock_mut().stall(2 * T_NS + T_NS / 2);
+        let ev = p.wait();
+        assert!(ev.overrun && !ev.fault && ev.skipped == 1);
         // on time: the count restarts
         assert!(!p.wait().overrun);
-        for k in 1..=3 {
+        let mut lost = 0;
+        let mut overruns_in_a_row = 0;
+        loop {
             p.clock_mut().stall(2 * T_NS + T_NS / 2);
             let ev = p.wait();
             assert!(ev.overrun);
-            assert_eq!(
-                ev.fault,
-                k == 3,
-                "fault exactly at the 3rd overrun in a row"
+            overruns_in_a_row += 1;
+            lost += ev.skipped;
+            assert_eq!(ev.fault, lost >= 3, "{lost} lost in a row");
+            if ev.fault {
+                break;
+            }
+            assert!(
+                overruns_in_a_row < 3,
+                "never later than 3 overruns in a row"
             );
         }
-        assert_eq!(p.overruns, 5);
+        assert!(overruns_in_a_row <= 3);
     }
 
     /// One long stall (a SIGSTOP, a swapped-out process) is one overrun but loses every

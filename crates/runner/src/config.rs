@@ -522,6 +522,7 @@ pub fn parse(src: &str, file: &str) -> Result<Config, ConfigErrors> {
         (src.parse::<toml::Table>(), toml::Value::try_from(&cfg))
     {
         unused_content(&source, &kept, "", &mut ignored);
+        out_of_range(&toml::Value::Table(source), "", &mut ignored);
     }
     if ignored.is_empty() {
         Ok(cfg)
@@ -593,6 +594,41 @@ fn unused_value(
             }
             for (i, (sv, kv)) in s.iter().zip(k).enumerate() {
                 unused_value(sv, kv, &format!("{field}[{i}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Largest magnitude of any decimal setting, in its SI unit: no mass, length, gain,
+/// frequency or time servolab models is beyond 1e9, so a larger value is a typo or a
+/// unit slip (and would overflow the models into infinities downstream).
+pub const MAX_SETTING_MAGNITUDE: f64 = 1e9;
+
+/// Every float of `v` beyond [`MAX_SETTING_MAGNITUDE`], as `(field, problem)`.
+fn out_of_range(v: &toml::Value, field: &str, out: &mut Vec<(String, String)>) {
+    match v {
+        toml::Value::Float(x) if x.is_finite() && x.abs() > MAX_SETTING_MAGNITUDE => {
+            out.push((
+                field.to_string(),
+                tidy_numbers(&format!(
+                    "{x} is beyond any physically meaningful value of a setting here (|x| <= {MAX_SETTING_MAGNITUDE:e} in SI units): a typo or a unit slip?"
+                )),
+            ));
+        }
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let f = if field.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{field}.{k}")
+                };
+                out_of_range(v, &f, out);
+            }
+        }
+        toml::Value::Array(a) => {
+            for (i, v) in a.iter().enumerate() {
+                out_of_range(v, &format!("{field}[{i}]"), out);
             }
         }
         _ => {}

@@ -31,7 +31,8 @@ use std::path::{Path, PathBuf};
 use crate::summary::{ManifestEntry, Summary};
 
 /// Every file name a run writes into its folder (the CSV, the summary, the plots of
-/// both layouts). A test checks every run's files are in this list.
+/// both layouts). An earlier run's folder is also replaceable when its extra files are
+/// listed in its own `summary.json`.
 pub const RUN_FILES: &[&str] = &[
     "timeseries.csv",
     "summary.json",
@@ -95,7 +96,7 @@ pub fn lock_file(path: &Path, what: &str) -> Result<File, String> {
 }
 
 /// Whether an existing `dir` may be replaced by a run: a folder (not a link) holding
-/// only files a run writes.
+/// only files a run writes ([`RUN_FILES`], or listed in its own `summary.json`).
 fn check_replaceable(dir: &Path) -> Result<(), String> {
     let meta = match fs::symlink_metadata(dir) {
         Ok(m) => m,
@@ -111,13 +112,28 @@ fn check_replaceable(dir: &Path) -> Result<(), String> {
     if !meta.is_dir() {
         return Err("exists and is not a folder".into());
     }
+    // The files the earlier run's own summary lists are its (a newer version may write
+    // files this one does not know).
+    let listed: Vec<String> = fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| {
+            v.get("files")?.as_array().map(|a| {
+                a.iter()
+                    .filter_map(|f| f.as_str().map(str::to_string))
+                    .collect()
+            })
+        })
+        .unwrap_or_default();
     let entries = fs::read_dir(dir).map_err(|e| format!("cannot list it: {e}"))?;
     let mut foreign = Vec::new();
     for e in entries {
         let e = e.map_err(|e| format!("cannot list it: {e}"))?;
         let name = e.file_name().to_string_lossy().into_owned();
         let is_file = e.file_type().is_ok_and(|t| t.is_file());
-        if !(is_file && RUN_FILES.contains(&name.as_str())) {
+        let ours =
+            RUN_FILES.contains(&name.as_str()) || (!name.contains('/') && listed.contains(&name));
+        if !(is_file && ours) {
             foreign.push(name);
         }
     }
@@ -382,6 +398,15 @@ mod tests {
             "{e}"
         );
         fs::remove_file(dir.join("notes.txt")).unwrap();
+        RunDir::create(&dir).unwrap();
+        // a file the earlier run's own summary lists is the run's
+        fs::write(dir.join("segments.svg"), "x").unwrap();
+        assert!(RunDir::create(&dir).unwrap_err().contains("segments.svg"));
+        fs::write(
+            dir.join("summary.json"),
+            r#"{"files": ["segments.svg", "summary.json"]}"#,
+        )
+        .unwrap();
         RunDir::create(&dir).unwrap();
         for p in [".", "..", "/", "a/.."] {
             let e = RunDir::create(Path::new(p)).unwrap_err();
