@@ -124,8 +124,11 @@ fn motor_run_reports_velocity_metrics() {
 /// every file in configs/ is bundled.
 #[test]
 fn every_bundled_config_validates() {
-    for (name, text) in bundled::BUNDLED {
-        let cfg = servolab::config::parse(text, name).unwrap_or_else(|e| panic!("{name}: {e}"));
+    for (name, _) in bundled::BUNDLED {
+        // as `servolab validate NAME` loads it: with the bundled data files attached
+        let cfg = bundled::load(name)
+            .unwrap()
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
         servolab::validate::validate(&cfg, name).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(
             &cfg.scenario.name, name,
@@ -230,14 +233,82 @@ fn outputs_reference_is_in_sync() {
     );
 }
 
+/// The `metrics` keys docs/outputs.md lists are exactly those of real runs: an arm run
+/// on a multi-segment path and a motor run, at the top level and in each segment.
+#[test]
+fn summary_metrics_keys_are_documented() {
+    use std::collections::BTreeSet;
+    let documented: BTreeSet<&str> = servolab::record::METRICS_KEYS.iter().map(|k| k.0).collect();
+    let mut seen = BTreeSet::new();
+    for name in ["square", "step"] {
+        let cfg = bundled::load(name).unwrap().unwrap();
+        let out = tmp_dir(&format!("metrics-keys-{name}"));
+        let mut o = opts(&out);
+        o.duration_s = Some(0.3);
+        let r = run(&cfg, name, &o, &|| false).unwrap();
+        let m = serde_json::to_value(&r.summary.metrics).unwrap();
+        let m = m.as_object().unwrap();
+        seen.extend(m.keys().cloned());
+        let segs = m["segments"].as_array().unwrap();
+        assert!(!segs.is_empty(), "{name}");
+        for seg in segs {
+            for k in seg.as_object().unwrap().keys() {
+                let top =
+                    ["segment", "origin"].contains(&k.as_str()) || documented.contains(k.as_str());
+                assert!(top, "{name}: segment key {k} is not documented");
+            }
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    let seen: BTreeSet<&str> = seen.iter().map(String::as_str).collect();
+    assert_eq!(
+        seen, documented,
+        "summary.json metrics keys vs docs/outputs.md"
+    );
+}
+
+/// `scenario.metrics_end_s` ends the window, and a figure without samples is `null`,
+/// never 0: the square run for 1 s with the window ending at 0.5 s counts only the
+/// first side; the other three sides have no samples, no window and `null` figures.
+#[test]
+fn metrics_end_s_ends_the_window_and_empty_figures_are_null() {
+    let mut cfg = bundled::load("square").unwrap().unwrap();
+    cfg.scenario.metrics_end_s = Some(0.5);
+    let out = tmp_dir("metrics-end");
+    let mut o = opts(&out);
+    o.duration_s = Some(1.0);
+    let r = run(&cfg, "square", &o, &|| false).unwrap();
+    let m = serde_json::to_value(&r.summary.metrics).unwrap();
+    assert_eq!(m["window_s"], serde_json::json!([0.0, 0.5]));
+    let n = m["samples"].as_u64().unwrap();
+    assert!(
+        (500..=501).contains(&n),
+        "{n} samples in [0, 0.5] s at 1 kHz"
+    );
+    let segs = m["segments"].as_array().unwrap();
+    assert_eq!(segs.len(), 4);
+    assert_eq!(segs[0]["samples"].as_u64(), Some(n));
+    assert!(segs[0]["contour_error_um"]["rms"].as_f64().unwrap() > 0.0);
+    for seg in &segs[1..] {
+        assert_eq!(seg["samples"], 0, "{seg}");
+        for k in [
+            "window_s",
+            "contour_error_um",
+            "contour_error_true_um",
+            "lag_um",
+            "lag_true_um",
+        ] {
+            assert!(seg[k].is_null(), "{k}: {seg}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 /// The header of a written `timeseries.csv` is the column table of its layout.
 #[test]
 fn csv_header_is_the_column_table() {
     use servolab::record::Layout;
-    for (name, layout) in [
-        ("circle-pi", Layout::Circle),
-        ("motor-pi-10hz", Layout::Motor),
-    ] {
+    for (name, layout) in [("circle-pi", Layout::Arm), ("motor-pi-10hz", Layout::Motor)] {
         let cfg = bundled::load(name).unwrap().unwrap();
         let out = tmp_dir(&format!("header-{name}"));
         let mut o = opts(&out);

@@ -20,8 +20,8 @@ use servolab_loop::sink::{Sink, TickRecord};
 pub enum Layout {
     /// Motor velocity control (one axis).
     Motor,
-    /// Arm path tracking (two joints).
-    Circle,
+    /// The arm tracking a reference (two joints).
+    Arm,
 }
 
 /// How a column's values are written.
@@ -95,9 +95,12 @@ table!(MOTOR_COLUMNS, MOTOR_WIDTH, motor_row, |r| {
     "gamma_i" [""] Number "adaptive gain Gamma_i" => r.out.gains[0][1],
     "gamma_d" [""] Number "adaptive gain Gamma_d" => r.out.gains[0][2],
     "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "following_err_meas_rad" ["rad"] Number "following error: position reference minus the encoder position" => r.eval.following_meas_rad[0],
+    "following_err_true_rad" ["rad"] Number "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
 });
 
-table!(CIRCLE_COLUMNS, CIRCLE_WIDTH, circle_row, |r| {
+table!(ARM_COLUMNS, ARM_WIDTH, arm_row, |r| {
     "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
     "q1_ref_rad" ["rad"] Number "joint 1 angle reference" => r.setpoint.pos_rad[0],
     "q2_ref_rad" ["rad"] Number "joint 2 angle reference" => r.setpoint.pos_rad[1],
@@ -138,6 +141,13 @@ table!(CIRCLE_COLUMNS, CIRCLE_WIDTH, circle_row, |r| {
     "gamma_i2" ["N m/(rad s)"] Number "joint 2 adaptive gain Gamma_i" => r.out.gains[1][1],
     "gamma_d2" ["N m s/rad"] Number "joint 2 adaptive gain Gamma_d" => r.out.gains[1][2],
     "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "lag_meas_um" ["um"] Number "tracking error along the path from the encoders (the lag: arc length of the commanded point minus the tool point's; positive when behind; NaN without a commanded point)" => r.eval.lag_meas_m * 1e6,
+    "lag_true_um" ["um"] Number "the lag from the true joints (simulator only; NaN otherwise)" => r.eval.lag_true_m * 1e6,
+    "following_err1_meas_rad" ["rad"] Number "joint 1 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[0],
+    "following_err2_meas_rad" ["rad"] Number "joint 2 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[1],
+    "following_err1_true_rad" ["rad"] Number "joint 1 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
+    "following_err2_true_rad" ["rad"] Number "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
 });
 
 impl Layout {
@@ -145,7 +155,7 @@ impl Layout {
     pub fn columns(self) -> &'static [Column] {
         match self {
             Layout::Motor => &MOTOR_COLUMNS,
-            Layout::Circle => &CIRCLE_COLUMNS,
+            Layout::Arm => &ARM_COLUMNS,
         }
     }
 
@@ -200,8 +210,11 @@ pub const PLOT_COLUMNS: &[&str] = &[
     "gamma_i",
     "gamma_d",
     // arm
+    "x_ref_m",
+    "y_ref_m",
     "x_true_m",
     "y_true_m",
+    "segment",
     "contour_err_meas_um",
     "contour_err_true_um",
     "gamma_p1",
@@ -379,16 +392,16 @@ impl Sink for RunRecorder {
                     self.series.push(&vals);
                 }
             }
-            Layout::Circle => {
-                let vals = circle_row(r);
+            Layout::Arm => {
+                let vals = arm_row(r);
                 if self.first_non_finite.is_none()
-                    && let Some(c) = non_finite(&CIRCLE_COLUMNS, &vals, r.has_truth)
+                    && let Some(c) = non_finite(&ARM_COLUMNS, &vals, r.has_truth)
                 {
                     self.first_non_finite = Some((r.seq, c));
                 }
                 if let Some(w) = &mut self.csv {
                     self.line.clear();
-                    row(&mut self.line, &CIRCLE_COLUMNS, &vals)?;
+                    row(&mut self.line, &ARM_COLUMNS, &vals)?;
                     w.write_all(&self.line)?;
                 }
                 if keep {
@@ -415,7 +428,7 @@ pub fn outputs_markdown() -> String {
     );
     for (title, layout) in [
         ("Motor experiments (`[rig.motor]`)", Layout::Motor),
-        ("Arm experiments (`[rig.arm]`)", Layout::Circle),
+        ("Arm experiments (`[rig.arm]`)", Layout::Arm),
     ] {
         s.push_str(&format!(
             "\n## {title}\n\n| # | column | unit | what |\n|---|---|---|---|\n"
@@ -431,8 +444,85 @@ pub fn outputs_markdown() -> String {
             ));
         }
     }
+    s.push_str(
+        "\n# `summary.json`: the `metrics` object\n\n\
+         Every error figure is an object `{aiae, rms, max}` (the whole-run velocity errors \
+         `{rms, max}`) over the metrics window; a figure that is not defined for the run (no \
+         samples in the window, no truth on a real card) is `null` or left out, never zeros; \
+         a key that does not apply to the experiment is left out. (`cargo test` checks this list against the \
+         keys of real arm and motor runs.)\n\n| key | unit | experiment | what |\n|---|---|---|---|\n",
+    );
+    for (key, unit, exp, what) in METRICS_KEYS {
+        s.push_str(&format!("| `{key}` | {unit} | {exp} | {what} |\n"));
+    }
     s
 }
+
+/// The keys of `summary.json`'s `metrics` object (and of each entry of its
+/// `segments`), for docs/outputs.md: `(key, unit, experiment, what)`.
+pub const METRICS_KEYS: &[(&str, &str, &str, &str)] = &[
+    (
+        "window_s",
+        "s",
+        "all",
+        "`[start, end]` of the metrics window: `scenario.metrics_start_s` to `scenario.metrics_end_s` or the end of the run",
+    ),
+    ("samples", "–", "all", "ticks counted in the window"),
+    (
+        "contour_error_um",
+        "um",
+        "arm",
+        "contour error from the encoders: distance of the tool point to the commanded path",
+    ),
+    (
+        "contour_error_true_um",
+        "um",
+        "arm",
+        "the contour error from the true joints (simulator only)",
+    ),
+    (
+        "lag_um",
+        "um",
+        "arm",
+        "tracking error along the path (the lag): arc length of the commanded point minus the tool point's, from the encoders",
+    ),
+    (
+        "lag_true_um",
+        "um",
+        "arm",
+        "the lag from the true joints (simulator only)",
+    ),
+    (
+        "velocity_error_rad_s",
+        "rad/s",
+        "motor",
+        "velocity reference minus the encoder estimate",
+    ),
+    (
+        "velocity_error_true_rad_s",
+        "rad/s",
+        "motor",
+        "velocity reference minus the true velocity (simulator only)",
+    ),
+    (
+        "following_error_rad",
+        "rad",
+        "all",
+        "one entry per axis: position reference minus the encoder position",
+    ),
+    (
+        "following_error_true_rad",
+        "rad",
+        "all",
+        "one entry per axis: the following error from the true position (simulator only)",
+    ),
+    (
+        "segments",
+        "–",
+        "all",
+        "one object per reference segment, in order, with `segment` (the CSV column's index), `origin` (the spec field or file line it comes from), `window_s` (its first and last counted time, `null` if none), `samples`, and its own `contour_error_um`, `contour_error_true_um`, `lag_um`, `lag_true_um` (arm) or `velocity_error_rad_s`, `velocity_error_true_rad_s` (motor)",
+    ),
+];
 
 #[cfg(test)]
 mod tests {
@@ -500,7 +590,7 @@ mod tests {
             "V" => "_v",
             _ => "",
         };
-        for layout in [Layout::Motor, Layout::Circle] {
+        for layout in [Layout::Motor, Layout::Arm] {
             let cols = layout.columns();
             for (i, c) in cols.iter().enumerate() {
                 assert_eq!(layout.column(c.name), Some(i), "{} duplicated", c.name);
@@ -516,7 +606,7 @@ mod tests {
         }
         for name in PLOT_COLUMNS {
             assert!(
-                Layout::Motor.column(name).is_some() || Layout::Circle.column(name).is_some(),
+                Layout::Motor.column(name).is_some() || Layout::Arm.column(name).is_some(),
                 "{name}"
             );
         }
