@@ -37,6 +37,9 @@ enum Call {
 struct Spy<C> {
     inner: C,
     calls: Vec<Call>,
+    /// Panic in the `read` of this many'th call (a driver bug), when set.
+    panic_at_read: Option<usize>,
+    reads: usize,
 }
 
 impl<C: MotionCard> MotionCard for Spy<C> {
@@ -66,6 +69,10 @@ impl<C: MotionCard> MotionCard for Spy<C> {
     }
     fn read(&mut self, feedback: &mut Feedback) -> Result<(), Self::Error> {
         self.calls.push(Call::Read);
+        self.reads += 1;
+        if self.panic_at_read == Some(self.reads) {
+            panic!("injected driver panic in read #{}", self.reads);
+        }
         self.inner.read(feedback)
     }
     fn write(&mut self, command: &Command) -> Result<(), Self::Error> {
@@ -114,6 +121,8 @@ fn spy_run(name: &str) -> (LoopEnd, Vec<Call>, Vec<TickRecord>, CardState) {
     let mut card = Spy {
         inner: rig.card,
         calls: Vec::new(),
+        panic_at_read: None,
+        reads: 0,
     };
     let mut keep = Keep::default();
     let outcome = rig
@@ -264,4 +273,118 @@ fn start_is_bumpless() {
             );
         }
     }
+}
+
+/// A panic inside the card driver in the middle of a run, through the runner's seam
+/// (`Experiment::run_on`): the run does not unwind past the loop (whose guard makes
+/// the card safe, checked in crates/loop's loop_semantics), the run ends `faulted` with kind
+/// `internal` and the panic's message, and its folder is written and consistent (a CSV
+/// row per tick before the panic, `summary.json` matching the files).
+#[test]
+fn a_panic_in_the_driver_is_an_internal_fault_with_outputs_written() {
+    let (cfg, file) = load_fault_config("ok-added-latency");
+    let rig = CircleRig::new(&cfg, &file);
+    let card = Spy {
+        inner: rig.card,
+        calls: Vec::new(),
+        panic_at_read: Some(800),
+        reads: 0,
+    };
+    let out = scratch("panic-driver").join("r");
+    let opts = servolab::run::RunOptions::new(&out);
+    let r = rig
+        .exp
+        .run_on(card, None, &opts, &|| false)
+        .expect("a panicking run still returns its result");
+    let s = &r.summary;
+    assert_eq!(s.status, "faulted");
+    let f = s.fault.as_ref().unwrap();
+    assert_eq!(f.kind, "internal");
+    assert!(f.message.contains("injected driver panic"), "{}", f.message);
+    let on_disk = servolab::run_dir::verify(&out)
+        .unwrap()
+        .expect("summary.json written");
+    assert_eq!(on_disk.status, "faulted");
+    let csv = Csv::read(&out);
+    assert_eq!(csv.rows.len() as u64, s.loop_stats.ticks);
+    assert!(s.loop_stats.ticks > 700 && s.loop_stats.ticks < 800);
+}
+
+/// The log records what the card applies: from tick 1500 the hung controller writes
+/// nothing, so every row until the watchdog trips shows the command the card holds
+/// (tick 1499's), not the one computed and never sent; the tick that trips shows the
+/// zeroed outputs. The call log agrees: no `write` after tick 1499.
+#[test]
+fn a_hung_controller_logs_the_held_command_not_the_unsent_one() {
+    let (end, calls, recs, _) = spy_run("watchdog");
+    assert!(
+        matches!(&end, LoopEnd::Faulted(f) if f.kind == "watchdog"),
+        "{end:?}"
+    );
+    let held = recs.iter().find(|r| r.seq == 1499).unwrap().dac_v;
+    assert!(held.iter().any(|v| *v != 0.0), "a non-zero command is held");
+    let after: Vec<&TickRecord> = recs.iter().filter(|r| r.seq >= 1500).collect();
+    assert!(after.len() >= 5, "{} rows after the hang", after.len());
+    let (last, before_trip) = after.split_last().unwrap();
+    for r in before_trip {
+        assert_eq!(r.dac_v, held, "tick {}", r.seq);
+        assert_ne!(r.torque_cmd_nm, [0.0; 2], "the controller still computes");
+    }
+    assert!(last.fault);
+    assert_eq!(last.dac_v, [0.0; 2]);
+    let writes = calls.iter().filter(|c| **c == Call::Write).count();
+    let ticks_before = recs.iter().filter(|r| r.seq < 1500).count();
+    // one zero command at start-up, then one per tick before the hang
+    assert_eq!(writes, ticks_before + 1);
+}
+
+/// Truth that turns infinite from a given call on (an overflowing model).
+struct Overflows {
+    from_call: u64,
+    calls: std::sync::atomic::AtomicU64,
+}
+
+impl TruthProbe<SimCard<TwoLinkArm>> for Overflows {
+    fn true_state(&self, card: &SimCard<TwoLinkArm>, out: &mut TrueState) -> bool {
+        let ok = SimTruth.true_state(card, out);
+        let n = self
+            .calls
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+            + 1;
+        if n >= self.from_call {
+            out.friction_nm[0] = f64::NEG_INFINITY;
+        }
+        ok
+    }
+}
+
+/// A run whose log holds a non-finite value (here the true friction of an overflowing
+/// model) is not "completed": it ends `faulted`, kind `non_finite`, at the first such
+/// tick, naming the column, with its folder written and consistent.
+#[test]
+fn a_run_whose_log_holds_non_finite_values_is_a_fault() {
+    let (mut cfg, file) = load_fault_config("ok-added-latency");
+    cfg.card.sim.as_mut().unwrap().faults = Default::default();
+    let rig = CircleRig::new(&cfg, &file);
+    let truth = Overflows {
+        from_call: 500,
+        calls: std::sync::atomic::AtomicU64::new(0),
+    };
+    let out = scratch("non-finite").join("r");
+    let r = rig
+        .exp
+        .run_on(
+            rig.card,
+            Some(&truth),
+            &servolab::run::RunOptions::new(&out),
+            &|| false,
+        )
+        .unwrap();
+    let s = &r.summary;
+    assert_eq!(s.status, "faulted");
+    let f = s.fault.as_ref().unwrap();
+    assert_eq!(f.kind, "non_finite");
+    assert!(f.message.contains("friction1_true_nm"), "{}", f.message);
+    assert!(f.tick > 0 && f.tick <= 500, "{}", f.tick);
+    assert!(servolab::run_dir::verify(&out).unwrap().is_some());
 }

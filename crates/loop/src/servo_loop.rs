@@ -32,6 +32,10 @@ use crate::sink::{Sink, TickRecord};
 use crate::supervisor::{LimitError, Supervisor, SupervisorLimits};
 use crate::truth::TruthProbe;
 
+/// Fewest DAC codes between zero and the supervisor's torque limit: below this the
+/// command is too coarse to control with (16 codes: a 6 % torque step).
+pub const MIN_DAC_CODES_TO_LIMIT: f64 = 16.0;
+
 /// How many missed ticks the loop tolerates before it faults (kind `missed_ticks`).
 ///
 /// A wall-clock card on a host without a real-time kernel misses a period now and then;
@@ -153,6 +157,21 @@ impl LoopPlan {
                     format!("torque_limit_nm[{k}]"),
                     format!(
                         "{limit} N m is more than the DAC can command on axis {k} (dac_range_v x torque_constant_nm_per_v x gear = {span_nm:.6} N m): the DAC would clip silently below the limit"
+                    ),
+                );
+            }
+            // ... and resolve it: a DAC whose code step is a large part of the limit
+            // (a huge dac_range_v) rounds every command to zero or a few steps, and the
+            // motor is driven by the disturbance alone.
+            let codes = limit * vpn / dac.lsb_v();
+            let too_coarse = codes.is_nan() || codes < MIN_DAC_CODES_TO_LIMIT;
+            if limit.is_finite() && limit > 0.0 && too_coarse {
+                err(
+                    &mut errs,
+                    format!("torque_limit_nm[{k}]"),
+                    format!(
+                        "the DAC resolves the torque limit of {limit} N m on axis {k} in {codes:.3e} codes; at least {MIN_DAC_CODES_TO_LIMIT} are needed (one code is {:.5e} N m: check dac_range_v, dac_bits and torque_constant_nm_per_v)",
+                        dac.lsb_v() / vpn
                     ),
                 );
             }
@@ -289,8 +308,39 @@ where
             pacer,
             interrupted,
             outcome: &mut outcome,
+            rows: 0,
         };
-        let end = ticker.run(&mut guard);
+        // A panic anywhere in a tick (a controller, a reference, a sink, a card driver)
+        // is caught here, at the loop boundary: the guard below still puts the card in
+        // its safe state, and the run ends as a fault of kind `internal`, so the caller
+        // still writes its outputs and says why. (With `panic = "abort"` nothing runs:
+        // that is what the card's watchdog is for.)
+        let caught =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ticker.run(&mut guard)));
+        let rows = ticker.rows;
+        // `ticker` borrows `outcome` mutably; its last use is above.
+        let end = match caught {
+            Ok(end) => end,
+            Err(payload) => {
+                // The tick that panicked was counted but its row never reached the sink.
+                outcome.ticks = rows;
+                let tick = if plan.period_s > 0.0 {
+                    (outcome.sim_time_s / plan.period_s).round() as u64
+                } else {
+                    outcome.ticks
+                };
+                let f = LoopFault {
+                    kind: "internal".into(),
+                    tick,
+                    message: format!(
+                        "a panic in the servo loop (a bug): {}; the card was put in its safe state",
+                        panic_message(payload.as_ref())
+                    ),
+                };
+                tracing::error!(kind = %f.kind, tick = f.tick, "safe stop: {}", f.message);
+                LoopEnd::Faulted(f)
+            }
+        };
         // Every exit path: outputs to zero, amplifiers off. A failure here is reported
         // but cannot be acted on further.
         let safe = guard.finish();
@@ -299,6 +349,17 @@ where
             (end, _) => end,
         };
         outcome
+    }
+}
+
+/// The text of a panic's payload (`panic!("...")` gives a `&str` or a `String`).
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(no message)".to_string()
     }
 }
 
@@ -313,6 +374,8 @@ struct Ticker<'a, 'o, C: MotionCard, K: ?Sized, R: ?Sized, S: ?Sized> {
     pacer: Option<&'a mut WallPacer>,
     interrupted: &'a dyn Fn() -> bool,
     outcome: &'o mut LoopOutcome,
+    /// Rows the sink accepted.
+    rows: u64,
 }
 
 /// Feedback state carried from tick to tick.
@@ -413,6 +476,8 @@ where
 
         let mut rec = TickRecord::default();
         let mut applied = [0.0; AXES];
+        // The command the card holds: the last one written (zero at the start).
+        let mut latched_dac_v = [0.0; AXES];
         let mut warned_saturation = false;
         let mut warned_missed = false;
         let mut consecutive_timeouts = 0u32;
@@ -432,7 +497,10 @@ where
                     return LoopEnd::Faulted(LoopFault {
                         kind: "overrun".into(),
                         tick: tr.last_seq + 1,
-                        message: "too many consecutive overruns of the servo period".into(),
+                        message: format!(
+                            "the loop fell behind the wall clock: {} overruns, {} servo periods lost (overrun_policy = \"fault\")",
+                            p.overruns, p.missed_periods
+                        ),
                     });
                 }
             }
@@ -625,11 +693,18 @@ where
                 );
             }
             rec.torque_cmd_nm = torque;
-            rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
             let hung = plan.stop_writing_at_tick.is_some_and(|k| tick.seq >= k);
-            if !hung && let Err(e) = card.write(&cmd) {
-                let f = card_fault(&e, tick.seq);
-                return self.fault_tick(card, &mut rec, &f.kind, f.message);
+            if hung {
+                // Nothing is written: the card goes on applying the last command it
+                // got, and the log says so (not the command that never left the host).
+                rec.dac_v = latched_dac_v;
+            } else {
+                if let Err(e) = card.write(&cmd) {
+                    let f = card_fault(&e, tick.seq);
+                    return self.fault_tick(card, &mut rec, &f.kind, f.message);
+                }
+                rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
+                latched_dac_v = rec.dac_v;
             }
             self.outcome.gains_final = out.gains;
             if let Err(e) = self.sink.record(&mut rec) {
@@ -639,6 +714,7 @@ where
                     message: format!("cannot write outputs: {e}"),
                 });
             }
+            self.rows += 1;
         }
         LoopEnd::Completed
     }
@@ -705,6 +781,7 @@ where
         rec.torque_cmd_nm = [0.0; AXES];
         rec.dac_v = [0.0; AXES];
         let _ = self.sink.record(rec);
+        self.rows += 1;
     }
 
     /// Stop on a fault detected in the current tick: outputs to zero in this tick, log
@@ -721,6 +798,7 @@ where
         rec.dac_v = [0.0; AXES];
         rec.fault = true;
         let _ = self.sink.record(rec);
+        self.rows += 1;
         LoopEnd::Faulted(LoopFault {
             kind: kind.to_string(),
             tick: rec.seq,

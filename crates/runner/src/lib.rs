@@ -17,7 +17,8 @@
 //! * [`identify`]: `servolab identify`, friction identification on the config's card
 //!   (`servolab-identify`) and its outputs.
 //! * [`run`]: one run end to end ([`experiment::Experiment::run_on`] any card);
-//!   [`record`], [`summary`], [`output`], [`metrics`]: what a run writes.
+//!   [`record`], [`summary`], [`output`], [`metrics`]: what a run writes;
+//!   [`run_dir`]: the run folder, locked and written atomically.
 //!
 //! ```no_run
 //! let (cfg, file) = servolab::bundled::default_config();
@@ -47,6 +48,7 @@ pub mod output;
 pub mod overrides;
 pub mod record;
 pub mod run;
+pub mod run_dir;
 pub mod stability;
 pub mod summary;
 pub mod validate;

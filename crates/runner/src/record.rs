@@ -171,6 +171,27 @@ impl Layout {
     }
 }
 
+/// Widest a number is written, bytes: the shortest round-trip form of an `f64` is at
+/// most 24 characters (`-1.2345678901234567e-308`), plus its comma.
+const MAX_NUMBER_BYTES: u64 = 25;
+
+/// An upper bound on the size of `timeseries.csv` for `ticks` rows (0 without a CSV),
+/// bytes: the header and the widest possible row per tick.
+pub fn csv_bytes_bound(layout: Layout, ticks: u64, csv: bool) -> u64 {
+    if !csv {
+        return 0;
+    }
+    let row: u64 = layout
+        .columns()
+        .iter()
+        .map(|c| match c.kind {
+            ColumnKind::Number => MAX_NUMBER_BYTES,
+            ColumnKind::Flag => 2,
+        })
+        .sum();
+    (layout.header().len() as u64 + 1).saturating_add(ticks.saturating_mul(row))
+}
+
 /// Most samples per plot series; longer runs are thinned by a fixed stride.
 pub const MAX_PLOT_SAMPLES: usize = 200_000;
 
@@ -254,8 +275,28 @@ pub struct RunRecorder {
     stride: u64,
     /// The series kept for plotting.
     pub series: Series,
-    /// Rows written.
+    /// Rows recorded (each written whole to the CSV, when there is one).
     pub rows: u64,
+    /// One CSV line, formatted before it is handed to the writer in one piece (sized
+    /// once: a row is at most a few kB), so a row is written whole or not at all.
+    line: Vec<u8>,
+    /// The first row holding a value that is not finite where a number was computed
+    /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
+    /// column of a run without truth is by design and not counted.
+    pub first_non_finite: Option<(u64, &'static str)>,
+}
+
+/// The first column of `vals` that is not finite where a value is expected: every
+/// column, except the `_true` ones of a run without truth (NaN by design).
+fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Option<&'static str> {
+    if vals.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    columns
+        .iter()
+        .zip(vals)
+        .find(|(c, v)| !v.is_finite() && (has_truth || !v.is_nan() || !c.name.contains("_true")))
+        .map(|(c, _)| c.name)
 }
 
 impl RunRecorder {
@@ -295,12 +336,14 @@ impl RunRecorder {
                 Series::default()
             },
             rows: 0,
+            line: Vec::with_capacity(64 * 40),
+            first_non_finite: None,
         })
     }
 
-    /// Flush the CSV. Called on every exit path of a run.
+    /// Flush and close the CSV. Called once, on every exit path of a run.
     pub fn finish(&mut self) -> std::io::Result<()> {
-        if let Some(w) = &mut self.csv {
+        if let Some(mut w) = self.csv.take() {
             w.flush()?;
         }
         Ok(())
@@ -331,13 +374,19 @@ fn row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> std::io::Result<
 
 impl Sink for RunRecorder {
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
-        self.rows += 1;
-        let keep = self.keep_series && (self.rows - 1).is_multiple_of(self.stride);
+        let keep = self.keep_series && self.rows.is_multiple_of(self.stride);
         match self.layout {
             Layout::Motor => {
                 let vals = motor_row(r);
+                if self.first_non_finite.is_none()
+                    && let Some(c) = non_finite(&MOTOR_COLUMNS, &vals, r.has_truth)
+                {
+                    self.first_non_finite = Some((r.seq, c));
+                }
                 if let Some(w) = &mut self.csv {
-                    row(w, &MOTOR_COLUMNS, &vals)?;
+                    self.line.clear();
+                    row(&mut self.line, &MOTOR_COLUMNS, &vals)?;
+                    w.write_all(&self.line)?;
                 }
                 if keep {
                     self.series.push(&vals);
@@ -345,14 +394,22 @@ impl Sink for RunRecorder {
             }
             Layout::Arm => {
                 let vals = arm_row(r);
+                if self.first_non_finite.is_none()
+                    && let Some(c) = non_finite(&ARM_COLUMNS, &vals, r.has_truth)
+                {
+                    self.first_non_finite = Some((r.seq, c));
+                }
                 if let Some(w) = &mut self.csv {
-                    row(w, &ARM_COLUMNS, &vals)?;
+                    self.line.clear();
+                    row(&mut self.line, &ARM_COLUMNS, &vals)?;
+                    w.write_all(&self.line)?;
                 }
                 if keep {
                     self.series.push(&vals);
                 }
             }
         }
+        self.rows += 1;
         Ok(())
     }
 }

@@ -118,6 +118,12 @@ pub struct LoopJson {
     pub overruns: u64,
     /// Ticks the card reported missed.
     pub missed_ticks: u64,
+    /// Servo periods lost by wall time under the runner's pacer (`--realtime`): a stall
+    /// of `n` periods counts `n` here however few overruns it makes. Absent in
+    /// simulated time and when the card paces itself (its own lost ticks are
+    /// `missed_ticks`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub missed_periods: Option<u64>,
     /// `wait_tick` timeouts retried (a fault only past `supervisor.timeout_retries` in a
     /// row; always 0 on the simulated card).
     #[serde(default)]
@@ -173,8 +179,24 @@ pub struct Summary {
     pub truth: Option<String>,
     /// Largest following error per axis, rad.
     pub max_following_error_rad: Vec<f64>,
-    /// Files written, relative to the output folder.
+    /// Files written, relative to the output folder (`summary.json` last).
     pub files: Vec<String>,
+    /// Every file beside `summary.json`, with its size and row count, as it was on disk
+    /// when the summary was written (see [`crate::run_dir`]): the summary matches the
+    /// folder exactly when every entry does.
+    #[serde(default)]
+    pub manifest: Vec<ManifestEntry>,
+}
+
+/// One file of a run folder, as `summary.json` lists it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ManifestEntry {
+    /// File name, relative to the folder.
+    pub file: String,
+    /// Size, bytes.
+    pub bytes: u64,
+    /// Data rows (lines after the header) of a CSV file; `null` for other files.
+    pub rows: Option<u64>,
 }
 
 impl Summary {
@@ -242,8 +264,13 @@ impl Summary {
         );
         if let Some(j) = &l.jitter_us {
             s += &format!(
-                "\n  jitter: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; {} overruns",
-                j.p50, j.p99, j.p999, j.max, l.overruns
+                "\n  jitter: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; {} overruns, {} periods missed",
+                j.p50,
+                j.p99,
+                j.p999,
+                j.max,
+                l.overruns,
+                l.missed_periods.unwrap_or(0)
             );
         }
         s += &format!("\n  wall {:.3} s", self.wall_s);
