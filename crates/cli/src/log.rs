@@ -35,7 +35,8 @@ impl<'a> MakeWriter<'a> for LossyStderr {
     }
 }
 
-/// Install the subscriber: `RUST_LOG` or `warn`, to [`LossyStderr`].
+/// Install the subscriber: `RUST_LOG` or `warn`, to [`LossyStderr`], coloured only when
+/// stderr is a terminal and `NO_COLOR` is unset.
 pub fn init() {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
@@ -43,6 +44,11 @@ pub fn init() {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_writer(LossyStderr)
+        // colour only for a person at a terminal: no escape codes in a file or a pipe
+        .with_ansi(
+            std::io::IsTerminal::is_terminal(&std::io::stderr())
+                && std::env::var_os("NO_COLOR").is_none(),
+        )
         .log_internal_errors(false)
         .try_init();
 }

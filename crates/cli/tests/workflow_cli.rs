@@ -13,7 +13,7 @@ use faults_support::*;
 fn servolab(args: &[&str]) -> Output {
     Command::new(servolab_binary())
         .args(args)
-        .env("NO_COLOR", "1")
+        .env_remove("NO_COLOR")
         .env_remove("RUST_LOG")
         .output()
         .expect("spawn servolab")
@@ -71,6 +71,57 @@ fn set_overrides_what_runs() {
         (0.75 * rate).round() as u64
     );
     assert_eq!(s["seed"], 17, "{s}");
+}
+
+/// Provenance: a run folder holds the effective config (`config.toml`, overrides
+/// applied) and the summary names the version and the host; running that config.toml
+/// again reproduces the time series byte for byte. Warnings written to a pipe carry no
+/// terminal colour codes.
+#[test]
+fn a_run_folder_holds_what_reproduces_it() {
+    let a = scratch("workflow-provenance-a");
+    let b = scratch("workflow-provenance-b");
+    let o = servolab(&[
+        "run",
+        "circle-pi",
+        "--set",
+        "scenario.duration_s=1.5",
+        "--set",
+        "card.sim.plant.arm.substeps=6",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // the run ends before the circle does: a warning, through a pipe
+    assert!(stderr(&o).contains("WARN"), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains('\u{1b}'),
+        "colour codes in a pipe: {:?}",
+        stderr(&o)
+    );
+    let s = read_summary(&a);
+    assert_eq!(s["version"], env!("CARGO_PKG_VERSION"));
+    assert!(s["host"]["cpus"].as_u64().unwrap() >= 1, "{}", s["host"]);
+    assert!(!s["host"]["os"].as_str().unwrap().is_empty());
+    assert!(
+        s["files"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f == "config.toml")
+    );
+    let copy = std::fs::read_to_string(a.join("config.toml")).unwrap();
+    assert!(
+        copy.contains("duration_s = 1.5") && copy.contains("substeps = 6"),
+        "{copy}"
+    );
+    let cfg = a.join("config.toml");
+    let o = servolab(&["run", cfg.to_str().unwrap(), "--out", b.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(a.join("timeseries.csv")).unwrap(),
+        std::fs::read(b.join("timeseries.csv")).unwrap()
+    );
 }
 
 /// `--set` errors are config errors (exit 2) naming the file and the key: an unknown

@@ -455,6 +455,18 @@ pub fn outputs_markdown() -> String {
     for (key, unit, exp, what) in METRICS_KEYS {
         s.push_str(&format!("| `{key}` | {unit} | {exp} | {what} |\n"));
     }
+    s.push_str(
+        "\n# Provenance: what a run folder says about how it was made\n\n\
+         Beside its outputs a run writes `config.toml`: the config it ran, after every \
+         override (`--set`, `--duration`, `--seed`), as TOML `servolab run` accepts; running \
+         it again on the same card reproduces `timeseries.csv` byte for byte (data files a \
+         reference names, a waypoint CSV or a G-code program, are found relative to the \
+         folder of the config that names them: copy them beside it, or use absolute paths). \
+         `summary.json` names the `config` file it came from, the `seed`, the `backend`, \
+         the servolab `version` and the `host` (`cpu` model, logical `cpus`, `os` and kernel \
+         release), and lists every file of the folder with its size in `manifest` \
+         (written last: see docs/architecture.md on run folders).\n",
+    );
     s
 }
 

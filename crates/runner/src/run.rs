@@ -369,6 +369,15 @@ impl Experiment {
         }
         if let Some(dir) = run_dir {
             let w = dir.work().to_path_buf();
+            // Provenance: the config this run used, after every override (--set,
+            // --duration, --seed), as TOML that `servolab run` accepts.
+            match toml::to_string(cfg) {
+                Ok(text) => match std::fs::write(w.join(CONFIG_COPY), text) {
+                    Ok(()) => summary.files.push(CONFIG_COPY.into()),
+                    Err(e) => tracing::warn!("{CONFIG_COPY} not written: {e}"),
+                },
+                Err(e) => tracing::warn!("{CONFIG_COPY} not written: {e}"),
+            }
             if cfg.output.csv {
                 summary.files.push("timeseries.csv".into());
             }
@@ -675,8 +684,13 @@ fn make_summary(
         max_following_error_rad: o.max_following_error_rad[..plan.axes].to_vec(),
         files: Vec::new(),
         manifest: Vec::new(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        host: crate::summary::HostJson::this(),
     }
 }
+
+/// The effective config a run writes beside its outputs.
+pub const CONFIG_COPY: &str = "config.toml";
 
 /// Default output folder of a scenario: `out/<name>`.
 pub fn default_out_dir(cfg: &Config) -> PathBuf {

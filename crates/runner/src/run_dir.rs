@@ -36,6 +36,7 @@ use crate::summary::{ManifestEntry, Summary};
 pub const RUN_FILES: &[&str] = &[
     "timeseries.csv",
     "summary.json",
+    "config.toml",
     "velocity.svg",
     "velocity_error.svg",
     "compensation.svg",

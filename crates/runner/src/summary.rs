@@ -186,6 +186,52 @@ pub struct Summary {
     /// folder exactly when every entry does.
     #[serde(default)]
     pub manifest: Vec<ManifestEntry>,
+    /// The servolab version that ran (the runner package's version).
+    #[serde(default)]
+    pub version: String,
+    /// The machine that ran it.
+    #[serde(default)]
+    pub host: HostJson,
+}
+
+/// The host a run ran on, for provenance (what `compare` needs to tell two machines
+/// apart). Read once per run, outside the loop; unknown fields are empty.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HostJson {
+    /// CPU model (`/proc/cpuinfo` "model name"), empty where unknown.
+    pub cpu: String,
+    /// Logical CPUs available to the process.
+    pub cpus: usize,
+    /// Operating system and kernel release, e.g. `linux 6.8.0-45-generic`.
+    pub os: String,
+}
+
+impl HostJson {
+    /// This machine.
+    pub fn this() -> HostJson {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, v)| v.trim().to_string())
+            })
+            .unwrap_or_default();
+        let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_default();
+        let os = if kernel.is_empty() {
+            std::env::consts::OS.to_string()
+        } else {
+            format!("{} {kernel}", std::env::consts::OS)
+        };
+        HostJson {
+            cpu,
+            cpus: std::thread::available_parallelism().map_or(0, |n| n.get()),
+            os,
+        }
+    }
 }
 
 /// One file of a run folder, as `summary.json` lists it.
