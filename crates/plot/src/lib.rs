@@ -14,10 +14,23 @@
 //!   logarithmic axis) are skipped and break the line there; empty series and
 //!   constant series render (a degenerate range is padded). Nothing here panics
 //!   on any `f64` input.
-//! - **Fast on long records.** Each series is decimated to at most
-//!   [`MAX_DRAWN_POINTS`] points with a min/max-preserving scheme
-//!   ([`decimate_min_max`]): a one-sample contour-error spike at a quadrant
-//!   reversal stays visible however long the run is.
+//! - **Extrema kept when thinning.** A curve over a monotone x (time,
+//!   frequency) is thinned per canvas pixel column (half a CSS pixel): each
+//!   column keeps its first and last sample and the samples where y is
+//!   smallest and largest, so the drawn band in every column is the data's
+//!   min..max there, a one-sample spike stays visible however long the run,
+//!   and a periodic signal cannot alias against the thinning. Vertices are
+//!   written with 0.1 canvas unit resolution (not snapped to whole pixels)
+//!   and joined round, so every peak is drawn the same way. An x-y curve is
+//!   thinned by index buckets ([`decimate_min_max`], at most
+//!   [`MAX_DRAWN_POINTS`] points).
+//! - **Every series visible.** Each series has a colour and a dash pattern
+//!   ([`LineStyle`]; by default [`LineStyle::indexed`], the first solid),
+//!   written as SVG `stroke`/`stroke-dasharray`, so a curve lying under
+//!   another shows through its gaps. Callers fix a style per meaning with
+//!   [`PlotSpec::styles`], and draw series in slice order (later on top).
+//! - **Reference lines** ([`PlotSpec::ref_lines`]): dashed horizontals such
+//!   as projection bounds, always inside the y range.
 //! - **Deterministic.** Same input, byte-identical SVG (no timestamps, no hash
 //!   ordering).
 //! - **Equal aspect** on request, for x-y tool paths: the same metres per
@@ -36,6 +49,7 @@
 
 #![deny(missing_docs)]
 
+use std::fmt::Write as _;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
@@ -45,9 +59,10 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-/// Upper bound on the points drawn per series; longer series are decimated
-/// with [`decimate_min_max`]. A plot is at most ~1000 px wide, so 2000 points
-/// (a min and a max per pixel column) lose nothing visible.
+/// Upper bound on the points drawn per x-y series (non-monotone x, e.g. a
+/// tool path); longer ones are decimated with [`decimate_min_max`]. Curves
+/// over a monotone x are thinned per pixel column instead (at most four
+/// vertices per canvas column).
 pub const MAX_DRAWN_POINTS: usize = 2000;
 
 /// One named curve: `x[i]` against `y[i]`. Both slices must have the same length.
@@ -59,6 +74,110 @@ pub struct Series<'a> {
     pub x: &'a [f64],
     /// Ordinates, in the unit named by [`PlotSpec::y_label`].
     pub y: &'a [f64],
+}
+
+/// Dash pattern of a drawn line. Patterns are in canvas units (two per CSS
+/// pixel) and written as the SVG `stroke-dasharray` attribute; [`Dash::Solid`]
+/// writes none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Dash {
+    /// Continuous line.
+    Solid,
+    /// 7 px dash, 3 px gap.
+    Dashed,
+    /// 1.5 px dots, 2.5 px apart.
+    Dotted,
+    /// Dash, dot.
+    DashDot,
+    /// 13 px dash, 4 px gap.
+    LongDash,
+    /// Dash, dot, dot.
+    DashDotDot,
+    /// 3.5 px dash, 2.5 px gap.
+    ShortDash,
+    /// Long dash, short dash.
+    LongDashShort,
+}
+
+impl Dash {
+    /// Every pattern, in the order [`LineStyle::indexed`] uses them (solid first).
+    pub const ALL: [Dash; 8] = [
+        Dash::Solid,
+        Dash::Dashed,
+        Dash::Dotted,
+        Dash::DashDot,
+        Dash::LongDash,
+        Dash::DashDotDot,
+        Dash::ShortDash,
+        Dash::LongDashShort,
+    ];
+
+    /// On/off lengths in canvas units; empty for [`Dash::Solid`].
+    pub fn pattern(self) -> &'static [u32] {
+        match self {
+            Dash::Solid => &[],
+            Dash::Dashed => &[14, 6],
+            Dash::Dotted => &[3, 5],
+            Dash::DashDot => &[14, 5, 3, 5],
+            Dash::LongDash => &[26, 8],
+            Dash::DashDotDot => &[14, 5, 3, 5, 3, 5],
+            Dash::ShortDash => &[7, 5],
+            Dash::LongDashShort => &[26, 6, 8, 6],
+        }
+    }
+
+    /// The `stroke-dasharray` value written for this pattern (e.g. `"14 6"`);
+    /// `None` for [`Dash::Solid`].
+    pub fn svg_dasharray(self) -> Option<String> {
+        let p = self.pattern();
+        (!p.is_empty()).then(|| p.iter().map(u32::to_string).collect::<Vec<_>>().join(" "))
+    }
+}
+
+/// How a series (or a reference line) is drawn: colour and dash pattern.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct LineStyle {
+    /// Stroke colour, `[red, green, blue]`.
+    pub rgb: [u8; 3],
+    /// Dash pattern.
+    pub dash: Dash,
+}
+
+impl LineStyle {
+    /// The default style of the `i`-th series: colour `i` of the Tableau-10
+    /// palette and dash pattern `i` of [`Dash::ALL`] (the first solid), so
+    /// the first 40 indices differ in colour or dash, and the first 8 in both.
+    pub fn indexed(i: usize) -> Self {
+        let [r, g, b] = PALETTE[i % PALETTE.len()];
+        Self {
+            rgb: [r, g, b],
+            dash: Dash::ALL[i % Dash::ALL.len()],
+        }
+    }
+
+    /// This style with another dash pattern.
+    pub fn with_dash(self, dash: Dash) -> Self {
+        Self { dash, ..self }
+    }
+
+    /// The `stroke` attribute value written for this colour, e.g. `"#1F77B4"`.
+    pub fn svg_colour(&self) -> String {
+        let [r, g, b] = self.rgb;
+        format!("#{r:02X}{g:02X}{b:02X}")
+    }
+}
+
+/// A horizontal line across the whole plot at `y` (e.g. a projection bound
+/// of an adaptive gain), drawn thinner than the series and beneath them. The
+/// y axis range always includes it.
+#[derive(Debug, Clone, Copy)]
+pub struct RefLine<'a> {
+    /// Legend text; empty leaves the line out of the legend.
+    pub label: &'a str,
+    /// Ordinate, in the unit named by [`PlotSpec::y_label`].
+    pub y: f64,
+    /// Colour and dash pattern (give it a dash: solid reads as data).
+    pub style: LineStyle,
 }
 
 /// What a figure looks like: text, axis kinds and size.
@@ -80,6 +199,13 @@ pub struct PlotSpec<'a> {
     pub width_px: u32,
     /// Figure height in pixels, 150..=10000. Default: 500.
     pub height_px: u32,
+    /// Style of series `i` for `i < styles.len()`; later series get
+    /// [`LineStyle::indexed`]`(i)`. Fix a style per meaning (e.g. per control
+    /// scheme) so a curve looks the same in every figure. Default: empty.
+    pub styles: &'a [LineStyle],
+    /// Horizontal reference lines (not drawn by [`render_path_error_svg`]).
+    /// Default: none.
+    pub ref_lines: &'a [RefLine<'a>],
 }
 
 impl Default for PlotSpec<'_> {
@@ -92,6 +218,8 @@ impl Default for PlotSpec<'_> {
             equal_aspect: false,
             width_px: 800,
             height_px: 500,
+            styles: &[],
+            ref_lines: &[],
         }
     }
 }
@@ -168,18 +296,25 @@ pub fn render_svg(spec: &PlotSpec, series: &[Series]) -> Result<String, PlotErro
     let mut prepared = Vec::with_capacity(series.len());
     for (i, s) in series.iter().enumerate() {
         check_lengths(s)?;
-        let segments = decimate_filtered(s.x, s.y, MAX_DRAWN_POINTS, |x, y| {
-            x.is_finite() && y.is_finite() && (!spec.log_x || x > 0.0)
-        });
+        let valid = |x: f64, y: f64| x.is_finite() && y.is_finite() && (!spec.log_x || x > 0.0);
+        // A curve over a monotone x (time, frequency) is thinned later, per
+        // pixel column, where the pixel columns are known; anything else
+        // (an x-y curve) is thinned here by index buckets.
+        let max_points = if monotone_x(s.x, s.y, valid) {
+            usize::MAX
+        } else {
+            MAX_DRAWN_POINTS
+        };
+        let segments = decimate_filtered(s.x, s.y, max_points, valid);
         prepared.push(Prepared {
             label: s.label.to_owned(),
-            colour: palette(i),
+            style: series_style(spec, i),
             stroke: 3,
             on_top: false,
             segments,
         });
     }
-    render_prepared(spec, &prepared)
+    render_prepared(spec, &prepared, spec.ref_lines)
 }
 
 /// Draws the desired circle (centre `centre_m`, radius `radius_m`) and each
@@ -254,7 +389,10 @@ pub fn render_path_error_svg(
         .collect();
     let mut prepared = vec![Prepared {
         label: format!("desired (R = {})", fmt_length_m(radius_m)),
-        colour: RGBColor(40, 40, 40),
+        style: LineStyle {
+            rgb: [40, 40, 40],
+            dash: Dash::Solid,
+        },
         stroke: 2,
         on_top: true,
         segments: vec![circle],
@@ -296,7 +434,7 @@ pub fn render_path_error_svg(
                 "{name} (radial error \u{d7}{k_text}, max {})",
                 fmt_length_m(max_dev_m)
             ),
-            colour: palette(i),
+            style: series_style(spec, i),
             stroke: 3,
             on_top: false,
             segments,
@@ -306,7 +444,7 @@ pub fn render_path_error_svg(
         equal_aspect: true,
         ..*spec
     };
-    render_prepared(&spec, &prepared)
+    render_prepared(&spec, &prepared, &[])
 }
 
 /// Min/max-preserving decimation of the curve `(x[i], y[i])` for drawing.
@@ -358,17 +496,7 @@ fn decimate_filtered(
         return out;
     }
 
-    let mut monotone_x = true;
-    let mut prev = f64::NEG_INFINITY;
-    for i in 0..n {
-        if valid(x[i], y[i]) {
-            if x[i] < prev {
-                monotone_x = false;
-                break;
-            }
-            prev = x[i];
-        }
-    }
+    let monotone_x = monotone_x(x, y, &valid);
     let per_bucket = if monotone_x { 4 } else { 6 };
     let buckets = (max_points / per_bucket).max(1);
     let bucket_len = n.div_ceil(buckets);
@@ -427,16 +555,111 @@ fn decimate_filtered(
     out
 }
 
+/// True when the valid points of `(x, y)` have non-decreasing x.
+fn monotone_x(x: &[f64], y: &[f64], valid: impl Fn(f64, f64) -> bool) -> bool {
+    let mut prev = f64::NEG_INFINITY;
+    for (&xi, &yi) in x.iter().zip(y) {
+        if valid(xi, yi) {
+            if xi < prev {
+                return false;
+            }
+            prev = xi;
+        }
+    }
+    true
+}
+
+fn series_style(spec: &PlotSpec, i: usize) -> LineStyle {
+    spec.styles
+        .get(i)
+        .copied()
+        .unwrap_or_else(|| LineStyle::indexed(i))
+}
+
 /// A series ready to draw.
 struct Prepared {
     label: String,
-    colour: RGBColor,
+    style: LineStyle,
     /// Line width in canvas units (`SS` per CSS px).
     stroke: u32,
     /// Drawn after all other series (a reference that must stay visible
     /// where the actual path coincides with it).
     on_top: bool,
     segments: Vec<Vec<(f64, f64)>>,
+}
+
+/// Thins a polyline in canvas coordinates whose x never decreases to at most
+/// four vertices per canvas pixel column (column = `floor(x)`): the first and
+/// last point of the column and the points where y is smallest and largest,
+/// in their original order. Every column then has the data's own extremes
+/// among its vertices, so the drawn band per column is exactly the data's
+/// min..max there (plus the joins to the neighbouring columns, which run
+/// between adjacent samples). A polyline whose x decreases somewhere is
+/// returned unchanged (it was thinned by index beforehand).
+fn thin_per_column(px: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    if px.windows(2).any(|w| w[1].0 < w[0].0) {
+        return px.to_vec();
+    }
+    let mut out = Vec::with_capacity(px.len().min(8192));
+    let mut start = 0;
+    while start < px.len() {
+        let col = px[start].0.floor();
+        let mut end = start + 1;
+        let (mut lo, mut hi) = (start, start);
+        while end < px.len() && px[end].0.floor() == col {
+            if px[end].1 < px[lo].1 {
+                lo = end;
+            }
+            if px[end].1 > px[hi].1 {
+                hi = end;
+            }
+            end += 1;
+        }
+        let mut keep = [start, lo, hi, end - 1];
+        keep.sort_unstable();
+        let mut last = usize::MAX;
+        for k in keep {
+            if k != last {
+                out.push(px[k]);
+                last = k;
+            }
+        }
+        start = end;
+    }
+    out
+}
+
+fn stroke_attrs(out: &mut String, style: LineStyle, stroke: u32) {
+    let _ = write!(
+        out,
+        "fill=\"none\" stroke=\"{}\" stroke-width=\"{stroke}\" stroke-linejoin=\"round\"",
+        style.svg_colour()
+    );
+    if let Some(d) = style.dash.svg_dasharray() {
+        let _ = write!(out, " stroke-dasharray=\"{d}\"");
+    }
+}
+
+/// A `<polyline>` through `pts` (canvas units, 0.1 resolution).
+fn raw_polyline(out: &mut String, pts: &[(f64, f64)], style: LineStyle, stroke: u32) {
+    out.push_str("<polyline ");
+    stroke_attrs(out, style, stroke);
+    out.push_str(" points=\"");
+    for &(x, y) in pts {
+        let _ = write!(out, "{x:.1},{y:.1} ");
+    }
+    out.push_str("\"/>\n");
+}
+
+/// A straight `<line>` (legend swatches, reference lines).
+fn raw_line(out: &mut String, a: (f64, f64), b: (f64, f64), style: LineStyle, stroke: u32) {
+    let _ = write!(
+        out,
+        "<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" ",
+        a.0, a.1, b.0, b.1
+    );
+    stroke_attrs(out, style, stroke);
+    out.push_str("/>\n");
 }
 
 fn in_file(path: &Path, e: PlotError) -> PlotError {
@@ -487,21 +710,18 @@ fn check_lengths(s: &Series) -> Result<(), PlotError> {
 }
 
 /// Tableau-10: distinct hues that stay distinguishable in print.
-fn palette(i: usize) -> RGBColor {
-    const P: [RGBColor; 10] = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(127, 127, 127),
-        RGBColor(188, 189, 34),
-        RGBColor(23, 190, 207),
-    ];
-    P[i % P.len()]
-}
+const PALETTE: [[u8; 3]; 10] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [127, 127, 127],
+    [188, 189, 34],
+    [23, 190, 207],
+];
 
 // ---------------------------------------------------------------- layout ---
 
@@ -537,6 +757,10 @@ const CHART_MARGIN_BOTTOM: u32 = 4 * SS as u32;
 const X_LABEL_AREA: u32 = 46 * SS as u32;
 /// Grid, axis and frame line width (1 CSS px).
 const HAIRLINE: u32 = SS as u32;
+/// Reference line width (1 CSS px): thinner than the data (1.5 CSS px).
+const REF_STROKE: u32 = SS as u32;
+/// Length of a legend swatch (long enough to show two periods of the longest dash).
+const SWATCH_LEN: i32 = 34 * SS;
 
 fn font(px: f64) -> FontDesc<'static> {
     (FONT, px * FONT_SCALE).into_font()
@@ -549,7 +773,7 @@ fn text_width_px(text: &str, px: f64) -> i32 {
 /// Legend entries laid out left to right, wrapping; returns `(x, row)` per
 /// entry and the number of rows.
 fn legend_layout(labels: &[&str], avail_px: i32) -> (Vec<(i32, i32)>, i32) {
-    const SWATCH: i32 = 26 * SS;
+    const SWATCH: i32 = SWATCH_LEN + 6 * SS;
     const GAP: i32 = 22 * SS;
     let mut pos = Vec::with_capacity(labels.len());
     let (mut x, mut row) = (0, 0);
@@ -730,11 +954,24 @@ fn log_range(lo: f64, hi: f64) -> Result<[f64; 2], PlotError> {
 
 // ---------------------------------------------------------------- render ---
 
-fn render_prepared(spec: &PlotSpec, prepared: &[Prepared]) -> Result<String, PlotError> {
+fn render_prepared(
+    spec: &PlotSpec,
+    prepared: &[Prepared],
+    ref_lines: &[RefLine],
+) -> Result<String, PlotError> {
     let (w, h) = (spec.width_px as i32 * SS, spec.height_px as i32 * SS);
+    let ref_lines: Vec<&RefLine> = ref_lines.iter().filter(|r| r.y.is_finite()).collect();
 
-    // Data ranges (before the equal-aspect adjustment).
-    let bounds = data_bounds(prepared);
+    // Data ranges (before the equal-aspect adjustment); reference lines
+    // widen the y range so they are always inside the plot.
+    let mut bounds = data_bounds(prepared);
+    for r in &ref_lines {
+        bounds = Some(match bounds {
+            None if spec.log_x => ([1.0, 10.0], [r.y, r.y]),
+            None => ([0.0, 1.0], [r.y, r.y]),
+            Some((bx, by)) => (bx, [by[0].min(r.y), by[1].max(r.y)]),
+        });
+    }
     let (mut xr, mut yr) = match bounds {
         Some((bx, by)) => {
             let xr = if spec.log_x {
@@ -752,11 +989,14 @@ fn render_prepared(spec: &PlotSpec, prepared: &[Prepared]) -> Result<String, Plo
     };
 
     // Bands above the chart: title, then legend rows.
-    let labels: Vec<&str> = prepared
+    // Legend entries: the series, then the reference lines.
+    let entries: Vec<(&str, LineStyle, u32)> = prepared
         .iter()
-        .map(|p| p.label.as_str())
-        .filter(|l| !l.is_empty())
+        .map(|p| (p.label.as_str(), p.style, p.stroke))
+        .chain(ref_lines.iter().map(|r| (r.label, r.style, REF_STROKE)))
+        .filter(|(l, _, _)| !l.is_empty())
         .collect();
+    let labels: Vec<&str> = entries.iter().map(|e| e.0).collect();
     let title_band = if spec.title.is_empty() { 0 } else { TITLE_BAND };
     let (legend_pos, legend_rows) = legend_layout(&labels, w - 2 * OUTER_MARGIN - 60 * SS);
     let legend_band = legend_rows * LEGEND_ROW + if legend_rows > 0 { 4 * SS } else { 0 };
@@ -773,6 +1013,9 @@ fn render_prepared(spec: &PlotSpec, prepared: &[Prepared]) -> Result<String, Plo
     let y_label_area = y_label_area_px(yr, n_y, y_fmt_pre);
 
     let mut buf = String::with_capacity(64 * 1024);
+    // Elements plotters cannot write (dashed lines, fractional coordinates),
+    // appended to the document after plotters has finished it.
+    let mut raw = String::with_capacity(64 * 1024);
     {
         let root = SVGBackend::with_string(&mut buf, (w as u32, h as u32)).into_drawing_area();
         root.fill(&WHITE).map_err(backend_err)?;
@@ -818,22 +1061,20 @@ fn render_prepared(spec: &PlotSpec, prepared: &[Prepared]) -> Result<String, Plo
         }
         let legend_x0 = OUTER_MARGIN + y_label_area as i32;
         let legend_y0 = OUTER_MARGIN + title_band + LEGEND_ROW / 2;
-        for (p, &(lx, row)) in prepared
-            .iter()
-            .filter(|p| !p.label.is_empty())
-            .zip(&legend_pos)
-        {
+        for (&(label, style, stroke), &(lx, row)) in entries.iter().zip(&legend_pos) {
             let (x, y) = (legend_x0 + lx, legend_y0 + row * LEGEND_ROW);
-            // Swatch as a filled bar (not a polyline, so only data are polylines).
-            let half = (p.stroke as i32 + SS) / 2;
-            root.draw(&Rectangle::new(
-                [(x, y - half), (x + 20 * SS, y + half)],
-                p.colour.filled(),
-            ))
-            .map_err(backend_err)?;
+            // Swatch as a `<line>` in the entry's colour and dash (not a
+            // polyline, so only data are polylines).
+            raw_line(
+                &mut raw,
+                (f64::from(x), f64::from(y)),
+                (f64::from(x + SWATCH_LEN), f64::from(y)),
+                style,
+                stroke + SS as u32,
+            );
             root.draw(&Text::new(
-                p.label.clone(),
-                (x + 26 * SS, y),
+                label.to_owned(),
+                (x + SWATCH_LEN + 6 * SS, y),
                 font(LEGEND_PX)
                     .color(&BLACK)
                     .pos(Pos::new(HPos::Left, VPos::Center)),
@@ -861,6 +1102,8 @@ fn render_prepared(spec: &PlotSpec, prepared: &[Prepared]) -> Result<String, Plo
                 &x_fmt,
                 &|v: &f64| y_fmt.format(*v),
                 prepared,
+                &ref_lines,
+                &mut raw,
                 spec.log_x,
             )?;
         } else {
@@ -880,10 +1123,16 @@ fn render_prepared(spec: &PlotSpec, prepared: &[Prepared]) -> Result<String, Plo
                 &x_fmt,
                 &|v: &f64| y_fmt.format(*v),
                 prepared,
+                &ref_lines,
+                &mut raw,
                 spec.log_x,
             )?;
         }
         root.present().map_err(backend_err)?;
+    }
+    match buf.rfind("</svg>") {
+        Some(end) => buf.insert_str(end, &raw),
+        None => return Err(PlotError::Backend("SVG document without </svg>".into())),
     }
     // Display size = requested size; the canvas stays the viewBox.
     let canvas = format!("<svg width=\"{w}\" height=\"{h}\" ");
@@ -966,6 +1215,8 @@ fn draw_chart<XS>(
     x_fmt: &dyn Fn(&f64) -> String,
     y_fmt: &dyn Fn(&f64) -> String,
     prepared: &[Prepared],
+    ref_lines: &[&RefLine],
+    raw: &mut String,
     log_x_minor_grid: bool,
 ) -> Result<(), PlotError>
 where
@@ -1021,22 +1272,59 @@ where
         }
     }
 
+    // Data to canvas coordinates, in floating point: plotters' own mapping
+    // rounds to whole canvas units, which would put every sample of a pixel
+    // column on one vertical. The corners come from plotters, so the data
+    // line up exactly with its grid and ticks.
+    let (xs, ys) = (chart.x_range(), chart.y_range());
+    let (c0, c1) = (
+        chart.backend_coord(&(xs.start, ys.start)),
+        chart.backend_coord(&(xs.end, ys.end)),
+    );
+    let u = |v: f64| if log_x_minor_grid { v.ln() } else { v };
+    let (u0, u1) = (u(xs.start), u(xs.end));
+    // Quantised to the 0.1 canvas unit that is written, so a vertex is
+    // thinned in the same pixel column a viewer draws it in.
+    let q = |v: f64| (v * 10.0).round() / 10.0;
+    let to_px = |(x, y): (f64, f64)| {
+        (
+            q(f64::from(c0.0) + (u(x) - u0) / (u1 - u0) * f64::from(c1.0 - c0.0)),
+            q(f64::from(c0.1) + (y - ys.start) / (ys.end - ys.start) * f64::from(c1.1 - c0.1)),
+        )
+    };
+
+    for r in ref_lines {
+        let y = to_px((xs.start, r.y)).1;
+        raw_line(
+            raw,
+            (f64::from(c0.0), y),
+            (f64::from(c1.0), y),
+            r.style,
+            REF_STROKE,
+        );
+    }
+
     let order = prepared
         .iter()
         .filter(|p| !p.on_top)
         .chain(prepared.iter().filter(|p| p.on_top));
+    let mut px: Vec<(f64, f64)> = Vec::new();
     for p in order {
-        let style = p.colour.stroke_width(p.stroke);
         for seg in &p.segments {
-            if seg.len() == 1 {
+            px.clear();
+            px.extend(seg.iter().map(|&q| to_px(q)));
+            if px.len() == 1 {
                 // An isolated valid sample between gaps: show it as a dot.
-                chart
-                    .draw_series(std::iter::once(Circle::new(seg[0], 2 * SS, style.filled())))
-                    .map_err(backend_err)?;
+                let (x, y) = px[0];
+                let _ = writeln!(
+                    raw,
+                    "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"{}\" fill=\"{}\"/>",
+                    2 * SS,
+                    p.style.svg_colour()
+                );
             } else {
-                chart
-                    .draw_series(LineSeries::new(seg.iter().copied(), style))
-                    .map_err(backend_err)?;
+                let thinned = thin_per_column(&px);
+                raw_polyline(raw, &thinned, p.style, p.stroke);
             }
         }
     }

@@ -3,8 +3,8 @@
 //! determinism and the equal-aspect / magnified-radial-error geometry.
 
 use servolab_plot::{
-    MAX_DRAWN_POINTS, PlotError, PlotSpec, Series, decimate_min_max, line_plot, path_error_plot,
-    render_path_error_svg, render_svg,
+    Dash, LineStyle, MAX_DRAWN_POINTS, PlotError, PlotSpec, RefLine, Series, decimate_min_max,
+    line_plot, path_error_plot, render_path_error_svg, render_svg,
 };
 
 /// Colour of the first series (Tableau blue), as the SVG backend writes it.
@@ -395,7 +395,8 @@ fn decimation_keeps_spikes_and_bounds_point_count() {
     .unwrap();
     let lines = polylines(&svg, FIRST);
     let drawn: usize = lines.iter().map(Vec::len).sum();
-    assert!(drawn <= MAX_DRAWN_POINTS);
+    // At most four vertices (first, min, max, last) per canvas pixel column.
+    assert!(drawn <= 4 * 1600, "{drawn} vertices");
     // The spike reaches (nearly) the top of the plotting area: its pixel y is
     // the smallest of all, 5 % padding above it.
     let (_, h) = extent_px(&svg, FIRST);
@@ -708,4 +709,255 @@ fn files_match_rendered_strings() {
         ],
     )
     .unwrap();
+}
+
+/// `stroke-dasharray` of every `<polyline>` stroked in `colour` (`None` = solid).
+fn dasharrays(svg: &str, colour: &str) -> Vec<Option<String>> {
+    svg.split("<polyline")
+        .skip(1)
+        .map(|c| &c[..c.find("/>").unwrap()])
+        .filter(|t| t.contains(&format!("stroke=\"{colour}\"")))
+        .map(|t| {
+            t.split("stroke-dasharray=\"")
+                .nth(1)
+                .map(|d| d[..d.find('"').unwrap()].to_owned())
+        })
+        .collect()
+}
+
+/// Default styles: every series of a plot gets its own colour and its own
+/// dash pattern, the first one solid, so a curve hidden under another still
+/// shows through the gaps of the dashes.
+#[test]
+fn default_styles_differ_in_colour_and_dash() {
+    let t = ramp(200, 1e-3);
+    let ys: Vec<Vec<f64>> = (0..8)
+        .map(|k| t.iter().map(|v| v * k as f64).collect())
+        .collect();
+    let labels: Vec<String> = (0..8).map(|k| format!("s{k}")).collect();
+    let series: Vec<Series> = ys
+        .iter()
+        .zip(&labels)
+        .map(|(y, l)| Series { label: l, x: &t, y })
+        .collect();
+    let svg = render_svg(&spec("eight"), &series).unwrap();
+    let mut seen_colours = Vec::new();
+    let mut seen_dashes = Vec::new();
+    for k in 0..8 {
+        let st = LineStyle::indexed(k);
+        let colour = st.svg_colour();
+        let d = dasharrays(&svg, &colour);
+        assert_eq!(d.len(), 1, "series {k}: one polyline in {colour}");
+        assert_eq!(d[0], st.dash.svg_dasharray(), "series {k}");
+        assert!(!seen_colours.contains(&colour), "colour {colour} reused");
+        assert!(!seen_dashes.contains(&d[0]), "dash {:?} reused", d[0]);
+        seen_colours.push(colour);
+        seen_dashes.push(d[0].clone());
+    }
+    assert_eq!(seen_dashes[0], None, "the first series is solid");
+    assert_eq!(seen_colours[0], FIRST);
+}
+
+/// A style fixed by the caller is used whatever the series' position, so the
+/// same curve looks the same in two figures that list it at different places.
+#[test]
+fn caller_styles_follow_the_series_not_the_index() {
+    let t = ramp(100, 1e-3);
+    let a = vec![1.0; 100];
+    let b = vec![2.0; 100];
+    let sa = LineStyle {
+        rgb: [10, 20, 30],
+        dash: Dash::DashDot,
+    };
+    let sb = LineStyle {
+        rgb: [200, 100, 0],
+        dash: Dash::Solid,
+    };
+    let one = render_svg(
+        &PlotSpec {
+            styles: &[sa, sb],
+            ..spec("a, b")
+        },
+        &[
+            Series {
+                label: "a",
+                x: &t,
+                y: &a,
+            },
+            Series {
+                label: "b",
+                x: &t,
+                y: &b,
+            },
+        ],
+    )
+    .unwrap();
+    let two = render_svg(
+        &PlotSpec {
+            styles: &[sb, sa],
+            ..spec("b, a")
+        },
+        &[
+            Series {
+                label: "b",
+                x: &t,
+                y: &b,
+            },
+            Series {
+                label: "a",
+                x: &t,
+                y: &a,
+            },
+        ],
+    )
+    .unwrap();
+    for svg in [&one, &two] {
+        assert_eq!(
+            dasharrays(svg, "#0A141E"),
+            vec![Some("14 5 3 5".to_owned())]
+        );
+        assert_eq!(dasharrays(svg, "#C86400"), vec![None]);
+    }
+}
+
+/// Reference lines are drawn as dashed `<line>`s across the plotting area at
+/// their y (inside the axis range even when the data stay far from them), and
+/// listed in the legend.
+#[test]
+fn reference_lines_are_dashed_and_inside_the_range() {
+    let t = ramp(100, 1e-2);
+    let y: Vec<f64> = t.iter().map(|v| 20.0 + v).collect();
+    let bound = LineStyle::indexed(0).with_dash(Dash::Dashed);
+    let svg = render_svg(
+        &PlotSpec {
+            ref_lines: &[
+                RefLine {
+                    label: "bounds",
+                    y: 10.0,
+                    style: bound,
+                },
+                RefLine {
+                    label: "",
+                    y: 60.0,
+                    style: bound,
+                },
+            ],
+            ..spec("bounded")
+        },
+        &[Series {
+            label: "gain",
+            x: &t,
+            y: &y,
+        }],
+    )
+    .unwrap();
+    assert_balanced(&svg);
+    let lines: Vec<&str> = svg
+        .split("<line ")
+        .skip(1)
+        .map(|c| &c[..c.find("/>").unwrap()])
+        .filter(|t| t.contains("stroke-dasharray=\"14 6\"") && t.contains(FIRST))
+        .collect();
+    // Two reference lines plus one legend swatch.
+    assert_eq!(lines.len(), 3, "{lines:?}");
+    let attr = |t: &str, a: &str| -> f64 {
+        let t = format!(" {t}");
+        let v = t.split(&format!(" {a}=\"")).nth(1).unwrap();
+        v[..v.find('"').unwrap()].parse().unwrap()
+    };
+    let (_, data_h) = extent_px(&svg, FIRST);
+    let span: Vec<(f64, f64)> = lines
+        .iter()
+        .map(|t| (attr(t, "x1"), attr(t, "x2")))
+        .collect();
+    let widest = span.iter().map(|(a, b)| b - a).fold(0.0, f64::max);
+    assert!(widest > 1000.0, "reference lines span the plot: {span:?}");
+    let ys: Vec<f64> = lines
+        .iter()
+        .filter(|t| attr(t, "x2") - attr(t, "x1") > 1000.0)
+        .map(|t| attr(t, "y1"))
+        .collect();
+    assert_eq!(ys.len(), 2);
+    // 10 .. 60 around data 20 .. 21: the data band is a small part of the span.
+    assert!(
+        (ys[0] - ys[1]).abs() > 20.0 * data_h,
+        "{ys:?} vs data {data_h}"
+    );
+    assert!(texts(&svg).iter().any(|t| t == "bounds"));
+}
+
+/// Thinning keeps the extrema per pixel column: on an 80 Hz sine with a fast
+/// ripple, sampled at 100 kHz for 1.5 s (the motor-pi-proposed-80hz record),
+/// the drawn vertices in every canvas pixel column reach exactly the data's
+/// smallest and largest value in that column, and no drawn vertex leaves it.
+#[test]
+fn thinning_keeps_min_and_max_of_every_pixel_column() {
+    let n = 150_000;
+    let t = ramp(n, 1e-5);
+    let y: Vec<f64> = t
+        .iter()
+        .map(|t| {
+            15.0 * (std::f64::consts::TAU * 80.0 * t).sin()
+                + 0.4 * (std::f64::consts::TAU * 7_300.0 * t).sin()
+        })
+        .collect();
+    let svg = render_svg(
+        &spec("80 Hz"),
+        &[Series {
+            label: "c",
+            x: &t,
+            y: &y,
+        }],
+    )
+    .unwrap();
+    let lines = polylines(&svg, FIRST);
+    assert_eq!(lines.len(), 1);
+    let pts = &lines[0];
+    // Recover the data-to-canvas map from the points that are always kept:
+    // the first and last sample (x), and the global extremes (y).
+    let (px0, px1) = (pts[0].0, pts[pts.len() - 1].0);
+    let (ylo, yhi) = y
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let py_lo = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+    let py_hi = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let map_x = |x: f64| px0 + (x - t[0]) / (t[n - 1] - t[0]) * (px1 - px0);
+    let map_y = |v: f64| py_lo + (v - ylo) / (yhi - ylo) * (py_hi - py_lo);
+    // Data extremes per column (canvas y grows downwards).
+    // Data extremes per column (canvas y grows downwards). The column of a
+    // sample is taken from its x as written (0.1 canvas unit), as a viewer
+    // sees it.
+    let written = |v: f64| (v * 10.0).round() / 10.0;
+    let mut data: std::collections::BTreeMap<i64, (f64, f64)> = Default::default();
+    for (&x, &v) in t.iter().zip(&y) {
+        let e = data
+            .entry(written(map_x(x)).floor() as i64)
+            .or_insert((f64::INFINITY, f64::NEG_INFINITY));
+        let py = map_y(v);
+        *e = (e.0.min(py), e.1.max(py));
+    }
+    let mut drawn: std::collections::BTreeMap<i64, (f64, f64)> = Default::default();
+    for &(x, py) in pts {
+        let e = drawn
+            .entry(x.floor() as i64)
+            .or_insert((f64::INFINITY, f64::NEG_INFINITY));
+        *e = (e.0.min(py), e.1.max(py));
+    }
+    assert!(data.len() > 1000, "{} columns", data.len());
+    assert_eq!(
+        data.keys().collect::<Vec<_>>(),
+        drawn.keys().collect::<Vec<_>>(),
+        "every column with data has vertices, and only those"
+    );
+    // y is written to 0.1 canvas unit, and the y map comes from written values.
+    let tol = 0.11;
+    for (c, &(top, bottom)) in &data {
+        let (dtop, dbottom) = drawn[c];
+        assert!(
+            (dtop - top).abs() <= tol && (dbottom - bottom).abs() <= tol,
+            "column {c}: drawn {dtop}..{dbottom}, data {top}..{bottom}"
+        );
+    }
 }
