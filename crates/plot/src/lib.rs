@@ -327,7 +327,9 @@ pub fn render_svg(spec: &PlotSpec, series: &[Series]) -> Result<String, PlotErro
 /// itself keeps its true size. `r_plot` is clamped at 0 (a deviation larger
 /// than R/k inwards is drawn at the centre). The axes are in metres of the
 /// *drawing* (exact for the desired circle), always equal-aspect and linear;
-/// each legend entry says "radial error ×k" and the largest |r - R| found.
+/// both axis labels end in ", radial error ×k", and each legend entry says
+/// "radial error ×k" and the largest |r - R| found. [`path_magnification`]
+/// is the project's rule for choosing k.
 ///
 /// `spec.equal_aspect` is implied; `spec.log_x` must be `false`.
 pub fn path_error_plot(
@@ -440,11 +442,54 @@ pub fn render_path_error_svg(
             segments,
         });
     }
+    // The magnification is part of what the axes mean: state it there.
+    let axis = |l: &str| {
+        if l.is_empty() {
+            format!("radial error \u{d7}{k_text}")
+        } else {
+            format!("{l}, radial error \u{d7}{k_text}")
+        }
+    };
+    let (x_label, y_label) = (axis(spec.x_label), axis(spec.y_label));
     let spec = PlotSpec {
         equal_aspect: true,
+        x_label: &x_label,
+        y_label: &y_label,
         ..*spec
     };
     render_prepared(&spec, &prepared, &[])
+}
+
+/// The magnification convention of [`path_error_plot`]: the largest
+/// `k = 1, 2 or 5 x 10^n` (at least 1) at which the largest radial deviation
+/// `|r - R|` of any finite point of `series` about the circle (`centre_m`,
+/// `radius_m`) is drawn at no more than 30 % of the radius. One rule for every
+/// path figure, so figures of similar runs share a magnification; with no
+/// deviation (or a non-positive radius) it is 1.
+pub fn path_magnification(centre_m: [f64; 2], radius_m: f64, series: &[Series]) -> f64 {
+    let dev = series
+        .iter()
+        .flat_map(|s| s.x.iter().zip(s.y))
+        .map(|(x, y)| ((x - centre_m[0]).hypot(y - centre_m[1]) - radius_m).abs())
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max);
+    if !(radius_m.is_finite() && radius_m > 0.0 && dev > 0.0) {
+        return 1.0;
+    }
+    let x = 0.3 * radius_m / dev;
+    if !(x.is_finite() && x > 1.0) {
+        return 1.0;
+    }
+    let e = 10f64.powf(x.log10().floor());
+    let m = x / e;
+    let base = if m >= 5.0 {
+        5.0
+    } else if m >= 2.0 {
+        2.0
+    } else {
+        1.0
+    };
+    base * e
 }
 
 /// Min/max-preserving decimation of the curve `(x[i], y[i])` for drawing.

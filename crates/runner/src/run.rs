@@ -333,6 +333,7 @@ impl Experiment {
                     &sink.inner().series,
                     circle.as_ref(),
                     with_gains,
+                    cfg,
                 ) {
                     Ok(files) => summary.files.extend(files),
                     Err(e) => tracing::warn!("plots not written: {e}"),
