@@ -513,11 +513,13 @@ fn circle_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
         let _ = writeln!(
             s,
             "The radial deviation from the circle is magnified x{} (true state): micrometres on a {} mm \
-            radius are invisible at any honest scale. The same with the friction-compensated schemes only, magnified x{}:\n",
-            figs.path_k[0],
+            radius are invisible at any honest scale. One rule picks the magnification of every path \
+            figure (the largest 1-2-5 step that draws the largest deviation within 30 % of the radius), and \
+            both report figures use the one found over all schemes, so they compare. The same with the \
+            friction-compensated schemes only:\n",
+            figs.path_k,
             circ.as_ref()
                 .map_or(f64::NAN, |(_, ci)| ci.path.radius_m * 1e3),
-            figs.path_k[1]
         );
     }
     img(
