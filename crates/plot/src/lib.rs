@@ -461,7 +461,7 @@ pub fn render_path_error_svg(
 }
 
 /// The magnification convention of [`path_error_plot`]: the largest
-/// `k = 1, 2 or 5 x 10^n` (at least 1) at which the largest radial deviation
+/// `k = 1, 2 or 5 x 10^n` (at least 1, at most 1e6) at which the largest radial deviation
 /// `|r - R|` of any finite point of `series` about the circle (`centre_m`,
 /// `radius_m`) is drawn at no more than 30 % of the radius. One rule for every
 /// path figure, so figures of similar runs share a magnification; with no
@@ -489,7 +489,7 @@ pub fn path_magnification(centre_m: [f64; 2], radius_m: f64, series: &[Series]) 
     } else {
         1.0
     };
-    base * e
+    (base * e).min(1e6)
 }
 
 /// Min/max-preserving decimation of the curve `(x[i], y[i])` for drawing.

@@ -4,7 +4,7 @@
 
 use servolab_plot::{
     Dash, LineStyle, MAX_DRAWN_POINTS, PlotError, PlotSpec, RefLine, Series, decimate_min_max,
-    line_plot, path_error_plot, render_path_error_svg, render_svg,
+    line_plot, path_error_plot, path_magnification, render_path_error_svg, render_svg,
 };
 
 /// Colour of the first series (Tableau blue), as the SVG backend writes it.
@@ -959,5 +959,65 @@ fn thinning_keeps_min_and_max_of_every_pixel_column() {
             (dtop - top).abs() <= tol && (dbottom - bottom).abs() <= tol,
             "column {c}: drawn {dtop}..{dbottom}, data {top}..{bottom}"
         );
+    }
+}
+
+/// The path magnification rule: the largest 1-2-5 step drawing the largest
+/// radial deviation within 30 % of the radius (at least 1), over all series;
+/// the chosen k is stated on both axes of the path plot.
+#[test]
+fn path_magnification_rule_and_axis_labels() {
+    let c = [0.1, -0.2];
+    let r = 0.05;
+    let ring = |dev: f64| circle(720, c, r + dev);
+    let (x1, y1) = ring(8e-6);
+    let (x2, y2) = ring(-40e-6);
+    let s1 = Series {
+        label: "a",
+        x: &x1,
+        y: &y1,
+    };
+    let s2 = Series {
+        label: "b",
+        x: &x2,
+        y: &y2,
+    };
+    // 0.3 * 0.05 / 8e-6 = 1875 -> 1000; with 40 µm: 375 -> 200.
+    assert_eq!(path_magnification(c, r, &[s1]), 1000.0);
+    assert_eq!(path_magnification(c, r, &[s1, s2]), 200.0);
+    let (x3, y3) = ring(0.04);
+    let big = Series {
+        label: "c",
+        x: &x3,
+        y: &y3,
+    };
+    assert_eq!(path_magnification(c, r, &[big]), 1.0);
+    let (x0, y0) = ring(0.0);
+    let exact = Series {
+        label: "d",
+        x: &x0,
+        y: &y0,
+    };
+    assert_eq!(path_magnification(c, r, &[]), 1.0);
+    assert_eq!(path_magnification(c, r, &[exact]), 1e6, "capped");
+
+    let svg = render_path_error_svg(
+        &PlotSpec {
+            x_label: "x (m)",
+            y_label: "y (m)",
+            ..spec("path")
+        },
+        c,
+        r,
+        &[s1, s2],
+        200.0,
+    )
+    .unwrap();
+    let t = texts(&svg);
+    for want in [
+        "x (m), radial error \u{d7}200",
+        "y (m), radial error \u{d7}200",
+    ] {
+        assert!(t.iter().any(|s| s == want), "{want} missing from {t:?}");
     }
 }
