@@ -50,6 +50,36 @@ pub fn scheme_style(scheme: &str) -> LineStyle {
     LineStyle::indexed(i)
 }
 
+/// The scheme → style table in words, for the report: `"PI: blue, solid; ..."`.
+pub(super) fn style_table_text() -> String {
+    const COLOURS: [&str; 10] = [
+        "blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan",
+    ];
+    let dash = |d: Dash| match d {
+        Dash::Solid => "solid",
+        Dash::Dashed => "dashed",
+        Dash::Dotted => "dotted",
+        Dash::DashDot => "dash-dot",
+        Dash::LongDash => "long dash",
+        Dash::DashDotDot => "dash-dot-dot",
+        Dash::ShortDash => "short dash",
+        Dash::LongDashShort => "long-short dash",
+    };
+    SCHEME_STYLE_ORDER
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            format!(
+                "{}: {}, {}",
+                pretty_scheme(s),
+                COLOURS[i % COLOURS.len()],
+                dash(scheme_style(s).dash)
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// Indices of `rms` from the largest to the smallest (non-finite first: nothing
 /// says such a run is good; ties in their given order): the draw order, so the
 /// best scheme is on top.

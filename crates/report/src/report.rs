@@ -330,6 +330,15 @@ fn motor_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
             );
         }
     }
+    if !figs.motor_velocity.is_empty() {
+        let _ = writeln!(
+            s,
+            "In every figure a scheme has the same colour and dash pattern ({}), and the curves \
+            are drawn largest RMS error first, so the best scheme is on top and a curve lying under \
+            another shows through its dashes.\n",
+            super::figures::style_table_text()
+        );
+    }
     for (hz, vel, err) in &figs.motor_velocity {
         let _ = writeln!(s, "![Motor velocity, {hz} Hz]({prefix}{vel})\n");
         let _ = writeln!(
