@@ -134,7 +134,9 @@ fn load(arg: &str, sets: &[Override]) -> Result<(Config, String), ConfigErrors> 
     if !path.exists() {
         if let Some(text) = bundled::text(arg) {
             let file = bundled::label(arg);
-            return overrides::parse_with(text, &file, sets).map(|c| (c, file));
+            // with the bundled data files (waypoints, G-code) attached
+            return overrides::parse_with(text, &file, sets)
+                .map(|c| (bundled::with_files(c), file));
         }
         return Err(not_found(arg));
     }
@@ -144,7 +146,11 @@ fn load(arg: &str, sets: &[Override]) -> Result<(Config, String), ConfigErrors> 
     }
     let text = std::fs::read_to_string(path)
         .map_err(|e| one_error(&file, format!("cannot read the file: {e}")))?;
-    overrides::parse_with(&text, &file, sets).map(|c| (c, file))
+    overrides::parse_with(&text, &file, sets).map(|mut c| {
+        // the reference's data files resolve against the config's folder
+        c.origin.base_dir = Some(config::base_dir_of(path));
+        (c, file)
+    })
 }
 
 fn one_error(file: &str, problem: String) -> ConfigErrors {
@@ -219,7 +225,7 @@ fn main() -> ExitCode {
                 None => {
                     let file = bundled::label(bundled::DEFAULT);
                     let text = bundled::text(bundled::DEFAULT).unwrap_or_default();
-                    overrides::parse_with(text, &file, &set).map(|c| (c, file))
+                    overrides::parse_with(text, &file, &set).map(|c| (bundled::with_files(c), file))
                 }
             };
             let (cfg, file) = match loaded {

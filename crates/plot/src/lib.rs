@@ -460,23 +460,15 @@ pub fn render_path_error_svg(
     render_prepared(&spec, &prepared, &[])
 }
 
-/// The magnification convention of [`path_error_plot`]: the largest
-/// `k = 1, 2 or 5 x 10^n` (at least 1, at most 1e6) at which the largest radial deviation
-/// `|r - R|` of any finite point of `series` about the circle (`centre_m`,
-/// `radius_m`) is drawn at no more than 30 % of the radius. One rule for every
-/// path figure, so figures of similar runs share a magnification; with no
-/// deviation (or a non-positive radius) it is 1.
-pub fn path_magnification(centre_m: [f64; 2], radius_m: f64, series: &[Series]) -> f64 {
-    let dev = series
-        .iter()
-        .flat_map(|s| s.x.iter().zip(s.y))
-        .map(|(x, y)| ((x - centre_m[0]).hypot(y - centre_m[1]) - radius_m).abs())
-        .filter(|v| v.is_finite())
-        .fold(0.0, f64::max);
-    if !(radius_m.is_finite() && radius_m > 0.0 && dev > 0.0) {
-        return 1.0;
-    }
-    let x = 0.3 * radius_m / dev;
+/// The magnification convention of every path figure: the largest
+/// `k = 1, 2 or 5 x 10^n` (at least 1, at most 1e6) that draws the largest
+/// error `max_error_m` (radial or contour deviation from the commanded path)
+/// as at most 5 % of the path's extent `extent_m` (the larger side of its
+/// bounding box; a circle's diameter). One rule for every path figure, so
+/// figures of similar runs share a magnification; with no error, or an error
+/// already that large, it is 1.
+pub fn path_magnification(max_error_m: f64, extent_m: f64) -> f64 {
+    let x = 0.05 * extent_m / max_error_m;
     if !(x.is_finite() && x > 1.0) {
         return 1.0;
     }
@@ -490,6 +482,17 @@ pub fn path_magnification(centre_m: [f64; 2], radius_m: f64, series: &[Series]) 
         1.0
     };
     (base * e).min(1e6)
+}
+
+/// The largest radial deviation `|r - R|` of any finite point of `series`
+/// from the circle (`centre_m`, `radius_m`), m; 0 for no points.
+pub fn max_radial_deviation_m(centre_m: [f64; 2], radius_m: f64, series: &[Series]) -> f64 {
+    series
+        .iter()
+        .flat_map(|s| s.x.iter().zip(s.y))
+        .map(|(x, y)| ((x - centre_m[0]).hypot(y - centre_m[1]) - radius_m).abs())
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max)
 }
 
 /// Min/max-preserving decimation of the curve `(x[i], y[i])` for drawing.

@@ -4,7 +4,8 @@
 
 use servolab_plot::{
     Dash, LineStyle, MAX_DRAWN_POINTS, PlotError, PlotSpec, RefLine, Series, decimate_min_max,
-    line_plot, path_error_plot, path_magnification, render_path_error_svg, render_svg,
+    line_plot, max_radial_deviation_m, path_error_plot, path_magnification, render_path_error_svg,
+    render_svg,
 };
 
 /// Colour of the first series (Tableau blue), as the SVG backend writes it.
@@ -963,8 +964,9 @@ fn thinning_keeps_min_and_max_of_every_pixel_column() {
 }
 
 /// The path magnification rule: the largest 1-2-5 step drawing the largest
-/// radial deviation within 30 % of the radius (at least 1), over all series;
-/// the chosen k is stated on both axes of the path plot.
+/// error within 5 % of the extent (at least 1, at most 1e6); the circle's
+/// largest radial deviation over all series; the chosen k is stated on both
+/// axes of the path plot.
 #[test]
 fn path_magnification_rule_and_axis_labels() {
     let c = [0.1, -0.2];
@@ -982,24 +984,19 @@ fn path_magnification_rule_and_axis_labels() {
         x: &x2,
         y: &y2,
     };
-    // 0.3 * 0.05 / 8e-6 = 1875 -> 1000; with 40 µm: 375 -> 200.
-    assert_eq!(path_magnification(c, r, &[s1]), 1000.0);
-    assert_eq!(path_magnification(c, r, &[s1, s2]), 200.0);
-    let (x3, y3) = ring(0.04);
-    let big = Series {
-        label: "c",
-        x: &x3,
-        y: &y3,
-    };
-    assert_eq!(path_magnification(c, r, &[big]), 1.0);
-    let (x0, y0) = ring(0.0);
-    let exact = Series {
-        label: "d",
-        x: &x0,
-        y: &y0,
-    };
-    assert_eq!(path_magnification(c, r, &[]), 1.0);
-    assert_eq!(path_magnification(c, r, &[exact]), 1e6, "capped");
+    let d1 = max_radial_deviation_m(c, r, &[s1]);
+    let d12 = max_radial_deviation_m(c, r, &[s1, s2]);
+    assert!(
+        (d1 - 8e-6).abs() < 1e-12 && (d12 - 40e-6).abs() < 1e-12,
+        "{d1} {d12}"
+    );
+    // 0.05 * 0.1 / 8e-6 = 625 -> 500; with 40 µm: 125 -> 100.
+    assert_eq!(path_magnification(d1, 2.0 * r), 500.0);
+    assert_eq!(path_magnification(d12, 2.0 * r), 100.0);
+    assert_eq!(path_magnification(0.04, 2.0 * r), 1.0);
+    assert_eq!(path_magnification(0.0, 2.0 * r), 1.0);
+    assert_eq!(path_magnification(1e-17, 2.0 * r), 1e6, "capped");
+    assert_eq!(max_radial_deviation_m(c, r, &[]), 0.0);
 
     let svg = render_path_error_svg(
         &PlotSpec {

@@ -350,8 +350,8 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
             .map(|(s, _)| pretty_scheme(&s.scheme()))
             .collect();
         let schemes: Vec<String> = circle.iter().map(|(s, _)| s.scheme()).collect();
-        // One magnification for both path figures, by the plot crate's rule, over
-        // every scheme (so the two figures compare).
+        // One magnification for both path figures, by the one rule of every path
+        // figure (extent = the diameter), over every scheme (so the two compare).
         let all_paths: Vec<Series> = circle
             .iter()
             .map(|(_, d)| Series {
@@ -360,7 +360,8 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
                 y: &d.columns[2],
             })
             .collect();
-        let k = plot::path_magnification(centre, r, &all_paths);
+        let k =
+            plot::path_magnification(plot::max_radial_deviation_m(centre, r, &all_paths), 2.0 * r);
         figs.path_k = k;
         let all = |_: &Scenario| true;
         let comp = |s: &Scenario| s.circle().is_some_and(|c| c.uses_friction_comp());
