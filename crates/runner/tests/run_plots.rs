@@ -144,3 +144,28 @@ fn circle_plots_state_units_bounds_and_magnification() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A tool path other than the circle (the bundled square): the path plot's title
+/// names the scenario and both axes state the contour-error magnification that the
+/// legend uses.
+#[test]
+fn square_path_plot_states_magnification_on_both_axes() {
+    let out = run_bundled("square", 1.0);
+    let path = texts(&read(&out, "path.svg"));
+    assert!(path[0].ends_with("\u{2014} square"), "{path:?}");
+    let axis = path
+        .iter()
+        .find(|s| s.starts_with("x (m), contour error \u{d7}"))
+        .unwrap_or_else(|| panic!("{path:?}"));
+    let k = axis.rsplit('\u{d7}').next().unwrap();
+    assert!(
+        path.iter()
+            .any(|s| s == &format!("y (m), contour error \u{d7}{k}"))
+    );
+    assert!(
+        path.iter()
+            .any(|s| s.contains(&format!("(contour error \u{d7}{k}, max"))),
+        "{path:?}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
