@@ -15,7 +15,7 @@
 //!   constant series render (a degenerate range is padded). Nothing here panics
 //!   on any `f64` input.
 //! - **Extrema kept when thinning.** A curve over a monotone x (time,
-//!   frequency) is thinned per canvas pixel column (half a CSS pixel): each
+//!   frequency) is thinned per pixel column (of the displayed size): each
 //!   column keeps its first and last sample and the samples where y is
 //!   smallest and largest, so the drawn band in every column is the data's
 //!   min..max there, a one-sample spike stays visible however long the run,
@@ -62,7 +62,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 /// Upper bound on the points drawn per x-y series (non-monotone x, e.g. a
 /// tool path); longer ones are decimated with [`decimate_min_max`]. Curves
 /// over a monotone x are thinned per pixel column instead (at most four
-/// vertices per canvas column).
+/// vertices per pixel column).
 pub const MAX_DRAWN_POINTS: usize = 2000;
 
 /// One named curve: `x[i]` against `y[i]`. Both slices must have the same length.
@@ -637,7 +637,7 @@ struct Prepared {
 }
 
 /// Thins a polyline in canvas coordinates whose x never decreases to at most
-/// four vertices per canvas pixel column (column = `floor(x)`): the first and
+/// four vertices per CSS pixel column (column = `floor(x / SS)`): the first and
 /// last point of the column and the points where y is smallest and largest,
 /// in their original order. Every column then has the data's own extremes
 /// among its vertices, so the drawn band per column is exactly the data's
@@ -651,10 +651,10 @@ fn thin_per_column(px: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let mut out = Vec::with_capacity(px.len().min(8192));
     let mut start = 0;
     while start < px.len() {
-        let col = px[start].0.floor();
+        let col = (px[start].0 / SSF).floor();
         let mut end = start + 1;
         let (mut lo, mut hi) = (start, start);
-        while end < px.len() && px[end].0.floor() == col {
+        while end < px.len() && (px[end].0 / SSF).floor() == col {
             if px[end].1 < px[lo].1 {
                 lo = end;
             }

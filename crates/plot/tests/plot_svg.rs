@@ -396,8 +396,8 @@ fn decimation_keeps_spikes_and_bounds_point_count() {
     .unwrap();
     let lines = polylines(&svg, FIRST);
     let drawn: usize = lines.iter().map(Vec::len).sum();
-    // At most four vertices (first, min, max, last) per canvas pixel column.
-    assert!(drawn <= 4 * 1600, "{drawn} vertices");
+    // At most four vertices (first, min, max, last) per pixel column.
+    assert!(drawn <= 4 * 800, "{drawn} vertices");
     // The spike reaches (nearly) the top of the plotting area: its pixel y is
     // the smallest of all, 5 % padding above it.
     let (_, h) = extent_px(&svg, FIRST);
@@ -889,7 +889,7 @@ fn reference_lines_are_dashed_and_inside_the_range() {
 
 /// Thinning keeps the extrema per pixel column: on an 80 Hz sine with a fast
 /// ripple, sampled at 100 kHz for 1.5 s (the motor-pi-proposed-80hz record),
-/// the drawn vertices in every canvas pixel column reach exactly the data's
+/// the drawn vertices in every pixel column (two canvas units) reach exactly the data's
 /// smallest and largest value in that column, and no drawn vertex leaves it.
 #[test]
 fn thinning_keeps_min_and_max_of_every_pixel_column() {
@@ -926,7 +926,6 @@ fn thinning_keeps_min_and_max_of_every_pixel_column() {
     let py_hi = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
     let map_x = |x: f64| px0 + (x - t[0]) / (t[n - 1] - t[0]) * (px1 - px0);
     let map_y = |v: f64| py_lo + (v - ylo) / (yhi - ylo) * (py_hi - py_lo);
-    // Data extremes per column (canvas y grows downwards).
     // Data extremes per column (canvas y grows downwards). The column of a
     // sample is taken from its x as written (0.1 canvas unit), as a viewer
     // sees it.
@@ -934,7 +933,7 @@ fn thinning_keeps_min_and_max_of_every_pixel_column() {
     let mut data: std::collections::BTreeMap<i64, (f64, f64)> = Default::default();
     for (&x, &v) in t.iter().zip(&y) {
         let e = data
-            .entry(written(map_x(x)).floor() as i64)
+            .entry((written(map_x(x)) / 2.0).floor() as i64)
             .or_insert((f64::INFINITY, f64::NEG_INFINITY));
         let py = map_y(v);
         *e = (e.0.min(py), e.1.max(py));
@@ -942,11 +941,11 @@ fn thinning_keeps_min_and_max_of_every_pixel_column() {
     let mut drawn: std::collections::BTreeMap<i64, (f64, f64)> = Default::default();
     for &(x, py) in pts {
         let e = drawn
-            .entry(x.floor() as i64)
+            .entry((x / 2.0).floor() as i64)
             .or_insert((f64::INFINITY, f64::NEG_INFINITY));
         *e = (e.0.min(py), e.1.max(py));
     }
-    assert!(data.len() > 1000, "{} columns", data.len());
+    assert!(data.len() > 600, "{} columns", data.len());
     assert_eq!(
         data.keys().collect::<Vec<_>>(),
         drawn.keys().collect::<Vec<_>>(),

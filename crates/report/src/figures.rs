@@ -22,9 +22,10 @@ pub(super) struct Figures {
     pub(super) circle_gains: Option<String>,
     pub(super) sweep: Option<String>,
     pub(super) encoder_velocity: Option<String>,
-    /// Magnification of the radial error in both path figures (one for both, so
-    /// they compare: [`plot::path_magnification`] over every scheme).
-    pub(super) path_k: f64,
+    /// Magnifications of the radial error in the two path figures, each by the
+    /// one rule of every path figure ([`plot::path_magnification`]) over the
+    /// schemes it shows.
+    pub(super) path_k: [f64; 2],
 }
 
 /// Every scheme the report draws, in the order of the style table: scheme `i`
@@ -350,19 +351,6 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
             .map(|(s, _)| pretty_scheme(&s.scheme()))
             .collect();
         let schemes: Vec<String> = circle.iter().map(|(s, _)| s.scheme()).collect();
-        // One magnification for both path figures, by the one rule of every path
-        // figure (extent = the diameter), over every scheme (so the two compare).
-        let all_paths: Vec<Series> = circle
-            .iter()
-            .map(|(_, d)| Series {
-                label: "",
-                x: &d.columns[1],
-                y: &d.columns[2],
-            })
-            .collect();
-        let k =
-            plot::path_magnification(plot::max_radial_deviation_m(centre, r, &all_paths), 2.0 * r);
-        figs.path_k = k;
         let all = |_: &Scenario| true;
         let comp = |s: &Scenario| s.circle().is_some_and(|c| c.uses_friction_comp());
         for (k_slot, sel, name, title) in [
@@ -398,6 +386,10 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
                     })
                     .collect(),
             );
+            // The one rule of every path figure (extent = the diameter).
+            let k =
+                plot::path_magnification(plot::max_radial_deviation_m(centre, r, &series), 2.0 * r);
+            figs.path_k[k_slot] = k;
             let t = title.to_string();
             plot::path_error_plot(
                 &dir.join(name),

@@ -334,7 +334,7 @@ fn motor_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
     if !figs.motor_velocity.is_empty() {
         let _ = writeln!(
             s,
-            "In every figure a scheme has the same colour and dash pattern ({}), and the curves \
+            "\nIn every figure a scheme has the same colour and dash pattern ({}), and the curves \
             are drawn largest RMS error first, so the best scheme is on top and a curve lying under \
             another shows through its dashes.\n",
             super::figures::style_table_text()
@@ -524,13 +524,13 @@ fn circle_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
             s,
             "The radial deviation from the circle is magnified x{} (true state): micrometres on a {} mm \
             radius are invisible at any honest scale. One rule picks the magnification of every path \
-            figure (the largest 1-2-5 step that draws the largest deviation within 5 % of the path's extent, \
-            here the diameter), and \
-            both report figures use the one found over all schemes, so they compare. The same with the \
-            friction-compensated schemes only:\n",
-            figs.path_k,
+            figure, stated on its axes: the largest 1-2-5 step that draws the largest deviation within \
+            5 % of the path's extent (here the diameter). The same with the friction-compensated schemes \
+            only, magnified x{} by that rule:\n",
+            figs.path_k[0],
             circ.as_ref()
                 .map_or(f64::NAN, |(_, ci)| ci.path.radius_m * 1e3),
+            figs.path_k[1]
         );
     }
     img(
