@@ -36,9 +36,11 @@ mod assumptions;
 mod claims;
 mod discussion;
 mod figures;
+mod identification;
 mod jobs;
 mod json;
 mod report;
+mod rig;
 mod scenarios;
 mod studies;
 mod trajectories;
@@ -228,6 +230,7 @@ struct Ctx<'a> {
     sweep_freqs: &'a [f64],
     trajectory_scenarios: &'a [Scenario],
     trajectories: &'a [TrajectoryEntry],
+    ident: Option<&'a identification::IdentStudy>,
 }
 
 struct RunInfo {
@@ -379,6 +382,11 @@ pub fn reproduce(
             traj_meta.push((i, scheme));
         }
     }
+    let n_traj_end = jobs.len();
+
+    // Rig-realistic conditions (issue 19): latency and encoder noise, three configurations.
+    let (rig_job_list, rig_meta) = rig::rig_jobs(&scenarios);
+    jobs.extend(rig_job_list);
 
     // ---- run ----
     let threads = opts.threads.max(1);
@@ -454,9 +462,13 @@ pub fn reproduce(
     let realism = RealismStudy::from_runs(realism_groups);
     let trajectories: Vec<TrajectoryEntry> = traj_meta
         .iter()
-        .zip(&outs[n_realism_end..])
+        .zip(&outs[n_realism_end..n_traj_end])
         .map(|((i, scheme), d)| trajectories::entry(&traj_scenarios[*i], scheme, &d.summary))
         .collect();
+    let rig_summaries: Vec<&servolab::summary::Summary> =
+        outs[n_traj_end..].iter().map(|d| &d.summary).collect();
+    let rig_runs = rig::rig_runs(rig_meta, &rig_summaries);
+    let ident = identification::run_study(dir, &scenarios, interrupted)?;
 
     // ---- write ----
     let claims = evaluate_claims(&results);
@@ -473,6 +485,7 @@ pub fn reproduce(
         sweep_freqs: &freqs,
         trajectory_scenarios: &traj_scenarios,
         trajectories: &trajectories,
+        ident: ident.as_ref(),
     };
     let figures = write_figures(&ctx)?;
     write_json(dir, "results.json", &results)?;
@@ -480,6 +493,8 @@ pub fn reproduce(
     write_json(dir, "encoder_study.json", &encoder)?;
     write_json(dir, "realism_study.json", &realism)?;
     write_json(dir, "trajectories.json", &trajectories)?;
+    write_json(dir, "identification.json", &ident)?;
+    write_json(dir, "rig_conditions.json", &rig_runs)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\
@@ -492,7 +507,14 @@ pub fn reproduce(
         runs,
         threads: threads.min(runs.max(1)),
     };
-    let text = report_markdown(&ctx, &figures, "", &info);
+    let with_rig = |text: String, prefix: &str| {
+        let section = rig::rig_section(&rig_runs, prefix);
+        match text.find("## 4. ") {
+            Some(i) => format!("{}{section}{}", &text[..i], &text[i..]),
+            None => text + &section,
+        }
+    };
+    let text = with_rig(report_markdown(&ctx, &figures, "", &info), "");
     let report = dir.join("report.md");
     write_text(&report, &text)?;
     reports.push(report);
@@ -502,7 +524,8 @@ pub fn reproduce(
             Err(_) => !sibling.exists(),
         };
         if ours {
-            write_text(&sibling, &report_markdown(&ctx, &figures, &prefix, &info))?;
+            let text = with_rig(report_markdown(&ctx, &figures, &prefix, &info), &prefix);
+            write_text(&sibling, &text)?;
             reports.push(sibling);
         } else {
             tracing::warn!(
