@@ -177,7 +177,8 @@ impl GainAxes {
             active: spec.law.gamma_type.active(),
             units,
             gamma_min: spec.gamma_min.clone(),
-            gamma_max: spec.gamma_max.clone(),
+            // An unresolved `"auto"` gives no upper bounds (none are drawn).
+            gamma_max: spec.gamma_max.values().to_vec(),
         }
     }
 
