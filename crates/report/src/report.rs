@@ -332,6 +332,15 @@ fn motor_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
             );
         }
     }
+    if !figs.motor_velocity.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nIn every figure a scheme has the same colour and dash pattern ({}), and the curves \
+            are drawn largest RMS error first, so the best scheme is on top and a curve lying under \
+            another shows through its dashes.\n",
+            super::figures::style_table_text()
+        );
+    }
     for (hz, vel, err) in &figs.motor_velocity {
         let _ = writeln!(s, "![Motor velocity, {hz} Hz]({prefix}{vel})\n");
         let _ = writeln!(
@@ -515,7 +524,10 @@ fn circle_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
         let _ = writeln!(
             s,
             "The radial deviation from the circle is magnified x{} (true state): micrometres on a {} mm \
-            radius are invisible at any honest scale. The same with the friction-compensated schemes only, magnified x{}:\n",
+            radius are invisible at any honest scale. One rule picks the magnification of every path \
+            figure, stated on its axes: the largest 1-2-5 step that draws the largest deviation within \
+            5 % of the path's extent (here the diameter). The same with the friction-compensated schemes \
+            only, magnified x{} by that rule:\n",
             figs.path_k[0],
             circ.as_ref()
                 .map_or(f64::NAN, |(_, ci)| ci.path.radius_m * 1e3),

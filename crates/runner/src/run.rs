@@ -393,7 +393,14 @@ impl Experiment {
                 // A plot that cannot be drawn (or a plotting bug) costs the plot, not the
                 // run's summary.
                 let plots = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    output::write_plots(&w, layout, &sink.inner().series, path_plot, with_gains)
+                    output::write_plots(
+                        &w,
+                        layout,
+                        &sink.inner().series,
+                        path_plot,
+                        with_gains,
+                        cfg,
+                    )
                 }))
                 .unwrap_or_else(|_| Err("the plot writer panicked".into()));
                 match plots {
