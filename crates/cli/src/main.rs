@@ -111,6 +111,20 @@ enum Command {
     },
     /// List the bundled scenarios.
     List,
+    /// Compare run folders: their metrics side by side with each run's change against
+    /// the first, warnings where they differ in version, host or config, and overlay
+    /// plots of chosen time-series columns.
+    Compare {
+        /// Two or more run folders (each with summary.json; config.toml is compared too).
+        #[arg(required = true, num_args = 2..)]
+        runs: Vec<PathBuf>,
+        /// A timeseries.csv column to overlay (repeatable), e.g. `contour_err_meas_um`.
+        #[arg(long = "signal", value_name = "COLUMN")]
+        signals: Vec<String>,
+        /// Folder for the overlay plots (default: out/compare).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print a bundled scenario's config (a starting point for your own).
     Show {
         /// A bundled scenario name (see `servolab list`).
@@ -430,6 +444,36 @@ fn real_main() -> ExitCode {
                 }
                 Err(e) => {
                     eprintln!("error: cannot write {}: {e}", file.display());
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Compare { runs, signals, out } => {
+            let mut folders = Vec::new();
+            for r in &runs {
+                match reproduce::compare::read_run(r) {
+                    Ok(f) => folders.push(f),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(2);
+                    }
+                }
+            }
+            let dir = out.unwrap_or_else(|| PathBuf::from("out/compare"));
+            let plot_dir = (!signals.is_empty()).then_some(dir.as_path());
+            match reproduce::compare::compare(&folders, &signals, plot_dir) {
+                Ok(c) => {
+                    out!("{}", c.table().trim_end());
+                    for w in &c.warnings {
+                        out!("warning: {w}");
+                    }
+                    for p in &c.plots {
+                        out!("  plot: {}", p.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
                     ExitCode::from(2)
                 }
             }

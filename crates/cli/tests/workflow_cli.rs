@@ -1,6 +1,6 @@
 //! The small workflow commands of the `servolab` binary: `--set` overrides on `run` and
 //! `validate` (same field paths and errors as the file), `show` and `init` for the
-//! bundled scenarios, and a "did you mean" for a mistyped scenario name.
+//! bundled scenarios, a "did you mean" for a mistyped scenario name, and `compare`.
 
 #[path = "../../../tests/faults_support/mod.rs"]
 mod faults_support;
@@ -193,4 +193,91 @@ fn show_and_init_give_the_bundled_config() {
         stderr(&o)
     );
     assert!(!Path::new("circle-pi-frction").exists());
+}
+
+/// `compare` puts two runs' metrics side by side with the second's change against the
+/// first (the observer lowers the circle's contour RMS, so the delta is negative), warns
+/// that their configs differ in the compensator, and writes the overlay plot asked for.
+/// Fewer than two folders, a folder without a summary, or an unknown column: exit 2.
+#[test]
+fn compare_puts_runs_side_by_side() {
+    let a = scratch("workflow-compare-a");
+    let b = scratch("workflow-compare-b");
+    let plots = scratch("workflow-compare-plots");
+    for (name, dir) in [
+        ("circle-pi-friction", &a),
+        ("circle-pi-friction-proposed", &b),
+    ] {
+        let o = servolab(&[
+            "run",
+            name,
+            "--duration",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    }
+    let o = servolab(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--signal",
+        "contour_err_meas_um",
+        "--out",
+        plots.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let t = stdout(&o);
+    let row = t
+        .lines()
+        .find(|l| l.starts_with("metrics.contour_error_um.rms "))
+        .unwrap_or_else(|| panic!("no contour RMS row:\n{t}"));
+    let cells: Vec<&str> = row.split_whitespace().collect();
+    let (pi, obs): (f64, f64) = (cells[1].parse().unwrap(), cells[2].parse().unwrap());
+    let sa = read_summary(&a);
+    let sb = read_summary(&b);
+    let close = |x: f64, v: &serde_json::Value| {
+        let y = v.as_f64().unwrap();
+        (x - y).abs() <= 1e-4 * y.abs()
+    };
+    assert!(
+        close(pi, &sa["metrics"]["contour_error_um"]["rms"]),
+        "{row}"
+    );
+    assert!(
+        close(obs, &sb["metrics"]["contour_error_um"]["rms"]),
+        "{row}"
+    );
+    let delta: f64 = cells[3].parse().unwrap();
+    assert!(
+        (delta - 100.0 * (obs - pi) / pi).abs() < 0.1 && delta < 0.0,
+        "{row}"
+    );
+    assert!(
+        t.contains("config differs from circle-pi-friction in controller.compensator"),
+        "{t}"
+    );
+    let svg = std::fs::read_to_string(plots.join("compare_contour_err_meas_um.svg")).unwrap();
+    assert!(
+        svg.contains("circle-pi-friction-proposed"),
+        "legend names the run"
+    );
+
+    for args in [
+        vec!["compare", a.to_str().unwrap()],
+        vec!["compare", a.to_str().unwrap(), "no-such-run-folder"],
+        vec![
+            "compare",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--signal",
+            "no_such_column",
+            "--out",
+            plots.to_str().unwrap(),
+        ],
+    ] {
+        let o = servolab(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    }
 }

@@ -34,6 +34,7 @@
 
 mod assumptions;
 mod claims;
+pub mod compare;
 mod discussion;
 mod figures;
 mod identification;
