@@ -5,8 +5,11 @@
 //! never fails later in its set-up).
 //!
 //! Runs that pass validation are capped at a few thousand ticks (through the duration,
-//! as `--duration` would) and must finish within a wall-clock deadline. 64 cases by
-//! default; `PROPTEST_CASES=2000 cargo test --release --test bad_input_fuzz` digs deeper.
+//! as `--duration` would) and must finish within a wall-clock deadline. 64 cases from a
+//! fixed seed by default; `PROPTEST_CASES=2000 SERVOLAB_FUZZ_RANDOM=1 cargo test --release
+//! -p servolab-suite --test bad_input_fuzz` digs deeper. `sweep_single_scalings`
+//! (ignored, ~minutes) applies every type-preserving scaling to every node of every
+//! bundled config, one at a time.
 
 mod faults_support;
 
@@ -270,6 +273,14 @@ proptest! {
         // PROPTEST_CASES overrides the default (an explicit `cases` would shadow it)
         cases: std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(64),
         failure_persistence: None,
+        // The same cases on every machine (CI included): a failure found once is found
+        // again. PROPTEST_RNG_SEED=N explores other cases; SERVOLAB_FUZZ_RANDOM=1 new
+        // ones on every run.
+        rng_seed: match (std::env::var_os("PROPTEST_RNG_SEED"), std::env::var_os("SERVOLAB_FUZZ_RANDOM")) {
+            (Some(_), _) => ProptestConfig::default().rng_seed,
+            (None, Some(_)) => proptest::test_runner::RngSeed::Random,
+            (None, None) => proptest::test_runner::RngSeed::Fixed(20_261_215),
+        },
         // a hang costs a full deadline per shrink step: bound the shrinking so a
         // failure is reported in minutes, not the half hour it took once
         max_shrink_time: 120_000,
@@ -310,4 +321,44 @@ fn the_mutator_reaches_both_outcomes() {
     apply(&mut same, radius, &Mutation::Scale(1.0));
     let untouched = toml::to_string(&same).unwrap();
     assert!(matches!(judge(untouched), Verdict::Ran(s) if s == "completed"));
+}
+
+/// Exhaustive single edits (ad hoc; `--ignored`): every node of every bundled config
+/// scaled by each factor of the mutator, the slowest judged cases printed.
+#[test]
+#[ignore]
+fn sweep_single_scalings() {
+    let mut times = Vec::new();
+    for (name, base) in servolab::bundled::BUNDLED {
+        let doc = Value::Table(base.parse::<Table>().unwrap());
+        let mut all = Vec::new();
+        paths(&doc, &mut Vec::new(), &mut all);
+        for p in &all {
+            for m in [
+                Mutation::Scale(1e6),
+                Mutation::Scale(1e3),
+                Mutation::Scale(1e-6),
+                Mutation::Scale(-1.0),
+                Mutation::Int(1 << 32),
+                Mutation::Float(1e9),
+            ] {
+                let mut d = doc.clone();
+                apply(&mut d, p, &m);
+                let text = toml::to_string(&d).unwrap();
+                let t0 = std::time::Instant::now();
+                eprintln!("CASE {name} {p:?} {m:?}");
+                let v = judge_with_deadline(text);
+                times.push((
+                    t0.elapsed().as_secs_f64(),
+                    format!("{name} {p:?} {m:?} {v:?}"),
+                ));
+            }
+        }
+    }
+    times.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
+    let total: f64 = times.iter().map(|t| t.0).sum();
+    eprintln!("{} cases, {total:.1} s", times.len());
+    for t in times.iter().take(25) {
+        eprintln!("{:.3} s  {}", t.0, t.1);
+    }
 }

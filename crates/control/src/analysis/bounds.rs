@@ -124,6 +124,9 @@ pub fn check_box(
     }
 }
 
+/// Most halvings of a bisection: 0.1 % of the start after ten, 2^-40 of it after forty.
+const BISECTION_STEPS: usize = 40;
+
 /// Where to search for the largest box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxSearch {
@@ -158,7 +161,12 @@ pub fn largest_box_scale(
         return Some(search.max_scale);
     }
     let (mut lo, mut hi) = (0.0, search.max_scale);
-    while hi - lo > 1e-3 * hi {
+    // relative tolerance, and a bounded number of halvings: when only s = 0 passes, hi
+    // would otherwise halve down through the subnormals (a thousand box checks)
+    for _ in 0..BISECTION_STEPS {
+        if hi - lo <= 1e-3 * hi {
+            break;
+        }
         let mid = 0.5 * (lo + hi);
         if ok(mid) {
             lo = mid;
@@ -185,7 +193,10 @@ pub fn largest_gain_scale(
         return Some(max_scale);
     }
     let (mut lo, mut hi) = (0.0, max_scale);
-    while hi - lo > 1e-3 * hi {
+    for _ in 0..BISECTION_STEPS {
+        if hi - lo <= 1e-3 * hi {
+            break;
+        }
         let mid = 0.5 * (lo + hi);
         if ok(mid) {
             lo = mid;

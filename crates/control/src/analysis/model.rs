@@ -397,10 +397,11 @@ impl LoopModel {
         if a.iter().any(|v| !v.is_finite()) {
             return f64::INFINITY;
         }
-        a.complex_eigenvalues()
-            .iter()
-            .map(|z| z.norm())
-            .fold(0.0, f64::max)
+        match eigenvalues(a) {
+            Some(ev) => ev.iter().map(|z| z.norm()).fold(0.0, f64::max),
+            // no convergence (a badly scaled loop, e.g. absurd gains): not shown stable
+            None => f64::INFINITY,
+        }
     }
 
     /// The smallest damping ratio `zeta = sigma / |s|` over the oscillatory closed-loop
@@ -412,8 +413,10 @@ impl LoopModel {
             return f64::NEG_INFINITY;
         }
         let t = self.period_s;
-        a.complex_eigenvalues()
-            .iter()
+        let Some(ev) = eigenvalues(a) else {
+            return f64::NEG_INFINITY;
+        };
+        ev.iter()
             .filter(|z| z.im.abs() > 1e-12 || z.re < 0.0)
             .map(|z| {
                 let sigma = -z.norm().ln() / t;
@@ -451,4 +454,12 @@ fn shift_in(dst: &mut [f64], src: &[f64], new: f64) {
         dst[i] = src[i - 1];
     }
     dst[0] = new;
+}
+
+/// The eigenvalues of `a` by the real Schur form, with a bounded number of QR sweeps:
+/// `None` when it does not converge (nalgebra's unbounded default can spin forever on
+/// a badly scaled matrix, as a config with absurd gains makes).
+fn eigenvalues(a: DMatrix<f64>) -> Option<nalgebra::DVector<nalgebra::Complex<f64>>> {
+    let n = a.nrows().max(1);
+    nalgebra::linalg::Schur::try_new(a, f64::EPSILON, 100 * n).map(|s| s.complex_eigenvalues())
 }
