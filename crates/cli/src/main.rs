@@ -427,22 +427,56 @@ fn real_main() -> ExitCode {
             Err(code) => code,
         },
         Command::Init { name, file } => {
-            let text = match bundled_text(&name) {
-                Ok(t) => t,
-                Err(code) => return code,
+            if let Err(code) = bundled_text(&name) {
+                return code;
+            }
+            let Some((text, data)) = servolab::bundled::standalone(&name) else {
+                return ExitCode::from(2);
             };
-            let written = std::fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&file)
-                .and_then(|mut f| std::io::Write::write_all(&mut f, text.as_bytes()));
-            match written {
+            let create = |path: &Path, content: &str| {
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(path)
+                    .and_then(|mut f| std::io::Write::write_all(&mut f, content.as_bytes()))
+            };
+            // the data files the config names go beside it; an identical one already
+            // there is kept, a different one is never overwritten
+            let dir = file.parent().unwrap_or(Path::new(""));
+            let mut written = Vec::new();
+            for (base, content) in &data {
+                let path = dir.join(base);
+                match std::fs::read(&path) {
+                    Ok(old) if old == content.as_bytes() => continue,
+                    Ok(_) => {
+                        eprintln!(
+                            "error: {} exists with other content; the config `{name}` needs \
+                             its own copy there (move the file, or init into another folder)",
+                            path.display()
+                        );
+                        return ExitCode::from(2);
+                    }
+                    Err(_) => {}
+                }
+                if let Err(e) = create(&path, content) {
+                    eprintln!("error: cannot write {}: {e}", path.display());
+                    return ExitCode::from(2);
+                }
+                written.push(path);
+            }
+            match create(&file, &text) {
                 Ok(()) => {
                     out!("wrote {} (from the bundled `{name}`)", file.display());
+                    for p in &written {
+                        out!("wrote {} (a data file it names)", p.display());
+                    }
                     out!("  check it with: servolab validate {}", file.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
+                    for p in &written {
+                        let _ = std::fs::remove_file(p);
+                    }
                     eprintln!("error: cannot write {}: {e}", file.display());
                     ExitCode::from(2)
                 }

@@ -185,6 +185,27 @@ fn show_and_init_give_the_bundled_config() {
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "# mine\n");
 
+    // a config naming a bundled data file gets the file beside it, and runs from there
+    let g = dir.join("prog.toml");
+    let o = servolab(&["init", "gcode", g.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let copy = std::fs::read_to_string(&g).unwrap();
+    assert!(copy.contains("file = \"rounded_square.ngc\""), "{copy}");
+    assert!(dir.join("rounded_square.ngc").is_file());
+    let o = servolab(&["validate", g.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // a second init into the same folder keeps the identical data file
+    let o = servolab(&["init", "gcode", dir.join("prog2.toml").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    std::fs::write(dir.join("rounded_square.ngc"), "G0 X0\n").unwrap();
+    let o = servolab(&["init", "gcode", dir.join("prog3.toml").to_str().unwrap()]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "a different data file is never overwritten"
+    );
+    assert!(!dir.join("prog3.toml").exists());
+
     let o = servolab(&["show", "circle-pi-frction"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(

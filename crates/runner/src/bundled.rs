@@ -78,6 +78,23 @@ pub const BUNDLED_FILES: &[(&str, &str)] = &[
     ),
 ];
 
+/// A bundled config's text for a standalone copy (`servolab init`): every bundled data
+/// file it names is renamed to its bare file name, to be written beside the copy.
+/// Returns the text and the `(file name, content)` of each data file it needs.
+pub fn standalone(name: &str) -> Option<(String, Vec<(&'static str, &'static str)>)> {
+    let mut text = text(name)?.to_string();
+    let mut files = Vec::new();
+    for (path, content) in BUNDLED_FILES {
+        let quoted = format!("\"{path}\"");
+        if text.contains(&quoted) {
+            let base = path.rsplit('/').next().unwrap_or(path);
+            text = text.replace(&quoted, &format!("\"{base}\""));
+            files.push((base, *content));
+        }
+    }
+    Some((text, files))
+}
+
 /// Name of the embedded default: the circle with PI + friction + the proposed observer.
 pub const DEFAULT: &str = "circle-pi-friction-proposed";
 
