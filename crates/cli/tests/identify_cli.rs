@@ -138,3 +138,37 @@ fn drowned_map_exits_3_with_the_reason() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["status"], "failed_quality_test");
 }
+
+/// `identify.friction = false` runs the latency experiment alone: exit 0, only
+/// summary.json, and the delay it reports is the simulated card's transport delay
+/// (1 tick here), which the terminal turns into the observer setting to use.
+#[test]
+fn latency_alone_measures_the_card_delay() {
+    let dir = scratch("identify-cli-latency");
+    let out = dir.join("out");
+    let o = servolab(&[
+        "identify",
+        "circle-pi-friction",
+        "--set",
+        "identify.friction=false",
+        "--set",
+        "card.sim.transport_delay_ticks=1",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("nominal_input_delay_ticks = 1"), "{stdout}");
+    assert!(!out.join("friction_map.csv").exists());
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "identified");
+    assert_eq!(s["latency"]["delay_ticks"], 1, "{}", s["latency"]);
+    assert_eq!(s["latency"]["true_delay_ticks"], 1);
+    assert_eq!(s["latency"]["joints"].as_array().unwrap().len(), 2);
+}

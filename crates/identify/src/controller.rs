@@ -161,10 +161,18 @@ impl ServoController for IdentController {
                         lim - ff[a],
                     );
                     out.ff_nm[a] = ff[a];
-                    c.torque_nm + ff[a]
+                    let dither = if cmd.dither_nm[a] == 0.0 {
+                        0.0
+                    } else {
+                        cmd.dither_nm[a] * prbs_sign(self.tick, a)
+                    };
+                    // the dither is an additive torque outside the feedback: reported
+                    // as the output's compensation term (torque = u + ff - comp)
+                    out.comp_nm[a] = -dither;
+                    (c.torque_nm + ff[a] + dither).clamp(-lim, lim)
                 }
             };
-            out.u_nm[a] = torque - out.ff_nm[a];
+            out.u_nm[a] = torque - out.ff_nm[a] + out.comp_nm[a];
             out.torque_nm[a] = torque;
         }
         Ok(())
@@ -179,6 +187,18 @@ impl ServoController for IdentController {
     }
 }
 
+/// The binary dither's sign at `tick` for `axis`: a bit of a 64-bit mix of both
+/// (splitmix64's finaliser), so the sequence is white, deterministic and the same on
+/// every run.
+fn prbs_sign(tick: u64, axis: usize) -> f64 {
+    let mut z = tick
+        .wrapping_add((axis as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15))
+        .wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 30)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    if z & 1 == 0 { 1.0 } else { -1.0 }
+}
+
 /// One recorded tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Row {
@@ -189,6 +209,8 @@ pub struct Row {
     /// Torque the drive applies over the coming period, joint N m: the DAC's quantised
     /// output (zero in a fault row).
     pub applied_nm: [f64; AXES],
+    /// The latency experiment's dither in the command, joint N m (0 elsewhere).
+    pub dither_nm: [f64; AXES],
 }
 
 /// The recording sink (see the module docs).
@@ -228,6 +250,7 @@ impl Sink for Recorder {
             seq: rec.seq,
             counts: rec.counts,
             applied_nm: applied,
+            dither_nm: rec.out.comp_nm.map(|c| -c),
         });
         Ok(())
     }

@@ -15,10 +15,15 @@
 //!    steps below its fitted Coulomb level ([`Schedule::presliding`]); `sigma0` and
 //!    `sigma1` are fitted to the micro-displacement ([`presliding`]).
 //!
+//! 3. **latency** (when `settings.latency.enabled`): each joint in turn slides at a
+//!    constant velocity with a binary torque dither added to its loop; the card's input
+//!    delay in ticks is read off the encoder's response ([`latency`]).
+//!
 //! Everything on the friction is in MOTOR-shaft units, like the paper's Table 2 and the
 //! configs' `[[controller.friction.identified]]` blocks.
 
 pub mod controller;
+pub mod latency;
 mod lsq;
 pub mod map;
 pub mod presliding;
@@ -35,11 +40,13 @@ use servolab_loop::{LoopEnd, LoopFault, LoopPlan, ServoLoop};
 use servolab_plant::{ArmParams, LuGreParams, Stribeck};
 
 pub use controller::{IdentController, Recorder, Row};
+pub use latency::LatencyEstimate;
 pub use map::MapPoint;
 pub use presliding::DynamicFit;
 pub use schedule::Schedule;
 pub use settings::{
-    LoopGains, MapSettings, PreslidingSettings, QualitySettings, SettingError, Settings,
+    LatencySettings, LoopGains, MapSettings, PreslidingSettings, QualitySettings, SettingError,
+    Settings,
 };
 pub use static_fit::{StaticFit, static_map};
 
@@ -74,7 +81,7 @@ pub enum IdentifyError {
     /// A run faulted or was interrupted; the card is in its safe state.
     #[error("the {experiment} experiment stopped: {kind} at tick {tick}: {message}")]
     Run {
-        /// `map` or `presliding`.
+        /// `map`, `presliding` or `latency`.
         experiment: &'static str,
         /// The fault kind (`interrupted` for an interrupt).
         kind: String,
@@ -128,12 +135,31 @@ pub struct Identification {
     pub map_duration_s: f64,
     /// Card time of the pre-sliding experiment, s.
     pub presliding_duration_s: f64,
+    /// The input delay per axis (empty when the latency experiment was not run).
+    pub latency: Vec<LatencyEstimate>,
+    /// Card time of the latency experiment, s (0 when not run).
+    pub latency_duration_s: f64,
+}
+
+impl Identification {
+    /// The card's input delay in ticks, when every axis measured it alike and passed
+    /// its quality test.
+    pub fn delay_ticks(&self) -> Option<usize> {
+        let first = self.latency.first()?.delay_ticks;
+        self.latency
+            .iter()
+            .all(|l| l.delay_ticks == first && l.issues().is_empty())
+            .then_some(first)
+    }
 }
 
 impl Identification {
     /// The identified LuGre parameters of every axis (`None` unless every axis has both
-    /// fits).
+    /// fits, or when the friction was not identified).
     pub fn lugre(&self) -> Option<Vec<LuGreParams>> {
+        if self.axes.is_empty() {
+            return None;
+        }
         self.axes.iter().map(AxisResult::lugre).collect()
     }
 }
@@ -244,6 +270,21 @@ pub fn identify<C: MotionCard>(
         period_s: rig.plan.period_s,
         axes,
     };
+    if !settings.friction {
+        let (latency, problems, latency_duration_s) = if settings.latency.enabled {
+            measure_latency(card, rig, settings, interrupted)?
+        } else {
+            (Vec::new(), Vec::new(), 0.0)
+        };
+        return Ok(Identification {
+            axes: Vec::new(),
+            problems,
+            map_duration_s: 0.0,
+            presliding_duration_s: 0.0,
+            latency,
+            latency_duration_s,
+        });
+    }
     // 1. The friction-velocity map and the static fits.
     let sched = Schedule::map(settings, axes, gear).map_err(IdentifyError::Setting)?;
     for a in 0..axes {
@@ -326,10 +367,67 @@ pub fn identify<C: MotionCard>(
             }
         }
     }
+    // 3. The input delay.
+    let (latency, latency_problems, latency_duration_s) = if settings.latency.enabled {
+        measure_latency(card, rig, settings, interrupted)?
+    } else {
+        (Vec::new(), Vec::new(), 0.0)
+    };
+    problems.extend(latency_problems);
     Ok(Identification {
         axes: results,
         problems,
         map_duration_s,
         presliding_duration_s,
+        latency,
+        latency_duration_s,
     })
+}
+
+/// The latency experiment alone (see [`latency`]): each axis' input delay estimate,
+/// every reason an estimate is not to be trusted, and the experiment's card time, s.
+pub fn measure_latency<C: MotionCard>(
+    card: &mut C,
+    rig: &Rig,
+    settings: &Settings,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<(Vec<LatencyEstimate>, Vec<String>, f64), IdentifyError> {
+    if let Some(e) = settings.check().into_iter().next() {
+        return Err(IdentifyError::Setting(e));
+    }
+    let axes = rig.plan.axes.min(AXES);
+    let mut gear = [1.0; AXES];
+    let mut amp = [0.0; AXES];
+    for a in 0..axes {
+        gear[a] = rig.nominal.drives[a].gear_ratio;
+        amp[a] = rig.limits.torque_limit_nm[a]
+            * settings.torque_limit_fraction
+            * settings.latency.dither_fraction;
+    }
+    let g = Geometry {
+        nominal: rig.nominal,
+        gear_ratio: gear,
+        rad_per_count: rig.plan.rad_per_count,
+        period_s: rig.plan.period_s,
+        axes,
+    };
+    let sched = Schedule::latency(settings, axes, gear, amp).map_err(IdentifyError::Setting)?;
+    let duration_s = sched.duration_s();
+    let plans = sched.latency.clone();
+    let rows = run_schedule(card, rig, settings, sched, "latency", interrupted)?;
+    let mut estimates = Vec::new();
+    let mut problems = Vec::new();
+    for p in &plans {
+        match latency::estimate(&rows, p, &g, settings.latency.max_lag_ticks) {
+            Some(l) => {
+                problems.extend(l.issues());
+                estimates.push(l);
+            }
+            None => problems.push(format!(
+                "axis {}: too few contiguous ticks recorded in the latency windows",
+                p.axis + 1
+            )),
+        }
+    }
+    Ok((estimates, problems, duration_s))
 }

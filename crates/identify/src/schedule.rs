@@ -34,6 +34,15 @@ pub enum Motion {
         /// Velocity, rad/s.
         v_rad_s: f64,
     },
+    /// Constant velocity, joint rad/s (closed loop), with a pseudo-random binary torque
+    /// of `+-amplitude_nm` (joint N m) added to the loop's command, one value per tick:
+    /// the latency experiment's excitation.
+    Dither {
+        /// Velocity, rad/s.
+        v_rad_s: f64,
+        /// Dither amplitude, joint N m.
+        amplitude_nm: f64,
+    },
     /// Open-loop torque, joint N m (the axis is not position controlled).
     Torque {
         /// Torque, N m (joint side).
@@ -63,7 +72,9 @@ impl Segment {
         let tau = tau.clamp(0.0, self.dur_s);
         match self.motion {
             Motion::Hold | Motion::Torque { .. } => (0.0, 0.0, 0.0),
-            Motion::Cruise { v_rad_s } => (v_rad_s * tau, v_rad_s, 0.0),
+            Motion::Cruise { v_rad_s } | Motion::Dither { v_rad_s, .. } => {
+                (v_rad_s * tau, v_rad_s, 0.0)
+            }
             Motion::Ramp { v0_rad_s, v1_rad_s } => {
                 let d = self.dur_s;
                 let dv = v1_rad_s - v0_rad_s;
@@ -124,6 +135,17 @@ pub struct Schedule {
     pub map_points: Vec<MapPointPlan>,
     /// The pre-sliding experiments (a pre-sliding schedule), in time order.
     pub presliding: Vec<PreslidingPlan>,
+    /// The latency experiments (a latency schedule), in time order.
+    pub latency: Vec<LatencyPlan>,
+}
+
+/// One axis' latency experiment as planned: the dithered plateaus' measuring windows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LatencyPlan {
+    /// The axis.
+    pub axis: usize,
+    /// Measuring windows `[t0, t1)`, s: one per direction.
+    pub windows_s: [[f64; 2]; 2],
 }
 
 /// Longest experiment accepted, s of card time (the recording is sized for it before
@@ -228,6 +250,7 @@ impl Builder {
             segments: self.segments,
             map_points,
             presliding,
+            latency: Vec::new(),
         }
     }
 }
@@ -366,6 +389,73 @@ impl Schedule {
         Ok(s)
     }
 
+    /// The latency experiment of every axis in turn: a ramp to `+v`, a dithered plateau,
+    /// a ramp through zero to `-v`, a dithered plateau, a ramp to rest and a move back
+    /// to the start pose (`v`, the amplitude per axis and the lengths from
+    /// `settings.latency`; the joint slides, so the friction is smooth and the dither
+    /// meets the inertia, not the bristles' stiffness). The first `settle_s` of each
+    /// plateau is left out of its window.
+    pub fn latency(
+        settings: &Settings,
+        axes: usize,
+        gear_ratio: [f64; AXES],
+        amplitude_nm: [f64; AXES],
+    ) -> Result<Self, SettingError> {
+        let l = &settings.latency;
+        let acc = settings.map.acceleration_rad_s2;
+        let mut b = Builder::new(axes);
+        let mut plans = Vec::new();
+        for (axis, &n) in gear_ratio.iter().enumerate().take(axes.min(AXES)) {
+            let v = l.velocity_motor_rad_s / n;
+            let plateau = l.settle_s + l.measure_s;
+            b.push(axis, Motion::Hold, HOLD_S);
+            // centre the excursion on the start pose: the two plateaus cancel, the
+            // ramps leave the reach of a single ramp on the + side
+            b.move_by(axis, -0.5 * v * plateau, v, acc);
+            b.ramp(axis, 0.0, v, acc);
+            let mut windows = [[0.0; 2]; 2];
+            for (k, sign) in [1.0, -1.0].into_iter().enumerate() {
+                let t0 = b.t;
+                b.push(
+                    axis,
+                    Motion::Dither {
+                        v_rad_s: sign * v,
+                        amplitude_nm: amplitude_nm[axis],
+                    },
+                    plateau,
+                );
+                windows[k] = [t0 + l.settle_s, t0 + plateau];
+                if sign > 0.0 {
+                    b.ramp(axis, v, -v, acc);
+                }
+            }
+            b.ramp(axis, -v, 0.0, acc);
+            let back = -b.offset[axis];
+            b.move_by(axis, back, v, acc);
+            b.push(axis, Motion::Hold, HOLD_S);
+            plans.push(LatencyPlan {
+                axis,
+                windows_s: windows,
+            });
+        }
+        let mut s = b.finish(Vec::new(), Vec::new());
+        s.latency = plans;
+        for axis in 0..axes.min(AXES) {
+            let (reach, _) = s.max_excursion_rad(axis);
+            if reach > settings.travel_rad {
+                return Err(SettingError {
+                    field: "latency_velocity_motor_rad_s".into(),
+                    problem: format!(
+                        "the latency experiment moves axis {} up to {reach:.3} rad from the start pose, more than travel_rad = {} rad (lower latency_velocity_motor_rad_s or latency_measure_s)",
+                        axis + 1,
+                        settings.travel_rad
+                    ),
+                });
+            }
+        }
+        Ok(s)
+    }
+
     /// Total duration, s.
     pub fn duration_s(&self) -> f64 {
         self.duration_s
@@ -409,8 +499,10 @@ impl Schedule {
         c.setpoint.pos_rad[ax] += p;
         c.setpoint.vel_rad_s[ax] = v;
         c.setpoint.acc_rad_s2[ax] = a;
-        if let Motion::Torque { torque_nm } = seg.motion {
-            c.open_loop_nm[ax] = Some(torque_nm);
+        match seg.motion {
+            Motion::Torque { torque_nm } => c.open_loop_nm[ax] = Some(torque_nm),
+            Motion::Dither { amplitude_nm, .. } => c.dither_nm[ax] = amplitude_nm,
+            _ => {}
         }
         c
     }
@@ -437,7 +529,7 @@ impl Schedule {
             .iter()
             .filter(|s| s.axis == axis)
             .map(|s| match s.motion {
-                Motion::Cruise { v_rad_s } => v_rad_s.abs(),
+                Motion::Cruise { v_rad_s } | Motion::Dither { v_rad_s, .. } => v_rad_s.abs(),
                 Motion::Ramp { v0_rad_s, v1_rad_s } => v0_rad_s.abs().max(v1_rad_s.abs()),
                 Motion::Hold | Motion::Torque { .. } => 0.0,
             })
@@ -452,6 +544,9 @@ pub struct Command {
     pub setpoint: Setpoint,
     /// Per axis: `Some(torque)` when the axis is driven open loop (joint N m).
     pub open_loop_nm: [Option<f64>; AXES],
+    /// Per axis: amplitude of the binary dither added to the closed loop's torque,
+    /// joint N m (0: none).
+    pub dither_nm: [f64; AXES],
 }
 
 /// The schedule as the loop's [`Reference`]: the start pose (the measured position at

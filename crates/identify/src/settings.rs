@@ -116,6 +116,44 @@ impl Default for PreslidingSettings {
     }
 }
 
+/// The latency experiment: a pseudo-random binary torque dither on a joint sliding at
+/// constant velocity in closed loop, both directions; the delay is read off the
+/// response of the encoder's second difference to the applied torque
+/// ([`crate::latency`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LatencySettings {
+    /// Run it (after the friction experiments). Default true.
+    pub enabled: bool,
+    /// Plateau velocity, motor rad/s (> 0). Default 20: well past the Stribeck region,
+    /// where the friction is smooth.
+    pub velocity_motor_rad_s: f64,
+    /// Dither amplitude as a fraction of the identification's torque limit (0 < f <=
+    /// 0.2). Default 0.1 (4.75 and 2.4 N m at the bundled arm's joints: a few encoder
+    /// counts of second difference per tick, a velocity ripple of a few mrad/s).
+    pub dither_fraction: f64,
+    /// Time left out at the start of each plateau, s. Default 0.2.
+    pub settle_s: f64,
+    /// Measuring window per direction, s. Default 2.0.
+    pub measure_s: f64,
+    /// Lags fitted, ticks (1..=50): the longest delay looked for, and long enough to
+    /// hold the closed loop's whole reaction to a dither step (a shorter fit leaves the
+    /// rest of it as noise). Default 10.
+    pub max_lag_ticks: usize,
+}
+
+impl Default for LatencySettings {
+    fn default() -> Self {
+        LatencySettings {
+            enabled: true,
+            velocity_motor_rad_s: 20.0,
+            dither_fraction: 0.1,
+            settle_s: 0.2,
+            measure_s: 2.0,
+            max_lag_ticks: 10,
+        }
+    }
+}
+
 /// The tests a result must pass.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QualitySettings {
@@ -156,12 +194,17 @@ impl Default for QualitySettings {
 /// Everything an identification does.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
+    /// Run the friction experiments (the map and pre-sliding). Default true; false with
+    /// `latency.enabled` measures the delay alone.
+    pub friction: bool,
     /// The friction-velocity map.
     pub map: MapSettings,
     /// The velocity loop that holds the map's velocities.
     pub gains: LoopGains,
     /// The pre-sliding experiment.
     pub presliding: PreslidingSettings,
+    /// The latency experiment.
+    pub latency: LatencySettings,
     /// The quality tests.
     pub quality: QualitySettings,
     /// Largest joint travel either side of the start pose during the map, rad.
@@ -175,9 +218,11 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Settings {
+            friction: true,
             map: MapSettings::default(),
             gains: LoopGains::default(),
             presliding: PreslidingSettings::default(),
+            latency: LatencySettings::default(),
             quality: QualitySettings::default(),
             travel_rad: 1.5,
             torque_limit_fraction: 0.25,
@@ -293,6 +338,26 @@ impl Settings {
             "presliding_max_excursion_motor_rad",
             p.max_excursion_motor_rad,
         );
+        let l = &self.latency;
+        pos(
+            &mut e,
+            "latency_velocity_motor_rad_s",
+            l.velocity_motor_rad_s,
+        );
+        if !(l.dither_fraction.is_finite() && l.dither_fraction > 0.0 && l.dither_fraction <= 0.2) {
+            e.push(err(
+                "latency_dither_fraction",
+                format!("must be > 0 and <= 0.2, got {}", l.dither_fraction),
+            ));
+        }
+        nonneg(&mut e, "latency_settle_s", l.settle_s);
+        pos(&mut e, "latency_measure_s", l.measure_s);
+        if !(1..=50).contains(&l.max_lag_ticks) {
+            e.push(err(
+                "latency_max_lag_ticks",
+                format!("must be 1..=50, got {}", l.max_lag_ticks),
+            ));
+        }
         let q = &self.quality;
         pos(&mut e, "settle_tolerance", q.settle_tolerance);
         pos(&mut e, "velocity_tolerance", q.velocity_tolerance);

@@ -4,7 +4,7 @@
 
 use servolab_hal::{CardConfig, DacSpec};
 use servolab_hal_sim::{AddedLatency, EncoderNoise, FaultPlan, SimCard, SimCardConfig};
-use servolab_identify::{Identification, Rig, Settings, identify, static_map};
+use servolab_identify::{Identification, Rig, Settings, identify, measure_latency, static_map};
 use servolab_loop::supervisor::SupervisorLimits;
 use servolab_loop::{LoopPlan, MissedTickPolicy};
 use servolab_plant::{ArmParams, Disturbance, LuGreParams, Stribeck, TwoLinkArm};
@@ -231,4 +231,51 @@ fn a_map_drowned_in_disturbance_fails_its_quality_test() {
         "{:?}",
         id.problems
     );
+}
+
+/// The latency experiment reads the card's input delay off the encoder: for a transport
+/// delay of 0, 1 and 2 ticks on the simulated card (quantised encoder, 16-bit DAC, the true
+/// friction) it finds exactly that delay on both joints, with nothing responding before
+/// it (precursor below 20 % of the peak; the second joint, coupled to the held first, shows 8-15 %), and once more with 1-count encoder noise. (At
+/// 3 ticks the identification's own stiff loop trips the rig's following-error limit
+/// during joint 2's plateaus, with the default gains and with softer ones tried: the
+/// experiment reports that fault instead of a delay; see docs/identification.md.)
+#[test]
+fn the_latency_experiment_finds_the_transport_delay() {
+    let r = rig();
+    for (d, noise) in [(0u32, false), (1, false), (2, false), (2, true)] {
+        let settings = Settings::default();
+        let faults = FaultPlan {
+            encoder_noise: noise.then_some(EncoderNoise { std_counts: 1.0 }),
+            ..FaultPlan::default()
+        };
+        let mut c = card(
+            SimCardConfig {
+                transport_delay_ticks: d,
+                faults,
+                seed: 5,
+                ..SimCardConfig::default()
+            },
+            [Disturbance::None; 2],
+        );
+        let (est, problems, dur) = measure_latency(&mut c, &r, &settings, &|| false).unwrap();
+        assert!(problems.is_empty(), "d = {d}: {problems:?}");
+        assert_eq!(est.len(), 2);
+        assert!(dur > 2.0, "{dur}");
+        for e in &est {
+            eprintln!(
+                "d = {d} noise {noise} axis {}: delay {} ticks, precursor {:.3}, {} samples, h = {:.3?}",
+                e.axis + 1,
+                e.delay_ticks,
+                e.precursor,
+                e.samples,
+                e.response_rad_per_nm
+            );
+            assert_eq!(e.delay_ticks, d as usize, "axis {}: {e:?}", e.axis + 1);
+            assert!(
+                e.precursor < servolab_identify::latency::MAX_PRECURSOR,
+                "{e:?}"
+            );
+        }
+    }
 }

@@ -43,6 +43,15 @@ pub(super) struct CircleRow {
     pub(super) contour_true_um: Option<ContourMetrics>,
 }
 
+/// One latency measurement: the card's configured delay and what each joint measured.
+#[derive(Debug, Clone, Serialize)]
+pub(super) struct LatencyRow {
+    pub(super) configured_ticks: u32,
+    pub(super) status: String,
+    /// Per joint (1-based): measured delay, ticks, and the precursor.
+    pub(super) joints: Vec<(usize, usize, f64)>,
+}
+
 /// What the section shows (also written as `identification.json`).
 #[derive(Debug, Clone, Serialize)]
 pub(super) struct IdentStudy {
@@ -53,6 +62,7 @@ pub(super) struct IdentStudy {
     pub(super) presliding_duration_s: f64,
     pub(super) params: Vec<ParamRow>,
     pub(super) circle: Vec<CircleRow>,
+    pub(super) latency: Vec<LatencyRow>,
     /// The figure and the outputs, relative to the report folder.
     pub(super) dir: String,
 }
@@ -226,6 +236,75 @@ pub(super) fn run_study(
             });
         }
     }
+    // The latency experiment alone on the same card with 1 to 3 ticks of transport
+    // delay (the main identification above measured the card as configured).
+    let mut latency = vec![LatencyRow {
+        configured_ticks: base
+            .cfg
+            .card
+            .sim
+            .as_ref()
+            .map_or(0, |s| s.transport_delay_ticks),
+        status: if id.latency.is_empty() {
+            "not run".into()
+        } else {
+            "measured".into()
+        },
+        joints: id
+            .latency
+            .iter()
+            .map(|l| (l.axis + 1, l.delay_ticks, l.precursor))
+            .collect(),
+    }];
+    for d in 1..=3u32 {
+        let mut cfg = base.cfg.clone();
+        if let Some(sim) = cfg.card.sim.as_mut() {
+            sim.transport_delay_ticks = d;
+        }
+        let mut ids = cfg.identify.clone().unwrap_or_default();
+        ids.friction = false;
+        ids.latency = true;
+        cfg.identify = Some(ids);
+        let row = match identify(
+            &cfg,
+            &format!("{} (transport_delay_ticks = {d})", base.label),
+            &IdentifyOptions {
+                out_dir: dir.join(format!("identification/latency-d{d}")),
+                backend: None,
+            },
+            interrupted,
+        ) {
+            Ok(r) => LatencyRow {
+                configured_ticks: d,
+                status: if r.passed() {
+                    "measured".into()
+                } else {
+                    format!("failed: {}", r.identification.problems.join("; "))
+                },
+                joints: r
+                    .identification
+                    .latency
+                    .iter()
+                    .map(|l| (l.axis + 1, l.delay_ticks, l.precursor))
+                    .collect(),
+            },
+            Err(IdentifyRunError::Run(e)) => LatencyRow {
+                configured_ticks: d,
+                status: format!("stopped: {e}"),
+                joints: Vec::new(),
+            },
+            Err(IdentifyRunError::Config(c)) => {
+                return Err(ReproduceError::Config {
+                    name: base.name.clone(),
+                    source: c,
+                });
+            }
+            Err(IdentifyRunError::Output { path, problem }) => {
+                return Err(ReproduceError::Output { path, problem });
+            }
+        };
+        latency.push(row);
+    }
     Ok(Some(IdentStudy {
         config: base.label.clone(),
         passed: r.passed(),
@@ -234,6 +313,7 @@ pub(super) fn run_study(
         presliding_duration_s: id.presliding_duration_s,
         params,
         circle,
+        latency,
         dir: "identification".into(),
     }))
 }
@@ -365,6 +445,39 @@ pub(super) fn section(s: &mut String, st: Option<&IdentStudy>, prefix: &str) {
             sig(100.0 * gain_id / gain_pub, 2)
         );
     } else {
+        let _ = writeln!(s);
+    }
+    if !st.latency.is_empty() {
+        let _ = writeln!(
+            s,
+            "The card's input delay, measured by the latency experiment (each joint slides at a \
+             constant velocity with a binary torque dither added to its loop; the delay is the \
+             first lag of the encoder's response, fitted with the dither as instrument; method in \
+             `docs/identification.md`), on this card as configured and with 1 to 3 ticks of \
+             transport delay set:\n"
+        );
+        let _ = writeln!(
+            s,
+            "| configured delay (ticks) | status | measured per joint (ticks; response before it, % of peak) |\n|---|---|---|"
+        );
+        for r in &st.latency {
+            let j: Vec<String> = r
+                .joints
+                .iter()
+                .map(|(j, d, p)| format!("joint {j}: {d} ({:.0} %)", 100.0 * p))
+                .collect();
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} |",
+                r.configured_ticks,
+                r.status.replace('|', "/"),
+                if j.is_empty() {
+                    "-".into()
+                } else {
+                    j.join(", ")
+                }
+            );
+        }
         let _ = writeln!(s);
     }
 }

@@ -68,6 +68,20 @@ pub struct IdentifySection {
     pub presliding_cycles: usize,
     /// Largest motor-shaft excursion in open loop, motor rad.
     pub presliding_max_excursion_motor_rad: f64,
+    /// Run the friction experiments (map and pre-sliding); false measures the latency alone.
+    pub friction: bool,
+    /// Run the latency experiment (the card's input delay in ticks).
+    pub latency: bool,
+    /// Latency experiment: plateau velocity, motor rad/s.
+    pub latency_velocity_motor_rad_s: f64,
+    /// Latency experiment: dither amplitude, fraction of the identification's torque limit.
+    pub latency_dither_fraction: f64,
+    /// Latency experiment: time left out at the start of each plateau, s.
+    pub latency_settle_s: f64,
+    /// Latency experiment: measuring window per direction, s.
+    pub latency_measure_s: f64,
+    /// Latency experiment: lags fitted (the longest delay looked for), ticks.
+    pub latency_max_lag_ticks: usize,
     /// Settling test tolerance (fraction of the mean).
     pub settle_tolerance: f64,
     /// Velocity-holding tolerance (fraction of the commanded velocity).
@@ -105,6 +119,13 @@ impl From<&Settings> for IdentifySection {
             presliding_step_s: s.presliding.step_s,
             presliding_cycles: s.presliding.cycles,
             presliding_max_excursion_motor_rad: s.presliding.max_excursion_motor_rad,
+            friction: s.friction,
+            latency: s.latency.enabled,
+            latency_velocity_motor_rad_s: s.latency.velocity_motor_rad_s,
+            latency_dither_fraction: s.latency.dither_fraction,
+            latency_settle_s: s.latency.settle_s,
+            latency_measure_s: s.latency.measure_s,
+            latency_max_lag_ticks: s.latency.max_lag_ticks,
             settle_tolerance: s.quality.settle_tolerance,
             velocity_tolerance: s.quality.velocity_tolerance,
             max_residual_fraction: s.quality.max_residual_fraction,
@@ -143,6 +164,13 @@ impl IdentifySection {
         s.presliding.step_s = self.presliding_step_s;
         s.presliding.cycles = self.presliding_cycles;
         s.presliding.max_excursion_motor_rad = self.presliding_max_excursion_motor_rad;
+        s.friction = self.friction;
+        s.latency.enabled = self.latency;
+        s.latency.velocity_motor_rad_s = self.latency_velocity_motor_rad_s;
+        s.latency.dither_fraction = self.latency_dither_fraction;
+        s.latency.settle_s = self.latency_settle_s;
+        s.latency.measure_s = self.latency_measure_s;
+        s.latency.max_lag_ticks = self.latency_max_lag_ticks;
         s.quality.settle_tolerance = self.settle_tolerance;
         s.quality.velocity_tolerance = self.velocity_tolerance;
         s.quality.max_residual_fraction = self.max_residual_fraction;
@@ -202,7 +230,8 @@ pub struct IdentifyResult {
 impl IdentifyResult {
     /// Whether every quality test passed.
     pub fn passed(&self) -> bool {
-        self.identification.problems.is_empty() && self.identification.lugre().is_some()
+        let id = &self.identification;
+        id.problems.is_empty() && (id.lugre().is_some() || id.axes.is_empty())
     }
 
     /// A few lines for the terminal.
@@ -243,6 +272,22 @@ impl IdentifyResult {
                     d.residual_rms_counts
                 );
             }
+        }
+        for l in &self.identification.latency {
+            let _ = writeln!(
+                s,
+                "joint {}: input delay {} tick(s) (response before it {:.0} % of its peak, {} samples)",
+                l.axis + 1,
+                l.delay_ticks,
+                100.0 * l.precursor,
+                l.samples
+            );
+        }
+        if let Some(d) = self.identification.delay_ticks() {
+            let _ = writeln!(
+                s,
+                "  for the latency-aware observer: nominal_input_delay_ticks = {d} (or predictor_ticks = {d})"
+            );
         }
         for p in &self.identification.problems {
             let _ = writeln!(s, "quality test failed: {p}");
@@ -459,17 +504,19 @@ fn write_outputs(
             );
         }
     }
-    std::fs::write(out.join("friction_map.csv"), csv).map_err(io("friction_map.csv"))?;
-    files.push("friction_map.csv".to_string());
-    // friction_map.svg
-    match plot_map(
-        &out.join("friction_map.svg"),
-        &id,
-        truth.as_deref(),
-        settings,
-    ) {
-        Ok(()) => files.push("friction_map.svg".into()),
-        Err(e) => tracing::warn!("friction_map.svg not written: {e}"),
+    if !id.axes.is_empty() {
+        std::fs::write(out.join("friction_map.csv"), csv).map_err(io("friction_map.csv"))?;
+        files.push("friction_map.csv".to_string());
+        // friction_map.svg
+        match plot_map(
+            &out.join("friction_map.svg"),
+            &id,
+            truth.as_deref(),
+            settings,
+        ) {
+            Ok(()) => files.push("friction_map.svg".into()),
+            Err(e) => tracing::warn!("friction_map.svg not written: {e}"),
+        }
     }
     // identified.toml
     let lugre = id.lugre();
@@ -535,7 +582,7 @@ fn write_outputs(
         })
         .collect();
     files.push("summary.json".into());
-    let passed = id.problems.is_empty() && lugre.is_some();
+    let passed = id.problems.is_empty() && (lugre.is_some() || id.axes.is_empty());
     let summary = json!({
         "scenario": cfg.scenario.name,
         "config": file,
@@ -544,6 +591,23 @@ fn write_outputs(
         "problems": id.problems,
         "map_duration_s": id.map_duration_s,
         "presliding_duration_s": id.presliding_duration_s,
+        "latency": if id.latency.is_empty() { Value::Null } else { json!({
+            "delay_ticks": id.delay_ticks(),
+            "duration_s": id.latency_duration_s,
+            // the simulated card's configured delay, for comparison (null on a rig)
+            "true_delay_ticks": if cfg.card.backend.to_string() == "sim" {
+                cfg.card.sim.as_ref().map(|s| s.transport_delay_ticks)
+            } else {
+                None
+            },
+            "joints": id.latency.iter().map(|l| json!({
+                "joint": l.axis + 1,
+                "delay_ticks": l.delay_ticks,
+                "precursor": l.precursor,
+                "samples": l.samples,
+                "response_rad_per_nm": l.response_rad_per_nm,
+            })).collect::<Vec<_>>(),
+        }) },
         "settings": IdentifySection::from(settings),
         "joints": axes,
         "files": files,
