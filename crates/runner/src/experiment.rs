@@ -652,10 +652,13 @@ impl Experiment {
             }
         }
         let mut reference_warnings = Vec::new();
+        // (a run refused for its length is not checked tick by tick: its error is
+        // already reported, and 2e7 samples of a huge rate would cost seconds)
         let scenario_ok = period_s.is_finite()
             && period_s > 0.0
             && cfg.scenario.duration_s.is_finite()
-            && cfg.scenario.duration_s > 0.0;
+            && cfg.scenario.duration_s > 0.0
+            && cfg.scenario.duration_s * cfg.scenario.rate_hz <= MAX_TICKS;
         if let Some(r) = reference.as_mut()
             && limits_ok
             && scenario_ok
