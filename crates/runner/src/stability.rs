@@ -160,7 +160,10 @@ pub fn analysis_lines(
                 "axis {a}: the observer's gain box is past the sampled-loop stability limit with {d} ticks of delay (stable up to {}): lower gamma_max, or use gamma_max = \"auto\"",
                 fmt(s_stable)
             ));
-        } else if s_margin.is_none_or(|s| s < 1.0) {
+        } else if !check_box(&model, b.min, b.max, b.active, &MarginTarget::DEFAULT).ok {
+            // (the verdict on the box itself: the scale search assumes the boxes that meet
+            // the target form an interval from 0, which a weak feedback law can break,
+            // e.g. when tiny observer gains leave the loop less damped than larger ones)
             warnings.push(format!(
                 "axis {a}: the observer's gain box misses the margin target (6 dB gain margin, damping ratio 0.3) with {d} ticks of delay (met up to {})",
                 fmt(s_margin)
