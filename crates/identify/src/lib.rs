@@ -259,17 +259,8 @@ pub fn identify<C: MotionCard>(
             "identification drives the two-link arm; this rig has {axes} axis/axes"
         )));
     }
-    let gear = [
-        rig.nominal.drives[0].gear_ratio,
-        rig.nominal.drives[1].gear_ratio,
-    ];
-    let g = Geometry {
-        nominal: rig.nominal,
-        gear_ratio: gear,
-        rad_per_count: rig.plan.rad_per_count,
-        period_s: rig.plan.period_s,
-        axes,
-    };
+    let g = Geometry::of(rig);
+    let gear = g.gear_ratio;
     if !settings.friction {
         let (latency, problems, latency_duration_s) = if settings.latency.enabled {
             measure_latency(card, rig, settings, interrupted)?
@@ -395,22 +386,14 @@ pub fn measure_latency<C: MotionCard>(
     if let Some(e) = settings.check().into_iter().next() {
         return Err(IdentifyError::Setting(e));
     }
-    let axes = rig.plan.axes.min(AXES);
-    let mut gear = [1.0; AXES];
+    let g = Geometry::of(rig);
+    let (axes, gear) = (g.axes, g.gear_ratio);
     let mut amp = [0.0; AXES];
-    for a in 0..axes {
-        gear[a] = rig.nominal.drives[a].gear_ratio;
-        amp[a] = rig.limits.torque_limit_nm[a]
+    for (a, x) in amp.iter_mut().enumerate().take(axes) {
+        *x = rig.limits.torque_limit_nm[a]
             * settings.torque_limit_fraction
             * settings.latency.dither_fraction;
     }
-    let g = Geometry {
-        nominal: rig.nominal,
-        gear_ratio: gear,
-        rad_per_count: rig.plan.rad_per_count,
-        period_s: rig.plan.period_s,
-        axes,
-    };
     let sched = Schedule::latency(settings, axes, gear, amp).map_err(IdentifyError::Setting)?;
     let duration_s = sched.duration_s();
     let plans = sched.latency.clone();

@@ -66,6 +66,24 @@ pub(crate) struct Geometry {
     pub axes: usize,
 }
 
+impl Geometry {
+    /// The geometry of `rig` (its axes, at most [`AXES`]).
+    pub(crate) fn of(rig: &crate::Rig) -> Self {
+        let axes = rig.plan.axes.min(AXES);
+        let mut gear_ratio = [1.0; AXES];
+        for (a, n) in gear_ratio.iter_mut().enumerate().take(axes) {
+            *n = rig.nominal.drives[a].gear_ratio;
+        }
+        Geometry {
+            nominal: rig.nominal,
+            gear_ratio,
+            rad_per_count: rig.plan.rad_per_count,
+            period_s: rig.plan.period_s,
+            axes,
+        }
+    }
+}
+
 /// The rows with `t0 <= seq T < t1` (rows are in seq order).
 pub(crate) fn window(rows: &[Row], period_s: f64, t0: f64, t1: f64) -> &[Row] {
     let k0 = (t0 / period_s - 1e-9).ceil() as u64;
