@@ -125,6 +125,44 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run a grid of configs: the Cartesian product of the values of every swept key,
+    /// in parallel, one run folder per point, plus DIR/sweep.json and DIR/sweep.csv
+    /// (one row per point: the swept values, the status, the main metrics) and
+    /// DIR/sweep_<key>.svg per swept key. `--shard K/N` runs the points with 0-based
+    /// index i % N == K-1 (K is 1-based, as a Slurm array index) and writes
+    /// DIR/shard-K-of-N.json; `servolab sweep --merge DIR... [--out DIR]` joins the N
+    /// shard tables into the table the unsharded sweep writes. Exit 0 every point ran
+    /// (a faulted point is a row with its status), 2 bad sweep input (nothing run), 3 an
+    /// output could not be written, 130 interrupted (no table written).
+    Sweep {
+        /// A config file or a bundled scenario name (not with --merge).
+        #[arg(required_unless_present = "merge")]
+        config: Option<String>,
+        /// A swept key and its values (repeatable): `--set
+        /// controller.feedback.pi.kp=0.5,1,2`. Values are TOML, as for `run --set`,
+        /// separated by commas outside brackets and quotes (`--set 'k=[1, 2],[3, 4]'`
+        /// sweeps two arrays). A single value sets the key for every point.
+        #[arg(
+            long = "set",
+            value_name = "KEY=V1,V2,...",
+            required_unless_present = "merge"
+        )]
+        set: Vec<reproduce::sweep::Axis>,
+        /// Sweep folder (default: out/sweep-<scenario name>; with --merge, the first
+        /// DIR).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run only shard K of N (1 <= K <= N): the points whose 0-based index i has
+        /// i % N == K-1.
+        #[arg(long, value_name = "K/N", conflicts_with = "merge")]
+        shard: Option<reproduce::sweep::Shard>,
+        /// Runs at the same time (default: the available parallelism).
+        #[arg(long, value_name = "J", conflicts_with = "merge")]
+        jobs: Option<std::num::NonZeroUsize>,
+        /// Join the shard tables (shard-K-of-N.json) found in these folders.
+        #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["config", "set"])]
+        merge: Vec<PathBuf>,
+    },
     /// Print a bundled scenario's config (a starting point for your own).
     Show {
         /// A bundled scenario name (see `servolab list`).
@@ -239,6 +277,101 @@ fn report_config_errors(e: &ConfigErrors) -> ExitCode {
         err!("  {err}");
     }
     ExitCode::from(2)
+}
+
+/// `servolab sweep` (see its help).
+fn sweep_command(
+    config: Option<String>,
+    axes: Vec<reproduce::sweep::Axis>,
+    out: Option<PathBuf>,
+    shard: Option<reproduce::sweep::Shard>,
+    jobs: Option<std::num::NonZeroUsize>,
+    merge: Vec<PathBuf>,
+) -> ExitCode {
+    use reproduce::sweep::{self, SweepError};
+    let result = if !merge.is_empty() {
+        let dir = out.unwrap_or_else(|| merge[0].clone());
+        sweep::merge(&merge, &dir).map(|r| (r, dir))
+    } else {
+        let Some(config) = config else {
+            err!("error: sweep needs a CONFIG (or --merge DIR...)");
+            return ExitCode::from(2);
+        };
+        let loader = |sets: &[Override]| load(&config, sets);
+        let dir = match out {
+            Some(d) => d,
+            None => match load(&config, &[]) {
+                Ok((c, _)) => PathBuf::from(format!("out/sweep-{}", c.scenario.name)),
+                Err(e) => return report_config_errors(&e),
+            },
+        };
+        let opts = sweep::SweepOptions {
+            out_dir: dir.clone(),
+            shard,
+            jobs: jobs.map_or_else(
+                || std::thread::available_parallelism().map_or(1, |n| n.get()),
+                |j| j.get(),
+            ),
+        };
+        let interrupted = signal::interrupt_flag();
+        sweep::sweep(&config, &loader, &axes, &opts, &interrupted, &|_, _| {}).map(|r| (r, dir))
+    };
+    match result {
+        Ok((r, dir)) => {
+            let t = &r.table;
+            let metric = t.metric_columns.first();
+            for row in &t.rows {
+                let m = metric
+                    .and_then(|m| row.metrics.get(m).copied().flatten())
+                    .map_or_else(String::new, |v| {
+                        format!("  {}={v:.6}", metric.unwrap_or(&String::new()))
+                    });
+                let fault = if row.fault.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({})", row.fault)
+                };
+                out!("{:<40} {}{fault}{m}", row.run, row.status);
+            }
+            let what = match t.shard {
+                Some(s) => format!("shard {}/{} of {} points", s.k, s.n, t.grid.points),
+                None => format!("{} points", t.grid.points),
+            };
+            out!(
+                "sweep: {what}, {} run here, {} not completed; outputs in {}",
+                t.rows.len(),
+                t.not_completed,
+                dir.display()
+            );
+            for f in &r.files {
+                out!("  {}", dir.join(f).display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(SweepError::Config {
+            point,
+            values,
+            errors,
+        }) => {
+            err!("error: sweep point {point} ({values}) has an invalid configuration");
+            for e in &errors.0 {
+                err!("  {e}");
+            }
+            ExitCode::from(2)
+        }
+        Err(e @ SweepError::Input(_)) => {
+            err!("error: {e}");
+            ExitCode::from(2)
+        }
+        Err(e @ SweepError::Output { .. }) => {
+            err!("error: {e}");
+            ExitCode::from(3)
+        }
+        Err(SweepError::Interrupted) => {
+            err!("error: interrupted; the sweep table was not written");
+            ExitCode::from(130)
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -478,6 +611,14 @@ fn real_main() -> ExitCode {
                 }
             }
         }
+        Command::Sweep {
+            config,
+            set,
+            out,
+            shard,
+            jobs,
+            merge,
+        } => sweep_command(config, set, out, shard, jobs, merge),
         Command::Schema => {
             out!("{}", config::json_schema().trim_end());
             ExitCode::SUCCESS

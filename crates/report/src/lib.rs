@@ -44,6 +44,7 @@ mod report;
 mod rig;
 mod scenarios;
 mod studies;
+pub mod sweep;
 mod trajectories;
 
 use std::fmt::Write as _;
