@@ -211,6 +211,8 @@ macro_rules! err {
 
 mod log;
 
+mod progress;
+
 mod board_sim;
 
 /// Load a config given as a path or a bundled name, with `sets` applied.
@@ -314,7 +316,16 @@ fn sweep_command(
             ),
         };
         let interrupted = signal::interrupt_flag();
-        sweep::sweep(&config, &loader, &axes, &opts, &interrupted, &|_, _| {}).map(|r| (r, dir))
+        let display = progress::RunsDisplay::new("sweep");
+        sweep::sweep(
+            &config,
+            &loader,
+            &axes,
+            &opts,
+            &interrupted,
+            &|done, total| display.update(done, total),
+        )
+        .map(|r| (r, dir))
     };
     match result {
         Ok((r, dir)) => {
@@ -434,7 +445,15 @@ fn real_main() -> ExitCode {
                 write_files: true,
             };
             let interrupted = signal::interrupt_flag();
-            match run::run(&cfg, &file, &opts, &interrupted) {
+            let display = progress::run_display();
+            let result = match &display {
+                Some((p, _)) => {
+                    servolab::progress::observe(p, || run::run(&cfg, &file, &opts, &interrupted))
+                }
+                None => run::run(&cfg, &file, &opts, &interrupted),
+            };
+            drop(display);
+            match result {
                 Ok(r) => {
                     out!("{}", r.summary.human());
                     out!("  outputs in {}", r.out_dir.display());
@@ -629,7 +648,12 @@ fn real_main() -> ExitCode {
                 threads: reproduce::default_threads(),
             };
             let interrupted = signal::interrupt_flag();
-            match reproduce::reproduce(&opts, &interrupted) {
+            let display = progress::RunsDisplay::new("reproduce");
+            let result = reproduce::reproduce_with_progress(&opts, &interrupted, &|done, total| {
+                display.update(done, total)
+            });
+            drop(display);
+            match result {
                 Ok(r) => {
                     out!("{}", r.human());
                     if r.incomplete.is_empty() {

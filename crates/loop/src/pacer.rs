@@ -18,6 +18,9 @@
 //! with a fake clock; [`MonotonicClock`] is the real one. This is the only module of the
 //! loop that reads a clock.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
 /// What the pacer does when a tick starts later than one period after its deadline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OverrunPolicy {
@@ -157,6 +160,9 @@ pub struct WallPacer<C: PaceClock = MonotonicClock> {
     /// `catch_up`, each tick that started more than one period late (no deadline is
     /// dropped, but each of those ran outside its period).
     pub missed_periods: u64,
+    /// Where [`WallPacer::overruns`] is published for another thread (a progress
+    /// display), stored at each overrun only.
+    shared_overruns: Option<Arc<AtomicU64>>,
 }
 
 impl WallPacer<MonotonicClock> {
@@ -193,7 +199,15 @@ impl<C: PaceClock> WallPacer<C> {
             overruns: 0,
             skipped_deadlines: 0,
             missed_periods: 0,
+            shared_overruns: None,
         }
+    }
+
+    /// Publish the overrun count to `counter` (updated at each overrun, read by another
+    /// thread, e.g. a live status line).
+    pub fn share_overruns(&mut self, counter: Arc<AtomicU64>) {
+        counter.store(self.overruns, Ordering::Relaxed);
+        self.shared_overruns = Some(counter);
     }
 
     /// Restart the deadline grid from now.
@@ -227,6 +241,9 @@ impl<C: PaceClock> WallPacer<C> {
             // The next deadline has passed already: at least one period was lost.
             ev.overrun = true;
             self.overruns += 1;
+            if let Some(c) = &self.shared_overruns {
+                c.store(self.overruns, Ordering::Relaxed);
+            }
             self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
             match self.policy {
                 OverrunPolicy::CatchUp => {

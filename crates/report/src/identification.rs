@@ -77,6 +77,8 @@ fn circle_run(
         seed: None,
         write_files: false,
     };
+    let span = tracing::error_span!("run", run = %label);
+    let _in = span.enter();
     let r = run::run(cfg, label, &opts, interrupted).map_err(|e| match e {
         RunError::Config(c) => ReproduceError::Config {
             name: label.to_string(),
@@ -108,6 +110,8 @@ pub(super) fn run_study(
         return Ok(None);
     };
     let out = dir.join("identification");
+    let span = tracing::error_span!("run", run = %format!("identify {}", base.name));
+    let in_span = span.enter();
     let r = identify(
         &base.cfg,
         &base.label,
@@ -128,6 +132,7 @@ pub(super) fn run_study(
             problem: e.to_string(),
         },
     })?;
+    drop(in_span);
     let id = &r.identification;
     let published: Vec<LuGreParams> = base
         .cfg

@@ -67,7 +67,11 @@ pub(super) fn run_job(
         seed: None,
         write_files: job.out_dir.is_some(),
     };
-    tracing::info!(run = %job.name, "reproduce: running");
+    // Every log line of the run names it (the span is shown by the log's formatter;
+    // an error-level span is enabled whatever the filter lets through).
+    let span = tracing::error_span!("run", run = %job.name);
+    let _in = span.enter();
+    tracing::info!("reproduce: running");
     let r = run::run(&job.cfg, &job.label, &opts, interrupted).map_err(|e| match e {
         RunError::Output { path, problem } | RunError::SummaryLost { path, problem } => {
             ReproduceError::Output { path, problem }

@@ -248,6 +248,15 @@ pub fn reproduce(
     opts: &ReproduceOptions,
     interrupted: &(dyn Fn() -> bool + Sync),
 ) -> Result<Reproduction, ReproduceError> {
+    reproduce_with_progress(opts, interrupted, &|_, _| {})
+}
+
+/// [`reproduce`], calling `on_done(done, total)` after each run (a progress display).
+pub fn reproduce_with_progress(
+    opts: &ReproduceOptions,
+    interrupted: &(dyn Fn() -> bool + Sync),
+    on_done: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Reproduction, ReproduceError> {
     let wall = Instant::now();
     let dir = &opts.out_dir;
     output::prepare_dir(dir).map_err(|problem| ReproduceError::Output {
@@ -408,7 +417,13 @@ pub fn reproduce(
 
     // ---- run ----
     let threads = opts.threads.max(1);
-    let done = par_map(&jobs, threads, |j| run_job(j, interrupted));
+    let finished = std::sync::atomic::AtomicUsize::new(0);
+    let done = par_map(&jobs, threads, |j| {
+        let r = run_job(j, interrupted);
+        let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        on_done(n, jobs.len());
+        r
+    });
     let mut outs = Vec::with_capacity(done.len());
     for d in done {
         outs.push(d?);

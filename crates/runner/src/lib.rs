@@ -46,6 +46,7 @@ pub mod identify;
 pub mod metrics;
 pub mod output;
 pub mod overrides;
+pub mod progress;
 pub mod record;
 pub mod run;
 pub mod run_dir;

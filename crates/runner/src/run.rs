@@ -286,9 +286,29 @@ impl Experiment {
         if let Some(d) = run_dir.as_mut() {
             d.keep_on_failure();
         }
+        // Live progress for a display on another thread (crate::progress): the tick
+        // count advances in the once-per-tick interrupt check, the pacer publishes its
+        // overruns.
+        let progress = crate::progress::current();
+        if let Some(p) = &progress {
+            p.start(plan.end_seq, plan.period_s, opts.realtime || card_paced);
+            if let Some(pc) = pacer.as_mut() {
+                pc.share_overruns(p.overrun_counter());
+            }
+        }
+        let progress = progress.as_deref();
         let mut timed_loop = |interrupted: &dyn Fn() -> bool| {
+            let counted = || {
+                if let Some(p) = progress {
+                    p.tick();
+                }
+                interrupted()
+            };
             let loop_start = Instant::now();
-            let outcome = self.run_loop(&mut card, truth, &mut sink, pacer.as_mut(), interrupted);
+            let outcome = self.run_loop(&mut card, truth, &mut sink, pacer.as_mut(), &counted);
+            if let Some(p) = progress {
+                p.finish();
+            }
             (outcome, loop_start.elapsed().as_secs_f64())
         };
         let (outcome, loop_wall_s) = if opts.realtime {

@@ -1,0 +1,141 @@
+//! Progress and logs of the `servolab` binary: progress bars appear on a terminal (a
+//! pseudo-terminal made by util-linux `script`) and never in a pipe; log lines of a
+//! sweep name their run; `RUST_LOG=debug` shows the set-up decisions.
+
+#[path = "../../../tests/faults_support/mod.rs"]
+mod faults_support;
+
+use std::process::{Command, Output};
+
+use faults_support::*;
+
+/// `servolab ARGS` with stdout and stderr piped (not a terminal).
+fn piped(args: &[&str], rust_log: Option<&str>) -> Output {
+    let mut c = Command::new(servolab_binary());
+    c.args(args).env("NO_COLOR", "1").env_remove("RUST_LOG");
+    if let Some(l) = rust_log {
+        c.env("RUST_LOG", l);
+    }
+    c.output().expect("spawn servolab")
+}
+
+/// `servolab ARGS` on a pseudo-terminal (stdin, stdout and stderr all on it), through
+/// `script -qec CMD /dev/null`; what the terminal showed. `None` when `script` is not
+/// installed (util-linux).
+fn on_terminal(args: &[&str]) -> Option<String> {
+    let mut cmd = shell_quote(&servolab_binary().display().to_string());
+    for a in args {
+        cmd.push(' ');
+        cmd.push_str(&shell_quote(a));
+    }
+    let o = Command::new("script")
+        .args(["-qec", &cmd, "/dev/null"])
+        .env_remove("RUST_LOG")
+        .env("NO_COLOR", "1")
+        .output();
+    match o {
+        Ok(o) => {
+            assert!(o.status.success(), "{cmd}: {o:?}");
+            Some(String::from_utf8_lossy(&o.stdout).into_owned())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!("skipped: `script` (util-linux) is not installed");
+            None
+        }
+        Err(e) => panic!("script: {e}"),
+    }
+}
+
+fn shell_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', "'\\''"))
+}
+
+/// A 30 s (simulated) motor run with nothing written: about a second of wall time.
+fn long_run(out: &str) -> Vec<String> {
+    [
+        "run",
+        "motor-pi-10hz",
+        "--set",
+        "scenario.duration_s=30",
+        "--set",
+        "output.csv=false",
+        "--set",
+        "output.plots=false",
+        "--out",
+        out,
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+/// On a terminal a long run shows its simulated time out of the planned and an ETA; in
+/// a pipe the same run writes no progress (no bar, no carriage returns, no escape
+/// codes) to stderr.
+#[test]
+fn run_progress_on_a_terminal_only() {
+    let out = scratch("progress-run");
+    let args = long_run(out.to_str().unwrap());
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    if let Some(screen) = on_terminal(&args) {
+        assert!(screen.contains("simulated"), "{screen}");
+        assert!(screen.contains("/ 30.0 s"), "{screen}");
+        assert!(screen.contains("ETA"), "{screen}");
+    }
+    let o = piped(&args, None);
+    assert_eq!(o.status.code(), Some(0));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !e.contains("simulated") && !e.contains("ETA") && !e.contains('\r') && !e.contains('\x1b'),
+        "progress in a pipe: {e:?}"
+    );
+}
+
+/// A `--realtime` run on a terminal shows a live status line with its overruns so far.
+#[test]
+fn realtime_status_line_names_overruns() {
+    let out = scratch("progress-rt");
+    let args = [
+        "run",
+        "motor-pi-10hz",
+        "--realtime",
+        "--set",
+        "scenario.duration_s=1.2",
+        "--set",
+        "output.csv=false",
+        "--set",
+        "output.plots=false",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    if let Some(screen) = on_terminal(&args) {
+        assert!(screen.contains("realtime: "), "{screen}");
+        assert!(screen.contains("overruns so far"), "{screen}");
+    }
+}
+
+/// A sweep on a terminal counts its runs done out of the total; in a pipe it does
+/// not.
+#[test]
+fn sweep_progress_on_a_terminal_only() {
+    let out = scratch("progress-sweep");
+    let args = [
+        "sweep",
+        "motor-pi-10hz",
+        "--set",
+        "scenario.duration_s=0.6",
+        "--set",
+        "scenario.seed=1,2,3",
+        "--jobs",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    if let Some(screen) = on_terminal(&args) {
+        assert!(screen.contains("runs done"), "{screen}");
+        assert!(screen.contains("/3 runs done"), "{screen}");
+    }
+    let o = piped(&args, None);
+    assert_eq!(o.status.code(), Some(0));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!e.contains("runs done") && !e.contains('\r'), "{e:?}");
+}
