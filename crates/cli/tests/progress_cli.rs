@@ -139,3 +139,74 @@ fn sweep_progress_on_a_terminal_only() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!e.contains("runs done") && !e.contains('\r'), "{e:?}");
 }
+
+/// In a sweep running points in parallel, every WARN and ERROR line names the point's
+/// run (the `run{run=NAME}` span of the log's formatter), and the faulted point's
+/// safe-stop line names that point.
+#[test]
+fn sweep_log_lines_name_their_run() {
+    let out = scratch("logs-sweep");
+    let o = piped(
+        &[
+            "sweep",
+            "motor-pi-10hz",
+            "--set",
+            "scenario.duration_s=0.6",
+            "--set",
+            "card.sim.plant.motor.disturbance.amplitude_nm=15.0,60.0,70.0",
+            "--jobs",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert_eq!(o.status.code(), Some(0));
+    let e = String::from_utf8_lossy(&o.stderr);
+    let flagged: Vec<&str> = e
+        .lines()
+        .filter(|l| l.contains(" WARN ") || l.contains(" ERROR "))
+        .collect();
+    assert!(flagged.len() >= 2, "expected the two faults: {e}");
+    for l in &flagged {
+        assert!(l.contains("run{run=p"), "a log line without its run: {l}");
+    }
+    for p in [
+        "p1_duration_s-0.6_amplitude_nm-60.0",
+        "p2_duration_s-0.6_amplitude_nm-70.0",
+    ] {
+        assert!(
+            flagged
+                .iter()
+                .any(|l| l.contains(&format!("run{{run={p}}}")) && l.contains("safe stop")),
+            "{p}: {e}"
+        );
+    }
+}
+
+/// `RUST_LOG=debug` shows the set-up decisions (derived observer values, backend,
+/// scheme, pacing) once; the default filter shows none of them.
+#[test]
+fn debug_log_shows_the_set_up() {
+    let out = scratch("logs-debug");
+    let args = [
+        "run",
+        "motor-pi-proposed-10hz",
+        "--set",
+        "scenario.duration_s=0.6",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = piped(&args, Some("debug"));
+    assert_eq!(o.status.code(), Some(0));
+    let e = String::from_utf8_lossy(&o.stderr);
+    for needle in [
+        "set-up: observer: A_k",
+        "set-up: backend sim, scheme pi+proposed",
+        "set-up: simulated time",
+    ] {
+        assert_eq!(e.matches(needle).count(), 1, "{needle}: {e}");
+    }
+    let o = piped(&args, None);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("set-up"));
+}

@@ -188,6 +188,66 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// Every WARN/ERROR line a reproduce job logs names its run: a faulting job's
+    /// safe-stop line carries `run{run=<job name>}` under the default formatter.
+    #[test]
+    fn job_log_lines_name_the_run() {
+        use std::sync::{Arc, Mutex};
+        #[derive(Clone, Default)]
+        struct Buf(Arc<Mutex<Vec<u8>>>);
+        impl std::io::Write for Buf {
+            fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+                self.0.lock().unwrap().extend_from_slice(b);
+                Ok(b.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for Buf {
+            type Writer = Buf;
+            fn make_writer(&'a self) -> Buf {
+                self.clone()
+            }
+        }
+        let sets: Vec<servolab::overrides::Override> = [
+            "scenario.duration_s=0.6",
+            "card.sim.plant.motor.disturbance.amplitude_nm=60.0",
+        ]
+        .iter()
+        .map(|s| s.parse().unwrap())
+        .collect();
+        let text = servolab::bundled::text("motor-pi-10hz").unwrap();
+        let cfg = servolab::overrides::parse_with(text, "motor-pi-10hz", &sets).unwrap();
+        let job = Job {
+            name: "realism too-strong motor-pi-10hz".into(),
+            cfg,
+            label: "motor-pi-10hz".into(),
+            out_dir: None,
+            columns: &[],
+        };
+        let buf = Buf::default();
+        let sub = tracing_subscriber::fmt()
+            .with_writer(buf.clone())
+            .with_ansi(false)
+            .with_max_level(tracing::Level::WARN)
+            .finish();
+        let done = tracing::subscriber::with_default(sub, || run_job(&job, &|| false));
+        assert_eq!(done.ok().unwrap().summary.status, "faulted");
+        let log = String::from_utf8(buf.0.lock().unwrap().clone()).unwrap();
+        let flagged: Vec<&str> = log
+            .lines()
+            .filter(|l| l.contains("WARN") || l.contains("ERROR"))
+            .collect();
+        assert!(!flagged.is_empty(), "the fault was not logged: {log}");
+        for l in flagged {
+            assert!(
+                l.contains("run{run=realism too-strong motor-pi-10hz}"),
+                "a line without its run: {l}"
+            );
+        }
+    }
+
     /// Results come back in item order whatever the thread count.
     #[test]
     fn par_map_keeps_order() {

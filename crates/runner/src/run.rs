@@ -283,6 +283,34 @@ impl Experiment {
                 rt.overrun_fault_after,
             )
         });
+        // The set-up decisions, for `RUST_LOG=debug` (once, before the loop).
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            for l in &self.derived.lines {
+                tracing::debug!("set-up: {}", l.trim());
+            }
+            tracing::debug!(
+                "set-up: backend {}, scheme {}, {} ticks at {} Hz",
+                cfg.card.backend,
+                self.scheme(),
+                plan.end_seq,
+                cfg.scenario.rate_hz
+            );
+            if card_paced {
+                tracing::debug!(
+                    "set-up: pacing by the card's own wall clock (the runner does not pace)"
+                );
+            } else if opts.realtime {
+                tracing::debug!(
+                    "set-up: pacing by the wall clock: period {:.3e} s, spin {} us, overrun policy {:?}, fault after {} overruns",
+                    plan.period_s,
+                    rt.spin_us,
+                    rt.overrun_policy,
+                    rt.overrun_fault_after
+                );
+            } else {
+                tracing::debug!("set-up: simulated time, unpaced (as fast as the machine runs)");
+            }
+        }
         if let Some(d) = run_dir.as_mut() {
             d.keep_on_failure();
         }
