@@ -47,7 +47,7 @@ pub enum SimError {
         got: usize,
     },
     /// `write` with a non-finite voltage (kind `InvalidCommand`).
-    #[error("write refused: non-finite DAC voltage on axis {axis}")]
+    #[error("write refused: non-finite DAC voltage on axis {number}", number = .axis + 1)]
     NonFiniteCommand {
         /// First offending axis.
         axis: usize,
@@ -66,7 +66,7 @@ pub enum SimError {
     },
     /// A drive raised its fault input: outputs zeroed, fault latched (kind
     /// `AmplifierFault`).
-    #[error("amplifier fault on axis {axis} at tick {tick}")]
+    #[error("amplifier fault on axis {number} at tick {tick}", number = .axis + 1)]
     AmplifierFault {
         /// Axis whose drive faulted.
         axis: usize,
@@ -75,7 +75,7 @@ pub enum SimError {
     },
     /// An encoder line broke (line-break detection): outputs zeroed, fault latched, not
     /// resettable (kind `EncoderFault`).
-    #[error("encoder signal lost on axis {axis} at tick {tick}")]
+    #[error("encoder signal lost on axis {number} at tick {tick}", number = .axis + 1)]
     EncoderLost {
         /// Axis whose encoder failed.
         axis: usize,
@@ -84,7 +84,7 @@ pub enum SimError {
     },
     /// The hosted plant produced a non-finite motor angle (a plant or parameter bug):
     /// outputs zeroed, fault latched, not resettable (kind `Other`).
-    #[error("simulated plant diverged (non-finite motor angle) on axis {axis} at tick {tick}")]
+    #[error("simulated plant diverged (non-finite motor angle) on axis {number} at tick {tick}", number = .axis + 1)]
     PlantDiverged {
         /// First axis with a non-finite angle.
         axis: usize,

@@ -132,7 +132,7 @@ fn drowned_map_exits_3_with_the_reason() {
         "{stdout}\n{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(stdout.contains("quality test failed: axis 0"), "{stdout}");
+    assert!(stdout.contains("quality test failed: axis 1"), "{stdout}");
     assert!(out.join("friction_map.csv").is_file());
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

@@ -104,7 +104,7 @@ pub enum Hm2Error {
         got: usize,
     },
     /// `write` with a non-finite voltage (kind `InvalidCommand`).
-    #[error("write refused: non-finite DAC voltage on axis {axis}")]
+    #[error("write refused: non-finite DAC voltage on axis {number}", number = .axis + 1)]
     NonFiniteCommand {
         /// First offending axis.
         axis: usize,

@@ -1355,8 +1355,10 @@ fn counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
                 let allowed = step.saturating_mul(1 + t.missed_ticks);
                 if now.abs_diff(prev[axis]) > allowed {
                     return Err(fail(format!(
-                        "axis {axis}: unwrapped count jumped {} -> {now} at seq {} (more than {allowed} counts): the counter does not wrap modulo 2^{bits}",
-                        prev[axis], t.seq
+                        "axis {number}: unwrapped count jumped {} -> {now} at seq {} (more than {allowed} counts): the counter does not wrap modulo 2^{bits}",
+                        prev[axis],
+                        t.seq,
+                        number = axis + 1
                     )));
                 }
                 prev[axis] = now;
@@ -1369,7 +1371,8 @@ fn counter_wrap<C: MotionCard, M: MotionProvider + ?Sized>(
             let travel = prev[axis].abs_diff(first[axis]);
             if motion.moves_axis(axis) && travel <= range {
                 return Err(fail(format!(
-                    "axis {axis} travelled {travel} counts, not more than the counter range {range}: the wrap was not exercised"
+                    "axis {number} travelled {travel} counts, not more than the counter range {range}: the wrap was not exercised",
+                    number = axis + 1
                 )));
             }
         }

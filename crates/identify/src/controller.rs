@@ -139,8 +139,9 @@ impl ServoController for IdentController {
                         return Err(ControlError::InvalidParameter {
                             field: "presliding_max_excursion_motor_rad",
                             problem: format!(
-                                "axis {a} moved {moved:.5} joint rad in open loop, more than the {:.5} allowed: the joint slid (lower presliding_torque_fraction)",
-                                self.max_open_excursion_rad[a]
+                                "axis {number} moved {moved:.5} joint rad in open loop, more than the {:.5} allowed: the joint slid (lower presliding_torque_fraction)",
+                                self.max_open_excursion_rad[a],
+                                number = a + 1
                             ),
                         });
                     }

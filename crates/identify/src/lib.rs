@@ -254,7 +254,8 @@ pub fn identify<C: MotionCard>(
             return Err(IdentifyError::Setting(SettingError {
                 field: "travel_rad".into(),
                 problem: format!(
-                    "the map moves joint {a} up to {reach:.3} rad either side of its start pose {q:.3} rad, outside the supervisor's position limits [{lo}, {hi}] rad (lower travel_rad or max_velocity_motor_rad_s, or start elsewhere)"
+                    "the map moves joint {number} up to {reach:.3} rad either side of its start pose {q:.3} rad, outside the supervisor's position limits [{lo}, {hi}] rad (lower travel_rad or max_velocity_motor_rad_s, or start elsewhere)",
+                    number = a + 1
                 ),
             }));
         }
@@ -272,21 +273,23 @@ pub fn identify<C: MotionCard>(
             .collect();
         for p in points.iter().filter(|p| !p.settled) {
             tracing::warn!(
-                "axis {axis}: map point at {:.3} motor rad/s left out: {}",
+                "axis {number}: map point at {:.3} motor rad/s left out: {}",
                 p.velocity_cmd_motor_rad_s,
-                p.reason.as_deref().unwrap_or("?")
+                p.reason.as_deref().unwrap_or("?"),
+                number = axis + 1
             );
         }
         let refs: Vec<&MapPoint> = points.iter().collect();
         let fit = static_fit::fit(&refs);
         match &fit {
             None => problems.push(format!(
-                "axis {axis}: fewer than 6 map points passed the settling test"
+                "axis {number}: fewer than 6 map points passed the settling test",
+                number = axis + 1
             )),
             Some(f) => problems.extend(
                 f.issues(&settings.quality)
                     .into_iter()
-                    .map(|s| format!("axis {axis}: {s}")),
+                    .map(|s| format!("axis {number}: {s}", number = axis + 1)),
             ),
         }
         results.push(AxisResult {
@@ -321,7 +324,7 @@ pub fn identify<C: MotionCard>(
                 }
                 None => problems.push(format!(
                     "axis {}: too few ticks recorded in the pre-sliding steps",
-                    p.axis
+                    p.axis + 1
                 )),
             }
         }

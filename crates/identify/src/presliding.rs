@@ -62,21 +62,22 @@ impl DynamicFit {
         let a = self.axis;
         if !self.converged {
             v.push(format!(
-                "axis {a}: the pre-sliding fit did not converge ({})",
-                self.termination
+                "axis {number}: the pre-sliding fit did not converge ({})",
+                self.termination,
+                number = a + 1
             ));
         }
         if !crate::at_most(q.min_presliding_counts, self.max_deflection_counts) {
             v.push(format!(
-                "axis {a}: the pre-sliding steps moved the joint {:.1} encoder counts, fewer than the {} needed to resolve the bristle stiffness (raise presliding_torque_fraction)",
-                self.max_deflection_counts, q.min_presliding_counts
+                "axis {number}: the pre-sliding steps moved the joint {:.1} encoder counts, fewer than the {} needed to resolve the bristle stiffness (raise presliding_torque_fraction)",
+                self.max_deflection_counts, q.min_presliding_counts, number = a + 1
             ));
         }
         let lim = (q.max_presliding_residual_fraction * self.max_deflection_counts).max(1.0);
         if !crate::at_most(self.residual_rms_counts, lim) {
             v.push(format!(
-                "axis {a}: the pre-sliding residual RMS is {:.2} counts, more than {lim:.2} counts: the response does not follow the LuGre model (did the joint slide?)",
-                self.residual_rms_counts
+                "axis {number}: the pre-sliding residual RMS is {:.2} counts, more than {lim:.2} counts: the response does not follow the LuGre model (did the joint slide?)",
+                self.residual_rms_counts, number = a + 1
             ));
         }
         for (name, (x, se)) in [
@@ -86,9 +87,9 @@ impl DynamicFit {
             let rel = se / x.abs();
             if !(x.is_finite() && x > 0.0 && rel <= q.max_relative_se) {
                 v.push(format!(
-                    "axis {a}: {name} = {x:.4e} is not determined: relative standard error {:.1} % (at most {:.1} % allowed)",
+                    "axis {number}: {name} = {x:.4e} is not determined: relative standard error {:.1} % (at most {:.1} % allowed)",
                     100.0 * rel,
-                    100.0 * q.max_relative_se
+                    100.0 * q.max_relative_se, number = a + 1
                 ));
             }
         }

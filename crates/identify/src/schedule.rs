@@ -313,8 +313,9 @@ impl Schedule {
                 return Err(SettingError {
                     field: "travel_rad".into(),
                     problem: format!(
-                        "the map point at {v} motor rad/s on axis {axis} travels {reach:.3} rad from the start pose, more than travel_rad = {} rad (lower max_velocity_motor_rad_s, measure_time_s or settle_time_s, or raise acceleration_rad_s2 or travel_rad)",
-                        settings.travel_rad
+                        "the map point at {v} motor rad/s on axis {number} travels {reach:.3} rad from the start pose, more than travel_rad = {} rad (lower max_velocity_motor_rad_s, measure_time_s or settle_time_s, or raise acceleration_rad_s2 or travel_rad)",
+                        settings.travel_rad,
+                        number = axis + 1
                     ),
                 });
             }

@@ -227,7 +227,7 @@ fn a_map_drowned_in_disturbance_fails_its_quality_test() {
     ];
     let id = run(SimCardConfig::default(), dist);
     assert!(
-        id.problems.iter().any(|p| p.starts_with("axis 0:")),
+        id.problems.iter().any(|p| p.starts_with("axis 1:")),
         "{:?}",
         id.problems
     );

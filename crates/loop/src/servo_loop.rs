@@ -156,7 +156,8 @@ impl LoopPlan {
                     &mut errs,
                     format!("torque_limit_nm[{k}]"),
                     format!(
-                        "{limit} N m is more than the DAC can command on axis {k} (dac_range_v x torque_constant_nm_per_v x gear = {span_nm:.6} N m): the DAC would clip silently below the limit"
+                        "{limit} N m is more than the DAC can command on axis {number} (dac_range_v x torque_constant_nm_per_v x gear = {span_nm:.6} N m): the DAC would clip silently below the limit",
+                        number = k + 1
                     ),
                 );
             }
@@ -170,8 +171,9 @@ impl LoopPlan {
                     &mut errs,
                     format!("torque_limit_nm[{k}]"),
                     format!(
-                        "the DAC resolves the torque limit of {limit} N m on axis {k} in {codes:.3e} codes; at least {MIN_DAC_CODES_TO_LIMIT} are needed (one code is {:.5e} N m: check dac_range_v, dac_bits and torque_constant_nm_per_v)",
-                        dac.lsb_v() / vpn
+                        "the DAC resolves the torque limit of {limit} N m on axis {number} in {codes:.3e} codes; at least {MIN_DAC_CODES_TO_LIMIT} are needed (one code is {:.5e} N m: check dac_range_v, dac_bits and torque_constant_nm_per_v)",
+                        dac.lsb_v() / vpn,
+                        number = k + 1
                     ),
                 );
             }
@@ -182,7 +184,8 @@ impl LoopPlan {
                     &mut errs,
                     "following_error_min_rad".into(),
                     format!(
-                        "{fe_min} rad is less than {MIN_FOLLOWING_ERROR_COUNTS} encoder counts on axis {k} ({min_fe:.3e} rad): quantisation alone would trip the following-error and stuck-encoder checks"
+                        "{fe_min} rad is less than {MIN_FOLLOWING_ERROR_COUNTS} encoder counts on axis {number} ({min_fe:.3e} rad): quantisation alone would trip the following-error and stuck-encoder checks",
+                        number = k + 1
                     ),
                 );
             }

@@ -209,25 +209,37 @@ impl Trip {
                 error_rad,
                 limit_rad,
             } => format!(
-                "axis {axis}: following error {error_rad:.6} rad exceeds the limit {limit_rad:.6} rad"
+                "axis {number}: following error {error_rad:.6} rad exceeds the limit {limit_rad:.6} rad",
+                number = axis + 1
             ),
             Trip::PositionLimit { axis, pos_rad } => {
-                format!("axis {axis}: position {pos_rad:.6} rad outside its limits")
+                format!(
+                    "axis {number}: position {pos_rad:.6} rad outside its limits",
+                    number = axis + 1
+                )
             }
             Trip::VelocityLimit { axis, vel_rad_s } => {
-                format!("axis {axis}: velocity {vel_rad_s:.4} rad/s over its limit")
+                format!(
+                    "axis {number}: velocity {vel_rad_s:.4} rad/s over its limit",
+                    number = axis + 1
+                )
             }
             Trip::EncoderJump { axis, step_counts } => format!(
-                "axis {axis}: encoder moved {step_counts} counts in one tick (implausible: glitch or broken line)"
+                "axis {number}: encoder moved {step_counts} counts in one tick (implausible: glitch or broken line)",
+                number = axis + 1
             ),
             Trip::EncoderStuck {
                 axis,
                 ref_travel_rad,
             } => format!(
-                "axis {axis}: encoder count unchanged while the reference moved {ref_travel_rad:.6} rad (stuck encoder or stalled axis)"
+                "axis {number}: encoder count unchanged while the reference moved {ref_travel_rad:.6} rad (stuck encoder or stalled axis)",
+                number = axis + 1
             ),
             Trip::NonFiniteCommand { axis } => {
-                format!("axis {axis}: controller produced a non-finite torque command")
+                format!(
+                    "axis {number}: controller produced a non-finite torque command",
+                    number = axis + 1
+                )
             }
         }
     }

@@ -361,12 +361,11 @@ pub(super) fn realism_discussion(s: &mut String, c: &Ctx, prefix: &str) {
     if let (Some((v, j, e, r)), Some(sup)) = (worst, sup) {
         let _ = write!(
             s,
-            "; the largest following error of any study run is {} mrad ({}, joint {} = the supervisor's axis {}, {}), against the supervisor's \
+            "; the largest following error of any study run is {} mrad ({}, joint {}, {}), against the supervisor's \
              limit of {} mrad at standstill growing to {} mrad at {} rad/s",
             sig(v * 1e3, 3),
             pretty_scheme(&r.scheme),
             j + 1,
-            j,
             realism_words(&e.condition),
             sig(sup.following_error_min_rad * 1e3, 3),
             sig(sup.following_error_max_rad * 1e3, 3),

@@ -1290,7 +1290,11 @@ fn derive_lines(
                 .push("sampled-loop margins (g T / J < 2 for stability):".into());
             for j in 0..2 {
                 c.margin(
-                    &format!("joint {j} velocity loop kp_vel = {:.3} N m s/rad", fb[j]),
+                    &format!(
+                        "joint {} velocity loop kp_vel = {:.3} N m s/rad",
+                        j + 1,
+                        fb[j]
+                    ),
                     fb[j],
                     jeff_min[j],
                 );
@@ -1300,7 +1304,8 @@ fn derive_lines(
                 {
                     c.margin(
                         &format!(
-                            "joint {j} kp_vel + observer velocity gain (Gamma_d bound + robust term)"
+                            "joint {} kp_vel + observer velocity gain (Gamma_d bound + robust term)",
+                            j + 1
                         ),
                         gains[j],
                         jeff_min[j],
@@ -1309,7 +1314,8 @@ fn derive_lines(
                 let n = a.drives[j].gear_ratio;
                 let kt = card.torque_constant_nm_per_v[j];
                 c.d.lines.push(format!(
-                    "joint {j} torque: DAC span +-{:.3} N m at the joint, {:.3e} N m per code; supervisor limit {} N m",
+                    "joint {} torque: DAC span +-{:.3} N m at the joint, {:.3e} N m per code; supervisor limit {} N m",
+                    j + 1,
                     card.dac_range_v * kt * n,
                     lsb_v * kt * n,
                     limits.torque_limit_nm[j]

@@ -110,19 +110,20 @@ pub fn analysis_lines(
             period_s,
         ) else {
             lines.push(format!(
-                "sampled-loop analysis, axis {a}: not available for this scheme"
+                "sampled-loop analysis, axis {number}: not available for this scheme",
+                number = a + 1
             ));
             continue;
         };
         let rho = model.spectral_radius();
         let Some(b) = gain_box else {
             lines.push(format!(
-                "sampled-loop analysis, axis {a} ({d} ticks delay): spectral radius {rho:.5} ({})",
-                if rho < 1.0 { "stable" } else { "UNSTABLE" }
+                "sampled-loop analysis, axis {number} ({d} ticks delay): spectral radius {rho:.5} ({})",
+                if rho < 1.0 { "stable" } else { "UNSTABLE" }, number = a + 1
             ));
             if rho >= 1.0 {
                 warnings.push(format!(
-                    "axis {a}: the sampled feedback loop is unstable with {d} ticks of delay (spectral radius {rho:.4})"
+                    "axis {number}: the sampled feedback loop is unstable with {d} ticks of delay (spectral radius {rho:.4})", number = a + 1
                 ));
             }
             continue;
@@ -148,22 +149,22 @@ pub fn analysis_lines(
             }
         };
         lines.push(format!(
-            "sampled-loop analysis, axis {a} ({d} ticks delay): worst spectral radius over the box vertices {:.5} ({}), damping ratio {:.3} at gamma_max; stable up to {}; with 6 dB gain margin and damping 0.3 up to {}",
+            "sampled-loop analysis, axis {number} ({d} ticks delay): worst spectral radius over the box vertices {:.5} ({}), damping ratio {:.3} at gamma_max; stable up to {}; with 6 dB gain margin and damping 0.3 up to {}",
             verdict.worst_spectral_radius,
             if verdict.ok { "stable" } else { "UNSTABLE" },
             model.min_damping_ratio(),
             fmt(s_stable),
-            fmt(s_margin)
+            fmt(s_margin), number = a + 1
         ));
         if !verdict.ok {
             warnings.push(format!(
-                "axis {a}: the observer's gain box is past the sampled-loop stability limit with {d} ticks of delay (stable up to {}): lower gamma_max, or use gamma_max = \"auto\"",
-                fmt(s_stable)
+                "axis {number}: the observer's gain box is past the sampled-loop stability limit with {d} ticks of delay (stable up to {}): lower gamma_max, or use gamma_max = \"auto\"",
+                fmt(s_stable), number = a + 1
             ));
         } else if s_margin.is_none_or(|s| s < 1.0) {
             warnings.push(format!(
-                "axis {a}: the observer's gain box misses the margin target (6 dB gain margin, damping ratio 0.3) with {d} ticks of delay (met up to {})",
-                fmt(s_margin)
+                "axis {number}: the observer's gain box misses the margin target (6 dB gain margin, damping ratio 0.3) with {d} ticks of delay (met up to {})",
+                fmt(s_margin), number = a + 1
             ));
         }
     }

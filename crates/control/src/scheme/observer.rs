@@ -488,9 +488,10 @@ impl Compensator for ObserverCompensator {
         ));
         for a in 0..self.axes {
             lines.push(format!(
-                "observer: axis {a} gain box [{}] .. [{}]",
+                "observer: axis {number} gain box [{}] .. [{}]",
                 fmt_gains(self.gamma_min[a], self.active),
-                fmt_gains(self.gamma_max[a], self.active)
+                fmt_gains(self.gamma_max[a], self.active),
+                number = a + 1
             ));
         }
         if self.predictor.ticks > 0 {
