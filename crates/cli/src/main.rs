@@ -139,7 +139,7 @@ enum Command {
         #[arg(required_unless_present = "merge")]
         config: Option<String>,
         /// A swept key and its values (repeatable): `--set
-        /// controller.feedback.pi.kp=0.5,1,2`. Values are TOML, as for `run --set`,
+        /// controller.feedback.velocity_pi.kp_nm_s_per_rad=1,2,4`. Values are TOML, as for `run --set`,
         /// separated by commas outside brackets and quotes (`--set 'k=[1, 2],[3, 4]'`
         /// sweeps two arrays). A single value sets the key for every point.
         #[arg(
