@@ -187,7 +187,7 @@ fn shards_merge_into_the_unsharded_table() {
 
 /// Bad sweep input exits 2 with the problem named, and runs nothing: an unknown key, a
 /// value of the wrong type, an unbalanced array, a bad shard spec; merging shards of
-/// different grids, or with a shard missing, is refused.
+/// different grids, the same shard twice, or with a shard missing, is refused.
 #[test]
 fn bad_sweep_input_exits_2() {
     let out = scratch("sweep-bad");
@@ -233,6 +233,10 @@ fn bad_sweep_input_exits_2() {
     let o = servolab(&["sweep", "--merge", a.to_str().unwrap(), b.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("another sweep"), "{}", stderr(&o));
+    // the same shard twice
+    let o = servolab(&["sweep", "--merge", a.to_str().unwrap(), a.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("given twice"), "{}", stderr(&o));
     // a shard missing
     let o = servolab(&["sweep", "--merge", a.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
