@@ -283,12 +283,60 @@ impl Experiment {
                 rt.overrun_fault_after,
             )
         });
+        // The set-up decisions, for `RUST_LOG=debug` (once, before the loop).
+        if tracing::enabled!(tracing::Level::DEBUG) {
+            for l in &self.derived.lines {
+                tracing::debug!("set-up: {}", l.trim());
+            }
+            tracing::debug!(
+                "set-up: backend {}, scheme {}, {} ticks at {} Hz",
+                cfg.card.backend,
+                self.scheme(),
+                plan.end_seq,
+                cfg.scenario.rate_hz
+            );
+            if card_paced {
+                tracing::debug!(
+                    "set-up: pacing by the card's own wall clock (the runner does not pace)"
+                );
+            } else if opts.realtime {
+                tracing::debug!(
+                    "set-up: pacing by the wall clock: period {:.3e} s, spin {} us, overrun policy {:?}, fault after {} overruns",
+                    plan.period_s,
+                    rt.spin_us,
+                    rt.overrun_policy,
+                    rt.overrun_fault_after
+                );
+            } else {
+                tracing::debug!("set-up: simulated time, unpaced (as fast as the machine runs)");
+            }
+        }
         if let Some(d) = run_dir.as_mut() {
             d.keep_on_failure();
         }
+        // Live progress for a display on another thread (crate::progress): the tick
+        // count advances in the once-per-tick interrupt check, the pacer publishes its
+        // overruns.
+        let progress = crate::progress::current();
+        if let Some(p) = &progress {
+            p.start(plan.end_seq, plan.period_s, opts.realtime || card_paced);
+            if let Some(pc) = pacer.as_mut() {
+                pc.share_overruns(p.overrun_counter());
+            }
+        }
+        let progress = progress.as_deref();
         let mut timed_loop = |interrupted: &dyn Fn() -> bool| {
+            let counted = || {
+                if let Some(p) = progress {
+                    p.tick();
+                }
+                interrupted()
+            };
             let loop_start = Instant::now();
-            let outcome = self.run_loop(&mut card, truth, &mut sink, pacer.as_mut(), interrupted);
+            let outcome = self.run_loop(&mut card, truth, &mut sink, pacer.as_mut(), &counted);
+            if let Some(p) = progress {
+                p.finish();
+            }
             (outcome, loop_start.elapsed().as_secs_f64())
         };
         let (outcome, loop_wall_s) = if opts.realtime {
