@@ -339,9 +339,12 @@ impl<P: Plant + ?Sized> SimCard<P> {
         } else {
             [0; MAX_AXES]
         };
-        let dac = self.caps.dac;
-        for axis in 0..MAX_AXES {
-            self.applied_torque_nm[axis] = dac.volts_for(self.applied_code[axis]) * self.kt[axis];
+        // The axes past the plant's are never written (their codes stay 0, their
+        // torque 0): convert the plant's only, with the DAC step taken once.
+        let lsb_v = self.caps.dac.lsb_v();
+        for axis in 0..self.plant_axes {
+            self.applied_torque_nm[axis] =
+                f64::from(self.applied_code[axis]) * lsb_v * self.kt[axis];
         }
         self.plant
             .advance(self.period_s, &self.applied_torque_nm[..self.plant_axes]);

@@ -35,6 +35,18 @@ impl DelayLine {
         *self = DelayLine::new(self.delay);
     }
 
+    /// What [`DelayLine::push`] of `x` would return, without pushing (so that a caller
+    /// can commit the push only once its step succeeded, without copying the line).
+    #[inline]
+    pub fn peek_push(&self, x: [f64; AXES]) -> [f64; AXES] {
+        if self.delay == 0 {
+            x
+        } else {
+            let n = self.buf.len();
+            self.buf[(self.head + n - self.delay) % n]
+        }
+    }
+
     /// Store `x` and return the value pushed `delay` ticks ago.
     pub fn push(&mut self, x: [f64; AXES]) -> [f64; AXES] {
         let n = self.buf.len();
@@ -57,7 +69,9 @@ mod tests {
             let mut line = DelayLine::new(d);
             for k in 0..40usize {
                 let x = [k as f64 + 1.0, -(k as f64) - 1.0];
+                let peeked = line.peek_push(x);
                 let y = line.push(x);
+                assert_eq!(peeked, y, "peek_push foresees push: d={d} k={k}");
                 if k < d {
                     assert_eq!(y, [0.0, 0.0], "d={d} k={k}");
                 } else {

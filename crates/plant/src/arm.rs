@@ -711,15 +711,19 @@ impl Plant for TwoLinkArm {
             self.qd_rad_s[0],
             self.qd_rad_s[1],
         ];
+        let t0_d = self.time_s;
+        let mut samplers = [
+            self.disturbance[0].sampler_cached(t0_d, 0.5 * h),
+            self.disturbance[1].sampler_cached(t0_d, 0.5 * h),
+        ];
         let mut friction = self.friction;
         let has_friction = friction.iter().any(Option::is_some);
         let k = &self.k;
         let visc = self.viscous_joint;
-        let dist = &self.disturbance;
         let any_d = self.any_disturbance;
         // Disturbance at the RK4 stage times t0 + j h/2 (start, mid for stages 2 and
-        // 3, end = next start): each distinct time sampled once, sines by recurrence.
-        let mut samplers = [dist[0].sampler(t0, 0.5 * h), dist[1].sampler(t0, 0.5 * h)];
+        // 3, end = next start): each distinct time sampled once, sines by recurrence
+        // (the samplers above).
         let mut sample = || {
             if any_d {
                 [samplers[0].next_nm(), samplers[1].next_nm()]

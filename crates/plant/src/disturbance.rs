@@ -257,6 +257,10 @@ enum TermState {
 pub struct DisturbanceSource {
     config: Disturbance,
     terms: [TermState; MAX_DISTURBANCE_TERMS],
+    /// The rotation `(dt, sin w dt, cos w dt)` of each sine term for the last `dt` a
+    /// sampler stepped by ([`DisturbanceSource::sampler_cached`]): the plants step by the
+    /// same `dt` every tick, so its `sin_cos` is taken once, not per tick.
+    rotation: [(f64, f64, f64); MAX_DISTURBANCE_TERMS],
 }
 
 impl DisturbanceSource {
@@ -300,7 +304,11 @@ impl DisturbanceSource {
                 }
             };
         }
-        Ok(Self { config, terms })
+        Ok(Self {
+            config,
+            terms,
+            rotation: [(f64::NAN, 0.0, 1.0); MAX_DISTURBANCE_TERMS],
+        })
     }
 
     /// The configuration this source was built from.
@@ -433,8 +441,29 @@ impl DisturbanceSource {
     /// their held value). Use it within one tick; build a new one each tick.
     #[inline]
     pub fn sampler(&self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
+        let mut rotation = [(f64::NAN, 0.0, 1.0); MAX_DISTURBANCE_TERMS];
+        self.sampler_with(t0_s, dt_s, &mut rotation)
+    }
+
+    /// [`DisturbanceSource::sampler`] that keeps each sine term's rotation by `dt_s`
+    /// from the last call with the same `dt_s` (the same values, computed once).
+    #[inline]
+    pub fn sampler_cached(&mut self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
+        let mut rotation = self.rotation;
+        let s = self.sampler_with(t0_s, dt_s, &mut rotation);
+        self.rotation = rotation;
+        s
+    }
+
+    #[inline]
+    fn sampler_with(
+        &self,
+        t0_s: f64,
+        dt_s: f64,
+        rotation: &mut [(f64, f64, f64); MAX_DISTURBANCE_TERMS],
+    ) -> DisturbanceSampler {
         let mut terms = [SamplerTerm::Zero; MAX_DISTURBANCE_TERMS];
-        for (out, term) in terms.iter_mut().zip(&self.terms) {
+        for ((out, term), rot) in terms.iter_mut().zip(&self.terms).zip(rotation.iter_mut()) {
             *out = match *term {
                 TermState::None => SamplerTerm::Zero,
                 TermState::Sine {
@@ -443,7 +472,11 @@ impl DisturbanceSource {
                     phase_rad,
                 } => {
                     let (sin, cos) = (w_rad_s * t0_s + phase_rad).sin_cos();
-                    let (rot_sin, rot_cos) = (w_rad_s * dt_s).sin_cos();
+                    if rot.0 != dt_s {
+                        let (rs, rc) = (w_rad_s * dt_s).sin_cos();
+                        *rot = (dt_s, rs, rc);
+                    }
+                    let (rot_sin, rot_cos) = (rot.1, rot.2);
                     SamplerTerm::Sine {
                         a_nm,
                         sin,

@@ -133,11 +133,10 @@ impl Plant for Motor {
         let h = dt_s / f64::from(self.substeps);
         let inv_j = 1.0 / self.params.inertia_kg_m2;
         let b = self.params.viscous_nm_s_per_rad;
-        let dist = &self.disturbance;
         let t0 = self.time_s;
         let mut x = [self.pos_rad, self.vel_rad_s];
         // d(t) at the RK4 stage times t0 + j h/2; each distinct time sampled once.
-        let mut samples = dist.sampler(t0, 0.5 * h);
+        let mut samples = self.disturbance.sampler_cached(t0, 0.5 * h);
         let mut d_start = samples.next_nm();
         for k in 0..self.substeps {
             let t = t0 + f64::from(k) * h;

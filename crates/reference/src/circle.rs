@@ -152,7 +152,12 @@ impl CircleTrajectory {
     /// joint velocities there).
     pub fn joint_acceleration_rad_s2(&self, t_s: f64, p: &CirclePoint) -> [f64; 2] {
         let (_, phid) = self.phase(t_s);
-        let phidd = self.phase_acceleration(t_s);
+        self.joint_acceleration_at(phid, self.phase_acceleration(t_s), p)
+    }
+
+    /// [`CircleTrajectory::joint_acceleration_rad_s2`] at a known angular speed `phid`
+    /// and acceleration `phidd` along the circle.
+    fn joint_acceleration_at(&self, phid: f64, phidd: f64, p: &CirclePoint) -> [f64; 2] {
         let cx = p.tool_m[0] - self.centre_m[0];
         let cy = p.tool_m[1] - self.centre_m[1];
         // p = c + (cx, cy): p'' = phi'' (-cy, cx) - phi'^2 (cx, cy)
@@ -175,6 +180,12 @@ impl CircleTrajectory {
     /// validation for every point, so a validated trajectory never fails here).
     pub fn at(&self, t_s: f64) -> Result<CirclePoint, KinematicsError> {
         let (phi, phid) = self.phase(t_s);
+        self.at_phase(phi, phid)
+    }
+
+    /// [`CircleTrajectory::at`] for the angle `phi` travelled and the angular speed
+    /// `phid` along the circle.
+    fn at_phase(&self, phi: f64, phid: f64) -> Result<CirclePoint, KinematicsError> {
         let a = self.start_angle_rad + phi;
         let (s, c) = a.sin_cos();
         let tool_m = [
@@ -277,8 +288,12 @@ impl Reference for CircleTrajectory {
     }
 
     fn sample(&mut self, t_s: f64, out: &mut RefSample) -> Result<(), ReferenceError> {
-        let p = self.at(t_s).map_err(|e| kinematics_error(t_s, e))?;
-        let acc = self.joint_acceleration_rad_s2(t_s, &p);
+        // The phase once for the point and its acceleration.
+        let (phi, phid) = self.phase(t_s);
+        let p = self
+            .at_phase(phi, phid)
+            .map_err(|e| kinematics_error(t_s, e))?;
+        let acc = self.joint_acceleration_at(phid, self.phase_acceleration(t_s), &p);
         out.setpoint.pos_rad = p.q_rad;
         out.setpoint.vel_rad_s = p.qd_rad_s;
         out.setpoint.acc_rad_s2 = [0.0; AXES];

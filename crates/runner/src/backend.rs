@@ -126,6 +126,28 @@ impl<P: Plant + ?Sized> TruthProbe<SimCard<P>> for SimTruth {
     }
 }
 
+/// [`SimTruth`] without the forces: the true joint state only, friction and
+/// disturbance not evaluated (written as 0, finite, so that the recorder's divergence
+/// check, which scans every column, passes). The evaluation needs the joint state
+/// alone; the true forces (a LuGre evaluation and the disturbance per axis and tick)
+/// reach only the recorded columns (CSV, plot series), so a run that records nothing
+/// skips them.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SimTruthState;
+
+impl<P: Plant + ?Sized> TruthProbe<SimCard<P>> for SimTruthState {
+    fn true_state(&self, card: &SimCard<P>, out: &mut TrueState) -> bool {
+        let p = card.plant();
+        for a in 0..p.axes().min(AXES) {
+            out.q_rad[a] = p.joint_position_rad(a);
+            out.qd_rad_s[a] = p.joint_velocity_rad_s(a);
+            out.friction_nm[a] = 0.0;
+            out.disturbance_nm[a] = 0.0;
+        }
+        true
+    }
+}
+
 /// Whether an hm2eth address sets option `key` itself.
 fn address_sets(address: &str, key: &str) -> bool {
     address
@@ -172,10 +194,24 @@ pub fn run(
     interrupted: &dyn Fn() -> bool,
 ) -> Result<RunResult, RunError> {
     match &exp.cfg.card.backend {
-        Backend::Sim => match exp.sim_card()? {
-            SimBackendCard::Motor(card) => exp.run_on(card, Some(&SimTruth), opts, interrupted),
-            SimBackendCard::Arm(card) => exp.run_on(card, Some(&SimTruth), opts, interrupted),
-        },
+        Backend::Sim => {
+            // The true forces go to the recorded columns only (CSV, plot series).
+            let records = opts.write_files && (exp.cfg.output.csv || exp.cfg.output.plots);
+            match (exp.sim_card()?, records) {
+                (SimBackendCard::Motor(card), true) => {
+                    exp.run_on(card, Some(&SimTruth), opts, interrupted)
+                }
+                (SimBackendCard::Arm(card), true) => {
+                    exp.run_on(card, Some(&SimTruth), opts, interrupted)
+                }
+                (SimBackendCard::Motor(card), false) => {
+                    exp.run_on(card, Some(&SimTruthState), opts, interrupted)
+                }
+                (SimBackendCard::Arm(card), false) => {
+                    exp.run_on(card, Some(&SimTruthState), opts, interrupted)
+                }
+            }
+        }
         Backend::Hm2Eth(address) => {
             let card = open_hm2eth(&exp, address)?;
             // A real board knows nothing beyond its encoders: no truth.

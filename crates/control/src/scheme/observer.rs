@@ -392,8 +392,8 @@ impl Compensator for ObserverCompensator {
         if self.predictor.ticks > 0 {
             self.predict(&mut pos, &mut vel);
         }
-        let mut nominal_delay = self.nominal_delay;
-        let u_nominal = nominal_delay.push(input.u_nm);
+        // Pushed below, once the step has succeeded (a rejected step changes nothing).
+        let u_nominal = self.nominal_delay.peek_push(input.u_nm);
         let mut comp = [0.0; AXES];
         match &mut self.inner {
             Inner::Motor(o) => {
@@ -406,7 +406,7 @@ impl Compensator for ObserverCompensator {
             }
         }
         self.tracking = tracking;
-        self.nominal_delay = nominal_delay;
+        self.nominal_delay.push(input.u_nm);
         let mut pending = [0.0; AXES];
         for a in 0..self.axes {
             pending[a] = input.u_nm[a] - comp[a];
