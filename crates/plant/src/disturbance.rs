@@ -442,28 +442,25 @@ impl DisturbanceSource {
     #[inline]
     pub fn sampler(&self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
         let mut rotation = [(f64::NAN, 0.0, 1.0); MAX_DISTURBANCE_TERMS];
-        self.sampler_with(t0_s, dt_s, &mut rotation)
+        Self::sampler_with(&self.terms, t0_s, dt_s, &mut rotation)
     }
 
     /// [`DisturbanceSource::sampler`] that keeps each sine term's rotation by `dt_s`
     /// from the last call with the same `dt_s` (the same values, computed once).
     #[inline]
     pub fn sampler_cached(&mut self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
-        let mut rotation = self.rotation;
-        let s = self.sampler_with(t0_s, dt_s, &mut rotation);
-        self.rotation = rotation;
-        s
+        Self::sampler_with(&self.terms, t0_s, dt_s, &mut self.rotation)
     }
 
-    #[inline]
+    #[inline(always)]
     fn sampler_with(
-        &self,
+        terms_in: &[TermState; MAX_DISTURBANCE_TERMS],
         t0_s: f64,
         dt_s: f64,
         rotation: &mut [(f64, f64, f64); MAX_DISTURBANCE_TERMS],
     ) -> DisturbanceSampler {
         let mut terms = [SamplerTerm::Zero; MAX_DISTURBANCE_TERMS];
-        for ((out, term), rot) in terms.iter_mut().zip(&self.terms).zip(rotation.iter_mut()) {
+        for ((out, term), rot) in terms.iter_mut().zip(terms_in).zip(rotation.iter_mut()) {
             *out = match *term {
                 TermState::None => SamplerTerm::Zero,
                 TermState::Sine {
