@@ -28,6 +28,7 @@ fn opts(duration_s: Option<f64>) -> RunOptions {
 
 fn close(what: &str, floor: f64, real: f64, abs_tol: f64) {
     let tol = (0.01 * real.abs()).max(abs_tol);
+    eprintln!("{what}: floor {floor:.6e}, servolab {real:.6e}");
     assert!(
         (floor - real).abs() <= tol,
         "{what}: floor {floor:.6e} vs servolab {real:.6e} (tolerance {tol:.3e})"
