@@ -297,31 +297,6 @@ impl ArmParams {
         accel(&k, s2, c2, qd_rad_s, tau_joint_nm)
     }
 
-    /// One classic RK4 step over `h_s` of the rigid body `q'' = M^-1 (tau - C q')`
-    /// (no friction, no disturbance) with the joint torques `tau_joint_nm` held:
-    /// `(q, q')` at the end. The same as [`crate::rk4_step`] on
-    /// [`ArmParams::forward_dynamics`], with the inertia constants taken once and the
-    /// stages' `sin_cos(q2)` by angle addition from the step's start (to a few ulp;
-    /// the library's call where a stage is more than 1e-2 rad away).
-    pub fn rigid_body_rk4_step(
-        &self,
-        q_rad: [f64; 2],
-        qd_rad_s: [f64; 2],
-        tau_joint_nm: [f64; 2],
-        h_s: f64,
-    ) -> ([f64; 2], [f64; 2]) {
-        let k = self.inertia_consts();
-        let q2_start = q_rad[1];
-        let (s0, c0) = q2_start.sin_cos();
-        let f = |_t: f64, x: &[f64; 4]| {
-            let (s2, c2) = sin_cos_near(x[1], q2_start, s0, c0);
-            let a = accel(&k, s2, c2, [x[2], x[3]], tau_joint_nm);
-            [x[2], x[3], a[0], a[1]]
-        };
-        let x = crate::rk4_step(f, 0.0, &[q_rad[0], q_rad[1], qd_rad_s[0], qd_rad_s[1]], h_s);
-        ([x[0], x[1]], [x[2], x[3]])
-    }
-
     /// Kinetic energy `q'^T M q' / 2`, J.
     pub fn kinetic_energy_j(&self, q_rad: [f64; 2], qd_rad_s: [f64; 2]) -> f64 {
         let m = self.mass_matrix(q_rad);
@@ -397,25 +372,6 @@ fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     let w = a - TAU * ((a + PI) / TAU).floor();
     if w <= -PI { w + TAU } else { w }
-}
-
-/// `(sin q, cos q)` from `(s0, c0) = (sin q0, cos q0)` by angle addition, for `q` near
-/// `q0`: `sin(q0 + d) = s0 cos d + c0 sin d`, with `sin d`, `cos d` by their Taylor
-/// series to `d^5` and `d^6`. For `|d| < 1e-2` the truncation (`d^7/5040 < 2e-18`) is
-/// below the rounding of the result (a few ulp of 1); farther away, the library call.
-/// The RK4 stages of a sub-step lie within `|q2'| h` (~1e-3 rad at 250 us) of its
-/// start, so three of the four `sin_cos` per sub-step become a dozen flops.
-#[inline(always)]
-fn sin_cos_near(q: f64, q0: f64, s0: f64, c0: f64) -> (f64, f64) {
-    let d = q - q0;
-    if d.abs() < 1e-2 {
-        let d2 = d * d;
-        let sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0));
-        let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0));
-        (s0 * cd + c0 * sd, c0 * cd - s0 * sd)
-    } else {
-        q.sin_cos()
-    }
 }
 
 /// `M^-1 (tau - C q')` with the 2x2 inverse written out (no allocation, no library).
@@ -797,7 +753,6 @@ impl Plant for TwoLinkArm {
                 minv[1][0] * f0[0] + minv[1][1] * f0[1],
             ];
             let base = [tau_joint[0] - bristle[0], tau_joint[1] - bristle[1]];
-            let q2_start = x[1];
             x = rk4_step_with_k1(
                 |t, x| {
                     let d = if t > t_mid { d_end } else { d_mid };
@@ -806,8 +761,7 @@ impl Plant for TwoLinkArm {
                         base[0] - visc[0] * qd[0] + d[0],
                         base[1] - visc[1] * qd[1] + d[1],
                     ];
-                    // The stage's q2 lies within |q2' h| of the sub-step start.
-                    let (s2, c2) = sin_cos_near(x[1], q2_start, s2, c2);
+                    let (s2, c2) = x[1].sin_cos();
                     let a = accel(k, s2, c2, qd, tau);
                     [qd[0], qd[1], a[0], a[1]]
                 },
@@ -873,53 +827,5 @@ impl Plant for TwoLinkArm {
         self.disturbance
             .get(axis)
             .map_or(0.0, |d| d.torque_nm(self.time_s))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::{ArmParams, sin_cos_near};
-
-    /// `rigid_body_rk4_step` is the plant crate's RK4 on `forward_dynamics` (the same
-    /// step, the stage `sin_cos` by angle addition): the two agree to rounding.
-    #[test]
-    fn rigid_body_rk4_step_is_rk4_on_forward_dynamics() {
-        let arm = ArmParams::paper().without_friction();
-        for (q, qd, u) in [
-            ([0.3, 1.2], [0.5, -0.8], [20.0, -5.0]),
-            ([-2.0, -0.4], [-3.0, 4.0], [-100.0, 60.0]),
-            ([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]),
-        ] {
-            let h = 1e-3;
-            let (q1, qd1) = arm.rigid_body_rk4_step(q, qd, u, h);
-            let f = |_t: f64, x: &[f64; 4]| {
-                let a = arm.forward_dynamics([x[0], x[1]], [x[2], x[3]], u);
-                [x[2], x[3], a[0], a[1]]
-            };
-            let x = crate::rk4_step(f, 0.0, &[q[0], q[1], qd[0], qd[1]], h);
-            for (a, b) in [q1[0], q1[1], qd1[0], qd1[1]].iter().zip(&x) {
-                assert!((a - b).abs() <= 1e-13 * (1.0 + b.abs()), "{a} vs {b}");
-            }
-        }
-    }
-
-    /// The angle-addition `sin_cos` of the RK4 stages agrees with the library's to a
-    /// few ulp wherever it is used (|q - q0| < 1e-2), over a full turn of q0, and is the
-    /// library's itself beyond.
-    #[test]
-    fn sin_cos_near_matches_the_library() {
-        let mut worst = 0.0_f64;
-        for i in 0..=720 {
-            let q0 = -std::f64::consts::PI + f64::from(i) * std::f64::consts::TAU / 720.0;
-            let (s0, c0) = q0.sin_cos();
-            for j in -100..=100 {
-                let q = q0 + f64::from(j) * 0.99e-4;
-                let (s, c) = sin_cos_near(q, q0, s0, c0);
-                let (se, ce) = q.sin_cos();
-                worst = worst.max((s - se).abs()).max((c - ce).abs());
-            }
-            assert_eq!(sin_cos_near(q0 + 0.02, q0, s0, c0), (q0 + 0.02).sin_cos());
-        }
-        assert!(worst <= 4.0 * f64::EPSILON, "worst difference {worst:e}");
     }
 }

@@ -8,7 +8,7 @@
 //! so `B_r^T P x_e = M_r(q)^-1 (p12 e + p22 e')` with `B_r = [0; M_r(q)^-1]` evaluated at
 //! the MEASURED `q` (the nominal model's inertia where the plant actually is).
 
-use servolab_plant::ArmParams;
+use servolab_plant::{ArmParams, rk4_step};
 
 use super::{
     AdaptationSign, AdaptiveLawConfig, GammaType, check_gain_box, check_scalar, masked,
@@ -341,9 +341,7 @@ impl ArmObserver {
         // Nominal arm driven by u only: one classical RK4 step with u held (ZOH), like the
         // plant sees its torque. At 1 kHz against the loop bandwidths of tens of Hz the
         // RK4 truncation error is negligible; the cost is four inverse-dynamics solves.
-        let (q1, qd1) = cfg
-            .nominal
-            .rigid_body_rk4_step(s0.q_r_rad, s0.qd_r_rad_s, u_nm, t);
+        let (q1, qd1) = rk4_arm(&cfg.nominal, s0.q_r_rad, s0.qd_r_rad_s, u_nm, t);
         next.q_r_rad = q1;
         next.qd_r_rad_s = qd1;
 
@@ -381,4 +379,22 @@ impl ArmObserver {
     pub fn nominal_state(&self) -> ([f64; 2], [f64; 2]) {
         (self.state.q_r_rad, self.state.qd_r_rad_s)
     }
+}
+
+/// One step of the plant crate's RK4 ([`servolab_plant::rk4_step`]) on the state
+/// `[q1, q2, q1', q2']` of `q'' = M^-1 (u - C q')` with `u` held: the nominal arm is
+/// integrated by the same integrator as the true one.
+fn rk4_arm(
+    arm: &ArmParams,
+    q: [f64; 2],
+    qd: [f64; 2],
+    u: [f64; 2],
+    h: f64,
+) -> ([f64; 2], [f64; 2]) {
+    let f = |_t: f64, x: &[f64; 4]| {
+        let a = arm.forward_dynamics([x[0], x[1]], [x[2], x[3]], u);
+        [x[2], x[3], a[0], a[1]]
+    };
+    let x = rk4_step(f, 0.0, &[q[0], q[1], qd[0], qd[1]], h);
+    ([x[0], x[1]], [x[2], x[3]])
 }
