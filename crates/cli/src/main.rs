@@ -59,6 +59,10 @@ enum Command {
         /// is TOML (`[30.0, 30.0]`, `"text"`); a bare word is a string.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<Override>,
+        /// Write every N-th tick to the time-series file (`output.record_every`): the
+        /// ticks 0, N, 2N, ...; the metrics still count every tick.
+        #[arg(long, value_name = "N")]
+        record_every: Option<u64>,
     },
     /// Serve a simulated Mesa 7I97 board (HostMot2 over LBP16/UDP) hosting the plant of
     /// CONFIG's `[card.sim]` section behind its encoders and 12-bit analog outputs, for
@@ -272,8 +276,14 @@ fn real_main() -> ExitCode {
             duration,
             seed,
             card,
-            set,
+            mut set,
+            record_every,
         } => {
+            // The output flags are config overrides (`output.*`), so they are checked,
+            // and written to config.toml, like any `--set`.
+            if let Some(n) = record_every {
+                set.extend(format!("output.record_every={n}").parse::<Override>());
+            }
             let loaded = match &config {
                 Some(arg) => load(arg, &set),
                 None => {

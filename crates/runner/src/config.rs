@@ -405,6 +405,20 @@ pub struct OutputSection {
     /// (10 GB); raise it for a longer run, or set `csv = false`.
     #[serde(default = "default_max_output_bytes")]
     pub max_output_bytes: u64,
+    /// Write every `record_every`-th tick to the time-series file (the ticks 0, N, 2N,
+    /// ... of the run, plus the tick a fault stopped it in), at least 1. The metrics in
+    /// `summary.json` are computed from every tick regardless; the plots draw the
+    /// recorded rows. Default 1 (every tick).
+    #[serde(default = "default_record_every", skip_serializing_if = "is_one")]
+    pub record_every: u64,
+}
+
+fn default_record_every() -> u64 {
+    1
+}
+
+fn is_one(n: &u64) -> bool {
+    *n == 1
 }
 
 /// Default [`OutputSection::max_output_bytes`]: 10 GB.
@@ -424,6 +438,7 @@ impl Default for OutputSection {
             csv: true,
             plots: true,
             max_output_bytes: DEFAULT_MAX_OUTPUT_BYTES,
+            record_every: 1,
         }
     }
 }

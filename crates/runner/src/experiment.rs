@@ -365,8 +365,15 @@ impl Checks<'_> {
 
     /// The output budget: the CSV's worst-case size must fit `output.max_output_bytes`.
     fn output_budget(&mut self, cfg: &Config) {
-        let bytes =
-            crate::record::csv_bytes_bound(self.layout_of(cfg), self.d.ticks, cfg.output.csv);
+        if cfg.output.record_every == 0 {
+            self.err(
+                "output.record_every",
+                "must be at least 1 (1 records every tick, 10 every tenth)",
+            );
+            return;
+        }
+        let rows = crate::record::recorded_rows(self.d.ticks, cfg.output.record_every);
+        let bytes = crate::record::csv_bytes_bound(self.layout_of(cfg), rows, cfg.output.csv);
         if bytes > cfg.output.max_output_bytes {
             self.err(
                 "output.max_output_bytes",

@@ -192,6 +192,18 @@ pub fn csv_bytes_bound(layout: Layout, ticks: u64, csv: bool) -> u64 {
     (layout.header().len() as u64 + 1).saturating_add(ticks.saturating_mul(row))
 }
 
+/// Rows a run of `ticks` ticks records with `every`: the ticks 0, N, 2N, ... plus,
+/// at most, the tick a fault stopped it in.
+pub fn recorded_rows(ticks: u64, every: u64) -> u64 {
+    let every = every.max(1);
+    let rows = ticks.div_ceil(every);
+    if every > 1 {
+        rows.saturating_add(1)
+    } else {
+        rows
+    }
+}
+
 /// Most samples per plot series; longer runs are thinned by a fixed stride.
 pub const MAX_PLOT_SAMPLES: usize = 200_000;
 
@@ -277,6 +289,10 @@ pub struct RunRecorder {
     pub series: Series,
     /// Rows recorded (each written whole to the CSV, when there is one).
     pub rows: u64,
+    /// Ticks seen (recorded or skipped by the decimation).
+    pub ticks: u64,
+    /// Record every `every`-th tick (`output.record_every`).
+    every: u64,
     /// One CSV line, formatted before it is handed to the writer in one piece (sized
     /// once: a row is at most a few kB), so a row is written whole or not at all.
     line: Vec<u8>,
@@ -301,14 +317,18 @@ fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Opti
 
 impl RunRecorder {
     /// A recorder; `csv` is the open output file (header written here), `ticks` sizes the
-    /// series buffers once.
+    /// series buffers once; every `every`-th tick is recorded (at least 1), the first
+    /// and the one a fault stopped the run in always.
     pub fn new(
         layout: Layout,
         csv: Option<File>,
         ticks: u64,
         keep_series: bool,
         keep_gains: bool,
+        every: u64,
     ) -> std::io::Result<Self> {
+        let every = every.max(1);
+        let ticks = recorded_rows(ticks, every);
         let mut csv = csv.map(|f| BufWriter::with_capacity(1 << 16, f));
         if let Some(w) = &mut csv {
             writeln!(w, "{}", layout.header())?;
@@ -336,6 +356,8 @@ impl RunRecorder {
                 Series::default()
             },
             rows: 0,
+            ticks: 0,
+            every,
             line: Vec::with_capacity(64 * 40),
             first_non_finite: None,
         })
@@ -374,6 +396,21 @@ fn row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> std::io::Result<
 
 impl Sink for RunRecorder {
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
+        let tick = self.ticks;
+        self.ticks += 1;
+        if !(tick.is_multiple_of(self.every) || r.fault) {
+            // Decimated away; only the check for non-finite values sees every tick.
+            if self.first_non_finite.is_none() {
+                let c = match self.layout {
+                    Layout::Motor => non_finite(&MOTOR_COLUMNS, &motor_row(r), r.has_truth),
+                    Layout::Arm => non_finite(&ARM_COLUMNS, &arm_row(r), r.has_truth),
+                };
+                if let Some(c) = c {
+                    self.first_non_finite = Some((r.seq, c));
+                }
+            }
+            return Ok(());
+        }
         let keep = self.keep_series && self.rows.is_multiple_of(self.stride);
         match self.layout {
             Layout::Motor => {

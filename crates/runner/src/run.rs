@@ -234,8 +234,9 @@ impl Experiment {
         if let Some(w) = &work {
             // The CSV's worst case must fit the file system (the cap was checked with
             // the config): refused before anything moves, not a full disk mid-run.
-            let need =
-                crate::record::csv_bytes_bound(layout, self.plan.end_seq, self.cfg.output.csv);
+            let rows =
+                crate::record::recorded_rows(self.plan.end_seq, self.cfg.output.record_every);
+            let need = crate::record::csv_bytes_bound(layout, rows, self.cfg.output.csv);
             if let Ok(free) = fs4::available_space(w)
                 && need > free
             {
@@ -268,11 +269,18 @@ impl Experiment {
             _ => None,
         };
         let keep_series = opts.write_files && cfg.output.plots;
-        let recorder = RunRecorder::new(layout, csv, plan.end_seq, keep_series, with_gains)
-            .map_err(|e| RunError::Output {
-                path: out.display().to_string(),
-                problem: format!("cannot write timeseries.csv: {e}"),
-            })?;
+        let recorder = RunRecorder::new(
+            layout,
+            csv,
+            plan.end_seq,
+            keep_series,
+            with_gains,
+            cfg.output.record_every,
+        )
+        .map_err(|e| RunError::Output {
+            path: out.display().to_string(),
+            problem: format!("cannot write timeseries.csv: {e}"),
+        })?;
         let mut sink = Evaluator::with_options(self.eval_mode(), self.eval_options(), recorder);
         let rt = &cfg.scenario.realtime;
         let mut pacer = (opts.realtime && !card_paced).then(|| {
@@ -420,7 +428,10 @@ impl Experiment {
                 }
             }
             summary.wall_s = wall.elapsed().as_secs_f64();
-            let rows = cfg.output.csv.then_some(sink.inner().rows);
+            let rows = cfg
+                .output
+                .csv
+                .then_some((sink.inner().rows, cfg.output.record_every));
             dir.commit(&mut summary, rows)
                 .map_err(|e| RunError::SummaryLost {
                     path: out.display().to_string(),

@@ -231,10 +231,11 @@ impl RunDir {
     }
 
     /// Finish the folder: fsync every file of `summary.files` (in that order) and list it
-    /// in `summary.manifest` with its size and row count (`csv_rows` for
-    /// `timeseries.csv`), add `summary.json` to `summary.files`, write and fsync it, then
-    /// rename the folder into place (see the module docs).
-    pub fn commit(mut self, summary: &mut Summary, csv_rows: Option<u64>) -> io::Result<()> {
+    /// in `summary.manifest` with its size and, for `timeseries.csv`, `series`' row
+    /// count and decimation (`(rows, every_ticks)`), add `summary.json` to
+    /// `summary.files`, write and fsync it, then rename the folder into place (see the
+    /// module docs).
+    pub fn commit(mut self, summary: &mut Summary, series: Option<(u64, u64)>) -> io::Result<()> {
         let mut manifest = Vec::with_capacity(summary.files.len());
         for name in &summary.files {
             let path = self.work.join(name);
@@ -243,11 +244,8 @@ impl RunDir {
             manifest.push(ManifestEntry {
                 file: name.clone(),
                 bytes: f.metadata()?.len(),
-                rows: if name == "timeseries.csv" {
-                    csv_rows
-                } else {
-                    None
-                },
+                rows: series.filter(|_| name == "timeseries.csv").map(|s| s.0),
+                every_ticks: series.filter(|_| name == "timeseries.csv").map(|s| s.1),
             });
         }
         summary.manifest = manifest;

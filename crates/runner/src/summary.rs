@@ -243,6 +243,10 @@ pub struct ManifestEntry {
     pub bytes: u64,
     /// Data rows (lines after the header) of a CSV file; `null` for other files.
     pub rows: Option<u64>,
+    /// The time-series file's decimation: it holds every `every_ticks`-th tick
+    /// (`output.record_every`; 1: every tick). Absent for other files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub every_ticks: Option<u64>,
 }
 
 impl Summary {

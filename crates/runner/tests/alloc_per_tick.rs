@@ -115,7 +115,7 @@ where
 {
     exp.plan.end_seq = ticks;
     let (dir, csv) = tmp_csv(name);
-    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true).unwrap();
+    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true, 1).unwrap();
     let counting = CountingRecorder {
         inner,
         last: None,
@@ -215,7 +215,7 @@ where
 {
     exp.plan.end_seq = ticks;
     let (dir, csv) = tmp_csv(name);
-    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true).unwrap();
+    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true, 1).unwrap();
     let counting = CountingRecorder {
         inner,
         last: None,
