@@ -9,8 +9,6 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 use servolab_plot::{self as plot, PlotSpec, Series};
 
-use crate::jobs::read_csv_columns;
-
 /// One run folder, read.
 #[derive(Debug, Clone)]
 pub struct RunFolder {
@@ -216,7 +214,7 @@ pub fn compare(
         for sig in signals {
             let mut data = Vec::new();
             for r in runs {
-                let cols = read_csv_columns(&r.dir.join("timeseries.csv"), &["time_s", sig])?;
+                let cols = servolab::timeseries::read_columns(&r.dir, &["time_s", sig])?;
                 data.push(cols);
             }
             let series: Vec<Series> = data

@@ -1,8 +1,7 @@
 //! Running jobs: one run per job on a small pool of threads, and reading the
-//! recorded series back from `timeseries.csv`.
+//! recorded series back from the run's time-series file.
 
-use std::io::BufRead;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -41,7 +40,7 @@ pub(super) struct Job {
     pub(super) label: String,
     /// Output folder; `None` runs without files.
     pub(super) out_dir: Option<PathBuf>,
-    /// Columns to read back from `timeseries.csv` (empty: none).
+    /// Columns to read back from the time-series file (empty: none).
     pub(super) columns: &'static [&'static str],
 }
 
@@ -80,15 +79,17 @@ pub(super) fn run_job(
     if r.summary.status == "interrupted" {
         return Err(ReproduceError::Interrupted);
     }
-    let columns =
-        match (&job.out_dir, job.columns.is_empty()) {
-            (Some(dir), false) => read_csv_columns(&dir.join("timeseries.csv"), job.columns)
-                .map_err(|problem| ReproduceError::Run {
+    let columns = match (&job.out_dir, job.columns.is_empty()) {
+        (Some(dir), false) => {
+            servolab::timeseries::read_columns(dir, job.columns).map_err(|problem| {
+                ReproduceError::Run {
                     name: job.name.clone(),
                     problem,
-                })?,
-            _ => Vec::new(),
-        };
+                }
+            })?
+        }
+        _ => Vec::new(),
+    };
     Ok(Done {
         summary: r.summary,
         columns,
@@ -122,67 +123,9 @@ pub(super) fn par_map<T: Sync, R: Send>(
         .collect()
 }
 
-/// Read the named columns of a CSV file with a header row (values as `f64`; `NaN`
-/// and `inf` as Rust prints them).
-pub fn read_csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
-    let f =
-        std::fs::File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
-    let mut lines = std::io::BufReader::with_capacity(1 << 20, f).lines();
-    let header = match lines.next() {
-        Some(Ok(h)) => h,
-        Some(Err(e)) => return Err(format!("cannot read {}: {e}", path.display())),
-        None => return Err(format!("{} is empty", path.display())),
-    };
-    let head: Vec<&str> = header.split(',').collect();
-    let mut idx = Vec::with_capacity(names.len());
-    for n in names {
-        match head.iter().position(|h| h == n) {
-            Some(i) => idx.push(i),
-            None => return Err(format!("{} has no column {n:?}", path.display())),
-        }
-    }
-    let mut out: Vec<Vec<f64>> = names.iter().map(|_| Vec::new()).collect();
-    for (row, line) in lines.enumerate() {
-        let line = line.map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        let fields: Vec<&str> = line.split(',').collect();
-        for (k, &i) in idx.iter().enumerate() {
-            let v = fields
-                .get(i)
-                .and_then(|s| s.trim().parse::<f64>().ok())
-                .ok_or_else(|| {
-                    format!(
-                        "{} row {}: column {:?} is missing or not a number",
-                        path.display(),
-                        row + 2,
-                        names[k]
-                    )
-                })?;
-            out[k].push(v);
-        }
-    }
-    Ok(out)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The CSV reader returns the named columns, in the requested order, and names a
-    /// missing column.
-    #[test]
-    fn csv_columns() {
-        let dir = std::env::temp_dir().join(format!("servolab-csv-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("t.csv");
-        std::fs::write(&p, "a,b,c\n1,2,3\n4,NaN,6\n").unwrap();
-        let c = read_csv_columns(&p, &["c", "a"]).unwrap();
-        assert_eq!(c, vec![vec![3.0, 6.0], vec![1.0, 4.0]]);
-        let b = read_csv_columns(&p, &["b"]).unwrap();
-        assert!(b[0][1].is_nan());
-        let e = read_csv_columns(&p, &["z"]).unwrap_err();
-        assert!(e.contains("\"z\""), "{e}");
-        let _ = std::fs::remove_dir_all(&dir);
-    }
 
     /// Results come back in item order whatever the thread count.
     #[test]

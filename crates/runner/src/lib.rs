@@ -51,4 +51,5 @@ pub mod run;
 pub mod run_dir;
 pub mod stability;
 pub mod summary;
+pub mod timeseries;
 pub mod validate;

@@ -6,14 +6,21 @@
 //! the plot series (by column name), the readers in `reproduce`, and the column
 //! reference in `docs/outputs.md` ([`outputs_markdown`]).
 //!
-//! Buffers are sized once before the loop starts, so recording allocates nothing per
-//! tick; the CSV goes through a `BufWriter` and is flushed on every exit path by
-//! [`RunRecorder::finish`].
+//! Recording is split between two threads. On the loop's thread, [`RunRecorder`] only
+//! computes each tick's row from the table and copies it into a preallocated block
+//! (nothing is formatted, written or allocated there); full blocks travel through a
+//! bounded ring to a writer thread, which formats and writes them
+//! ([`crate::timeseries::RowWriter`]) and keeps the plot series. The file is closed and
+//! the writer joined on every exit path by [`RunRecorder::finish`].
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
 
 use servolab_loop::sink::{Sink, TickRecord};
+
+use crate::timeseries::RowWriter;
 
 /// Which columns a run records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -277,28 +284,163 @@ impl Series {
     }
 }
 
-/// Records a run: CSV rows and plot series.
+/// Rows per block of the recorder's ring.
+pub const BLOCK_ROWS: u64 = 512;
+
+/// Default capacity of the recorder's ring, rows (64 blocks of [`BLOCK_ROWS`]: 32 768
+/// rows, 33 s at 1 kHz or 0.3 s at 100 kHz of a writer that does not keep up, at most
+/// 12 MB for the arm's 47 columns).
+pub const DEFAULT_RING_ROWS: u64 = 64 * BLOCK_ROWS;
+
+/// What a [`RunRecorder`] keeps and how.
+#[derive(Debug, Clone, Copy)]
+pub struct RecorderOptions {
+    /// Ticks of the run (sizes the buffers once).
+    pub ticks: u64,
+    /// Keep the plot series.
+    pub keep_series: bool,
+    /// Keep the gain columns among them.
+    pub keep_gains: bool,
+    /// Record every `every`-th tick (`output.record_every`, at least 1).
+    pub every: u64,
+    /// Capacity of the ring between the loop and the writer thread, rows (rounded up to
+    /// whole blocks, at most the rows the run records plus one block).
+    pub ring_rows: u64,
+}
+
+impl RecorderOptions {
+    /// Every tick, no plot series, the default ring.
+    pub fn new(ticks: u64) -> Self {
+        RecorderOptions {
+            ticks,
+            keep_series: false,
+            keep_gains: false,
+            every: 1,
+            ring_rows: DEFAULT_RING_ROWS,
+        }
+    }
+}
+
+/// How full the recorder's ring got (reported with `--realtime`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RingStats {
+    /// Capacity, rows.
+    pub capacity_rows: u64,
+    /// Most rows recorded but not yet written at any block hand-off.
+    pub high_water_rows: u64,
+    /// Block hand-offs at which the loop had to wait for the writer (the ring was full).
+    pub stalls: u64,
+}
+
+/// One block of rows, row-major.
+struct Block {
+    vals: Vec<f64>,
+}
+
+/// What the writer thread hands back at the end.
+struct WriterDone {
+    series: Series,
+    result: std::io::Result<()>,
+}
+
+/// The loop's end of the ring: the block being filled, the channels, the writer.
+struct Ring {
+    current: Block,
+    block_len: usize,
+    /// Values per row.
+    width: u64,
+    full_tx: Option<SyncSender<Block>>,
+    free_rx: Receiver<Block>,
+    writer: Option<JoinHandle<WriterDone>>,
+    /// Rows the writer has written (or dropped after an error).
+    done_rows: Arc<AtomicU64>,
+    /// The writer's first error, once there is one.
+    failed: Arc<Mutex<Option<String>>>,
+    stats: RingStats,
+    /// Rows handed to the writer so far.
+    sent_rows: u64,
+}
+
+impl std::fmt::Debug for Ring {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ring").field("stats", &self.stats).finish()
+    }
+}
+
+/// The writer thread: write each block, keep the plot series, hand the block back.
+#[allow(clippy::too_many_arguments)]
+fn writer_thread(
+    mut out: Option<Box<dyn RowWriter>>,
+    mut series: Option<Series>,
+    stride: u64,
+    width: usize,
+    full_rx: Receiver<Block>,
+    free_tx: SyncSender<Block>,
+    done_rows: Arc<AtomicU64>,
+    failed: Arc<Mutex<Option<String>>>,
+) -> WriterDone {
+    let mut result = Ok(());
+    let mut row_index = 0u64;
+    while let Ok(block) = full_rx.recv() {
+        let rows = (block.vals.len() / width) as u64;
+        if result.is_ok()
+            && let Some(w) = &mut out
+            && let Err(e) = w.write_rows(&block.vals)
+        {
+            *failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
+            result = Err(e);
+        }
+        if let Some(s) = &mut series {
+            for r in block.vals.chunks_exact(width) {
+                if row_index.is_multiple_of(stride) {
+                    s.push(r);
+                }
+                row_index += 1;
+            }
+        }
+        done_rows.fetch_add(rows, Ordering::Release);
+        // The loop may have stopped taking blocks back (at its end): nothing to do.
+        let _ = free_tx.send(block);
+    }
+    if let Some(w) = out.take() {
+        let end = w.finish();
+        if result.is_ok() {
+            result = end;
+        }
+    }
+    WriterDone {
+        series: series.unwrap_or_default(),
+        result,
+    }
+}
+
+/// Records a run: on the loop's thread it only computes the tick's row (the column
+/// table), checks it for non-finite values and copies the recorded ticks into a
+/// preallocated block; full blocks go through a bounded ring (two channels of
+/// preallocated blocks, full ones to the writer thread and empty ones back) to a writer
+/// thread that formats and writes them ([`RowWriter`]) and keeps the plot series. No
+/// formatting, I/O or allocation on the loop's thread; when the writer falls a whole
+/// ring behind, the loop waits for it (counted in [`RingStats::stalls`]) rather than
+/// dropping rows.
 #[derive(Debug)]
 pub struct RunRecorder {
     layout: Layout,
-    csv: Option<BufWriter<File>>,
-    keep_series: bool,
-    /// Keep every `stride`-th tick in the plot series.
-    stride: u64,
-    /// The series kept for plotting.
+    ring: Option<Ring>,
+    /// The ring's figures once it is closed.
+    ring_final: RingStats,
+    /// The series kept for plotting (filled by [`RunRecorder::finish`]).
     pub series: Series,
-    /// Rows recorded (each written whole to the CSV, when there is one).
+    /// Rows recorded (handed to the writer; each written whole to the file, when there
+    /// is one).
     pub rows: u64,
     /// Ticks seen (recorded or skipped by the decimation).
     pub ticks: u64,
     /// Record every `every`-th tick (`output.record_every`).
     every: u64,
-    /// One CSV line, formatted before it is handed to the writer in one piece (sized
-    /// once: a row is at most a few kB), so a row is written whole or not at all.
-    line: Vec<u8>,
     /// The first row holding a value that is not finite where a number was computed
     /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
-    /// column of a run without truth is by design and not counted.
+    /// column of a run without truth is by design and not counted. Every tick is
+    /// checked, recorded or not.
     pub first_non_finite: Option<(u64, &'static str)>,
 }
 
@@ -316,138 +458,207 @@ fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Opti
 }
 
 impl RunRecorder {
-    /// A recorder; `csv` is the open output file (header written here), `ticks` sizes the
-    /// series buffers once; every `every`-th tick is recorded (at least 1), the first
-    /// and the one a fault stopped the run in always.
+    /// A recorder writing through `out` (its header already written), on a writer
+    /// thread started here; `None` and no series: no thread, the rows are only checked.
     pub fn new(
         layout: Layout,
-        csv: Option<File>,
-        ticks: u64,
-        keep_series: bool,
-        keep_gains: bool,
-        every: u64,
+        out: Option<Box<dyn RowWriter>>,
+        opts: RecorderOptions,
     ) -> std::io::Result<Self> {
-        let every = every.max(1);
-        let ticks = recorded_rows(ticks, every);
-        let mut csv = csv.map(|f| BufWriter::with_capacity(1 << 16, f));
-        if let Some(w) = &mut csv {
-            writeln!(w, "{}", layout.header())?;
-        }
-        // The plots draw at most a few thousand points per series (min/max decimation
-        // in the plot crate), so the series keep every tick only up to MAX_PLOT_SAMPLES
-        // and are thinned by a fixed stride beyond: an hour at 1 kHz keeps 200 000
-        // samples, not 3.6 million (the CSV keeps every tick).
-        let stride = (ticks.saturating_add(1))
-            .div_ceil(MAX_PLOT_SAMPLES as u64)
-            .max(1);
-        let n = if keep_series {
-            (ticks.saturating_add(1) / stride + 1) as usize
-        } else {
-            0
-        };
-        Ok(RunRecorder {
+        let every = opts.every.max(1);
+        let rows = recorded_rows(opts.ticks, every);
+        let mut rec = RunRecorder {
             layout,
-            csv,
-            keep_series,
-            stride,
-            series: if keep_series {
-                Series::new(layout, n, keep_gains)
-            } else {
-                Series::default()
-            },
+            ring: None,
+            ring_final: RingStats::default(),
+            series: Series::default(),
             rows: 0,
             ticks: 0,
             every,
-            line: Vec::with_capacity(64 * 40),
             first_non_finite: None,
-        })
+        };
+        if out.is_none() && !opts.keep_series {
+            return Ok(rec);
+        }
+        // The plots draw at most a few thousand points per series (min/max decimation
+        // in the plot crate), so the series keep every row only up to MAX_PLOT_SAMPLES
+        // and are thinned by a fixed stride beyond: an hour at 1 kHz keeps 200 000
+        // samples, not 3.6 million (the file keeps every recorded row).
+        let stride = rows
+            .saturating_add(1)
+            .div_ceil(MAX_PLOT_SAMPLES as u64)
+            .max(1);
+        let series = opts.keep_series.then(|| {
+            Series::new(
+                layout,
+                (rows.saturating_add(1) / stride + 1) as usize,
+                opts.keep_gains,
+            )
+        });
+        let width = layout.columns().len();
+        let block_rows = BLOCK_ROWS.min(rows.max(1));
+        let blocks = opts
+            .ring_rows
+            .div_ceil(block_rows)
+            .clamp(2, rows.div_ceil(block_rows) + 1);
+        let block_len = block_rows as usize * width;
+        let (full_tx, full_rx) = sync_channel::<Block>(blocks as usize);
+        let (free_tx, free_rx) = sync_channel::<Block>(blocks as usize);
+        // One block is the loop's, the rest wait in the free channel.
+        for _ in 1..blocks {
+            let _ = free_tx.send(Block {
+                vals: Vec::with_capacity(block_len),
+            });
+        }
+        let done_rows = Arc::new(AtomicU64::new(0));
+        let failed = Arc::new(Mutex::new(None));
+        let writer = {
+            let (done_rows, failed) = (done_rows.clone(), failed.clone());
+            std::thread::Builder::new()
+                .name("servolab-writer".into())
+                .spawn(move || {
+                    writer_thread(
+                        out, series, stride, width, full_rx, free_tx, done_rows, failed,
+                    )
+                })?
+        };
+        rec.ring = Some(Ring {
+            current: Block {
+                vals: Vec::with_capacity(block_len),
+            },
+            block_len,
+            width: width as u64,
+            full_tx: Some(full_tx),
+            free_rx,
+            writer: Some(writer),
+            done_rows,
+            failed,
+            stats: RingStats {
+                capacity_rows: blocks * block_rows,
+                ..RingStats::default()
+            },
+            sent_rows: 0,
+        });
+        Ok(rec)
     }
 
-    /// Flush and close the CSV. Called once, on every exit path of a run.
+    /// How full the ring got (zeros without one).
+    pub fn ring_stats(&self) -> RingStats {
+        self.ring.as_ref().map_or(self.ring_final, |r| r.stats)
+    }
+
+    /// Hand the loop's current block to the writer and take an empty one. Never
+    /// allocates: the blocks are all made up front; waits while the writer holds every
+    /// block.
+    fn hand_off(ring: &mut Ring) -> std::io::Result<()> {
+        if let Some(msg) = ring
+            .failed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+        {
+            return Err(std::io::Error::other(msg.clone()));
+        }
+        let Some(tx) = &ring.full_tx else {
+            return Ok(());
+        };
+        let in_flight = ring.sent_rows + ring.current.vals.len() as u64 / ring.width
+            - ring.done_rows.load(Ordering::Acquire);
+        ring.stats.high_water_rows = ring.stats.high_water_rows.max(in_flight);
+        let mut next = match ring.free_rx.try_recv() {
+            Ok(b) => b,
+            Err(TryRecvError::Disconnected) => {
+                return Err(std::io::Error::other("the writer thread ended early"));
+            }
+            Err(TryRecvError::Empty) => {
+                ring.stats.stalls += 1;
+                let mut spins = 0u32;
+                loop {
+                    match ring.free_rx.try_recv() {
+                        Ok(b) => break b,
+                        Err(TryRecvError::Empty) => {
+                            spins += 1;
+                            if spins < 64 {
+                                std::thread::yield_now();
+                            } else {
+                                std::thread::sleep(std::time::Duration::from_micros(20));
+                            }
+                        }
+                        Err(TryRecvError::Disconnected) => {
+                            return Err(std::io::Error::other("the writer thread ended early"));
+                        }
+                    }
+                }
+            }
+        };
+        next.vals.clear();
+        let full = std::mem::replace(&mut ring.current, next);
+        ring.sent_rows += full.vals.len() as u64 / ring.width;
+        // The channel holds every block there is: it is never full.
+        tx.send(full)
+            .map_err(|_| std::io::Error::other("the writer thread ended early"))
+    }
+
+    /// Hand the last rows to the writer, wait for it, and take the plot series. Called
+    /// once, on every exit path of a run; the writer's first error is returned.
     pub fn finish(&mut self) -> std::io::Result<()> {
-        if let Some(mut w) = self.csv.take() {
-            w.flush()?;
+        let Some(mut ring) = self.ring.take() else {
+            return Ok(());
+        };
+        let handed = if ring.current.vals.is_empty() {
+            Ok(())
+        } else {
+            Self::hand_off(&mut ring)
+        };
+        self.ring_final = ring.stats;
+        drop(ring.full_tx.take());
+        let done = match ring.writer.take().map(JoinHandle::join) {
+            Some(Ok(done)) => done,
+            Some(Err(_)) => return Err(std::io::Error::other("the writer thread panicked")),
+            None => return Ok(()),
+        };
+        self.series = done.series;
+        done.result.and(handed)
+    }
+
+    /// Record one row (the values of the layout's columns).
+    #[inline]
+    fn push(
+        &mut self,
+        seq: u64,
+        has_truth: bool,
+        fault: bool,
+        vals: &[f64],
+    ) -> std::io::Result<()> {
+        if self.first_non_finite.is_none()
+            && let Some(c) = non_finite(self.layout.columns(), vals, has_truth)
+        {
+            self.first_non_finite = Some((seq, c));
+        }
+        let tick = self.ticks;
+        self.ticks += 1;
+        if !(tick.is_multiple_of(self.every) || fault) {
+            return Ok(());
+        }
+        self.rows += 1;
+        let Some(ring) = &mut self.ring else {
+            return Ok(());
+        };
+        ring.current.vals.extend_from_slice(vals);
+        if ring.current.vals.len() + vals.len() > ring.block_len {
+            Self::hand_off(ring)?;
         }
         Ok(())
     }
-}
-
-/// One CSV row: every value in its shortest round-trip form, flags as `0`/`1`.
-///
-/// `zmij` prints the same digits `core::fmt` would (shortest representation that parses
-/// back to the same `f64`; `NaN`, `inf`, `-inf` alike) but switches to exponent notation
-/// for very small/large magnitudes (`1e-7`, not `0.0000001`), which every CSV reader
-/// parses. Formatting dominated a run's wall time with `write!("{v}")` (about 1000
-/// instructions per value under callgrind, 38 values x 10 000 rows); this is several
-/// times cheaper and writes straight into the `BufWriter`, allocation-free.
-fn row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> std::io::Result<()> {
-    let mut buf = zmij::Buffer::new();
-    for (k, (c, v)) in columns.iter().zip(vals).enumerate() {
-        if k > 0 {
-            w.write_all(b",")?;
-        }
-        match c.kind {
-            ColumnKind::Number => w.write_all(buf.format(*v).as_bytes())?,
-            ColumnKind::Flag => w.write_all(if *v != 0.0 { b"1" } else { b"0" })?,
-        }
-    }
-    w.write_all(b"\n")
 }
 
 impl Sink for RunRecorder {
+    #[inline]
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
-        let tick = self.ticks;
-        self.ticks += 1;
-        if !(tick.is_multiple_of(self.every) || r.fault) {
-            // Decimated away; only the check for non-finite values sees every tick.
-            if self.first_non_finite.is_none() {
-                let c = match self.layout {
-                    Layout::Motor => non_finite(&MOTOR_COLUMNS, &motor_row(r), r.has_truth),
-                    Layout::Arm => non_finite(&ARM_COLUMNS, &arm_row(r), r.has_truth),
-                };
-                if let Some(c) = c {
-                    self.first_non_finite = Some((r.seq, c));
-                }
-            }
-            return Ok(());
-        }
-        let keep = self.keep_series && self.rows.is_multiple_of(self.stride);
         match self.layout {
-            Layout::Motor => {
-                let vals = motor_row(r);
-                if self.first_non_finite.is_none()
-                    && let Some(c) = non_finite(&MOTOR_COLUMNS, &vals, r.has_truth)
-                {
-                    self.first_non_finite = Some((r.seq, c));
-                }
-                if let Some(w) = &mut self.csv {
-                    self.line.clear();
-                    row(&mut self.line, &MOTOR_COLUMNS, &vals)?;
-                    w.write_all(&self.line)?;
-                }
-                if keep {
-                    self.series.push(&vals);
-                }
-            }
-            Layout::Arm => {
-                let vals = arm_row(r);
-                if self.first_non_finite.is_none()
-                    && let Some(c) = non_finite(&ARM_COLUMNS, &vals, r.has_truth)
-                {
-                    self.first_non_finite = Some((r.seq, c));
-                }
-                if let Some(w) = &mut self.csv {
-                    self.line.clear();
-                    row(&mut self.line, &ARM_COLUMNS, &vals)?;
-                    w.write_all(&self.line)?;
-                }
-                if keep {
-                    self.series.push(&vals);
-                }
-            }
+            Layout::Motor => self.push(r.seq, r.has_truth, r.fault, &motor_row(r)),
+            Layout::Arm => self.push(r.seq, r.has_truth, r.fault, &arm_row(r)),
         }
-        self.rows += 1;
-        Ok(())
     }
 }
 
@@ -576,54 +787,6 @@ pub const METRICS_KEYS: &[(&str, &str, &str, &str)] = &[
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A CSV row parses back to exactly the values written (shortest round-trip
-    /// formatting loses nothing), non-finite values included, and a flag column is
-    /// written `0`/`1`.
-    #[test]
-    fn row_round_trips_every_value() {
-        let vals = [
-            0.0,
-            -0.0,
-            1.0,
-            0.1,
-            -2.5e-7,
-            1e-300,
-            6.02214076e23,
-            std::f64::consts::PI,
-            f64::MIN_POSITIVE,
-            f64::MAX,
-            f64::NAN,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            1.0,
-        ];
-        let mut cols = vec![
-            Column {
-                name: "x",
-                unit: "",
-                description: "",
-                kind: ColumnKind::Number,
-            };
-            vals.len()
-        ];
-        cols[vals.len() - 1].kind = ColumnKind::Flag;
-        let mut out = Vec::new();
-        row(&mut out, &cols, &vals).unwrap();
-        let line = String::from_utf8(out).unwrap();
-        let line = line.strip_suffix('\n').unwrap();
-        let fields: Vec<&str> = line.split(',').collect();
-        assert_eq!(fields.len(), vals.len());
-        for (f, v) in fields.iter().zip(&vals[..vals.len() - 1]) {
-            let back: f64 = f.parse().unwrap();
-            if v.is_nan() {
-                assert!(back.is_nan(), "{f}");
-            } else {
-                assert_eq!(back.to_bits(), v.to_bits(), "{f} vs {v:e}");
-            }
-        }
-        assert_eq!(fields[vals.len() - 1], "1");
-    }
 
     /// Every column name is unique within its layout and ends in a unit suffix that
     /// agrees with its unit; the plot columns exist in some layout.

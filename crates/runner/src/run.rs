@@ -1,7 +1,6 @@
 //! One experiment run, end to end: config -> [`Experiment`] -> a card from the backend
 //! factory -> the servo loop -> `timeseries.csv`, `summary.json` and plots.
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -20,7 +19,7 @@ use crate::config::*;
 use crate::experiment::Experiment;
 use crate::metrics;
 use crate::output;
-use crate::record::RunRecorder;
+use crate::record::{RecorderOptions, RunRecorder};
 use crate::run_dir::RunDir;
 use crate::summary::{FaultJson, JitterJson, LoopJson, MetricsJson, SegmentJson, Summary};
 
@@ -259,27 +258,29 @@ impl Experiment {
         for w in &self.reference_warnings {
             tracing::warn!("{}: {w}", self.file);
         }
-        let csv = match &work {
-            Some(w) if cfg.output.csv => Some(File::create(w.join("timeseries.csv")).map_err(
-                |e| RunError::Output {
+        let file: Option<Box<dyn crate::timeseries::RowWriter>> = match &work {
+            Some(w) if cfg.output.csv => Some(Box::new(
+                crate::timeseries::CsvWriter::create(w, layout).map_err(|e| RunError::Output {
                     path: out.display().to_string(),
                     problem: format!("cannot create timeseries.csv: {e}"),
-                },
-            )?),
+                })?,
+            )),
             _ => None,
         };
         let keep_series = opts.write_files && cfg.output.plots;
         let recorder = RunRecorder::new(
             layout,
-            csv,
-            plan.end_seq,
-            keep_series,
-            with_gains,
-            cfg.output.record_every,
+            file,
+            RecorderOptions {
+                keep_series,
+                keep_gains: with_gains,
+                every: cfg.output.record_every,
+                ..RecorderOptions::new(plan.end_seq)
+            },
         )
         .map_err(|e| RunError::Output {
             path: out.display().to_string(),
-            problem: format!("cannot write timeseries.csv: {e}"),
+            problem: format!("cannot start the time-series writer: {e}"),
         })?;
         let mut sink = Evaluator::with_options(self.eval_mode(), self.eval_options(), recorder);
         let rt = &cfg.scenario.realtime;
@@ -682,6 +683,14 @@ fn make_summary(
             }
             .into(),
             jitter_us,
+            record_ring: (pacer.is_some() || card_paced).then(|| {
+                let r = eval.inner().ring_stats();
+                crate::summary::RingJson {
+                    capacity_rows: r.capacity_rows,
+                    high_water_rows: r.high_water_rows,
+                    stalls: r.stalls,
+                }
+            }),
             loop_wall_s,
             ns_per_tick: if o.ticks > 0 {
                 loop_wall_s * 1e9 / o.ticks as f64

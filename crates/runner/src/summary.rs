@@ -134,10 +134,27 @@ pub struct LoopJson {
     pub clock: String,
     /// Wake-up jitter (with `--realtime` only).
     pub jitter_us: Option<JitterJson>,
+    /// The ring between the loop and the time-series writer thread (with a wall clock
+    /// only: `--realtime` or a card that paces itself).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record_ring: Option<RingJson>,
     /// Wall time spent in the loop alone, s.
     pub loop_wall_s: f64,
     /// Mean wall time per tick in the loop, ns.
     pub ns_per_tick: f64,
+}
+
+/// How full the recorder's ring got: the loop hands recorded rows to a writer thread
+/// through it (see `crates/runner/src/record.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RingJson {
+    /// Rows the ring holds.
+    pub capacity_rows: u64,
+    /// Most rows recorded but not yet written at once (the high-water mark).
+    pub high_water_rows: u64,
+    /// Times the loop waited for the writer because the ring was full (0 in a healthy
+    /// real-time run).
+    pub stalls: u64,
 }
 
 /// The whole `summary.json`.

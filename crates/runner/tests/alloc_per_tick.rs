@@ -3,9 +3,13 @@
 //! A counting global allocator (per thread, so the test harness's other threads do not
 //! count) wraps the system one. The loop runs through `Experiment::run_loop` exactly as
 //! `servolab run` builds it (simulated card, controller, supervisor, the real
-//! `RunRecorder` writing `timeseries.csv` and keeping the plot series), with a recorder
-//! wrapper that reads the counter at every tick: every allocation between the first
-//! tick's record and the last one belongs to a tick.
+//! `RunRecorder` handing its rows through the ring to its writer thread, which writes
+//! `timeseries.csv` and keeps the plot series), with a recorder wrapper that reads the
+//! counter at every tick: every allocation on the loop's thread between the first
+//! tick's record and the last one belongs to a tick. The ring is made small (two
+//! blocks) so that block hand-offs, and the loop waiting for the writer, happen many
+//! times in the counted ticks; the writer thread's own allocations (it formats and
+//! writes) are not the loop's and are not counted.
 //!
 //! The workspace denies `unsafe_code`; a `GlobalAlloc` impl is `unsafe impl` by
 //! definition (the allocator contract cannot be checked by the compiler), so this one
@@ -14,13 +18,13 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::fs::File;
 use std::path::PathBuf;
 
 use servolab::backend::SimTruth;
 use servolab::bundled;
 use servolab::experiment::{Experiment, SimBackendCard};
-use servolab::record::RunRecorder;
+use servolab::record::{BLOCK_ROWS, RecorderOptions, RunRecorder};
+use servolab::timeseries::CsvWriter;
 use servolab_hal::MotionCard;
 use servolab_loop::LoopEnd;
 use servolab_loop::eval::Evaluator;
@@ -99,12 +103,23 @@ impl Sink for CountingRecorder {
     }
 }
 
-fn tmp_csv(name: &str) -> (PathBuf, File) {
+fn tmp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("servolab-alloc-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("timeseries.csv");
-    let f = File::create(&path).unwrap();
-    (dir, f)
+    dir
+}
+
+/// The run's recorder writing `dir/timeseries.csv` with plot series and gains, through
+/// a ring of two blocks.
+fn recorder(exp: &Experiment, dir: &std::path::Path, ticks: u64) -> RunRecorder {
+    let csv = CsvWriter::create(dir, exp.layout()).unwrap();
+    let opts = RecorderOptions {
+        keep_series: true,
+        keep_gains: true,
+        ring_rows: 2 * BLOCK_ROWS,
+        ..RecorderOptions::new(ticks)
+    };
+    RunRecorder::new(exp.layout(), Some(Box::new(csv)), opts).unwrap()
 }
 
 /// Run the experiment with a counting recorder (the run's evaluator in front of the
@@ -114,8 +129,8 @@ where
     SimTruth: TruthProbe<C>,
 {
     exp.plan.end_seq = ticks;
-    let (dir, csv) = tmp_csv(name);
-    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true, 1).unwrap();
+    let dir = tmp_dir(name);
+    let inner = recorder(&exp, &dir, ticks);
     let counting = CountingRecorder {
         inner,
         last: None,
@@ -128,6 +143,13 @@ where
     let out = exp.run_loop(&mut card, Some(&SimTruth), &mut sink, None, &|| false);
     let mut rec = sink.into_inner();
     rec.inner.finish().unwrap();
+    let csv = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count() as u64,
+        ticks + 1,
+        "{name}: every row written"
+    );
+    assert_eq!(rec.inner.series.get("time_s").len() as u64, ticks, "{name}");
     let _ = std::fs::remove_dir_all(dir);
     assert_eq!(out.end, LoopEnd::Completed, "{name}");
     assert_eq!(rec.ticks, ticks);
@@ -214,8 +236,8 @@ where
     SimTruth: TruthProbe<C>,
 {
     exp.plan.end_seq = ticks;
-    let (dir, csv) = tmp_csv(name);
-    let inner = RunRecorder::new(exp.layout(), Some(csv), ticks, true, true, 1).unwrap();
+    let dir = tmp_dir(name);
+    let inner = recorder(&exp, &dir, ticks);
     let counting = CountingRecorder {
         inner,
         last: None,
@@ -227,6 +249,13 @@ where
     let out = exp.run_loop(&mut card, Some(&SimTruth), &mut sink, None, &|| false);
     let mut rec = sink.into_inner();
     rec.inner.finish().unwrap();
+    let csv = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count() as u64,
+        ticks + 1,
+        "{name}: every row written"
+    );
+    assert_eq!(rec.inner.series.get("time_s").len() as u64, ticks, "{name}");
     let _ = std::fs::remove_dir_all(dir);
     assert_eq!(out.end, LoopEnd::Completed, "{name}");
     assert_eq!(rec.inner.rows, ticks);

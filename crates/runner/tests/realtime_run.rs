@@ -51,3 +51,48 @@ fn realtime_run_stops_on_interrupt() {
     assert_eq!(r.summary.status, "interrupted");
     assert!(r.summary.loop_stats.ticks < 10_000);
 }
+
+/// A paced run with files reports the recorder's ring: its capacity, a high-water mark
+/// within it and at least the rows of one block hand-off (the loop handed every row to
+/// the writer thread), and the time-series file holds every tick. A run in simulated
+/// time does not report the ring.
+#[test]
+fn realtime_run_reports_the_ring_high_water_mark() {
+    let (cfg, file) = bundled::default_config();
+    let out = std::env::temp_dir().join(format!("servolab-realtime-ring-{}", std::process::id()));
+    let opts = RunOptions {
+        realtime: true,
+        duration_s: Some(0.6),
+        ..RunOptions::new(&out)
+    };
+    let r = run(&cfg, &file, &opts, &|| false).unwrap();
+    assert_eq!(r.summary.status, "completed");
+    let ring = r
+        .summary
+        .loop_stats
+        .record_ring
+        .expect("the ring is reported with --realtime");
+    assert!(
+        ring.capacity_rows >= servolab::record::BLOCK_ROWS,
+        "{ring:?}"
+    );
+    assert!(ring.high_water_rows <= ring.capacity_rows, "{ring:?}");
+    assert!(
+        ring.high_water_rows >= servolab::record::BLOCK_ROWS,
+        "{ring:?}"
+    );
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 601);
+    let simulated = run(
+        &cfg,
+        &file,
+        &RunOptions {
+            duration_s: Some(0.1),
+            ..RunOptions::new(&out)
+        },
+        &|| false,
+    )
+    .unwrap();
+    assert_eq!(simulated.summary.loop_stats.record_ring, None);
+    let _ = std::fs::remove_dir_all(&out);
+}
