@@ -229,6 +229,7 @@ const TABLE: &[Bad] = &[
     m("duration_s = 1.5", "duration_s = 900.0", "output.max_output_bytes", "cap"),
     c("[reference.circle]", "[output]\nmax_output_bytes = 1000\n\n[reference.circle]", "output.max_output_bytes", "cap"),
     c("[reference.circle]", "[output]\nrecord_every = 0\n\n[reference.circle]", "output.record_every", "at least 1"),
+    c("[reference.circle]", "[output]\nformat = \"xml\"\n\n[reference.circle]", "output.format", "xml"),
     // --- the reference language (servolab-reference: fields, then the planned motion
     //     checked on the loop's tick grid against the supervisor's limits)
     c("metrics_start_s = 0.0", "metrics_start_s = 0.0\nmetrics_end_s = -1.0", "scenario.metrics_end_s", "after"),

@@ -173,6 +173,7 @@ fn full_reproduce_writes_a_consistent_report() {
     let opts = ReproduceOptions {
         out_dir: dir.clone(),
         threads: 2,
+        format: Default::default(),
     };
     let r = reproduce::reproduce(&opts, &|| false).unwrap_or_else(|e| panic!("{e}"));
     assert!(r.incomplete.is_empty(), "{:?}", r.incomplete);

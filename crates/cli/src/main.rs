@@ -63,6 +63,10 @@ enum Command {
         /// ticks 0, N, 2N, ...; the metrics still count every tick.
         #[arg(long, value_name = "N")]
         record_every: Option<u64>,
+        /// The time-series file's format (`output.format`): `csv` (default),
+        /// `parquet` or `mcap`.
+        #[arg(long, value_name = "FORMAT")]
+        format: Option<servolab::config::OutputFormat>,
     },
     /// Serve a simulated Mesa 7I97 board (HostMot2 over LBP16/UDP) hosting the plant of
     /// CONFIG's `[card.sim]` section behind its encoders and 12-bit analog outputs, for
@@ -122,7 +126,8 @@ enum Command {
         /// Two or more run folders (each with summary.json; config.toml is compared too).
         #[arg(required = true, num_args = 2..)]
         runs: Vec<PathBuf>,
-        /// A timeseries.csv column to overlay (repeatable), e.g. `contour_err_meas_um`.
+        /// A time-series column to overlay (repeatable), e.g. `contour_err_meas_um`; read
+        /// from whichever format the run wrote.
         #[arg(long = "signal", value_name = "COLUMN")]
         signals: Vec<String>,
         /// Folder for the overlay plots (default: out/compare).
@@ -154,6 +159,10 @@ enum Command {
         /// Output folder (default: out/reproduce).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The runs' time-series format: `csv` (default), `parquet` or `mcap` (the
+        /// figures and the report are the same).
+        #[arg(long, value_name = "FORMAT")]
+        format: Option<servolab::config::OutputFormat>,
     },
 }
 
@@ -278,11 +287,15 @@ fn real_main() -> ExitCode {
             card,
             mut set,
             record_every,
+            format,
         } => {
             // The output flags are config overrides (`output.*`), so they are checked,
             // and written to config.toml, like any `--set`.
             if let Some(n) = record_every {
                 set.extend(format!("output.record_every={n}").parse::<Override>());
+            }
+            if let Some(f) = format {
+                set.extend(format!("output.format=\"{}\"", f.name()).parse::<Override>());
             }
             let loaded = match &config {
                 Some(arg) => load(arg, &set),
@@ -492,10 +505,11 @@ fn real_main() -> ExitCode {
             out!("{}", config::json_schema().trim_end());
             ExitCode::SUCCESS
         }
-        Command::Reproduce { out } => {
+        Command::Reproduce { out, format } => {
             let opts = reproduce::ReproduceOptions {
                 out_dir: out.unwrap_or_else(|| PathBuf::from("out/reproduce")),
                 threads: reproduce::default_threads(),
+                format: format.unwrap_or_default(),
             };
             let interrupted = signal::interrupt_flag();
             match reproduce::reproduce(&opts, &interrupted) {

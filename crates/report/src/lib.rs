@@ -126,6 +126,8 @@ pub struct ReproduceOptions {
     pub out_dir: PathBuf,
     /// Worker threads for the runs (at least 1; the outputs do not depend on it).
     pub threads: usize,
+    /// The runs' time-series format (`output.format`; the figures do not depend on it).
+    pub format: servolab::config::OutputFormat,
 }
 
 /// Threads to use by default: the available parallelism, at most 8.
@@ -407,6 +409,9 @@ pub fn reproduce(
 
     // ---- run ----
     let threads = opts.threads.max(1);
+    for j in &mut jobs {
+        j.cfg.output.format = opts.format;
+    }
     let done = par_map(&jobs, threads, |j| run_job(j, interrupted));
     let mut outs = Vec::with_capacity(done.len());
     for d in done {
@@ -672,6 +677,7 @@ mod tests {
         let opts = ReproduceOptions {
             out_dir: dir.clone(),
             threads: 1,
+            format: Default::default(),
         };
         let r = reproduce(&opts, &|| true);
         assert!(matches!(r, Err(ReproduceError::Interrupted)));

@@ -411,6 +411,62 @@ pub struct OutputSection {
     /// recorded rows. Default 1 (every tick).
     #[serde(default = "default_record_every", skip_serializing_if = "is_one")]
     pub record_every: u64,
+    /// The time-series file's format: `csv` (`timeseries.csv`, the default), `parquet`
+    /// (`timeseries.parquet`: pandas, polars, DuckDB, MATLAB) or `mcap`
+    /// (`timeseries.mcap`: Foxglove, PlotJuggler). Written when `csv` is true (the key's
+    /// name predates the formats).
+    #[serde(default, skip_serializing_if = "OutputFormat::is_csv")]
+    pub format: OutputFormat,
+}
+
+/// The format of a run's time-series file (`output.format`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum OutputFormat {
+    /// `timeseries.csv`: text, one line per row.
+    #[default]
+    Csv,
+    /// `timeseries.parquet`: columnar, zstd-compressed, units in the schema.
+    Parquet,
+    /// `timeseries.mcap`: one JSON channel per signal group, zstd chunks.
+    Mcap,
+}
+
+impl OutputFormat {
+    fn is_csv(&self) -> bool {
+        *self == OutputFormat::Csv
+    }
+
+    /// The file name of the time series in this format.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            OutputFormat::Csv => "timeseries.csv",
+            OutputFormat::Parquet => "timeseries.parquet",
+            OutputFormat::Mcap => "timeseries.mcap",
+        }
+    }
+
+    /// The name as the config spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            OutputFormat::Csv => "csv",
+            OutputFormat::Parquet => "parquet",
+            OutputFormat::Mcap => "mcap",
+        }
+    }
+}
+
+impl std::str::FromStr for OutputFormat {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "csv" => Ok(OutputFormat::Csv),
+            "parquet" => Ok(OutputFormat::Parquet),
+            "mcap" => Ok(OutputFormat::Mcap),
+            _ => Err(format!("unknown format `{s}`: csv, parquet or mcap")),
+        }
+    }
 }
 
 fn default_record_every() -> u64 {
@@ -439,6 +495,7 @@ impl Default for OutputSection {
             plots: true,
             max_output_bytes: DEFAULT_MAX_OUTPUT_BYTES,
             record_every: 1,
+            format: OutputFormat::Csv,
         }
     }
 }

@@ -373,13 +373,17 @@ impl Checks<'_> {
             return;
         }
         let rows = crate::record::recorded_rows(self.d.ticks, cfg.output.record_every);
-        let bytes = crate::record::csv_bytes_bound(self.layout_of(cfg), rows, cfg.output.csv);
+        let bytes = if cfg.output.csv {
+            crate::timeseries::bytes_bound(self.layout_of(cfg), rows, cfg.output.format)
+        } else {
+            0
+        };
         if bytes > cfg.output.max_output_bytes {
             self.err(
                 "output.max_output_bytes",
                 format!(
-                    "the run would write up to {:.3e} bytes of CSV ({} ticks), more than the cap of {:.3e} bytes: shorten the run, raise output.max_output_bytes, or set output.csv = false",
-                    bytes as f64, self.d.ticks, cfg.output.max_output_bytes as f64
+                    "the run would write up to {:.3e} bytes of {} ({} ticks), more than the cap of {:.3e} bytes: shorten the run, record fewer ticks (output.record_every), raise output.max_output_bytes, or set output.csv = false",
+                    bytes as f64, cfg.output.format.file_name(), self.d.ticks, cfg.output.max_output_bytes as f64
                 ),
             );
         }

@@ -51,19 +51,66 @@ pub struct Column {
     pub description: &'static str,
     /// How it is written.
     pub kind: ColumnKind,
+    /// The signal group it belongs to (an MCAP channel).
+    pub group: Group,
+}
+
+/// A group of signals: one channel of an MCAP file (`/servolab/<name>`), whose messages
+/// hold the group's columns of one tick, and `time_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Group {
+    /// The time column: in every group's messages.
+    Time,
+    /// The reference: setpoints, the commanded tool point, the active segment.
+    Reference,
+    /// What the encoders measured and what is derived from them.
+    Measured,
+    /// The simulator's true state (NaN without one).
+    Truth,
+    /// Tracking errors: velocity, following, contour, lag.
+    Errors,
+    /// The controller's outputs and the command written to the card.
+    Command,
+    /// The adaptive observer's gains.
+    Observer,
+}
+
+impl Group {
+    /// Every group with columns of its own, in channel order.
+    pub const ALL: [Group; 6] = [
+        Group::Reference,
+        Group::Measured,
+        Group::Truth,
+        Group::Errors,
+        Group::Command,
+        Group::Observer,
+    ];
+
+    /// The group's name (the MCAP topic is `/servolab/<name>`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Group::Time => "time",
+            Group::Reference => "reference",
+            Group::Measured => "measured",
+            Group::Truth => "truth",
+            Group::Errors => "errors",
+            Group::Command => "command",
+            Group::Observer => "observer",
+        }
+    }
 }
 
 /// Generates a column table and the function that fills a row from the tick record:
 /// the names, units and descriptions, and the value expressions, in one list.
 macro_rules! table {
     ($columns:ident, $width:ident, $row:ident, |$r:ident| {
-        $( $name:literal [$unit:literal] $kind:ident $desc:literal => $value:expr, )*
+        $( $name:literal [$unit:literal] $kind:ident $group:ident $desc:literal => $value:expr, )*
     }) => {
         /// Number of columns of the layout.
         pub const $width: usize = [$($name),*].len();
         /// The columns of the layout, in file order.
         pub const $columns: [Column; $width] = [
-            $( Column { name: $name, unit: $unit, description: $desc, kind: ColumnKind::$kind }, )*
+            $( Column { name: $name, unit: $unit, description: $desc, kind: ColumnKind::$kind, group: Group::$group }, )*
         ];
         /// The row of one tick, in column order (flags as 0 / 1).
         #[inline]
@@ -84,77 +131,77 @@ fn truth(r: &TickRecord, v: f64) -> f64 {
 }
 
 table!(MOTOR_COLUMNS, MOTOR_WIDTH, motor_row, |r| {
-    "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
-    "vel_ref_rad_s" ["rad/s"] Number "velocity reference" => r.setpoint.vel_rad_s[0],
-    "vel_meas_rad_s" ["rad/s"] Number "velocity estimated from the encoder (filtered difference)" => r.out.vel_est_rad_s[0],
-    "vel_true_rad_s" ["rad/s"] Number "true velocity (simulator only; NaN otherwise)" => truth(r, r.truth.qd_rad_s[0]),
-    "pos_ref_rad" ["rad"] Number "position reference (integral of the velocity reference from the start position)" => r.setpoint.pos_rad[0],
-    "pos_meas_rad" ["rad"] Number "position from the encoder" => r.meas_pos_rad[0],
-    "pos_true_rad" ["rad"] Number "true position (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
-    "vel_err_meas_rad_s" ["rad/s"] Number "velocity reference minus the encoder estimate" => r.setpoint.vel_rad_s[0] - r.out.vel_est_rad_s[0],
-    "vel_err_true_rad_s" ["rad/s"] Number "velocity reference minus the true velocity" => r.setpoint.vel_rad_s[0] - truth(r, r.truth.qd_rad_s[0]),
-    "u_nm" ["N m"] Number "feedback output u" => r.out.u_nm[0],
-    "comp_nm" ["N m"] Number "disturbance compensation c (subtracted)" => r.out.comp_nm[0],
-    "torque_cmd_nm" ["N m"] Number "torque command after the supervisor (zero in a faulting tick)" => r.torque_cmd_nm[0],
-    "dac_v" ["V"] Number "DAC voltage written" => r.dac_v[0],
-    "disturbance_true_nm" ["N m"] Number "true external disturbance (simulator only)" => truth(r, r.truth.disturbance_nm[0]),
-    "gamma_p" [""] Number "adaptive gain Gamma_p (units follow the observer's error vector)" => r.out.gains[0][0],
-    "gamma_i" [""] Number "adaptive gain Gamma_i" => r.out.gains[0][1],
-    "gamma_d" [""] Number "adaptive gain Gamma_d" => r.out.gains[0][2],
-    "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
-    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
-    "following_err_meas_rad" ["rad"] Number "following error: position reference minus the encoder position" => r.eval.following_meas_rad[0],
-    "following_err_true_rad" ["rad"] Number "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
+    "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
+    "vel_ref_rad_s" ["rad/s"] Number Reference "velocity reference" => r.setpoint.vel_rad_s[0],
+    "vel_meas_rad_s" ["rad/s"] Number Measured "velocity estimated from the encoder (filtered difference)" => r.out.vel_est_rad_s[0],
+    "vel_true_rad_s" ["rad/s"] Number Truth "true velocity (simulator only; NaN otherwise)" => truth(r, r.truth.qd_rad_s[0]),
+    "pos_ref_rad" ["rad"] Number Reference "position reference (integral of the velocity reference from the start position)" => r.setpoint.pos_rad[0],
+    "pos_meas_rad" ["rad"] Number Measured "position from the encoder" => r.meas_pos_rad[0],
+    "pos_true_rad" ["rad"] Number Truth "true position (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
+    "vel_err_meas_rad_s" ["rad/s"] Number Errors "velocity reference minus the encoder estimate" => r.setpoint.vel_rad_s[0] - r.out.vel_est_rad_s[0],
+    "vel_err_true_rad_s" ["rad/s"] Number Errors "velocity reference minus the true velocity" => r.setpoint.vel_rad_s[0] - truth(r, r.truth.qd_rad_s[0]),
+    "u_nm" ["N m"] Number Command "feedback output u" => r.out.u_nm[0],
+    "comp_nm" ["N m"] Number Command "disturbance compensation c (subtracted)" => r.out.comp_nm[0],
+    "torque_cmd_nm" ["N m"] Number Command "torque command after the supervisor (zero in a faulting tick)" => r.torque_cmd_nm[0],
+    "dac_v" ["V"] Number Command "DAC voltage written" => r.dac_v[0],
+    "disturbance_true_nm" ["N m"] Number Truth "true external disturbance (simulator only)" => truth(r, r.truth.disturbance_nm[0]),
+    "gamma_p" [""] Number Observer "adaptive gain Gamma_p (units follow the observer's error vector)" => r.out.gains[0][0],
+    "gamma_i" [""] Number Observer "adaptive gain Gamma_i" => r.out.gains[0][1],
+    "gamma_d" [""] Number Observer "adaptive gain Gamma_d" => r.out.gains[0][2],
+    "saturated" ["flag"] Flag Command "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number Reference "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "following_err_meas_rad" ["rad"] Number Errors "following error: position reference minus the encoder position" => r.eval.following_meas_rad[0],
+    "following_err_true_rad" ["rad"] Number Errors "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
 });
 
 table!(ARM_COLUMNS, ARM_WIDTH, arm_row, |r| {
-    "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
-    "q1_ref_rad" ["rad"] Number "joint 1 angle reference" => r.setpoint.pos_rad[0],
-    "q2_ref_rad" ["rad"] Number "joint 2 angle reference" => r.setpoint.pos_rad[1],
-    "q1_meas_rad" ["rad"] Number "joint 1 angle from the encoder" => r.meas_pos_rad[0],
-    "q2_meas_rad" ["rad"] Number "joint 2 angle from the encoder" => r.meas_pos_rad[1],
-    "q1_true_rad" ["rad"] Number "true joint 1 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
-    "q2_true_rad" ["rad"] Number "true joint 2 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[1]),
-    "qd1_ref_rad_s" ["rad/s"] Number "joint 1 velocity reference" => r.setpoint.vel_rad_s[0],
-    "qd2_ref_rad_s" ["rad/s"] Number "joint 2 velocity reference" => r.setpoint.vel_rad_s[1],
-    "qd1_est_rad_s" ["rad/s"] Number "joint 1 velocity estimated from the encoder" => r.out.vel_est_rad_s[0],
-    "qd2_est_rad_s" ["rad/s"] Number "joint 2 velocity estimated from the encoder" => r.out.vel_est_rad_s[1],
-    "qd1_true_rad_s" ["rad/s"] Number "true joint 1 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[0]),
-    "qd2_true_rad_s" ["rad/s"] Number "true joint 2 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[1]),
-    "x_ref_m" ["m"] Number "commanded tool point, x" => r.tool_ref_m[0],
-    "y_ref_m" ["m"] Number "commanded tool point, y" => r.tool_ref_m[1],
-    "x_meas_m" ["m"] Number "tool point from the encoder-measured joints, x" => r.eval.tool_meas_m[0],
-    "y_meas_m" ["m"] Number "tool point from the encoder-measured joints, y" => r.eval.tool_meas_m[1],
-    "x_true_m" ["m"] Number "tool point from the true joints, x (simulator only; NaN otherwise)" => r.eval.tool_true_m[0],
-    "y_true_m" ["m"] Number "tool point from the true joints, y (simulator only; NaN otherwise)" => r.eval.tool_true_m[1],
-    "contour_err_meas_um" ["um"] Number "contour error from the encoders: distance of the tool point to the path" => r.eval.contour_meas_m * 1e6,
-    "contour_err_true_um" ["um"] Number "contour error from the true joints (simulator only; NaN otherwise)" => r.eval.contour_true_m * 1e6,
-    "u1_nm" ["N m"] Number "joint 1 feedback output u" => r.out.u_nm[0],
-    "u2_nm" ["N m"] Number "joint 2 feedback output u" => r.out.u_nm[1],
-    "ff1_nm" ["N m"] Number "joint 1 friction feed-forward" => r.out.ff_nm[0],
-    "ff2_nm" ["N m"] Number "joint 2 friction feed-forward" => r.out.ff_nm[1],
-    "comp1_nm" ["N m"] Number "joint 1 disturbance compensation c (subtracted)" => r.out.comp_nm[0],
-    "comp2_nm" ["N m"] Number "joint 2 disturbance compensation c (subtracted)" => r.out.comp_nm[1],
-    "torque1_cmd_nm" ["N m"] Number "joint 1 torque command after the supervisor" => r.torque_cmd_nm[0],
-    "torque2_cmd_nm" ["N m"] Number "joint 2 torque command after the supervisor" => r.torque_cmd_nm[1],
-    "dac1_v" ["V"] Number "joint 1 DAC voltage written" => r.dac_v[0],
-    "dac2_v" ["V"] Number "joint 2 DAC voltage written" => r.dac_v[1],
-    "friction1_true_nm" ["N m"] Number "true friction torque at joint 1 (simulator only)" => truth(r, r.truth.friction_nm[0]),
-    "friction2_true_nm" ["N m"] Number "true friction torque at joint 2 (simulator only)" => truth(r, r.truth.friction_nm[1]),
-    "gamma_p1" ["N m/rad"] Number "joint 1 adaptive gain Gamma_p" => r.out.gains[0][0],
-    "gamma_i1" ["N m/(rad s)"] Number "joint 1 adaptive gain Gamma_i" => r.out.gains[0][1],
-    "gamma_d1" ["N m s/rad"] Number "joint 1 adaptive gain Gamma_d" => r.out.gains[0][2],
-    "gamma_p2" ["N m/rad"] Number "joint 2 adaptive gain Gamma_p" => r.out.gains[1][0],
-    "gamma_i2" ["N m/(rad s)"] Number "joint 2 adaptive gain Gamma_i" => r.out.gains[1][1],
-    "gamma_d2" ["N m s/rad"] Number "joint 2 adaptive gain Gamma_d" => r.out.gains[1][2],
-    "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
-    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
-    "lag_meas_um" ["um"] Number "tracking error along the path from the encoders (the lag: arc length of the commanded point minus the tool point's; positive when behind; NaN without a commanded point)" => r.eval.lag_meas_m * 1e6,
-    "lag_true_um" ["um"] Number "the lag from the true joints (simulator only; NaN otherwise)" => r.eval.lag_true_m * 1e6,
-    "following_err1_meas_rad" ["rad"] Number "joint 1 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[0],
-    "following_err2_meas_rad" ["rad"] Number "joint 2 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[1],
-    "following_err1_true_rad" ["rad"] Number "joint 1 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
-    "following_err2_true_rad" ["rad"] Number "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
+    "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
+    "q1_ref_rad" ["rad"] Number Reference "joint 1 angle reference" => r.setpoint.pos_rad[0],
+    "q2_ref_rad" ["rad"] Number Reference "joint 2 angle reference" => r.setpoint.pos_rad[1],
+    "q1_meas_rad" ["rad"] Number Measured "joint 1 angle from the encoder" => r.meas_pos_rad[0],
+    "q2_meas_rad" ["rad"] Number Measured "joint 2 angle from the encoder" => r.meas_pos_rad[1],
+    "q1_true_rad" ["rad"] Number Truth "true joint 1 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
+    "q2_true_rad" ["rad"] Number Truth "true joint 2 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[1]),
+    "qd1_ref_rad_s" ["rad/s"] Number Reference "joint 1 velocity reference" => r.setpoint.vel_rad_s[0],
+    "qd2_ref_rad_s" ["rad/s"] Number Reference "joint 2 velocity reference" => r.setpoint.vel_rad_s[1],
+    "qd1_est_rad_s" ["rad/s"] Number Measured "joint 1 velocity estimated from the encoder" => r.out.vel_est_rad_s[0],
+    "qd2_est_rad_s" ["rad/s"] Number Measured "joint 2 velocity estimated from the encoder" => r.out.vel_est_rad_s[1],
+    "qd1_true_rad_s" ["rad/s"] Number Truth "true joint 1 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[0]),
+    "qd2_true_rad_s" ["rad/s"] Number Truth "true joint 2 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[1]),
+    "x_ref_m" ["m"] Number Reference "commanded tool point, x" => r.tool_ref_m[0],
+    "y_ref_m" ["m"] Number Reference "commanded tool point, y" => r.tool_ref_m[1],
+    "x_meas_m" ["m"] Number Measured "tool point from the encoder-measured joints, x" => r.eval.tool_meas_m[0],
+    "y_meas_m" ["m"] Number Measured "tool point from the encoder-measured joints, y" => r.eval.tool_meas_m[1],
+    "x_true_m" ["m"] Number Truth "tool point from the true joints, x (simulator only; NaN otherwise)" => r.eval.tool_true_m[0],
+    "y_true_m" ["m"] Number Truth "tool point from the true joints, y (simulator only; NaN otherwise)" => r.eval.tool_true_m[1],
+    "contour_err_meas_um" ["um"] Number Errors "contour error from the encoders: distance of the tool point to the path" => r.eval.contour_meas_m * 1e6,
+    "contour_err_true_um" ["um"] Number Errors "contour error from the true joints (simulator only; NaN otherwise)" => r.eval.contour_true_m * 1e6,
+    "u1_nm" ["N m"] Number Command "joint 1 feedback output u" => r.out.u_nm[0],
+    "u2_nm" ["N m"] Number Command "joint 2 feedback output u" => r.out.u_nm[1],
+    "ff1_nm" ["N m"] Number Command "joint 1 friction feed-forward" => r.out.ff_nm[0],
+    "ff2_nm" ["N m"] Number Command "joint 2 friction feed-forward" => r.out.ff_nm[1],
+    "comp1_nm" ["N m"] Number Command "joint 1 disturbance compensation c (subtracted)" => r.out.comp_nm[0],
+    "comp2_nm" ["N m"] Number Command "joint 2 disturbance compensation c (subtracted)" => r.out.comp_nm[1],
+    "torque1_cmd_nm" ["N m"] Number Command "joint 1 torque command after the supervisor" => r.torque_cmd_nm[0],
+    "torque2_cmd_nm" ["N m"] Number Command "joint 2 torque command after the supervisor" => r.torque_cmd_nm[1],
+    "dac1_v" ["V"] Number Command "joint 1 DAC voltage written" => r.dac_v[0],
+    "dac2_v" ["V"] Number Command "joint 2 DAC voltage written" => r.dac_v[1],
+    "friction1_true_nm" ["N m"] Number Truth "true friction torque at joint 1 (simulator only)" => truth(r, r.truth.friction_nm[0]),
+    "friction2_true_nm" ["N m"] Number Truth "true friction torque at joint 2 (simulator only)" => truth(r, r.truth.friction_nm[1]),
+    "gamma_p1" ["N m/rad"] Number Observer "joint 1 adaptive gain Gamma_p" => r.out.gains[0][0],
+    "gamma_i1" ["N m/(rad s)"] Number Observer "joint 1 adaptive gain Gamma_i" => r.out.gains[0][1],
+    "gamma_d1" ["N m s/rad"] Number Observer "joint 1 adaptive gain Gamma_d" => r.out.gains[0][2],
+    "gamma_p2" ["N m/rad"] Number Observer "joint 2 adaptive gain Gamma_p" => r.out.gains[1][0],
+    "gamma_i2" ["N m/(rad s)"] Number Observer "joint 2 adaptive gain Gamma_i" => r.out.gains[1][1],
+    "gamma_d2" ["N m s/rad"] Number Observer "joint 2 adaptive gain Gamma_d" => r.out.gains[1][2],
+    "saturated" ["flag"] Flag Command "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number Reference "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "lag_meas_um" ["um"] Number Errors "tracking error along the path from the encoders (the lag: arc length of the commanded point minus the tool point's; positive when behind; NaN without a commanded point)" => r.eval.lag_meas_m * 1e6,
+    "lag_true_um" ["um"] Number Errors "the lag from the true joints (simulator only; NaN otherwise)" => r.eval.lag_true_m * 1e6,
+    "following_err1_meas_rad" ["rad"] Number Errors "joint 1 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[0],
+    "following_err2_meas_rad" ["rad"] Number Errors "joint 2 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[1],
+    "following_err1_true_rad" ["rad"] Number Errors "joint 1 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
+    "following_err2_true_rad" ["rad"] Number Errors "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
 });
 
 impl Layout {
@@ -176,27 +223,6 @@ impl Layout {
         let names: Vec<&str> = self.columns().iter().map(|c| c.name).collect();
         names.join(",")
     }
-}
-
-/// Widest a number is written, bytes: the shortest round-trip form of an `f64` is at
-/// most 24 characters (`-1.2345678901234567e-308`), plus its comma.
-const MAX_NUMBER_BYTES: u64 = 25;
-
-/// An upper bound on the size of `timeseries.csv` for `ticks` rows (0 without a CSV),
-/// bytes: the header and the widest possible row per tick.
-pub fn csv_bytes_bound(layout: Layout, ticks: u64, csv: bool) -> u64 {
-    if !csv {
-        return 0;
-    }
-    let row: u64 = layout
-        .columns()
-        .iter()
-        .map(|c| match c.kind {
-            ColumnKind::Number => MAX_NUMBER_BYTES,
-            ColumnKind::Flag => 2,
-        })
-        .sum();
-    (layout.header().len() as u64 + 1).saturating_add(ticks.saturating_mul(row))
 }
 
 /// Rows a run of `ticks` ticks records with `every`: the ticks 0, N, 2N, ... plus,
@@ -666,28 +692,49 @@ impl Sink for RunRecorder {
 /// holds; a test keeps the two equal).
 pub fn outputs_markdown() -> String {
     let mut s = String::from(
-        "# `timeseries.csv`: the column reference\n\n\
+        "# The time series: formats and column reference\n\n\
          Generated from the column tables in `crates/runner/src/record.rs` (the single \
-         source of the CSV schema; `cargo test` checks this file against them). One row per \
-         tick, comma-separated, a header of column names; every name ends in its unit. \
-         Numbers are written in their shortest round-trip form (`NaN` where unknown, e.g. \
-         true-state columns on a card without a simulator); flags are `0` or `1`. The row \
-         of a tick in which a fault stopped the run is written with a zero command.\n",
+         source of the time-series schema; `cargo test` checks this file against them). A \
+         run writes one time-series file beside its `summary.json`, in the format of \
+         `output.format` (`--format`), with the same columns in each:\n\n\
+         | format | file | for | layout |\n|---|---|---|---|\n\
+         | `csv` (default) | `timeseries.csv` | any tool; small runs | one row per recorded tick, comma-separated, a header of column names; numbers in their shortest round-trip form (`NaN` where unknown), flags `0` or `1` |\n\
+         | `parquet` | `timeseries.parquet` | pandas, polars, DuckDB, MATLAB, Arrow | one column per CSV column and name: numbers `Float64` (`NaN` where unknown), flags `Boolean`; each field's `unit` and `description` in the Arrow field metadata, `servolab.layout` (`arm`/`motor`) in the schema metadata; zstd-compressed, numbers byte-stream-split encoded |\n\
+         | `mcap` | `timeseries.mcap` | Foxglove, PlotJuggler | one channel per signal group (the `group` column below), topic `/servolab/<group>`, JSON messages with a JSON Schema (`jsonschema`) giving each field's `unit`; one message per group and recorded tick, logged at the tick's time, each holding `time_s` and the group's columns; a non-finite number is `null`; zstd-compressed chunks |\n\n\
+         Every column name ends in its unit. The row of a tick in which a fault stopped the \
+         run is written with a zero command. `output.record_every = N` (`--record-every N`) \
+         keeps the ticks 0, N, 2N, ... (and the tick a fault stopped the run in); the \
+         metrics of `summary.json` are computed from every tick regardless, the plots draw \
+         the recorded rows, and the manifest entry of the file states `every_ticks` and \
+         `rows`. `servolab compare` and `servolab reproduce` read whichever format a run \
+         wrote (`reproduce --format parquet` writes its runs in Parquet; the figures are the \
+         same).\n\n\
+         The loop's thread only copies each recorded tick's row into a preallocated block; a \
+         writer thread formats and writes the blocks (see docs/architecture.md). With \
+         `--realtime`, `summary.json` reports the ring between them as `loop.record_ring`: \
+         `capacity_rows`, `high_water_rows` (most rows waiting for the writer at once) and \
+         `stalls` (times the loop waited for a full ring; 0 in a healthy run).\n",
     );
     for (title, layout) in [
         ("Motor experiments (`[rig.motor]`)", Layout::Motor),
         ("Arm experiments (`[rig.arm]`)", Layout::Arm),
     ] {
         s.push_str(&format!(
-            "\n## {title}\n\n| # | column | unit | what |\n|---|---|---|---|\n"
+            "\n## {title}\n\n| # | column | unit | group | what |\n|---|---|---|---|---|\n"
         ));
         for (i, c) in layout.columns().iter().enumerate() {
             let unit = if c.unit.is_empty() { "–" } else { c.unit };
+            let group = if c.group == Group::Time {
+                "all"
+            } else {
+                c.group.name()
+            };
             s.push_str(&format!(
-                "| {} | `{}` | {} | {} |\n",
+                "| {} | `{}` | {} | {} | {} |\n",
                 i + 1,
                 c.name,
                 unit,
+                group,
                 c.description
             ));
         }

@@ -235,15 +235,21 @@ impl Experiment {
             // the config): refused before anything moves, not a full disk mid-run.
             let rows =
                 crate::record::recorded_rows(self.plan.end_seq, self.cfg.output.record_every);
-            let need = crate::record::csv_bytes_bound(layout, rows, self.cfg.output.csv);
+            let need = if self.cfg.output.csv {
+                crate::timeseries::bytes_bound(layout, rows, self.cfg.output.format)
+            } else {
+                0
+            };
             if let Ok(free) = fs4::available_space(w)
                 && need > free
             {
                 return Err(RunError::Output {
                     path: out.display().to_string(),
                     problem: format!(
-                        "the run would write up to {:.3e} bytes of CSV, but only {:.3e} bytes are free there: free space, shorten the run or set output.csv = false",
-                        need as f64, free as f64
+                        "the run would write up to {:.3e} bytes of {}, but only {:.3e} bytes are free there: free space, shorten the run, record fewer ticks (output.record_every) or set output.csv = false",
+                        need as f64,
+                        self.cfg.output.format.file_name(),
+                        free as f64
                     ),
                 });
             }
@@ -258,13 +264,16 @@ impl Experiment {
         for w in &self.reference_warnings {
             tracing::warn!("{}: {w}", self.file);
         }
-        let file: Option<Box<dyn crate::timeseries::RowWriter>> = match &work {
-            Some(w) if cfg.output.csv => Some(Box::new(
-                crate::timeseries::CsvWriter::create(w, layout).map_err(|e| RunError::Output {
-                    path: out.display().to_string(),
-                    problem: format!("cannot create timeseries.csv: {e}"),
+        let series_file = cfg.output.format.file_name();
+        let file = match &work {
+            Some(w) if cfg.output.csv => Some(
+                crate::timeseries::create(cfg.output.format, w, layout).map_err(|e| {
+                    RunError::Output {
+                        path: out.display().to_string(),
+                        problem: format!("cannot create {series_file}: {e}"),
+                    }
                 })?,
-            )),
+            ),
             _ => None,
         };
         let keep_series = opts.write_files && cfg.output.plots;
@@ -373,7 +382,7 @@ impl Experiment {
             summary.fault = Some(FaultJson {
                 kind: "output".into(),
                 tick: outcome.ticks,
-                message: format!("cannot write timeseries.csv: {e}"),
+                message: format!("cannot write {series_file}: {e}"),
             });
         }
         if let Some(dir) = run_dir {
@@ -388,7 +397,7 @@ impl Experiment {
                 Err(e) => tracing::warn!("{CONFIG_COPY} not written: {e}"),
             }
             if cfg.output.csv {
-                summary.files.push("timeseries.csv".into());
+                summary.files.push(series_file.into());
             }
             if cfg.output.plots {
                 let path_plot = match (&cfg.reference, tool_path.as_deref()) {

@@ -35,6 +35,8 @@ use crate::summary::{ManifestEntry, Summary};
 /// listed in its own `summary.json`.
 pub const RUN_FILES: &[&str] = &[
     "timeseries.csv",
+    "timeseries.parquet",
+    "timeseries.mcap",
     "summary.json",
     "config.toml",
     "velocity.svg",
@@ -170,6 +172,11 @@ fn remove_stale(path: &Path) -> Result<(), String> {
     }
 }
 
+/// Whether `name` is a run's time-series file (any format).
+fn is_series(name: &str) -> bool {
+    name.starts_with("timeseries.")
+}
+
 /// Flush a file or folder to disk.
 fn fsync(path: &Path) -> io::Result<()> {
     File::open(path)?.sync_all()
@@ -231,7 +238,7 @@ impl RunDir {
     }
 
     /// Finish the folder: fsync every file of `summary.files` (in that order) and list it
-    /// in `summary.manifest` with its size and, for `timeseries.csv`, `series`' row
+    /// in `summary.manifest` with its size and, for the time-series file, `series`' row
     /// count and decimation (`(rows, every_ticks)`), add `summary.json` to
     /// `summary.files`, write and fsync it, then rename the folder into place (see the
     /// module docs).
@@ -244,8 +251,8 @@ impl RunDir {
             manifest.push(ManifestEntry {
                 file: name.clone(),
                 bytes: f.metadata()?.len(),
-                rows: series.filter(|_| name == "timeseries.csv").map(|s| s.0),
-                every_ticks: series.filter(|_| name == "timeseries.csv").map(|s| s.1),
+                rows: series.filter(|_| is_series(name)).map(|s| s.0),
+                every_ticks: series.filter(|_| is_series(name)).map(|s| s.1),
             });
         }
         summary.manifest = manifest;
@@ -321,7 +328,7 @@ pub fn verify(dir: &Path) -> Result<Option<Summary>, String> {
                 m.file, m.bytes
             ));
         }
-        if let Some(rows) = m.rows {
+        if let Some(rows) = m.rows.filter(|_| m.file.ends_with(".csv")) {
             let data = fs::read(&path).map_err(|e| format!("{}: {e}", m.file))?;
             if data.last().is_some_and(|b| *b != b'\n') {
                 return Err(format!("{}: the last line is torn", m.file));

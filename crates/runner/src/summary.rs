@@ -258,7 +258,8 @@ pub struct ManifestEntry {
     pub file: String,
     /// Size, bytes.
     pub bytes: u64,
-    /// Data rows (lines after the header) of a CSV file; `null` for other files.
+    /// Data rows of the time-series file (in a CSV, the lines after the header); `null`
+    /// for other files.
     pub rows: Option<u64>,
     /// The time-series file's decimation: it holds every `every_ticks`-th tick
     /// (`output.record_every`; 1: every tick). Absent for other files.

@@ -1,15 +1,85 @@
-//! The time-series file of a run (`timeseries.csv`): its writers, used by the
-//! recorder's writer thread ([`crate::record`]), and its readers, used by every reader
-//! in servolab (`reproduce`, `compare`).
+//! The time-series file of a run, in one of three formats (`output.format`): its
+//! writers, used by the recorder's writer thread ([`crate::record`]), and its readers,
+//! used by every reader in servolab (`reproduce`, `compare`).
+//!
+//! - `timeseries.csv`: a header of column names, one line per row ([`CsvWriter`]).
+//! - `timeseries.parquet`: one Float64 column per number and one Boolean column per
+//!   flag, named as in the CSV, each with its `unit` and `description` in the Arrow
+//!   field metadata; numbers byte-stream-split encoded, zstd compressed
+//!   ([`ParquetWriter`]).
+//! - `timeseries.mcap`: one channel per signal group (`/servolab/<group>`, JSON
+//!   messages with a JSON-Schema schema naming each field's unit), one message per
+//!   group and row, logged at the tick's time; zstd-compressed chunks
+//!   ([`McapWriter`]). Non-finite numbers are `null` (JSON has no NaN) and read back as
+//!   NaN.
 
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use crate::record::{Column, ColumnKind, Layout};
+use crate::config::OutputFormat;
+use crate::record::{Column, ColumnKind, Group, Layout};
 
-/// The file name of the time series.
+/// The file name of the CSV time series.
 pub const CSV_FILE: &str = "timeseries.csv";
+
+/// Every format, in the order a reader looks for the file.
+pub const FORMATS: [OutputFormat; 3] =
+    [OutputFormat::Csv, OutputFormat::Parquet, OutputFormat::Mcap];
+
+/// Create the time-series file of `format` in `dir` for `layout`.
+pub fn create(format: OutputFormat, dir: &Path, layout: Layout) -> io::Result<Box<dyn RowWriter>> {
+    Ok(match format {
+        OutputFormat::Csv => Box::new(CsvWriter::create(dir, layout)?),
+        OutputFormat::Parquet => Box::new(ParquetWriter::create(dir, layout)?),
+        OutputFormat::Mcap => Box::new(McapWriter::create(dir, layout)?),
+    })
+}
+
+/// Widest a number is written in a CSV, bytes: the shortest round-trip form of an `f64`
+/// is at most 24 characters (`-1.2345678901234567e-308`), plus its comma.
+const MAX_NUMBER_BYTES: u64 = 25;
+
+/// An upper bound on the size of the time-series file for `rows` rows, bytes. Parquet
+/// stays below the CSV's bound (8 bytes a number before compression, page and footer
+/// overhead well below the 17 bytes a number saved); MCAP adds each field's name, the
+/// message and chunk framing per group and row.
+pub fn bytes_bound(layout: Layout, rows: u64, format: OutputFormat) -> u64 {
+    let cols = layout.columns();
+    let header = cols.iter().map(|c| c.name.len() as u64 + 1).sum::<u64>();
+    let csv_row: u64 = cols
+        .iter()
+        .map(|c| match c.kind {
+            ColumnKind::Number => MAX_NUMBER_BYTES,
+            ColumnKind::Flag => 2,
+        })
+        .sum();
+    match format {
+        OutputFormat::Csv => header.saturating_add(rows.saturating_mul(csv_row)),
+        OutputFormat::Parquet => (header + (1 << 20)).saturating_add(rows.saturating_mul(csv_row)),
+        OutputFormat::Mcap => {
+            // per group: `{` `}` and the record framing (opcode, length, header: 31
+            // bytes, message index 16); per field `"name":` and its number; time_s in
+            // every group.
+            let groups = Group::ALL.len() as u64;
+            let per_field = |c: &Column| c.name.len() as u64 + 3 + MAX_NUMBER_BYTES;
+            let fields: u64 = cols
+                .iter()
+                .filter(|c| c.group != Group::Time)
+                .map(per_field)
+                .sum();
+            let time = cols
+                .iter()
+                .filter(|c| c.group == Group::Time)
+                .map(per_field)
+                .sum::<u64>();
+            let row = fields + groups * (time + 2 + 31 + 16);
+            (1u64 << 20).saturating_add(rows.saturating_mul(row))
+        }
+    }
+}
 
 /// Writes the rows of a run, a block at a time, on the recorder's writer thread.
 pub trait RowWriter: Send {
@@ -78,20 +148,398 @@ pub fn csv_row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> io::Resu
     w.write_all(b"\n")
 }
 
-/// The time-series file of the run folder `dir`, whichever format it was written in.
-pub fn find(dir: &Path) -> Option<PathBuf> {
-    [CSV_FILE].iter().map(|f| dir.join(f)).find(|p| p.is_file())
+/// The time-series file of the run folder `dir` and its format, whichever it was
+/// written in.
+pub fn find(dir: &Path) -> Option<(PathBuf, OutputFormat)> {
+    FORMATS
+        .iter()
+        .map(|f| (dir.join(f.file_name()), *f))
+        .find(|(p, _)| p.is_file())
 }
 
-/// Read the named columns of the run folder `dir`'s time series, in the order asked.
+/// Read the named columns of the run folder `dir`'s time series (any format), in the
+/// order asked.
 pub fn read_columns(dir: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
-    let Some(path) = find(dir) else {
+    let Some((path, format)) = find(dir) else {
         return Err(format!(
-            "{} holds no time series ({CSV_FILE}): was the run made with output.csv = false?",
+            "{} holds no time series (timeseries.csv, .parquet or .mcap): was the run made with output.csv = false?",
             dir.display()
         ));
     };
-    read_csv_columns(&path, names)
+    match format {
+        OutputFormat::Csv => read_csv_columns(&path, names),
+        OutputFormat::Parquet => read_parquet_columns(&path, names),
+        OutputFormat::Mcap => read_mcap_columns(&path, names),
+    }
+}
+
+// ---- Parquet ----
+
+/// `timeseries.parquet` (see the module docs).
+pub struct ParquetWriter {
+    w: parquet::arrow::ArrowWriter<BufWriter<File>>,
+    schema: arrow_schema::SchemaRef,
+    columns: &'static [Column],
+}
+
+/// Rows per Parquet row group (bounds the writer's memory: about 30 MB of encoded
+/// pages for the arm's 47 columns).
+const PARQUET_ROW_GROUP_ROWS: usize = 131_072;
+
+fn pq_err(e: impl std::fmt::Display) -> io::Error {
+    io::Error::other(format!("parquet: {e}"))
+}
+
+fn layout_name(layout: Layout) -> &'static str {
+    match layout {
+        Layout::Motor => "motor",
+        Layout::Arm => "arm",
+    }
+}
+
+/// The Arrow schema of a layout: one field per column, its unit and description as
+/// field metadata, the layout's name in the schema metadata.
+pub fn arrow_schema(layout: Layout) -> arrow_schema::Schema {
+    use arrow_schema::{DataType, Field, Schema};
+    let fields: Vec<Field> = layout
+        .columns()
+        .iter()
+        .map(|c| {
+            let t = match c.kind {
+                ColumnKind::Number => DataType::Float64,
+                ColumnKind::Flag => DataType::Boolean,
+            };
+            Field::new(c.name, t, false).with_metadata([
+                ("unit".to_string(), c.unit.to_string()),
+                ("description".to_string(), c.description.to_string()),
+            ])
+        })
+        .collect();
+    Schema::new(fields).with_metadata([
+        (
+            "servolab.layout".to_string(),
+            layout_name(layout).to_string(),
+        ),
+        (
+            "servolab.version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+    ])
+}
+
+impl ParquetWriter {
+    /// Create `dir/timeseries.parquet`.
+    pub fn create(dir: &Path, layout: Layout) -> io::Result<Self> {
+        use parquet::basic::{Compression, Encoding, ZstdLevel};
+        use parquet::file::properties::WriterProperties;
+        let f = File::create(dir.join(OutputFormat::Parquet.file_name()))?;
+        let schema = Arc::new(arrow_schema(layout));
+        let mut props = WriterProperties::builder()
+            .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).map_err(pq_err)?))
+            .set_max_row_group_row_count(Some(PARQUET_ROW_GROUP_ROWS))
+            .set_created_by(format!("servolab {}", env!("CARGO_PKG_VERSION")))
+            // A dictionary of up to a row group's distinct floats costs more than it
+            // saves (measured on the 80 Hz motor run: 2.6x smaller than the CSV with
+            // dictionaries, 4.3x without); zstd squeezes a constant column anyway.
+            .set_dictionary_enabled(false);
+        // Numbers byte-stream-split: zstd then sees the slowly changing sign/exponent
+        // bytes apart from the noisy mantissas (3.4x -> 4.3x on the same run).
+        for c in layout.columns() {
+            if c.kind == ColumnKind::Number {
+                props = props.set_column_encoding(
+                    parquet::schema::types::ColumnPath::from(c.name),
+                    Encoding::BYTE_STREAM_SPLIT,
+                );
+            }
+        }
+        let props = props.build();
+        let w = parquet::arrow::ArrowWriter::try_new(
+            BufWriter::with_capacity(1 << 20, f),
+            schema.clone(),
+            Some(props),
+        )
+        .map_err(pq_err)?;
+        Ok(ParquetWriter {
+            w,
+            schema,
+            columns: layout.columns(),
+        })
+    }
+}
+
+impl RowWriter for ParquetWriter {
+    fn write_rows(&mut self, rows: &[f64]) -> io::Result<()> {
+        use arrow_array::{ArrayRef, BooleanArray, Float64Array, RecordBatch};
+        let width = self.columns.len();
+        let arrays: Vec<ArrayRef> = self
+            .columns
+            .iter()
+            .enumerate()
+            .map(|(k, c)| {
+                let vals = rows.chunks_exact(width).map(|r| r[k]);
+                match c.kind {
+                    ColumnKind::Number => {
+                        Arc::new(Float64Array::from_iter_values(vals)) as ArrayRef
+                    }
+                    ColumnKind::Flag => Arc::new(BooleanArray::from(
+                        vals.map(|v| v != 0.0).collect::<Vec<bool>>(),
+                    )) as ArrayRef,
+                }
+            })
+            .collect();
+        let batch = RecordBatch::try_new(self.schema.clone(), arrays).map_err(pq_err)?;
+        self.w.write(&batch).map_err(pq_err)
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<()> {
+        let mut inner = self.w.into_inner().map_err(pq_err)?;
+        inner.flush()
+    }
+}
+
+/// Read the named columns of a Parquet file (Float64 columns as they are, Boolean ones
+/// as 0 / 1).
+pub fn read_parquet_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
+    use arrow_array::{Array, BooleanArray, Float64Array};
+    use parquet::arrow::ProjectionMask;
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let at = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let f = File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| at(&e))?;
+    for n in names {
+        if b.schema().field_with_name(n).is_err() {
+            return Err(format!("{} has no column {n:?}", path.display()));
+        }
+    }
+    let mask = ProjectionMask::columns(b.parquet_schema(), names.iter().copied());
+    let reader = b
+        .with_projection(mask)
+        .with_batch_size(65_536)
+        .build()
+        .map_err(|e| at(&e))?;
+    let mut out: Vec<Vec<f64>> = names.iter().map(|_| Vec::new()).collect();
+    for batch in reader {
+        let batch = batch.map_err(|e| at(&e))?;
+        for (k, n) in names.iter().enumerate() {
+            let col = batch
+                .column_by_name(n)
+                .ok_or_else(|| format!("{} has no column {n:?}", path.display()))?;
+            if let Some(a) = col.as_any().downcast_ref::<Float64Array>() {
+                out[k].extend(a.values().iter().copied());
+            } else if let Some(a) = col.as_any().downcast_ref::<BooleanArray>() {
+                out[k].extend((0..a.len()).map(|i| if a.value(i) { 1.0 } else { 0.0 }));
+            } else {
+                return Err(format!(
+                    "{}: column {n:?} is {}, not a number",
+                    path.display(),
+                    col.data_type()
+                ));
+            }
+        }
+    }
+    Ok(out)
+}
+
+// ---- MCAP ----
+
+/// The topic of a signal group's channel.
+pub fn mcap_topic(g: Group) -> String {
+    format!("/servolab/{}", g.name())
+}
+
+/// `timeseries.mcap` (see the module docs).
+pub struct McapWriter {
+    w: mcap::Writer<BufWriter<File>>,
+    columns: &'static [Column],
+    /// Per group with columns: its channel and the indices of its columns (time first).
+    channels: Vec<(u16, Vec<usize>)>,
+    sequence: u32,
+    message: Vec<u8>,
+}
+
+fn mcap_err(e: impl std::fmt::Display) -> io::Error {
+    io::Error::other(format!("mcap: {e}"))
+}
+
+/// The JSON Schema of a group's messages: each field a number (or `null` for a
+/// non-finite value) with its unit (`unit` and in the description).
+fn mcap_schema(layout: Layout, g: Group, idx: &[usize]) -> String {
+    let cols = layout.columns();
+    let props: serde_json::Map<String, serde_json::Value> = idx
+        .iter()
+        .map(|&i| {
+            let c = &cols[i];
+            let unit = if c.unit.is_empty() { "-" } else { c.unit };
+            (
+                c.name.to_string(),
+                serde_json::json!({
+                    "type": ["number", "null"],
+                    "unit": c.unit,
+                    "description": format!("{} ({unit})", c.description),
+                }),
+            )
+        })
+        .collect();
+    let required: Vec<&str> = idx.iter().map(|&i| cols[i].name).collect();
+    serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": format!("servolab.{}.{}", layout_name(layout), g.name()),
+        "type": "object",
+        "properties": props,
+        "required": required,
+    })
+    .to_string()
+}
+
+impl McapWriter {
+    /// Create `dir/timeseries.mcap` with one schema and channel per signal group.
+    pub fn create(dir: &Path, layout: Layout) -> io::Result<Self> {
+        let f = File::create(dir.join(OutputFormat::Mcap.file_name()))?;
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(format!("servolab {}", env!("CARGO_PKG_VERSION")));
+        let mut w = opts
+            .create(BufWriter::with_capacity(1 << 20, f))
+            .map_err(mcap_err)?;
+        let cols = layout.columns();
+        let mut channels = Vec::new();
+        for g in Group::ALL {
+            let idx: Vec<usize> = (0..cols.len())
+                .filter(|&i| cols[i].group == Group::Time || cols[i].group == g)
+                .collect();
+            if idx.iter().all(|&i| cols[i].group == Group::Time) {
+                continue;
+            }
+            let schema = mcap_schema(layout, g, &idx);
+            let sid = w
+                .add_schema(
+                    &format!("servolab.{}.{}", layout_name(layout), g.name()),
+                    "jsonschema",
+                    schema.as_bytes(),
+                )
+                .map_err(mcap_err)?;
+            let units: BTreeMap<String, String> = idx
+                .iter()
+                .map(|&i| (format!("unit.{}", cols[i].name), cols[i].unit.to_string()))
+                .collect();
+            let cid = w
+                .add_channel(sid, &mcap_topic(g), "json", &units)
+                .map_err(mcap_err)?;
+            channels.push((cid, idx));
+        }
+        Ok(McapWriter {
+            w,
+            columns: cols,
+            channels,
+            sequence: 0,
+            message: Vec::with_capacity(4096),
+        })
+    }
+}
+
+impl RowWriter for McapWriter {
+    fn write_rows(&mut self, rows: &[f64]) -> io::Result<()> {
+        let width = self.columns.len();
+        let mut buf = zmij::Buffer::new();
+        for r in rows.chunks_exact(width) {
+            // the tick's time (time_s is the first column), ns
+            let log_time = (r[0] * 1e9).round().max(0.0) as u64;
+            for (cid, idx) in &self.channels {
+                let m = &mut self.message;
+                m.clear();
+                m.push(b'{');
+                for (k, &i) in idx.iter().enumerate() {
+                    if k > 0 {
+                        m.push(b',');
+                    }
+                    m.push(b'"');
+                    m.extend_from_slice(self.columns[i].name.as_bytes());
+                    m.extend_from_slice(b"\":");
+                    let v = r[i];
+                    if v.is_finite() {
+                        m.extend_from_slice(buf.format(v).as_bytes());
+                    } else {
+                        m.extend_from_slice(b"null");
+                    }
+                }
+                m.push(b'}');
+                self.w
+                    .write_to_known_channel(
+                        &mcap::records::MessageHeader {
+                            channel_id: *cid,
+                            sequence: self.sequence,
+                            log_time,
+                            publish_time: log_time,
+                        },
+                        m,
+                    )
+                    .map_err(mcap_err)?;
+            }
+            self.sequence = self.sequence.wrapping_add(1);
+        }
+        Ok(())
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<()> {
+        let mut w = self.w;
+        // the summary section and the footer, then the buffered bytes
+        w.finish().map_err(mcap_err)?;
+        w.into_inner().flush()
+    }
+}
+
+/// The fields of one flat JSON object of numbers as servolab writes it
+/// (`{"a":1.5,"b":null}`), `null` as NaN; numbers are parsed exactly (`str::parse`).
+fn json_fields(data: &[u8]) -> Option<Vec<(&str, f64)>> {
+    let text = std::str::from_utf8(data).ok()?.trim();
+    let body = text.strip_prefix('{')?.strip_suffix('}')?;
+    body.split(',')
+        .filter(|f| !f.trim().is_empty())
+        .map(|f| {
+            let (k, v) = f.split_once(':')?;
+            let k = k.trim().strip_prefix('"')?.strip_suffix('"')?;
+            let v = v.trim();
+            let v = if v == "null" {
+                f64::NAN
+            } else {
+                v.parse().ok()?
+            };
+            Some((k, v))
+        })
+        .collect()
+}
+
+/// Read the named columns of an MCAP file servolab wrote: each column from the first
+/// channel whose messages hold it, in log order.
+pub fn read_mcap_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
+    let data = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let stream = mcap::MessageStream::new(&data).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut out: Vec<Vec<f64>> = names.iter().map(|_| Vec::new()).collect();
+    let mut owner: Vec<Option<u16>> = vec![None; names.len()];
+    for msg in stream {
+        let msg = msg.map_err(|e| format!("{}: {e}", path.display()))?;
+        let fields = json_fields(&msg.data).ok_or_else(|| {
+            format!(
+                "{}: a message on {} is not a flat JSON object of numbers",
+                path.display(),
+                msg.channel.topic
+            )
+        })?;
+        for (k, n) in names.iter().enumerate() {
+            if owner[k].is_some_and(|c| c != msg.channel.id) {
+                continue;
+            }
+            if let Some((_, v)) = fields.iter().find(|(f, _)| f == n) {
+                owner[k] = Some(msg.channel.id);
+                out[k].push(*v);
+            }
+        }
+    }
+    if let Some(k) = owner.iter().position(Option::is_none) {
+        return Err(format!("{} has no column {:?}", path.display(), names[k]));
+    }
+    Ok(out)
 }
 
 /// Read the named columns of a CSV file with a header row (values as `f64`; `NaN`
@@ -166,6 +614,7 @@ mod tests {
                 unit: "",
                 description: "",
                 kind: ColumnKind::Number,
+                group: Group::Time,
             };
             vals.len()
         ];

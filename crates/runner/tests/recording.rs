@@ -4,8 +4,10 @@
 use std::path::PathBuf;
 
 use servolab::bundled;
-use servolab::config::Config;
+use servolab::config::{Config, OutputFormat};
+use servolab::record::{ColumnKind, Layout};
 use servolab::run::{RunOptions, RunResult, run};
+use servolab::timeseries;
 
 fn tmp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("servolab-rec-{}-{name}", std::process::id()));
@@ -70,5 +72,199 @@ fn decimation_keeps_every_nth_row_and_the_metrics() {
         for r in [full, dec] {
             let _ = std::fs::remove_dir_all(r.out_dir);
         }
+    }
+}
+
+/// Every column of a layout's CSV, as numbers.
+fn csv_table(dir: &std::path::Path, layout: Layout) -> Vec<Vec<f64>> {
+    let names: Vec<&str> = layout.columns().iter().map(|c| c.name).collect();
+    timeseries::read_csv_columns(&dir.join("timeseries.csv"), &names).unwrap()
+}
+
+fn same(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+}
+
+/// Parquet and MCAP hold the CSV's values exactly (NaN where the CSV has NaN), every
+/// column under its CSV name, read back through `timeseries::read_columns` (which finds
+/// the file by its format) and the formats' own crates; the manifest lists the file
+/// with its rows and decimation, and the folder verifies.
+#[test]
+fn parquet_and_mcap_hold_the_csv_values() {
+    for (scenario, duration_s, layout) in [
+        ("circle-pi-friction-proposed", 1.2, Layout::Arm),
+        ("motor-pi-proposed-80hz", 0.02, Layout::Motor),
+    ] {
+        let csv = run_with(scenario, &format!("{scenario}-csv"), duration_s, |_| {});
+        let want = csv_table(&csv.out_dir, layout);
+        let rows = want[0].len();
+        assert!(
+            rows > 1000,
+            "{scenario}: {rows} rows span several ring blocks"
+        );
+        let names: Vec<&str> = layout.columns().iter().map(|c| c.name).collect();
+        for format in [OutputFormat::Parquet, OutputFormat::Mcap] {
+            let r = run_with(
+                scenario,
+                &format!("{scenario}-{}", format.name()),
+                duration_s,
+                |c| c.output.format = format,
+            );
+            assert_eq!(csv.summary.metrics, r.summary.metrics);
+            let dir = &r.out_dir;
+            assert!(!dir.join("timeseries.csv").exists());
+            assert_eq!(
+                timeseries::find(dir).map(|(_, f)| f),
+                Some(format),
+                "{scenario}"
+            );
+            let got = timeseries::read_columns(dir, &names).unwrap();
+            for (k, name) in names.iter().enumerate() {
+                assert_eq!(got[k].len(), rows, "{scenario} {format:?} {name}");
+                for (i, (a, b)) in want[k].iter().zip(&got[k]).enumerate() {
+                    assert!(
+                        same(*a, *b),
+                        "{scenario} {format:?} {name} row {i}: {a} vs {b}"
+                    );
+                }
+            }
+            // columns in the order asked, a missing one named
+            let two = timeseries::read_columns(dir, &[names[2], names[0]]).unwrap();
+            assert!(same(two[1][5], want[0][5]) && same(two[0][5], want[2][5]));
+            let e = timeseries::read_columns(dir, &["no_such_column"]).unwrap_err();
+            assert!(e.contains("no_such_column"), "{e}");
+            let m = r
+                .summary
+                .manifest
+                .iter()
+                .find(|m| m.file == format.file_name())
+                .cloned()
+                .unwrap();
+            assert_eq!(m.rows, Some(rows as u64));
+            assert_eq!(m.every_ticks, Some(1));
+            servolab::run_dir::verify(dir).unwrap().unwrap();
+            match format {
+                OutputFormat::Parquet => check_parquet_schema(dir, layout),
+                OutputFormat::Mcap => check_mcap_schema(dir, layout, rows),
+                OutputFormat::Csv => unreachable!(),
+            }
+            let _ = std::fs::remove_dir_all(dir);
+        }
+        let _ = std::fs::remove_dir_all(&csv.out_dir);
+    }
+}
+
+/// The Parquet schema names every column with its unit and description (Arrow field
+/// metadata) and types flags as booleans.
+fn check_parquet_schema(dir: &std::path::Path, layout: Layout) {
+    let f = std::fs::File::open(dir.join("timeseries.parquet")).unwrap();
+    let b = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f).unwrap();
+    let schema = b.schema();
+    assert_eq!(schema.fields().len(), layout.columns().len());
+    for (field, c) in schema.fields().iter().zip(layout.columns()) {
+        assert_eq!(field.name(), c.name);
+        assert_eq!(
+            field.metadata().get("unit").map(String::as_str),
+            Some(c.unit)
+        );
+        assert_eq!(
+            field.metadata().get("description").map(String::as_str),
+            Some(c.description)
+        );
+        let want = match c.kind {
+            ColumnKind::Number => arrow_schema::DataType::Float64,
+            ColumnKind::Flag => arrow_schema::DataType::Boolean,
+        };
+        assert_eq!(field.data_type(), &want, "{}", c.name);
+    }
+}
+
+/// The MCAP file has one JSON channel per signal group with a JSON-Schema schema that
+/// gives each field's unit, one message per group and row, and every column of the
+/// layout in exactly one group (time_s in all).
+fn check_mcap_schema(dir: &std::path::Path, layout: Layout, rows: usize) {
+    let data = std::fs::read(dir.join("timeseries.mcap")).unwrap();
+    let mut per_channel: std::collections::BTreeMap<String, usize> = Default::default();
+    let mut seen: std::collections::BTreeMap<String, String> = Default::default();
+    for m in mcap::MessageStream::new(&data).unwrap() {
+        let m = m.unwrap();
+        *per_channel.entry(m.channel.topic.clone()).or_default() += 1;
+        assert_eq!(m.channel.message_encoding, "json");
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "jsonschema");
+        if !seen.contains_key(&m.channel.topic) {
+            let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+            for (name, p) in s["properties"].as_object().unwrap() {
+                let c = &layout.columns()[layout.column(name).unwrap()];
+                assert_eq!(p["unit"], c.unit, "{name}");
+                if name != "time_s" {
+                    assert!(
+                        seen.insert(name.clone(), m.channel.topic.clone()).is_none(),
+                        "{name} in two groups"
+                    );
+                }
+            }
+            seen.insert(m.channel.topic.clone(), String::new());
+        }
+    }
+    for (topic, n) in &per_channel {
+        assert!(topic.starts_with("/servolab/"), "{topic}");
+        assert_eq!(*n, rows, "{topic}: one message per row");
+    }
+    for c in layout.columns() {
+        assert!(
+            c.name == "time_s" || seen.contains_key(c.name),
+            "{} in no group",
+            c.name
+        );
+    }
+}
+
+/// pandas/pyarrow read the Parquet file with the CSV's column names and values (NaN
+/// where the CSV has NaN). Skips, with a note, where Python or pyarrow is absent.
+#[test]
+fn python_reads_the_parquet() {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import pyarrow.parquet"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        println!(
+            "note: python3 with pyarrow is not installed here; the Python round trip is skipped"
+        );
+        return;
+    }
+    let csv = run_with("circle-pi-friction-proposed", "py-csv", 0.3, |_| {});
+    let pq = run_with("circle-pi-friction-proposed", "py-parquet", 0.3, |c| {
+        c.output.format = OutputFormat::Parquet
+    });
+    let script = r#"
+import sys, csv, math
+import pyarrow.parquet as pq
+t = pq.read_table(sys.argv[2])
+rows = list(csv.reader(open(sys.argv[1])))
+head, body = rows[0], rows[1:]
+assert t.column_names == head, (t.column_names, head)
+assert t.num_rows == len(body), (t.num_rows, len(body))
+for j, name in enumerate(head):
+    col = t.column(name).to_pylist()
+    assert t.schema.field(name).metadata[b"unit"] is not None
+    for i, r in enumerate(body):
+        a, b = float(r[j]), float(col[i])
+        assert (math.isnan(a) and math.isnan(b)) or a == b, (name, i, a, b)
+print("ok", t.num_rows)
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(csv.out_dir.join("timeseries.csv"))
+        .arg(pq.out_dir.join("timeseries.parquet"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for r in [csv, pq] {
+        let _ = std::fs::remove_dir_all(r.out_dir);
     }
 }
