@@ -631,6 +631,9 @@ pub fn parse(src: &str, file: &str) -> Result<Config, ConfigErrors> {
     }
 }
 
+/// Keys the config serialises only when they differ from their default.
+const SERIALISED_UNLESS_DEFAULT: &[&str] = &["output.record_every", "output.format"];
+
 /// Content of the file that the parsed config does not hold: serde drops the extra
 /// elements of a fixed-length array (`centre_m = [x, y, z]`, a third
 /// `[[...friction]]`) and the keys of an internally tagged variant that takes no
@@ -653,6 +656,10 @@ fn unused_content(
         match kept.get(key) {
             Some(k) => unused_value(value, k, &field, out),
             None if is_empty(value) => {}
+            // settings serialised only when they differ from their default (so the
+            // effective config.toml of a default run stays as it was): given at the
+            // default, they are used, not ignored
+            None if SERIALISED_UNLESS_DEFAULT.contains(&field.as_str()) => {}
             None => out.push((
                 field,
                 format!(

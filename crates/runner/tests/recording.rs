@@ -268,3 +268,23 @@ print("ok", t.num_rows)
         let _ = std::fs::remove_dir_all(r.out_dir);
     }
 }
+
+/// The output settings given at their defaults are accepted (not "ignored": they are
+/// serialised only when they differ), and given otherwise they reach the config.
+#[test]
+fn output_settings_at_their_defaults_are_accepted() {
+    let base = bundled::text("circle-pi-friction-proposed").unwrap();
+    for (extra, every, format) in [
+        ("record_every = 1\nformat = \"csv\"\n", 1, OutputFormat::Csv),
+        (
+            "record_every = 7\nformat = \"mcap\"\n",
+            7,
+            OutputFormat::Mcap,
+        ),
+    ] {
+        let text = format!("{base}\n[output]\n{extra}");
+        let cfg = servolab::config::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(cfg.output.record_every, every);
+        assert_eq!(cfg.output.format, format);
+    }
+}
