@@ -65,11 +65,11 @@ use scenarios::{Scenario, all_scenarios, motor_cases, paper_scenarios, sine_hz};
 use studies::realism_run;
 
 pub use figures::nice_floor;
-pub use jobs::read_csv_columns;
 pub use json::{
     Claim, EncoderPoint, RealismEntry, RealismRun, RealismStudy, ResultEntry, SweepPoint,
     TrajectoryEntry,
 };
+pub use servolab::timeseries::{read_columns, read_csv_columns};
 pub use studies::{
     ENCODER_COUNTS, ENCODER_STUDY_HZ, REALISM_LATENCY_TICKS, REALISM_NOISE_COUNTS,
     REALISM_TORQUE_BANDWIDTH_HZ, REALISM_TORQUE_STD_NM, Realism, SWEEP_MAX_HZ, SWEEP_MIN_HZ,
@@ -127,6 +127,8 @@ pub struct ReproduceOptions {
     pub out_dir: PathBuf,
     /// Worker threads for the runs (at least 1; the outputs do not depend on it).
     pub threads: usize,
+    /// The runs' time-series format (`output.format`; the figures do not depend on it).
+    pub format: servolab::config::OutputFormat,
 }
 
 /// Threads to use by default: the available parallelism, at most 8.
@@ -417,6 +419,9 @@ pub fn reproduce_with_progress(
 
     // ---- run ----
     let threads = opts.threads.max(1);
+    for j in &mut jobs {
+        j.cfg.output.format = opts.format;
+    }
     let finished = std::sync::atomic::AtomicUsize::new(0);
     let done = par_map(&jobs, threads, |j| {
         let r = run_job(j, interrupted);
@@ -688,6 +693,7 @@ mod tests {
         let opts = ReproduceOptions {
             out_dir: dir.clone(),
             threads: 1,
+            format: Default::default(),
         };
         let r = reproduce(&opts, &|| true);
         assert!(matches!(r, Err(ReproduceError::Interrupted)));

@@ -405,6 +405,76 @@ pub struct OutputSection {
     /// (10 GB); raise it for a longer run, or set `csv = false`.
     #[serde(default = "default_max_output_bytes")]
     pub max_output_bytes: u64,
+    /// Write every `record_every`-th tick to the time-series file (the ticks 0, N, 2N,
+    /// ... of the run, plus the tick a fault stopped it in), at least 1. The metrics in
+    /// `summary.json` are computed from every tick regardless; the plots draw the
+    /// recorded rows. Default 1 (every tick).
+    #[serde(default = "default_record_every", skip_serializing_if = "is_one")]
+    pub record_every: u64,
+    /// The time-series file's format: `csv` (`timeseries.csv`, the default), `parquet`
+    /// (`timeseries.parquet`: pandas, polars, DuckDB, MATLAB) or `mcap`
+    /// (`timeseries.mcap`: Foxglove, PlotJuggler). Written when `csv` is true (the key's
+    /// name predates the formats).
+    #[serde(default, skip_serializing_if = "OutputFormat::is_csv")]
+    pub format: OutputFormat,
+}
+
+/// The format of a run's time-series file (`output.format`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum OutputFormat {
+    /// `timeseries.csv`: text, one line per row.
+    #[default]
+    Csv,
+    /// `timeseries.parquet`: columnar, zstd-compressed, units in the schema.
+    Parquet,
+    /// `timeseries.mcap`: one JSON channel per signal group, zstd chunks.
+    Mcap,
+}
+
+impl OutputFormat {
+    fn is_csv(&self) -> bool {
+        *self == OutputFormat::Csv
+    }
+
+    /// The file name of the time series in this format.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            OutputFormat::Csv => "timeseries.csv",
+            OutputFormat::Parquet => "timeseries.parquet",
+            OutputFormat::Mcap => "timeseries.mcap",
+        }
+    }
+
+    /// The name as the config spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            OutputFormat::Csv => "csv",
+            OutputFormat::Parquet => "parquet",
+            OutputFormat::Mcap => "mcap",
+        }
+    }
+}
+
+impl std::str::FromStr for OutputFormat {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "csv" => Ok(OutputFormat::Csv),
+            "parquet" => Ok(OutputFormat::Parquet),
+            "mcap" => Ok(OutputFormat::Mcap),
+            _ => Err(format!("unknown format `{s}`: csv, parquet or mcap")),
+        }
+    }
+}
+
+fn default_record_every() -> u64 {
+    1
+}
+
+fn is_one(n: &u64) -> bool {
+    *n == 1
 }
 
 /// Default [`OutputSection::max_output_bytes`]: 10 GB.
@@ -424,6 +494,8 @@ impl Default for OutputSection {
             csv: true,
             plots: true,
             max_output_bytes: DEFAULT_MAX_OUTPUT_BYTES,
+            record_every: 1,
+            format: OutputFormat::Csv,
         }
     }
 }
@@ -559,6 +631,9 @@ pub fn parse(src: &str, file: &str) -> Result<Config, ConfigErrors> {
     }
 }
 
+/// Keys the config serialises only when they differ from their default.
+const SERIALISED_UNLESS_DEFAULT: &[&str] = &["output.record_every", "output.format"];
+
 /// Content of the file that the parsed config does not hold: serde drops the extra
 /// elements of a fixed-length array (`centre_m = [x, y, z]`, a third
 /// `[[...friction]]`) and the keys of an internally tagged variant that takes no
@@ -581,6 +656,10 @@ fn unused_content(
         match kept.get(key) {
             Some(k) => unused_value(value, k, &field, out),
             None if is_empty(value) => {}
+            // settings serialised only when they differ from their default (so the
+            // effective config.toml of a default run stays as it was): given at the
+            // default, they are used, not ignored
+            None if SERIALISED_UNLESS_DEFAULT.contains(&field.as_str()) => {}
             None => out.push((
                 field,
                 format!(

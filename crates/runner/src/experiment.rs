@@ -365,14 +365,25 @@ impl Checks<'_> {
 
     /// The output budget: the CSV's worst-case size must fit `output.max_output_bytes`.
     fn output_budget(&mut self, cfg: &Config) {
-        let bytes =
-            crate::record::csv_bytes_bound(self.layout_of(cfg), self.d.ticks, cfg.output.csv);
+        if cfg.output.record_every == 0 {
+            self.err(
+                "output.record_every",
+                "must be at least 1 (1 records every tick, 10 every tenth)",
+            );
+            return;
+        }
+        let rows = crate::record::recorded_rows(self.d.ticks, cfg.output.record_every);
+        let bytes = if cfg.output.csv {
+            crate::timeseries::bytes_bound(self.layout_of(cfg), rows, cfg.output.format)
+        } else {
+            0
+        };
         if bytes > cfg.output.max_output_bytes {
             self.err(
                 "output.max_output_bytes",
                 format!(
-                    "the run would write up to {:.3e} bytes of CSV ({} ticks), more than the cap of {:.3e} bytes: shorten the run, raise output.max_output_bytes, or set output.csv = false",
-                    bytes as f64, self.d.ticks, cfg.output.max_output_bytes as f64
+                    "the run would write up to {:.3e} bytes of {} ({} ticks), more than the cap of {:.3e} bytes: shorten the run, record fewer ticks (output.record_every), raise output.max_output_bytes, or set output.csv = false",
+                    bytes as f64, cfg.output.format.file_name(), self.d.ticks, cfg.output.max_output_bytes as f64
                 ),
             );
         }

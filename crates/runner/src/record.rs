@@ -6,14 +6,21 @@
 //! the plot series (by column name), the readers in `reproduce`, and the column
 //! reference in `docs/outputs.md` ([`outputs_markdown`]).
 //!
-//! Buffers are sized once before the loop starts, so recording allocates nothing per
-//! tick; the CSV goes through a `BufWriter` and is flushed on every exit path by
-//! [`RunRecorder::finish`].
+//! Recording is split between two threads. On the loop's thread, [`RunRecorder`] only
+//! computes each tick's row from the table and copies it into a preallocated block
+//! (nothing is formatted, written or allocated there); full blocks travel through a
+//! bounded ring to a writer thread, which formats and writes them
+//! ([`crate::timeseries::RowWriter`]) and keeps the plot series. The file is closed and
+//! the writer joined on every exit path by [`RunRecorder::finish`].
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
 
 use servolab_loop::sink::{Sink, TickRecord};
+
+use crate::timeseries::RowWriter;
 
 /// Which columns a run records.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,19 +51,66 @@ pub struct Column {
     pub description: &'static str,
     /// How it is written.
     pub kind: ColumnKind,
+    /// The signal group it belongs to (an MCAP channel).
+    pub group: Group,
+}
+
+/// A group of signals: one channel of an MCAP file (`/servolab/<name>`), whose messages
+/// hold the group's columns of one tick, and `time_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Group {
+    /// The time column: in every group's messages.
+    Time,
+    /// The reference: setpoints, the commanded tool point, the active segment.
+    Reference,
+    /// What the encoders measured and what is derived from them.
+    Measured,
+    /// The simulator's true state (NaN without one).
+    Truth,
+    /// Tracking errors: velocity, following, contour, lag.
+    Errors,
+    /// The controller's outputs and the command written to the card.
+    Command,
+    /// The adaptive observer's gains.
+    Observer,
+}
+
+impl Group {
+    /// Every group with columns of its own, in channel order.
+    pub const ALL: [Group; 6] = [
+        Group::Reference,
+        Group::Measured,
+        Group::Truth,
+        Group::Errors,
+        Group::Command,
+        Group::Observer,
+    ];
+
+    /// The group's name (the MCAP topic is `/servolab/<name>`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Group::Time => "time",
+            Group::Reference => "reference",
+            Group::Measured => "measured",
+            Group::Truth => "truth",
+            Group::Errors => "errors",
+            Group::Command => "command",
+            Group::Observer => "observer",
+        }
+    }
 }
 
 /// Generates a column table and the function that fills a row from the tick record:
 /// the names, units and descriptions, and the value expressions, in one list.
 macro_rules! table {
     ($columns:ident, $width:ident, $row:ident, |$r:ident| {
-        $( $name:literal [$unit:literal] $kind:ident $desc:literal => $value:expr, )*
+        $( $name:literal [$unit:literal] $kind:ident $group:ident $desc:literal => $value:expr, )*
     }) => {
         /// Number of columns of the layout.
         pub const $width: usize = [$($name),*].len();
         /// The columns of the layout, in file order.
         pub const $columns: [Column; $width] = [
-            $( Column { name: $name, unit: $unit, description: $desc, kind: ColumnKind::$kind }, )*
+            $( Column { name: $name, unit: $unit, description: $desc, kind: ColumnKind::$kind, group: Group::$group }, )*
         ];
         /// The row of one tick, in column order (flags as 0 / 1).
         #[inline]
@@ -77,77 +131,77 @@ fn truth(r: &TickRecord, v: f64) -> f64 {
 }
 
 table!(MOTOR_COLUMNS, MOTOR_WIDTH, motor_row, |r| {
-    "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
-    "vel_ref_rad_s" ["rad/s"] Number "velocity reference" => r.setpoint.vel_rad_s[0],
-    "vel_meas_rad_s" ["rad/s"] Number "velocity estimated from the encoder (filtered difference)" => r.out.vel_est_rad_s[0],
-    "vel_true_rad_s" ["rad/s"] Number "true velocity (simulator only; NaN otherwise)" => truth(r, r.truth.qd_rad_s[0]),
-    "pos_ref_rad" ["rad"] Number "position reference (integral of the velocity reference from the start position)" => r.setpoint.pos_rad[0],
-    "pos_meas_rad" ["rad"] Number "position from the encoder" => r.meas_pos_rad[0],
-    "pos_true_rad" ["rad"] Number "true position (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
-    "vel_err_meas_rad_s" ["rad/s"] Number "velocity reference minus the encoder estimate" => r.setpoint.vel_rad_s[0] - r.out.vel_est_rad_s[0],
-    "vel_err_true_rad_s" ["rad/s"] Number "velocity reference minus the true velocity" => r.setpoint.vel_rad_s[0] - truth(r, r.truth.qd_rad_s[0]),
-    "u_nm" ["N m"] Number "feedback output u" => r.out.u_nm[0],
-    "comp_nm" ["N m"] Number "disturbance compensation c (subtracted)" => r.out.comp_nm[0],
-    "torque_cmd_nm" ["N m"] Number "torque command after the supervisor (zero in a faulting tick)" => r.torque_cmd_nm[0],
-    "dac_v" ["V"] Number "DAC voltage written" => r.dac_v[0],
-    "disturbance_true_nm" ["N m"] Number "true external disturbance (simulator only)" => truth(r, r.truth.disturbance_nm[0]),
-    "gamma_p" [""] Number "adaptive gain Gamma_p (units follow the observer's error vector)" => r.out.gains[0][0],
-    "gamma_i" [""] Number "adaptive gain Gamma_i" => r.out.gains[0][1],
-    "gamma_d" [""] Number "adaptive gain Gamma_d" => r.out.gains[0][2],
-    "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
-    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
-    "following_err_meas_rad" ["rad"] Number "following error: position reference minus the encoder position" => r.eval.following_meas_rad[0],
-    "following_err_true_rad" ["rad"] Number "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
+    "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
+    "vel_ref_rad_s" ["rad/s"] Number Reference "velocity reference" => r.setpoint.vel_rad_s[0],
+    "vel_meas_rad_s" ["rad/s"] Number Measured "velocity estimated from the encoder (filtered difference)" => r.out.vel_est_rad_s[0],
+    "vel_true_rad_s" ["rad/s"] Number Truth "true velocity (simulator only; NaN otherwise)" => truth(r, r.truth.qd_rad_s[0]),
+    "pos_ref_rad" ["rad"] Number Reference "position reference (integral of the velocity reference from the start position)" => r.setpoint.pos_rad[0],
+    "pos_meas_rad" ["rad"] Number Measured "position from the encoder" => r.meas_pos_rad[0],
+    "pos_true_rad" ["rad"] Number Truth "true position (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
+    "vel_err_meas_rad_s" ["rad/s"] Number Errors "velocity reference minus the encoder estimate" => r.setpoint.vel_rad_s[0] - r.out.vel_est_rad_s[0],
+    "vel_err_true_rad_s" ["rad/s"] Number Errors "velocity reference minus the true velocity" => r.setpoint.vel_rad_s[0] - truth(r, r.truth.qd_rad_s[0]),
+    "u_nm" ["N m"] Number Command "feedback output u" => r.out.u_nm[0],
+    "comp_nm" ["N m"] Number Command "disturbance compensation c (subtracted)" => r.out.comp_nm[0],
+    "torque_cmd_nm" ["N m"] Number Command "torque command after the supervisor (zero in a faulting tick)" => r.torque_cmd_nm[0],
+    "dac_v" ["V"] Number Command "DAC voltage written" => r.dac_v[0],
+    "disturbance_true_nm" ["N m"] Number Truth "true external disturbance (simulator only)" => truth(r, r.truth.disturbance_nm[0]),
+    "gamma_p" [""] Number Observer "adaptive gain Gamma_p (units follow the observer's error vector)" => r.out.gains[0][0],
+    "gamma_i" [""] Number Observer "adaptive gain Gamma_i" => r.out.gains[0][1],
+    "gamma_d" [""] Number Observer "adaptive gain Gamma_d" => r.out.gains[0][2],
+    "saturated" ["flag"] Flag Command "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number Reference "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "following_err_meas_rad" ["rad"] Number Errors "following error: position reference minus the encoder position" => r.eval.following_meas_rad[0],
+    "following_err_true_rad" ["rad"] Number Errors "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
 });
 
 table!(ARM_COLUMNS, ARM_WIDTH, arm_row, |r| {
-    "time_s" ["s"] Number "card time of the tick (sequence x period)" => r.time_s,
-    "q1_ref_rad" ["rad"] Number "joint 1 angle reference" => r.setpoint.pos_rad[0],
-    "q2_ref_rad" ["rad"] Number "joint 2 angle reference" => r.setpoint.pos_rad[1],
-    "q1_meas_rad" ["rad"] Number "joint 1 angle from the encoder" => r.meas_pos_rad[0],
-    "q2_meas_rad" ["rad"] Number "joint 2 angle from the encoder" => r.meas_pos_rad[1],
-    "q1_true_rad" ["rad"] Number "true joint 1 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
-    "q2_true_rad" ["rad"] Number "true joint 2 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[1]),
-    "qd1_ref_rad_s" ["rad/s"] Number "joint 1 velocity reference" => r.setpoint.vel_rad_s[0],
-    "qd2_ref_rad_s" ["rad/s"] Number "joint 2 velocity reference" => r.setpoint.vel_rad_s[1],
-    "qd1_est_rad_s" ["rad/s"] Number "joint 1 velocity estimated from the encoder" => r.out.vel_est_rad_s[0],
-    "qd2_est_rad_s" ["rad/s"] Number "joint 2 velocity estimated from the encoder" => r.out.vel_est_rad_s[1],
-    "qd1_true_rad_s" ["rad/s"] Number "true joint 1 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[0]),
-    "qd2_true_rad_s" ["rad/s"] Number "true joint 2 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[1]),
-    "x_ref_m" ["m"] Number "commanded tool point, x" => r.tool_ref_m[0],
-    "y_ref_m" ["m"] Number "commanded tool point, y" => r.tool_ref_m[1],
-    "x_meas_m" ["m"] Number "tool point from the encoder-measured joints, x" => r.eval.tool_meas_m[0],
-    "y_meas_m" ["m"] Number "tool point from the encoder-measured joints, y" => r.eval.tool_meas_m[1],
-    "x_true_m" ["m"] Number "tool point from the true joints, x (simulator only; NaN otherwise)" => r.eval.tool_true_m[0],
-    "y_true_m" ["m"] Number "tool point from the true joints, y (simulator only; NaN otherwise)" => r.eval.tool_true_m[1],
-    "contour_err_meas_um" ["um"] Number "contour error from the encoders: distance of the tool point to the path" => r.eval.contour_meas_m * 1e6,
-    "contour_err_true_um" ["um"] Number "contour error from the true joints (simulator only; NaN otherwise)" => r.eval.contour_true_m * 1e6,
-    "u1_nm" ["N m"] Number "joint 1 feedback output u" => r.out.u_nm[0],
-    "u2_nm" ["N m"] Number "joint 2 feedback output u" => r.out.u_nm[1],
-    "ff1_nm" ["N m"] Number "joint 1 friction feed-forward" => r.out.ff_nm[0],
-    "ff2_nm" ["N m"] Number "joint 2 friction feed-forward" => r.out.ff_nm[1],
-    "comp1_nm" ["N m"] Number "joint 1 disturbance compensation c (subtracted)" => r.out.comp_nm[0],
-    "comp2_nm" ["N m"] Number "joint 2 disturbance compensation c (subtracted)" => r.out.comp_nm[1],
-    "torque1_cmd_nm" ["N m"] Number "joint 1 torque command after the supervisor" => r.torque_cmd_nm[0],
-    "torque2_cmd_nm" ["N m"] Number "joint 2 torque command after the supervisor" => r.torque_cmd_nm[1],
-    "dac1_v" ["V"] Number "joint 1 DAC voltage written" => r.dac_v[0],
-    "dac2_v" ["V"] Number "joint 2 DAC voltage written" => r.dac_v[1],
-    "friction1_true_nm" ["N m"] Number "true friction torque at joint 1 (simulator only)" => truth(r, r.truth.friction_nm[0]),
-    "friction2_true_nm" ["N m"] Number "true friction torque at joint 2 (simulator only)" => truth(r, r.truth.friction_nm[1]),
-    "gamma_p1" ["N m/rad"] Number "joint 1 adaptive gain Gamma_p" => r.out.gains[0][0],
-    "gamma_i1" ["N m/(rad s)"] Number "joint 1 adaptive gain Gamma_i" => r.out.gains[0][1],
-    "gamma_d1" ["N m s/rad"] Number "joint 1 adaptive gain Gamma_d" => r.out.gains[0][2],
-    "gamma_p2" ["N m/rad"] Number "joint 2 adaptive gain Gamma_p" => r.out.gains[1][0],
-    "gamma_i2" ["N m/(rad s)"] Number "joint 2 adaptive gain Gamma_i" => r.out.gains[1][1],
-    "gamma_d2" ["N m s/rad"] Number "joint 2 adaptive gain Gamma_d" => r.out.gains[1][2],
-    "saturated" ["flag"] Flag "the torque command was saturated this tick" => flag(r.saturated),
-    "segment" [""] Number "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
-    "lag_meas_um" ["um"] Number "tracking error along the path from the encoders (the lag: arc length of the commanded point minus the tool point's; positive when behind; NaN without a commanded point)" => r.eval.lag_meas_m * 1e6,
-    "lag_true_um" ["um"] Number "the lag from the true joints (simulator only; NaN otherwise)" => r.eval.lag_true_m * 1e6,
-    "following_err1_meas_rad" ["rad"] Number "joint 1 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[0],
-    "following_err2_meas_rad" ["rad"] Number "joint 2 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[1],
-    "following_err1_true_rad" ["rad"] Number "joint 1 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
-    "following_err2_true_rad" ["rad"] Number "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
+    "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
+    "q1_ref_rad" ["rad"] Number Reference "joint 1 angle reference" => r.setpoint.pos_rad[0],
+    "q2_ref_rad" ["rad"] Number Reference "joint 2 angle reference" => r.setpoint.pos_rad[1],
+    "q1_meas_rad" ["rad"] Number Measured "joint 1 angle from the encoder" => r.meas_pos_rad[0],
+    "q2_meas_rad" ["rad"] Number Measured "joint 2 angle from the encoder" => r.meas_pos_rad[1],
+    "q1_true_rad" ["rad"] Number Truth "true joint 1 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[0]),
+    "q2_true_rad" ["rad"] Number Truth "true joint 2 angle (simulator only; NaN otherwise)" => truth(r, r.truth.q_rad[1]),
+    "qd1_ref_rad_s" ["rad/s"] Number Reference "joint 1 velocity reference" => r.setpoint.vel_rad_s[0],
+    "qd2_ref_rad_s" ["rad/s"] Number Reference "joint 2 velocity reference" => r.setpoint.vel_rad_s[1],
+    "qd1_est_rad_s" ["rad/s"] Number Measured "joint 1 velocity estimated from the encoder" => r.out.vel_est_rad_s[0],
+    "qd2_est_rad_s" ["rad/s"] Number Measured "joint 2 velocity estimated from the encoder" => r.out.vel_est_rad_s[1],
+    "qd1_true_rad_s" ["rad/s"] Number Truth "true joint 1 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[0]),
+    "qd2_true_rad_s" ["rad/s"] Number Truth "true joint 2 velocity (simulator only)" => truth(r, r.truth.qd_rad_s[1]),
+    "x_ref_m" ["m"] Number Reference "commanded tool point, x" => r.tool_ref_m[0],
+    "y_ref_m" ["m"] Number Reference "commanded tool point, y" => r.tool_ref_m[1],
+    "x_meas_m" ["m"] Number Measured "tool point from the encoder-measured joints, x" => r.eval.tool_meas_m[0],
+    "y_meas_m" ["m"] Number Measured "tool point from the encoder-measured joints, y" => r.eval.tool_meas_m[1],
+    "x_true_m" ["m"] Number Truth "tool point from the true joints, x (simulator only; NaN otherwise)" => r.eval.tool_true_m[0],
+    "y_true_m" ["m"] Number Truth "tool point from the true joints, y (simulator only; NaN otherwise)" => r.eval.tool_true_m[1],
+    "contour_err_meas_um" ["um"] Number Errors "contour error from the encoders: distance of the tool point to the path" => r.eval.contour_meas_m * 1e6,
+    "contour_err_true_um" ["um"] Number Errors "contour error from the true joints (simulator only; NaN otherwise)" => r.eval.contour_true_m * 1e6,
+    "u1_nm" ["N m"] Number Command "joint 1 feedback output u" => r.out.u_nm[0],
+    "u2_nm" ["N m"] Number Command "joint 2 feedback output u" => r.out.u_nm[1],
+    "ff1_nm" ["N m"] Number Command "joint 1 friction feed-forward" => r.out.ff_nm[0],
+    "ff2_nm" ["N m"] Number Command "joint 2 friction feed-forward" => r.out.ff_nm[1],
+    "comp1_nm" ["N m"] Number Command "joint 1 disturbance compensation c (subtracted)" => r.out.comp_nm[0],
+    "comp2_nm" ["N m"] Number Command "joint 2 disturbance compensation c (subtracted)" => r.out.comp_nm[1],
+    "torque1_cmd_nm" ["N m"] Number Command "joint 1 torque command after the supervisor" => r.torque_cmd_nm[0],
+    "torque2_cmd_nm" ["N m"] Number Command "joint 2 torque command after the supervisor" => r.torque_cmd_nm[1],
+    "dac1_v" ["V"] Number Command "joint 1 DAC voltage written" => r.dac_v[0],
+    "dac2_v" ["V"] Number Command "joint 2 DAC voltage written" => r.dac_v[1],
+    "friction1_true_nm" ["N m"] Number Truth "true friction torque at joint 1 (simulator only)" => truth(r, r.truth.friction_nm[0]),
+    "friction2_true_nm" ["N m"] Number Truth "true friction torque at joint 2 (simulator only)" => truth(r, r.truth.friction_nm[1]),
+    "gamma_p1" ["N m/rad"] Number Observer "joint 1 adaptive gain Gamma_p" => r.out.gains[0][0],
+    "gamma_i1" ["N m/(rad s)"] Number Observer "joint 1 adaptive gain Gamma_i" => r.out.gains[0][1],
+    "gamma_d1" ["N m s/rad"] Number Observer "joint 1 adaptive gain Gamma_d" => r.out.gains[0][2],
+    "gamma_p2" ["N m/rad"] Number Observer "joint 2 adaptive gain Gamma_p" => r.out.gains[1][0],
+    "gamma_i2" ["N m/(rad s)"] Number Observer "joint 2 adaptive gain Gamma_i" => r.out.gains[1][1],
+    "gamma_d2" ["N m s/rad"] Number Observer "joint 2 adaptive gain Gamma_d" => r.out.gains[1][2],
+    "saturated" ["flag"] Flag Command "the torque command was saturated this tick" => flag(r.saturated),
+    "segment" [""] Number Reference "active reference segment (index into `metrics.segments` of summary.json)" => f64::from(r.segment),
+    "lag_meas_um" ["um"] Number Errors "tracking error along the path from the encoders (the lag: arc length of the commanded point minus the tool point's; positive when behind; NaN without a commanded point)" => r.eval.lag_meas_m * 1e6,
+    "lag_true_um" ["um"] Number Errors "the lag from the true joints (simulator only; NaN otherwise)" => r.eval.lag_true_m * 1e6,
+    "following_err1_meas_rad" ["rad"] Number Errors "joint 1 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[0],
+    "following_err2_meas_rad" ["rad"] Number Errors "joint 2 following error: angle reference minus the encoder angle" => r.eval.following_meas_rad[1],
+    "following_err1_true_rad" ["rad"] Number Errors "joint 1 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
+    "following_err2_true_rad" ["rad"] Number Errors "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
 });
 
 impl Layout {
@@ -171,25 +225,16 @@ impl Layout {
     }
 }
 
-/// Widest a number is written, bytes: the shortest round-trip form of an `f64` is at
-/// most 24 characters (`-1.2345678901234567e-308`), plus its comma.
-const MAX_NUMBER_BYTES: u64 = 25;
-
-/// An upper bound on the size of `timeseries.csv` for `ticks` rows (0 without a CSV),
-/// bytes: the header and the widest possible row per tick.
-pub fn csv_bytes_bound(layout: Layout, ticks: u64, csv: bool) -> u64 {
-    if !csv {
-        return 0;
+/// Rows a run of `ticks` ticks records with `every`: the ticks 0, N, 2N, ... plus,
+/// at most, the tick a fault stopped it in.
+pub fn recorded_rows(ticks: u64, every: u64) -> u64 {
+    let every = every.max(1);
+    let rows = ticks.div_ceil(every);
+    if every > 1 {
+        rows.saturating_add(1)
+    } else {
+        rows
     }
-    let row: u64 = layout
-        .columns()
-        .iter()
-        .map(|c| match c.kind {
-            ColumnKind::Number => MAX_NUMBER_BYTES,
-            ColumnKind::Flag => 2,
-        })
-        .sum();
-    (layout.header().len() as u64 + 1).saturating_add(ticks.saturating_mul(row))
 }
 
 /// Most samples per plot series; longer runs are thinned by a fixed stride.
@@ -265,24 +310,163 @@ impl Series {
     }
 }
 
-/// Records a run: CSV rows and plot series.
+/// Rows per block of the recorder's ring.
+pub const BLOCK_ROWS: u64 = 512;
+
+/// Default capacity of the recorder's ring, rows (64 blocks of [`BLOCK_ROWS`]: 32 768
+/// rows, 33 s at 1 kHz or 0.3 s at 100 kHz of a writer that does not keep up, at most
+/// 12 MB for the arm's 47 columns).
+pub const DEFAULT_RING_ROWS: u64 = 64 * BLOCK_ROWS;
+
+/// What a [`RunRecorder`] keeps and how.
+#[derive(Debug, Clone, Copy)]
+pub struct RecorderOptions {
+    /// Ticks of the run (sizes the buffers once).
+    pub ticks: u64,
+    /// Keep the plot series.
+    pub keep_series: bool,
+    /// Keep the gain columns among them.
+    pub keep_gains: bool,
+    /// Record every `every`-th tick (`output.record_every`, at least 1).
+    pub every: u64,
+    /// Capacity of the ring between the loop and the writer thread, rows (rounded up to
+    /// whole blocks, at most the rows the run records plus one block).
+    pub ring_rows: u64,
+}
+
+impl RecorderOptions {
+    /// Every tick, no plot series, the default ring.
+    pub fn new(ticks: u64) -> Self {
+        RecorderOptions {
+            ticks,
+            keep_series: false,
+            keep_gains: false,
+            every: 1,
+            ring_rows: DEFAULT_RING_ROWS,
+        }
+    }
+}
+
+/// How full the recorder's ring got (reported with `--realtime`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RingStats {
+    /// Capacity, rows.
+    pub capacity_rows: u64,
+    /// Most rows recorded but not yet written at any block hand-off.
+    pub high_water_rows: u64,
+    /// Block hand-offs at which the loop had to wait for the writer (the ring was full).
+    pub stalls: u64,
+}
+
+/// One block of rows, row-major.
+struct Block {
+    vals: Vec<f64>,
+}
+
+/// What the writer thread hands back at the end.
+struct WriterDone {
+    series: Series,
+    result: std::io::Result<()>,
+}
+
+/// The loop's end of the ring: the block being filled, the channels, the writer.
+struct Ring {
+    current: Block,
+    block_len: usize,
+    /// Values per row.
+    width: u64,
+    full_tx: Option<SyncSender<Block>>,
+    free_rx: Receiver<Block>,
+    writer: Option<JoinHandle<WriterDone>>,
+    /// Rows the writer has written (or dropped after an error).
+    done_rows: Arc<AtomicU64>,
+    /// The writer's first error, once there is one.
+    failed: Arc<Mutex<Option<String>>>,
+    stats: RingStats,
+    /// Rows handed to the writer so far.
+    sent_rows: u64,
+}
+
+impl std::fmt::Debug for Ring {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ring").field("stats", &self.stats).finish()
+    }
+}
+
+/// The writer thread: write each block, keep the plot series, hand the block back.
+#[allow(clippy::too_many_arguments)]
+fn writer_thread(
+    mut out: Option<Box<dyn RowWriter>>,
+    mut series: Option<Series>,
+    stride: u64,
+    width: usize,
+    full_rx: Receiver<Block>,
+    free_tx: SyncSender<Block>,
+    done_rows: Arc<AtomicU64>,
+    failed: Arc<Mutex<Option<String>>>,
+) -> WriterDone {
+    let mut result = Ok(());
+    let mut row_index = 0u64;
+    while let Ok(block) = full_rx.recv() {
+        let rows = (block.vals.len() / width) as u64;
+        if result.is_ok()
+            && let Some(w) = &mut out
+            && let Err(e) = w.write_rows(&block.vals)
+        {
+            *failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
+            result = Err(e);
+        }
+        if let Some(s) = &mut series {
+            for r in block.vals.chunks_exact(width) {
+                if row_index.is_multiple_of(stride) {
+                    s.push(r);
+                }
+                row_index += 1;
+            }
+        }
+        done_rows.fetch_add(rows, Ordering::Release);
+        // The loop may have stopped taking blocks back (at its end): nothing to do.
+        let _ = free_tx.send(block);
+    }
+    if let Some(w) = out.take() {
+        let end = w.finish();
+        if result.is_ok() {
+            result = end;
+        }
+    }
+    WriterDone {
+        series: series.unwrap_or_default(),
+        result,
+    }
+}
+
+/// Records a run: on the loop's thread it only computes the tick's row (the column
+/// table), checks it for non-finite values and copies the recorded ticks into a
+/// preallocated block; full blocks go through a bounded ring (two channels of
+/// preallocated blocks, full ones to the writer thread and empty ones back) to a writer
+/// thread that formats and writes them ([`RowWriter`]) and keeps the plot series. No
+/// formatting, I/O or allocation on the loop's thread; when the writer falls a whole
+/// ring behind, the loop waits for it (counted in [`RingStats::stalls`]) rather than
+/// dropping rows.
 #[derive(Debug)]
 pub struct RunRecorder {
     layout: Layout,
-    csv: Option<BufWriter<File>>,
-    keep_series: bool,
-    /// Keep every `stride`-th tick in the plot series.
-    stride: u64,
-    /// The series kept for plotting.
+    ring: Option<Ring>,
+    /// The ring's figures once it is closed.
+    ring_final: RingStats,
+    /// The series kept for plotting (filled by [`RunRecorder::finish`]).
     pub series: Series,
-    /// Rows recorded (each written whole to the CSV, when there is one).
+    /// Rows recorded (handed to the writer; each written whole to the file, when there
+    /// is one).
     pub rows: u64,
-    /// One CSV line, formatted before it is handed to the writer in one piece (sized
-    /// once: a row is at most a few kB), so a row is written whole or not at all.
-    line: Vec<u8>,
+    /// Ticks seen (recorded or skipped by the decimation).
+    pub ticks: u64,
+    /// Record every `every`-th tick (`output.record_every`).
+    every: u64,
     /// The first row holding a value that is not finite where a number was computed
     /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
-    /// column of a run without truth is by design and not counted.
+    /// column of a run without truth is by design and not counted. Every tick is
+    /// checked, recorded or not.
     pub first_non_finite: Option<(u64, &'static str)>,
 }
 
@@ -300,117 +484,207 @@ fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Opti
 }
 
 impl RunRecorder {
-    /// A recorder; `csv` is the open output file (header written here), `ticks` sizes the
-    /// series buffers once.
+    /// A recorder writing through `out` (its header already written), on a writer
+    /// thread started here; `None` and no series: no thread, the rows are only checked.
     pub fn new(
         layout: Layout,
-        csv: Option<File>,
-        ticks: u64,
-        keep_series: bool,
-        keep_gains: bool,
+        out: Option<Box<dyn RowWriter>>,
+        opts: RecorderOptions,
     ) -> std::io::Result<Self> {
-        let mut csv = csv.map(|f| BufWriter::with_capacity(1 << 16, f));
-        if let Some(w) = &mut csv {
-            writeln!(w, "{}", layout.header())?;
+        let every = opts.every.max(1);
+        let rows = recorded_rows(opts.ticks, every);
+        let mut rec = RunRecorder {
+            layout,
+            ring: None,
+            ring_final: RingStats::default(),
+            series: Series::default(),
+            rows: 0,
+            ticks: 0,
+            every,
+            first_non_finite: None,
+        };
+        if out.is_none() && !opts.keep_series {
+            return Ok(rec);
         }
         // The plots draw at most a few thousand points per series (min/max decimation
-        // in the plot crate), so the series keep every tick only up to MAX_PLOT_SAMPLES
+        // in the plot crate), so the series keep every row only up to MAX_PLOT_SAMPLES
         // and are thinned by a fixed stride beyond: an hour at 1 kHz keeps 200 000
-        // samples, not 3.6 million (the CSV keeps every tick).
-        let stride = (ticks.saturating_add(1))
+        // samples, not 3.6 million (the file keeps every recorded row).
+        let stride = rows
+            .saturating_add(1)
             .div_ceil(MAX_PLOT_SAMPLES as u64)
             .max(1);
-        let n = if keep_series {
-            (ticks.saturating_add(1) / stride + 1) as usize
-        } else {
-            0
+        let series = opts.keep_series.then(|| {
+            Series::new(
+                layout,
+                (rows.saturating_add(1) / stride + 1) as usize,
+                opts.keep_gains,
+            )
+        });
+        let width = layout.columns().len();
+        let block_rows = BLOCK_ROWS.min(rows.max(1));
+        let blocks = opts
+            .ring_rows
+            .div_ceil(block_rows)
+            .clamp(2, rows.div_ceil(block_rows) + 1);
+        let block_len = block_rows as usize * width;
+        let (full_tx, full_rx) = sync_channel::<Block>(blocks as usize);
+        let (free_tx, free_rx) = sync_channel::<Block>(blocks as usize);
+        // One block is the loop's, the rest wait in the free channel.
+        for _ in 1..blocks {
+            let _ = free_tx.send(Block {
+                vals: Vec::with_capacity(block_len),
+            });
+        }
+        let done_rows = Arc::new(AtomicU64::new(0));
+        let failed = Arc::new(Mutex::new(None));
+        let writer = {
+            let (done_rows, failed) = (done_rows.clone(), failed.clone());
+            std::thread::Builder::new()
+                .name("servolab-writer".into())
+                .spawn(move || {
+                    writer_thread(
+                        out, series, stride, width, full_rx, free_tx, done_rows, failed,
+                    )
+                })?
         };
-        Ok(RunRecorder {
-            layout,
-            csv,
-            keep_series,
-            stride,
-            series: if keep_series {
-                Series::new(layout, n, keep_gains)
-            } else {
-                Series::default()
+        rec.ring = Some(Ring {
+            current: Block {
+                vals: Vec::with_capacity(block_len),
             },
-            rows: 0,
-            line: Vec::with_capacity(64 * 40),
-            first_non_finite: None,
-        })
+            block_len,
+            width: width as u64,
+            full_tx: Some(full_tx),
+            free_rx,
+            writer: Some(writer),
+            done_rows,
+            failed,
+            stats: RingStats {
+                capacity_rows: blocks * block_rows,
+                ..RingStats::default()
+            },
+            sent_rows: 0,
+        });
+        Ok(rec)
     }
 
-    /// Flush and close the CSV. Called once, on every exit path of a run.
+    /// How full the ring got (zeros without one).
+    pub fn ring_stats(&self) -> RingStats {
+        self.ring.as_ref().map_or(self.ring_final, |r| r.stats)
+    }
+
+    /// Hand the loop's current block to the writer and take an empty one. Never
+    /// allocates: the blocks are all made up front; waits while the writer holds every
+    /// block.
+    fn hand_off(ring: &mut Ring) -> std::io::Result<()> {
+        if let Some(msg) = ring
+            .failed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+        {
+            return Err(std::io::Error::other(msg.clone()));
+        }
+        let Some(tx) = &ring.full_tx else {
+            return Ok(());
+        };
+        let in_flight = ring.sent_rows + ring.current.vals.len() as u64 / ring.width
+            - ring.done_rows.load(Ordering::Acquire);
+        ring.stats.high_water_rows = ring.stats.high_water_rows.max(in_flight);
+        let mut next = match ring.free_rx.try_recv() {
+            Ok(b) => b,
+            Err(TryRecvError::Disconnected) => {
+                return Err(std::io::Error::other("the writer thread ended early"));
+            }
+            Err(TryRecvError::Empty) => {
+                ring.stats.stalls += 1;
+                let mut spins = 0u32;
+                loop {
+                    match ring.free_rx.try_recv() {
+                        Ok(b) => break b,
+                        Err(TryRecvError::Empty) => {
+                            spins += 1;
+                            if spins < 64 {
+                                std::thread::yield_now();
+                            } else {
+                                std::thread::sleep(std::time::Duration::from_micros(20));
+                            }
+                        }
+                        Err(TryRecvError::Disconnected) => {
+                            return Err(std::io::Error::other("the writer thread ended early"));
+                        }
+                    }
+                }
+            }
+        };
+        next.vals.clear();
+        let full = std::mem::replace(&mut ring.current, next);
+        ring.sent_rows += full.vals.len() as u64 / ring.width;
+        // The channel holds every block there is: it is never full.
+        tx.send(full)
+            .map_err(|_| std::io::Error::other("the writer thread ended early"))
+    }
+
+    /// Hand the last rows to the writer, wait for it, and take the plot series. Called
+    /// once, on every exit path of a run; the writer's first error is returned.
     pub fn finish(&mut self) -> std::io::Result<()> {
-        if let Some(mut w) = self.csv.take() {
-            w.flush()?;
+        let Some(mut ring) = self.ring.take() else {
+            return Ok(());
+        };
+        let handed = if ring.current.vals.is_empty() {
+            Ok(())
+        } else {
+            Self::hand_off(&mut ring)
+        };
+        self.ring_final = ring.stats;
+        drop(ring.full_tx.take());
+        let done = match ring.writer.take().map(JoinHandle::join) {
+            Some(Ok(done)) => done,
+            Some(Err(_)) => return Err(std::io::Error::other("the writer thread panicked")),
+            None => return Ok(()),
+        };
+        self.series = done.series;
+        done.result.and(handed)
+    }
+
+    /// Record one row (the values of the layout's columns).
+    #[inline]
+    fn push(
+        &mut self,
+        seq: u64,
+        has_truth: bool,
+        fault: bool,
+        vals: &[f64],
+    ) -> std::io::Result<()> {
+        if self.first_non_finite.is_none()
+            && let Some(c) = non_finite(self.layout.columns(), vals, has_truth)
+        {
+            self.first_non_finite = Some((seq, c));
+        }
+        let tick = self.ticks;
+        self.ticks += 1;
+        if !(tick.is_multiple_of(self.every) || fault) {
+            return Ok(());
+        }
+        self.rows += 1;
+        let Some(ring) = &mut self.ring else {
+            return Ok(());
+        };
+        ring.current.vals.extend_from_slice(vals);
+        if ring.current.vals.len() + vals.len() > ring.block_len {
+            Self::hand_off(ring)?;
         }
         Ok(())
     }
-}
-
-/// One CSV row: every value in its shortest round-trip form, flags as `0`/`1`.
-///
-/// `zmij` prints the same digits `core::fmt` would (shortest representation that parses
-/// back to the same `f64`; `NaN`, `inf`, `-inf` alike) but switches to exponent notation
-/// for very small/large magnitudes (`1e-7`, not `0.0000001`), which every CSV reader
-/// parses. Formatting dominated a run's wall time with `write!("{v}")` (about 1000
-/// instructions per value under callgrind, 38 values x 10 000 rows); this is several
-/// times cheaper and writes straight into the `BufWriter`, allocation-free.
-fn row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> std::io::Result<()> {
-    let mut buf = zmij::Buffer::new();
-    for (k, (c, v)) in columns.iter().zip(vals).enumerate() {
-        if k > 0 {
-            w.write_all(b",")?;
-        }
-        match c.kind {
-            ColumnKind::Number => w.write_all(buf.format(*v).as_bytes())?,
-            ColumnKind::Flag => w.write_all(if *v != 0.0 { b"1" } else { b"0" })?,
-        }
-    }
-    w.write_all(b"\n")
 }
 
 impl Sink for RunRecorder {
+    #[inline]
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
-        let keep = self.keep_series && self.rows.is_multiple_of(self.stride);
         match self.layout {
-            Layout::Motor => {
-                let vals = motor_row(r);
-                if self.first_non_finite.is_none()
-                    && let Some(c) = non_finite(&MOTOR_COLUMNS, &vals, r.has_truth)
-                {
-                    self.first_non_finite = Some((r.seq, c));
-                }
-                if let Some(w) = &mut self.csv {
-                    self.line.clear();
-                    row(&mut self.line, &MOTOR_COLUMNS, &vals)?;
-                    w.write_all(&self.line)?;
-                }
-                if keep {
-                    self.series.push(&vals);
-                }
-            }
-            Layout::Arm => {
-                let vals = arm_row(r);
-                if self.first_non_finite.is_none()
-                    && let Some(c) = non_finite(&ARM_COLUMNS, &vals, r.has_truth)
-                {
-                    self.first_non_finite = Some((r.seq, c));
-                }
-                if let Some(w) = &mut self.csv {
-                    self.line.clear();
-                    row(&mut self.line, &ARM_COLUMNS, &vals)?;
-                    w.write_all(&self.line)?;
-                }
-                if keep {
-                    self.series.push(&vals);
-                }
-            }
+            Layout::Motor => self.push(r.seq, r.has_truth, r.fault, &motor_row(r)),
+            Layout::Arm => self.push(r.seq, r.has_truth, r.fault, &arm_row(r)),
         }
-        self.rows += 1;
-        Ok(())
     }
 }
 
@@ -418,28 +692,49 @@ impl Sink for RunRecorder {
 /// holds; a test keeps the two equal).
 pub fn outputs_markdown() -> String {
     let mut s = String::from(
-        "# `timeseries.csv`: the column reference\n\n\
+        "# The time series: formats and column reference\n\n\
          Generated from the column tables in `crates/runner/src/record.rs` (the single \
-         source of the CSV schema; `cargo test` checks this file against them). One row per \
-         tick, comma-separated, a header of column names; every name ends in its unit. \
-         Numbers are written in their shortest round-trip form (`NaN` where unknown, e.g. \
-         true-state columns on a card without a simulator); flags are `0` or `1`. The row \
-         of a tick in which a fault stopped the run is written with a zero command.\n",
+         source of the time-series schema; `cargo test` checks this file against them). A \
+         run writes one time-series file beside its `summary.json`, in the format of \
+         `output.format` (`--format`), with the same columns in each:\n\n\
+         | format | file | for | layout |\n|---|---|---|---|\n\
+         | `csv` (default) | `timeseries.csv` | any tool; small runs | one row per recorded tick, comma-separated, a header of column names; numbers in their shortest round-trip form (`NaN` where unknown), flags `0` or `1` |\n\
+         | `parquet` | `timeseries.parquet` | pandas, polars, DuckDB, MATLAB, Arrow | one column per CSV column and name: numbers `Float64` (`NaN` where unknown), flags `Boolean`; each field's `unit` and `description` in the Arrow field metadata, `servolab.layout` (`arm`/`motor`) in the schema metadata; zstd-compressed, numbers byte-stream-split encoded |\n\
+         | `mcap` | `timeseries.mcap` | Foxglove, PlotJuggler | one channel per signal group (the `group` column below), topic `/servolab/<group>`, JSON messages with a JSON Schema (`jsonschema`) giving each field's `unit`; one message per group and recorded tick, logged at the tick's time, each holding `time_s` and the group's columns; a non-finite number is `null`; zstd-compressed chunks |\n\n\
+         Every column name ends in its unit. The row of a tick in which a fault stopped the \
+         run is written with a zero command. `output.record_every = N` (`--record-every N`) \
+         keeps the ticks 0, N, 2N, ... (and the tick a fault stopped the run in); the \
+         metrics of `summary.json` are computed from every tick regardless, the plots draw \
+         the recorded rows, and the manifest entry of the file states `every_ticks` and \
+         `rows`. `servolab compare` and `servolab reproduce` read whichever format a run \
+         wrote (`reproduce --format parquet` writes its runs in Parquet; the figures are the \
+         same).\n\n\
+         The loop's thread only copies each recorded tick's row into a preallocated block; a \
+         writer thread formats and writes the blocks (see docs/architecture.md). With \
+         `--realtime`, `summary.json` reports the ring between them as `loop.record_ring`: \
+         `capacity_rows`, `high_water_rows` (most rows waiting for the writer at once) and \
+         `stalls` (times the loop waited for a full ring; 0 in a healthy run).\n",
     );
     for (title, layout) in [
         ("Motor experiments (`[rig.motor]`)", Layout::Motor),
         ("Arm experiments (`[rig.arm]`)", Layout::Arm),
     ] {
         s.push_str(&format!(
-            "\n## {title}\n\n| # | column | unit | what |\n|---|---|---|---|\n"
+            "\n## {title}\n\n| # | column | unit | group | what |\n|---|---|---|---|---|\n"
         ));
         for (i, c) in layout.columns().iter().enumerate() {
             let unit = if c.unit.is_empty() { "–" } else { c.unit };
+            let group = if c.group == Group::Time {
+                "all"
+            } else {
+                c.group.name()
+            };
             s.push_str(&format!(
-                "| {} | `{}` | {} | {} |\n",
+                "| {} | `{}` | {} | {} | {} |\n",
                 i + 1,
                 c.name,
                 unit,
+                group,
                 c.description
             ));
         }
@@ -539,54 +834,6 @@ pub const METRICS_KEYS: &[(&str, &str, &str, &str)] = &[
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A CSV row parses back to exactly the values written (shortest round-trip
-    /// formatting loses nothing), non-finite values included, and a flag column is
-    /// written `0`/`1`.
-    #[test]
-    fn row_round_trips_every_value() {
-        let vals = [
-            0.0,
-            -0.0,
-            1.0,
-            0.1,
-            -2.5e-7,
-            1e-300,
-            6.02214076e23,
-            std::f64::consts::PI,
-            f64::MIN_POSITIVE,
-            f64::MAX,
-            f64::NAN,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            1.0,
-        ];
-        let mut cols = vec![
-            Column {
-                name: "x",
-                unit: "",
-                description: "",
-                kind: ColumnKind::Number,
-            };
-            vals.len()
-        ];
-        cols[vals.len() - 1].kind = ColumnKind::Flag;
-        let mut out = Vec::new();
-        row(&mut out, &cols, &vals).unwrap();
-        let line = String::from_utf8(out).unwrap();
-        let line = line.strip_suffix('\n').unwrap();
-        let fields: Vec<&str> = line.split(',').collect();
-        assert_eq!(fields.len(), vals.len());
-        for (f, v) in fields.iter().zip(&vals[..vals.len() - 1]) {
-            let back: f64 = f.parse().unwrap();
-            if v.is_nan() {
-                assert!(back.is_nan(), "{f}");
-            } else {
-                assert_eq!(back.to_bits(), v.to_bits(), "{f} vs {v:e}");
-            }
-        }
-        assert_eq!(fields[vals.len() - 1], "1");
-    }
 
     /// Every column name is unique within its layout and ends in a unit suffix that
     /// agrees with its unit; the plot columns exist in some layout.

@@ -1,7 +1,6 @@
 //! One experiment run, end to end: config -> [`Experiment`] -> a card from the backend
 //! factory -> the servo loop -> `timeseries.csv`, `summary.json` and plots.
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -20,7 +19,7 @@ use crate::config::*;
 use crate::experiment::Experiment;
 use crate::metrics;
 use crate::output;
-use crate::record::RunRecorder;
+use crate::record::{RecorderOptions, RunRecorder};
 use crate::run_dir::RunDir;
 use crate::summary::{FaultJson, JitterJson, LoopJson, MetricsJson, SegmentJson, Summary};
 
@@ -234,16 +233,23 @@ impl Experiment {
         if let Some(w) = &work {
             // The CSV's worst case must fit the file system (the cap was checked with
             // the config): refused before anything moves, not a full disk mid-run.
-            let need =
-                crate::record::csv_bytes_bound(layout, self.plan.end_seq, self.cfg.output.csv);
+            let rows =
+                crate::record::recorded_rows(self.plan.end_seq, self.cfg.output.record_every);
+            let need = if self.cfg.output.csv {
+                crate::timeseries::bytes_bound(layout, rows, self.cfg.output.format)
+            } else {
+                0
+            };
             if let Ok(free) = fs4::available_space(w)
                 && need > free
             {
                 return Err(RunError::Output {
                     path: out.display().to_string(),
                     problem: format!(
-                        "the run would write up to {:.3e} bytes of CSV, but only {:.3e} bytes are free there: free space, shorten the run or set output.csv = false",
-                        need as f64, free as f64
+                        "the run would write up to {:.3e} bytes of {}, but only {:.3e} bytes are free there: free space, shorten the run, record fewer ticks (output.record_every) or set output.csv = false",
+                        need as f64,
+                        self.cfg.output.format.file_name(),
+                        free as f64
                     ),
                 });
             }
@@ -258,21 +264,33 @@ impl Experiment {
         for w in &self.reference_warnings {
             tracing::warn!("{}: {w}", self.file);
         }
-        let csv = match &work {
-            Some(w) if cfg.output.csv => Some(File::create(w.join("timeseries.csv")).map_err(
-                |e| RunError::Output {
-                    path: out.display().to_string(),
-                    problem: format!("cannot create timeseries.csv: {e}"),
-                },
-            )?),
+        let series_file = cfg.output.format.file_name();
+        let file = match &work {
+            Some(w) if cfg.output.csv => Some(
+                crate::timeseries::create(cfg.output.format, w, layout).map_err(|e| {
+                    RunError::Output {
+                        path: out.display().to_string(),
+                        problem: format!("cannot create {series_file}: {e}"),
+                    }
+                })?,
+            ),
             _ => None,
         };
         let keep_series = opts.write_files && cfg.output.plots;
-        let recorder = RunRecorder::new(layout, csv, plan.end_seq, keep_series, with_gains)
-            .map_err(|e| RunError::Output {
-                path: out.display().to_string(),
-                problem: format!("cannot write timeseries.csv: {e}"),
-            })?;
+        let recorder = RunRecorder::new(
+            layout,
+            file,
+            RecorderOptions {
+                keep_series,
+                keep_gains: with_gains,
+                every: cfg.output.record_every,
+                ..RecorderOptions::new(plan.end_seq)
+            },
+        )
+        .map_err(|e| RunError::Output {
+            path: out.display().to_string(),
+            problem: format!("cannot start the time-series writer: {e}"),
+        })?;
         let mut sink = Evaluator::with_options(self.eval_mode(), self.eval_options(), recorder);
         let rt = &cfg.scenario.realtime;
         let mut pacer = (opts.realtime && !card_paced).then(|| {
@@ -412,7 +430,7 @@ impl Experiment {
             summary.fault = Some(FaultJson {
                 kind: "output".into(),
                 tick: outcome.ticks,
-                message: format!("cannot write timeseries.csv: {e}"),
+                message: format!("cannot write {series_file}: {e}"),
             });
         }
         if let Some(dir) = run_dir {
@@ -427,7 +445,7 @@ impl Experiment {
                 Err(e) => tracing::warn!("{CONFIG_COPY} not written: {e}"),
             }
             if cfg.output.csv {
-                summary.files.push("timeseries.csv".into());
+                summary.files.push(series_file.into());
             }
             if cfg.output.plots {
                 let path_plot = match (&cfg.reference, tool_path.as_deref()) {
@@ -468,7 +486,10 @@ impl Experiment {
                 }
             }
             summary.wall_s = wall.elapsed().as_secs_f64();
-            let rows = cfg.output.csv.then_some(sink.inner().rows);
+            let rows = cfg
+                .output
+                .csv
+                .then_some((sink.inner().rows, cfg.output.record_every));
             dir.commit(&mut summary, rows)
                 .map_err(|e| RunError::SummaryLost {
                     path: out.display().to_string(),
@@ -719,6 +740,14 @@ fn make_summary(
             }
             .into(),
             jitter_us,
+            record_ring: (pacer.is_some() || card_paced).then(|| {
+                let r = eval.inner().ring_stats();
+                crate::summary::RingJson {
+                    capacity_rows: r.capacity_rows,
+                    high_water_rows: r.high_water_rows,
+                    stalls: r.stalls,
+                }
+            }),
             loop_wall_s,
             ns_per_tick: if o.ticks > 0 {
                 loop_wall_s * 1e9 / o.ticks as f64
