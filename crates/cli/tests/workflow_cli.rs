@@ -302,3 +302,46 @@ fn compare_puts_runs_side_by_side() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
     }
 }
+
+/// `compare` reads each run's time series in whatever format it wrote: a Parquet run
+/// against an MCAP run gives the overlay plot, and the format shows as a config
+/// difference.
+#[test]
+fn compare_reads_every_format() {
+    let a = scratch("workflow-compare-fmt-a");
+    let b = scratch("workflow-compare-fmt-b");
+    let plots = scratch("workflow-compare-fmt-plots");
+    for (name, format, dir) in [
+        ("circle-pi-friction", "parquet", &a),
+        ("circle-pi-friction-proposed", "mcap", &b),
+    ] {
+        let o = servolab(&[
+            "run",
+            name,
+            "--duration",
+            "1",
+            "--format",
+            format,
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    }
+    assert!(a.join("timeseries.parquet").is_file() && b.join("timeseries.mcap").is_file());
+    let o = servolab(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--signal",
+        "contour_err_meas_um",
+        "--out",
+        plots.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("output.format"), "{}", stdout(&o));
+    let svg = std::fs::read_to_string(plots.join("compare_contour_err_meas_um.svg")).unwrap();
+    assert!(
+        svg.contains("<polyline") || svg.contains("<path"),
+        "no curve drawn"
+    );
+}
