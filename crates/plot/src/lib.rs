@@ -472,6 +472,15 @@ pub fn path_magnification(max_error_m: f64, extent_m: f64) -> f64 {
     if !(x.is_finite() && x > 1.0) {
         return 1.0;
     }
+    nice_floor(x).min(1e6)
+}
+
+/// The largest of 1, 2, 5 x 10^k not above `x` (for a readable magnification); 1 for
+/// a non-finite or non-positive `x`.
+pub fn nice_floor(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
     let e = 10f64.powf(x.log10().floor());
     let m = x / e;
     let base = if m >= 5.0 {
@@ -481,7 +490,7 @@ pub fn path_magnification(max_error_m: f64, extent_m: f64) -> f64 {
     } else {
         1.0
     };
-    (base * e).min(1e6)
+    base * e
 }
 
 /// The largest radial deviation `|r - R|` of any finite point of `series`

@@ -353,6 +353,29 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
         let schemes: Vec<String> = circle.iter().map(|(s, _)| s.scheme()).collect();
         let all = |_: &Scenario| true;
         let comp = |s: &Scenario| s.circle().is_some_and(|c| c.uses_friction_comp());
+        // The selected schemes' series of two read-back columns (x, y), with their styles,
+        // drawn largest contour RMS first.
+        let selected = |sel: &dyn Fn(&Scenario) -> bool, xi: usize, yi: usize| {
+            by_rms(
+                circle
+                    .iter()
+                    .zip(&labels)
+                    .zip(&schemes)
+                    .filter(|(((s, _), _), _)| sel(s))
+                    .map(|(((_, d), l), k)| {
+                        (
+                            Series {
+                                label: l,
+                                x: &d.columns[xi],
+                                y: &d.columns[yi],
+                            },
+                            k.as_str(),
+                            rms_contour(d),
+                        )
+                    })
+                    .collect(),
+            )
+        };
         for (k_slot, sel, name, title) in [
             (
                 0usize,
@@ -367,25 +390,7 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
                 "Tool path, schemes with friction compensation (true state)",
             ),
         ] {
-            let (series, styles) = by_rms(
-                circle
-                    .iter()
-                    .zip(&labels)
-                    .zip(&schemes)
-                    .filter(|(((s, _), _), _)| sel(s))
-                    .map(|(((_, d), l), k)| {
-                        (
-                            Series {
-                                label: l,
-                                x: &d.columns[1],
-                                y: &d.columns[2],
-                            },
-                            k.as_str(),
-                            rms_contour(d),
-                        )
-                    })
-                    .collect(),
-            );
+            let (series, styles) = selected(sel, 1, 2);
             // The one rule of every path figure (extent = the diameter).
             let k =
                 plot::path_magnification(plot::max_radial_deviation_m(centre, r, &series), 2.0 * r);
@@ -424,25 +429,7 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
                 "Contour error (encoders), schemes with friction compensation",
             ),
         ] {
-            let (series, styles) = by_rms(
-                circle
-                    .iter()
-                    .zip(&labels)
-                    .zip(&schemes)
-                    .filter(|(((s, _), _), _)| sel(s))
-                    .map(|(((_, d), l), k)| {
-                        (
-                            Series {
-                                label: l,
-                                x: &d.columns[0],
-                                y: &d.columns[3],
-                            },
-                            k.as_str(),
-                            rms_contour(d),
-                        )
-                    })
-                    .collect(),
-            );
+            let (series, styles) = selected(sel, 0, 3);
             plot::line_plot(
                 &dir.join(name),
                 &PlotSpec {
@@ -605,23 +592,6 @@ pub(super) fn write_figures(c: &Ctx) -> Result<Figures, ReproduceError> {
         figs.encoder_velocity = Some(f);
     }
     Ok(figs)
-}
-
-/// The largest of 1, 2, 5 x 10^k not above `x` (for a readable magnification).
-pub fn nice_floor(x: f64) -> f64 {
-    if !(x.is_finite() && x > 0.0) {
-        return 1.0;
-    }
-    let e = 10f64.powf(x.log10().floor());
-    let m = x / e;
-    let base = if m >= 5.0 {
-        5.0
-    } else if m >= 2.0 {
-        2.0
-    } else {
-        1.0
-    };
-    base * e
 }
 
 #[cfg(test)]

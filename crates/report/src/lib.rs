@@ -64,12 +64,12 @@ use report::report_markdown;
 use scenarios::{Scenario, all_scenarios, motor_cases, paper_scenarios, sine_hz};
 use studies::realism_run;
 
-pub use figures::nice_floor;
 pub use json::{
     Claim, EncoderPoint, RealismEntry, RealismRun, RealismStudy, ResultEntry, SweepPoint,
     TrajectoryEntry,
 };
 pub use servolab::timeseries::{read_columns, read_csv_columns};
+pub use servolab_plot::nice_floor;
 pub use studies::{
     ENCODER_COUNTS, ENCODER_STUDY_HZ, REALISM_LATENCY_TICKS, REALISM_NOISE_COUNTS,
     REALISM_TORQUE_BANDWIDTH_HZ, REALISM_TORQUE_STD_NM, Realism, SWEEP_MAX_HZ, SWEEP_MIN_HZ,

@@ -782,7 +782,7 @@ pub(super) fn tool_count_text(c: &Ctx) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::figures::nice_floor;
+    use servolab_plot::nice_floor;
 
     /// Percent change and the 1-2-5 floor used for the path magnification.
     #[test]
