@@ -21,31 +21,13 @@ mod ratio;
 
 use criterion::{Criterion, criterion_group};
 use servolab::bundled;
-use servolab::config::Config;
-use servolab::run::{RunOptions, run};
+use servolab::run::run;
 use std::hint::black_box;
 use std::time::Duration;
 
-fn opts(write_files: bool, dir: &str) -> RunOptions {
-    RunOptions {
-        backend: None,
-        out_dir: std::env::temp_dir().join(dir),
-        realtime: false,
-        duration_s: None,
-        seed: None,
-        write_files,
-    }
-}
-
-fn real_loop_s(cfg: &Config, file: &str, o: &RunOptions) -> f64 {
-    let r = run(cfg, file, o, &|| false).unwrap();
-    assert_eq!(r.summary.status, "completed");
-    r.summary.loop_stats.loop_wall_s
-}
-
 fn bench(c: &mut Criterion) {
     let (cfg, file) = bundled::default_config();
-    let off = opts(false, "servolab-bench-unused");
+    let off = ratio::opts(false, "servolab-bench-unused");
     let mut group = c.benchmark_group("floor_circle");
     group.sample_size(20);
     group.measurement_time(Duration::from_secs(6));
@@ -72,35 +54,15 @@ fn main() {
         return;
     }
     let (cfg, file) = bundled::default_config();
-    let off = opts(false, "servolab-bench-unused");
-    let mut series_cfg = cfg.clone();
-    series_cfg.output.csv = false;
-    let series = opts(true, "servolab-floor-bench-series");
-    let cli = opts(true, "servolab-floor-bench-cli");
-    ratio::print_ratios(
+    ratio::floor_vs_real(
         "default circle, 10 s at 1 kHz (loop wall time only)",
-        &[
-            ratio::Contender {
-                name: "floor (floor/circle.rs)",
-                run: &|| {
-                    ratio::timed(|| {
-                        black_box(floor::run_circle());
-                    })
-                },
-            },
-            ratio::Contender {
-                name: "servolab, outputs off",
-                run: &|| real_loop_s(&cfg, &file, &off),
-            },
-            ratio::Contender {
-                name: "servolab, plot series in memory (csv off)",
-                run: &|| real_loop_s(&series_cfg, &file, &series),
-            },
-            ratio::Contender {
-                name: "servolab as the CLI runs it (CSV + series)",
-                run: &|| real_loop_s(&cfg, &file, &cli),
-            },
-        ],
+        "floor (floor/circle.rs)",
+        &|| {
+            black_box(floor::run_circle());
+        },
+        &cfg,
+        &file,
+        "",
         15,
         10.0,
         10_000,

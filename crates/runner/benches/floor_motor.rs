@@ -19,34 +19,16 @@ mod ratio;
 
 use criterion::{Criterion, criterion_group};
 use servolab::bundled;
-use servolab::config::Config;
-use servolab::run::{RunOptions, run};
+use servolab::run::run;
 use std::hint::black_box;
 use std::time::Duration;
 
 const NAME: &str = "motor-pi-proposed-80hz";
 
-fn opts(write_files: bool, dir: &str) -> RunOptions {
-    RunOptions {
-        backend: None,
-        out_dir: std::env::temp_dir().join(dir),
-        realtime: false,
-        duration_s: Some(1.0),
-        seed: None,
-        write_files,
-    }
-}
-
-fn real_loop_s(cfg: &Config, file: &str, o: &RunOptions) -> f64 {
-    let r = run(cfg, file, o, &|| false).unwrap();
-    assert_eq!(r.summary.status, "completed");
-    r.summary.loop_stats.loop_wall_s
-}
-
 fn bench(c: &mut Criterion) {
     let cfg = bundled::load(NAME).unwrap().unwrap();
     let file = bundled::label(NAME);
-    let off = opts(false, "servolab-bench-unused");
+    let off = ratio::opts(false, "servolab-bench-unused");
     let mut group = c.benchmark_group("floor_motor");
     group.sample_size(10);
     group.measurement_time(Duration::from_secs(6));
@@ -74,35 +56,15 @@ fn main() {
     }
     let cfg = bundled::load(NAME).unwrap().unwrap();
     let file = bundled::label(NAME);
-    let off = opts(false, "servolab-bench-unused");
-    let mut series_cfg = cfg.clone();
-    series_cfg.output.csv = false;
-    let series = opts(true, "servolab-floor-bench-motor-series");
-    let cli = opts(true, "servolab-floor-bench-motor-cli");
-    ratio::print_ratios(
+    ratio::floor_vs_real(
         "motor, 1 s at 100 kHz (loop wall time only)",
-        &[
-            ratio::Contender {
-                name: "floor (floor/motor.rs)",
-                run: &|| {
-                    ratio::timed(|| {
-                        black_box(floor::run_motor());
-                    })
-                },
-            },
-            ratio::Contender {
-                name: "servolab, outputs off",
-                run: &|| real_loop_s(&cfg, &file, &off),
-            },
-            ratio::Contender {
-                name: "servolab, plot series in memory (csv off)",
-                run: &|| real_loop_s(&series_cfg, &file, &series),
-            },
-            ratio::Contender {
-                name: "servolab as the CLI runs it (CSV + series)",
-                run: &|| real_loop_s(&cfg, &file, &cli),
-            },
-        ],
+        "floor (floor/motor.rs)",
+        &|| {
+            black_box(floor::run_motor());
+        },
+        &cfg,
+        &file,
+        "motor-",
         9,
         1.0,
         100_000,

@@ -4,6 +4,9 @@
 
 use std::time::Instant;
 
+use servolab::config::Config;
+use servolab::run::{RunOptions, run};
+
 /// One contender: a name and a run that returns the seconds its loop took (the real
 /// loop reports its own `loop_wall_s`, which leaves out config and output set-up).
 pub struct Contender<'a> {
@@ -74,4 +77,69 @@ pub fn print_ratios(
             m / medians[0]
         );
     }
+}
+
+/// Run options of the real loop: files written to a scratch folder `dir`, or none.
+pub fn opts(write_files: bool, dir: &str) -> RunOptions {
+    RunOptions {
+        backend: None,
+        out_dir: std::env::temp_dir().join(dir),
+        realtime: false,
+        duration_s: None,
+        seed: None,
+        write_files,
+    }
+}
+
+/// One real run of `cfg`; the loop's own wall time, s.
+pub fn real_loop_s(cfg: &Config, file: &str, o: &RunOptions) -> f64 {
+    let r = run(cfg, file, o, &|| false).unwrap();
+    assert_eq!(r.summary.status, "completed");
+    r.summary.loop_stats.loop_wall_s
+}
+
+/// The floor against the real loop of `cfg` three ways (outputs off, the plot series in
+/// memory with the CSV off, and as the CLI runs it: CSV + series), `rounds` interleaved
+/// rounds; `tag` names the scratch folders.
+#[allow(clippy::too_many_arguments)]
+pub fn floor_vs_real(
+    title: &str,
+    floor_name: &str,
+    floor: &dyn Fn(),
+    cfg: &Config,
+    file: &str,
+    tag: &str,
+    rounds: usize,
+    sim_s: f64,
+    ticks: u64,
+) {
+    let off = opts(false, "servolab-bench-unused");
+    let mut series_cfg = cfg.clone();
+    series_cfg.output.csv = false;
+    let series = opts(true, &format!("servolab-floor-bench-{tag}series"));
+    let cli = opts(true, &format!("servolab-floor-bench-{tag}cli"));
+    print_ratios(
+        title,
+        &[
+            Contender {
+                name: floor_name,
+                run: &|| timed(floor),
+            },
+            Contender {
+                name: "servolab, outputs off",
+                run: &|| real_loop_s(cfg, file, &off),
+            },
+            Contender {
+                name: "servolab, plot series in memory (csv off)",
+                run: &|| real_loop_s(&series_cfg, file, &series),
+            },
+            Contender {
+                name: "servolab as the CLI runs it (CSV + series)",
+                run: &|| real_loop_s(cfg, file, &cli),
+            },
+        ],
+        rounds,
+        sim_s,
+        ticks,
+    );
 }
