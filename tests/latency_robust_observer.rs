@@ -1,13 +1,15 @@
 //! The latency-robust observer configuration of docs/algorithm.md section 12 on the
 //! simulated card (driven through the `MotionCard` trait by the runner): the state
-//! predictor over the known delay with `gamma_max = "auto"`. With one tick of command
-//! latency it meets issue 19's targets against PI + friction and against the paper's
-//! settings; and the sampled-loop analysis's verdict on the paper's box at two ticks
-//! (unstable) shows in the simulation as a contour error far above PI + friction.
+//! predictor over the known delay with `gamma_max = "auto"` and the LuGre model driven by
+//! the measured velocity. With one and with two ticks of command latency it meets issue
+//! 19's targets against PI + friction and against the paper's settings; and the
+//! sampled-loop analysis's verdict on the paper's box at two ticks (unstable) shows in
+//! the simulation as a contour error far above PI + friction.
 
 use servolab::bundled;
 use servolab::config::Config;
 use servolab::run::{RunOptions, run};
+use servolab_control::friction::FrictionCompMode;
 use servolab_control::scheme::{AutoKeyword, CompensatorSpec, GammaMax};
 
 fn with_delay(name: &str, d: u32) -> Config {
@@ -23,6 +25,7 @@ fn robust(d: u32) -> Config {
     };
     o.predictor_ticks = d;
     o.gamma_max = GammaMax::Auto(AutoKeyword::Auto);
+    cfg.controller.friction.as_mut().unwrap().mode = FrictionCompMode::Observer;
     cfg
 }
 
@@ -40,14 +43,13 @@ fn contour_rms_um(cfg: &Config) -> f64 {
     r.summary.metrics.contour_error_um.unwrap().rms
 }
 
-/// At one tick of latency the robust configuration is at least 30 % better than PI +
-/// friction and at least 3x better than the paper's settings (measured: 3.75 um against
-/// 9.80 and 42.1 um).
-#[test]
-fn robust_configuration_meets_the_targets_at_one_tick() {
-    let pf = contour_rms_um(&with_delay("circle-pi-friction", 1));
-    let paper = contour_rms_um(&with_delay("circle-pi-friction-proposed", 1));
-    let rob = contour_rms_um(&robust(1));
+/// At `d` ticks of latency the robust configuration is at least 30 % better than PI +
+/// friction (as bundled: feed-forward on the desired velocity) and at least 3x better
+/// than the paper's settings.
+fn meets_the_targets(d: u32) {
+    let pf = contour_rms_um(&with_delay("circle-pi-friction", d));
+    let paper = contour_rms_um(&with_delay("circle-pi-friction-proposed", d));
+    let rob = contour_rms_um(&robust(d));
     assert!(
         rob < 0.7 * pf,
         "robust {rob:.2} um vs PI + friction {pf:.2} um"
@@ -56,6 +58,19 @@ fn robust_configuration_meets_the_targets_at_one_tick() {
         rob * 3.0 < paper,
         "robust {rob:.2} um vs paper {paper:.2} um"
     );
+}
+
+/// One tick (measured: 3.82 um against 9.80 and 42.1 um).
+#[test]
+fn robust_configuration_meets_the_targets_at_one_tick() {
+    meets_the_targets(1);
+}
+
+/// Two ticks (measured: 5.22 um against 13.2 and 108 um; without the measured-velocity
+/// friction model 48.5 um, docs/algorithm.md section 12.5).
+#[test]
+fn robust_configuration_meets_the_targets_at_two_ticks() {
+    meets_the_targets(2);
 }
 
 /// The analysis predicts the paper's box unstable at two ticks (validate warns), and the

@@ -235,3 +235,64 @@ nominal_inertia_kg_m2 = [0.1, -1.0]
     );
     assert!(toml::from_str::<SchemeSpec>(&format!("{MOTOR_PROPOSED}\nextra = 1\n")).is_err());
 }
+
+/// `friction.lead_ticks = L` evaluates the LuGre feed-forward at `v_ref + L T a_ref`:
+/// tick by tick its output equals that of the unled feed-forward given the extrapolated
+/// velocity; and the lead is refused outside `feed_forward` mode, with the field named.
+#[test]
+fn friction_lead_extrapolates_the_desired_velocity() {
+    let friction = |extra: &str| {
+        format!(
+            r#"{ARM_CASCADE}
+[friction]
+mode = "feed_forward"
+{extra}
+[[friction.identified]]
+sigma0_nm_per_rad = 0.18535
+sigma1_nm_s_per_rad = 0.011494
+sigma2_nm_s_per_rad = 0.00070987
+coulomb_nm = 0.044398
+stiction_nm = 0.05078
+stribeck = {{ kind = "exponential", alpha_s_per_rad = 0.11953 }}
+[[friction.identified]]
+sigma0_nm_per_rad = 0.11208
+sigma1_nm_s_per_rad = 0.020577
+sigma2_nm_s_per_rad = 0.00089763
+coulomb_nm = 0.022801
+stiction_nm = 0.04575
+stribeck = {{ kind = "exponential", alpha_s_per_rad = 0.05971 }}
+"#
+        )
+    };
+    let ctx = arm_ctx();
+    let mut led = spec(&friction("lead_ticks = 2")).build(&ctx).unwrap();
+    let mut plain = spec(&friction("")).build(&ctx).unwrap();
+    let meas = Measurement::default();
+    led.reset(&meas);
+    plain.reset(&meas);
+    let (mut a, mut b) = (ControlOutput::default(), ControlOutput::default());
+    let lead_s = 2.0 * 1e-3;
+    for k in 0..400 {
+        let t = k as f64 * 1e-3;
+        let (v, acc) = ((20.0 * t).sin(), 20.0 * (20.0 * t).cos());
+        let sp = Setpoint {
+            pos_rad: [0.0; 2],
+            vel_rad_s: [v, -0.5 * v],
+            acc_rad_s2: [acc, -0.5 * acc],
+        };
+        let ahead = Setpoint {
+            vel_rad_s: [v + lead_s * acc, -0.5 * (v + lead_s * acc)],
+            ..sp
+        };
+        led.step(&meas, &sp, &[0.0; 2], &mut a).unwrap();
+        plain.step(&meas, &ahead, &[0.0; 2], &mut b).unwrap();
+        assert_eq!(a.ff_nm, b.ff_nm, "tick {k}");
+    }
+    assert!(a.ff_nm[0].abs() > 0.0);
+    let bad = friction("lead_ticks = 2").replace("feed_forward", "observer");
+    let errs = spec(&bad).build(&ctx).unwrap_err();
+    assert!(
+        errs.iter().any(|e| e.field == "friction.lead_ticks"),
+        "{errs:?}"
+    );
+}

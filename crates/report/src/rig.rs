@@ -1,8 +1,10 @@
 //! The "rig-realistic conditions" study (issue 19): the default circle with a command
 //! latency of d = 0..3 ticks and with or without 1 count of encoder noise, for PI +
 //! friction, the paper's observer settings and the latency-robust configuration (the
-//! state predictor over the known delay with `gamma_max = "auto"`), each with the
-//! sampled-loop analysis's verdict beside the simulated result.
+//! state predictor over the known delay, `gamma_max = "auto"` and the friction model
+//! driven by the measured velocity), each with the sampled-loop analysis's verdict
+//! beside the simulated result; PI + friction with the measured-velocity friction model
+//! as a second baseline.
 
 use std::fmt::Write as _;
 
@@ -12,6 +14,7 @@ use servolab::experiment::Experiment;
 use servolab::metrics::ContourMetrics;
 use servolab::stability::{AxisAnalysis, AxisPlant, analyse};
 use servolab::summary::Summary;
+use servolab_control::friction::FrictionCompMode;
 use servolab_control::scheme::{AutoKeyword, CompensatorSpec, GammaMax};
 use servolab_hal_sim::EncoderNoise;
 
@@ -23,7 +26,7 @@ pub(super) const RIG_DELAYS: [u32; 4] = [0, 1, 2, 3];
 /// Encoder noise levels, counts (standard deviation).
 pub(super) const RIG_NOISE_COUNTS: [f64; 2] = [0.0, 1.0];
 
-/// The three configurations compared.
+/// The configurations compared.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub(super) enum RigScheme {
@@ -31,16 +34,33 @@ pub(super) enum RigScheme {
     PiFriction,
     /// + the observer with the paper's settings, told nothing about the delay.
     Paper,
-    /// + the observer with `predictor_ticks = d` and `gamma_max = "auto"`.
+    /// The observer with `predictor_ticks = d` and `gamma_max = "auto"`, and the
+    /// friction model driven by the measured velocity (`friction.mode = "observer"`).
     Robust,
+    /// Cascade + LuGre friction driven by the measured velocity (the baseline with the
+    /// robust configuration's friction part).
+    PiFrictionObserver,
 }
+
+/// Every configuration, in table order.
+const RIG_SCHEMES: [RigScheme; 4] = [
+    RigScheme::PiFriction,
+    RigScheme::PiFrictionObserver,
+    RigScheme::Paper,
+    RigScheme::Robust,
+];
 
 impl RigScheme {
     fn label(self) -> &'static str {
         match self {
             RigScheme::PiFriction => "PI + friction",
             RigScheme::Paper => "PI + friction + proposed (paper settings)",
-            RigScheme::Robust => "PI + friction + proposed, robust (predictor + auto box)",
+            RigScheme::Robust => {
+                "PI + friction observer + proposed, robust (predictor + auto box + friction on the measured velocity)"
+            }
+            RigScheme::PiFrictionObserver => {
+                "PI + friction observer (LuGre on the measured velocity)"
+            }
         }
     }
 }
@@ -137,8 +157,11 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
     let mut meta = Vec::new();
     for &d in &RIG_DELAYS {
         for &noise in &RIG_NOISE_COUNTS {
-            for scheme in [RigScheme::PiFriction, RigScheme::Paper, RigScheme::Robust] {
-                let base = if scheme == RigScheme::PiFriction {
+            for scheme in RIG_SCHEMES {
+                let base = if matches!(
+                    scheme,
+                    RigScheme::PiFriction | RigScheme::PiFrictionObserver
+                ) {
                     pf
                 } else {
                     prop
@@ -151,13 +174,20 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                     }
                 }
                 let mut note = String::new();
+                if matches!(scheme, RigScheme::Robust | RigScheme::PiFrictionObserver)
+                    && let Some(f) = cfg.controller.friction.as_mut()
+                {
+                    f.mode = FrictionCompMode::Observer;
+                }
                 if scheme == RigScheme::Robust
                     && let Some(CompensatorSpec::Observer(o)) = cfg.controller.compensator.as_mut()
                 {
                     let paper_box = o.gamma_max.clone();
                     o.predictor_ticks = d;
                     o.gamma_max = GammaMax::Auto(AutoKeyword::Auto);
-                    note = format!("predictor_ticks = {d}, gamma_max = \"auto\"");
+                    note = format!(
+                        "predictor_ticks = {d}, gamma_max = \"auto\", friction.mode = \"observer\""
+                    );
                     if Experiment::from_config(&cfg, &base.name).is_err() {
                         if let Some(CompensatorSpec::Observer(o)) =
                             cfg.controller.compensator.as_mut()
@@ -165,7 +195,7 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                             o.gamma_max = paper_box;
                         }
                         note = format!(
-                            "predictor_ticks = {d}; no automatic box meets the margin target at this delay: the paper's box"
+                            "predictor_ticks = {d}, friction.mode = \"observer\"; no automatic box meets the margin target at this delay: the paper's box"
                         );
                     }
                 }
@@ -231,40 +261,47 @@ pub(super) fn rig_section(runs: &[RigRun], prefix: &str) -> String {
     let _ = writeln!(
         s,
         "The default circle with `card.sim.transport_delay_ticks = d` (a command computed at tick k acts from k + d) \
-         and, in the noisy rows, `card.sim.faults.encoder_noise = {{ std_counts = 1.0 }}`. Three configurations: {}; {}; {}: \
+         and, in the noisy rows, `card.sim.faults.encoder_noise = {{ std_counts = 1.0 }}`. Configurations: {}; {}; {}; {}: \
          the observer compares the nominal model with the measured state predicted over the d commands sent but not yet applied \
-         (`predictor_ticks = d`), and its gain box is `[gamma_min, s gamma_min]` with the largest `s` the sampled-loop analysis \
-         finds with 6 dB gain margin and a damping ratio of 0.3 (`gamma_max = \"auto\"`; docs/algorithm.md section 12). \
+         (`predictor_ticks = d`), its gain box is `[gamma_min, s gamma_min]` with the largest `s` the sampled-loop analysis \
+         finds with 6 dB gain margin and a damping ratio of 0.3 (`gamma_max = \"auto\"`), and the LuGre model is driven by the \
+         measured velocity (`friction.mode = \"observer\"`), so that the bristle damping of any deviation from the reference is \
+         cancelled and the plant the observer sees is the free inertia of its nominal model (docs/algorithm.md section 12). \
          Contour RMS from the encoders, um. Machine-readable: [`rig_conditions.json`]({prefix}rig_conditions.json).\n",
         RigScheme::PiFriction.label(),
+        RigScheme::PiFrictionObserver.label(),
         RigScheme::Paper.label(),
         RigScheme::Robust.label()
     );
     let _ = writeln!(
         s,
-        "| d | noise (counts) | PI + friction | paper settings | robust | robust vs PI + friction | paper / robust |"
+        "| d | noise (counts) | PI + friction | PI + friction observer | paper settings | robust | robust vs PI + friction | robust vs PI + friction observer | paper / robust |"
     );
-    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---:|");
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+    let change = |base: Option<f64>, new: Option<f64>| match (base, new) {
+        (Some(a), Some(b)) => format!("{:+.0} %", 100.0 * (b - a) / a),
+        _ => "-".into(),
+    };
     for &d in &RIG_DELAYS {
         for &noise in &RIG_NOISE_COUNTS {
             let pf = rms(runs, RigScheme::PiFriction, d, noise);
+            let po = rms(runs, RigScheme::PiFrictionObserver, d, noise);
             let pa = rms(runs, RigScheme::Paper, d, noise);
             let ro = rms(runs, RigScheme::Robust, d, noise);
-            let vs_pf = match (pf, ro) {
-                (Some(a), Some(b)) => format!("{:+.0} %", 100.0 * (b - a) / a),
-                _ => "-".into(),
-            };
             let vs_pa = match (pa, ro) {
                 (Some(a), Some(b)) => format!("{:.2}x", a / b),
                 _ => "-".into(),
             };
             let _ = writeln!(
                 s,
-                "| {d} | {noise} | {} | {} | {} | {vs_pf} | {vs_pa} |",
+                "| {d} | {noise} | {} | {} | {} | {} | {} | {} | {vs_pa} |",
                 f(pf),
+                f(po),
                 f(pa),
-                f(ro)
+                f(ro),
+                change(pf, ro),
+                change(po, ro)
             );
         }
     }
@@ -301,7 +338,7 @@ pub(super) fn rig_section(runs: &[RigRun], prefix: &str) -> String {
     );
     let _ = writeln!(s, "|---|---|---|---|---:|---|");
     for &d in &RIG_DELAYS {
-        for scheme in [RigScheme::PiFriction, RigScheme::Paper, RigScheme::Robust] {
+        for scheme in RIG_SCHEMES {
             let Some(r) = runs.iter().find(|r| {
                 r.scheme == scheme && r.delay_ticks == d && r.encoder_noise_counts == 0.0
             }) else {

@@ -687,19 +687,20 @@ pub fn static_curve_nm(p: &LuGreParams, v_motor_rad_s: f64) -> f64 {
 }
 
 /// `cfg` with its friction compensation's parameters replaced by `params` (one per
-/// axis): its mode is kept, `feed_forward` if it had no friction compensation. The
+/// axis): its mode and lead are kept, `feed_forward` if it had no friction compensation. The
 /// closing step of identification: identify, then compensate, then run.
 pub fn with_friction_params(cfg: &Config, params: &[LuGreParams]) -> Config {
     let mut c = cfg.clone();
-    let mode = c
+    let (mode, lead_ticks) = c
         .controller
         .friction
         .as_ref()
-        .map(|f| f.mode)
+        .map(|f| (f.mode, f.lead_ticks))
         .unwrap_or_default();
     c.controller.friction = Some(servolab_control::scheme::FrictionSpec {
         mode,
         identified: params.to_vec(),
+        lead_ticks,
     });
     c
 }

@@ -17,6 +17,17 @@ pub struct FrictionSpec {
     pub mode: FrictionCompMode,
     /// Identified LuGre parameters per axis, on the motor shaft (paper: Table 2).
     pub identified: Vec<LuGreParams>,
+    /// `feed_forward` mode only: evaluate the model at the desired velocity this many
+    /// ticks ahead, `v_ref + lead_ticks T a_ref` (first-order extrapolation with the
+    /// reference acceleration), so that a torque that reaches the plant `d` ticks late
+    /// (known command latency) cancels the friction of the motion it meets there.
+    /// Optional; default 0 (the paper's structure). At most 16.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lead_ticks: u32,
+}
+
+fn is_zero(v: &u32) -> bool {
+    *v == 0
 }
 
 /// A [`PlantError`] as a spec error under `prefix`.
@@ -42,6 +53,18 @@ impl FrictionSpec {
                 ),
             ));
         }
+        if self.lead_ticks > 16 {
+            return Err(SpecError::new(
+                "lead_ticks",
+                format!("at most 16 ticks, got {}", self.lead_ticks),
+            ));
+        }
+        if self.lead_ticks > 0 && self.mode != FrictionCompMode::FeedForward {
+            return Err(SpecError::new(
+                "lead_ticks",
+                "only in `feed_forward` mode (it extrapolates the desired velocity)",
+            ));
+        }
         let mk = |j: usize| -> Result<FrictionCompensator, SpecError> {
             let lugre = self.identified[j];
             lugre
@@ -60,6 +83,7 @@ impl FrictionSpec {
         Ok(FrictionFeedForward {
             axes: ctx.axes.min(AXES),
             comp: [c0, c1],
+            lead_s: f64::from(self.lead_ticks) * ctx.period_s,
         })
     }
 }
@@ -69,6 +93,8 @@ impl FrictionSpec {
 pub struct FrictionFeedForward {
     axes: usize,
     comp: [FrictionCompensator; AXES],
+    /// `lead_ticks T`, s.
+    lead_s: f64,
 }
 
 impl FrictionFeedForward {
@@ -79,8 +105,8 @@ impl FrictionFeedForward {
         }
     }
 
-    /// One tick: the feed-forward torque per axis from the desired and the estimated
-    /// velocity (which one drives the model is the spec's `mode`).
+    /// One tick: the feed-forward torque per axis from the desired (led by `lead_ticks`)
+    /// and the estimated velocity (which one drives the model is the spec's `mode`).
     pub fn step(
         &mut self,
         setpoint: &Setpoint,
@@ -88,7 +114,14 @@ impl FrictionFeedForward {
         ff_nm: &mut [f64; AXES],
     ) {
         for a in 0..self.axes {
-            ff_nm[a] = self.comp[a].step(setpoint.vel_rad_s[a], vel_est_rad_s[a]);
+            let acc = setpoint.acc_rad_s2[a];
+            // (a reference without an acceleration leaves the lead out)
+            let v_des = if self.lead_s > 0.0 && acc.is_finite() {
+                setpoint.vel_rad_s[a] + self.lead_s * acc
+            } else {
+                setpoint.vel_rad_s[a]
+            };
+            ff_nm[a] = self.comp[a].step(v_des, vel_est_rad_s[a]);
         }
     }
 }
