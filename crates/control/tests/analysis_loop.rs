@@ -295,3 +295,69 @@ fn tracking_estimator_is_type_two_with_the_designed_poles() {
     let det = (1.0 - l1) * (1.0 - l2 * t) + l2 * t * (1.0 - l1);
     assert!((trace - 2.0 * p).abs() < 1e-12 && (det - p * p).abs() < 1e-12);
 }
+
+/// `auto_inertia_range = [lo, hi]` designs the automatic box over the plant inertias
+/// `lo J_n .. hi J_n`: the box meets the default target at both ends and at `J_n` (on
+/// every vertex), and 1 % more fails it at one of them; it is no larger than the box
+/// designed on `J_n` alone. (The 1 kHz motor case of docs/algorithm.md section 12.5.)
+#[test]
+fn auto_box_over_an_inertia_range_meets_the_target_at_both_ends() {
+    let ctx = BuildContext {
+        axes: 1,
+        period_s: 1e-3,
+        torque_limit_nm: [40.0, 0.0],
+        rig: RigModel::Motor,
+    };
+    let text = |range: &str| {
+        format!(
+            r#"
+[feedback.velocity_pi]
+kp_nm_s_per_rad = 0.1
+ki_nm_per_rad = 2.0
+velocity_filter_hz = 200.0
+
+[compensator.observer]
+nominal_inertia_kg_m2 = 2.747e-4
+nominal_viscous_nm_s_per_rad = 2.7312e-4
+output = "velocity"
+gamma_min = [[0.06, 20.0]]
+gamma_max = "auto"
+gamma_init = [[0.06, 20.0]]
+velocity_estimator = {{ tracking = {{ bandwidth_hz = 450.0 }} }}
+{range}
+
+[compensator.observer.law]
+gamma_type = "pi"
+adaptive = true
+adaptation_rate = 10.0
+adaptation_sign = "corrected"
+robust_term = true
+a_k_lower_row = [-2.0, -10.0]
+q_lyapunov = [[4.0, 0.0], [0.0, 4.0]]
+backstepping_c1_per_s = 10.0
+"#
+        )
+    };
+    let j_n = 2.747e-4;
+    let b_n = 2.7312e-4;
+    let build = |range: &str| {
+        let spec: SchemeSpec = toml::from_str(&text(range)).unwrap();
+        spec.build(&ctx).unwrap_or_else(|e| panic!("{e:?}"))
+    };
+    let robust = build("auto_inertia_range = [0.8, 1.25]");
+    let nominal = build("");
+    let top = |s: &Scheme| s.loop_model(0, j_n, j_n, b_n, 0, 1e-3).unwrap().1.unwrap();
+    let (rb, nb) = (top(&robust), top(&nominal));
+    assert!(rb.max[1] <= nb.max[1] * (1.0 + 1e-9), "{rb:?} vs {nb:?}");
+    let check = |hi: [f64; 3]| {
+        [0.8, 1.0, 1.25].map(|k| {
+            let (model, _) = robust.loop_model(0, j_n, k * j_n, b_n, 0, 1e-3).unwrap();
+            check_box(&model, rb.min, hi, rb.active, &MarginTarget::DEFAULT).ok
+        })
+    };
+    assert_eq!(check(rb.max), [true; 3]);
+    assert!(
+        check(rb.max.map(|g| 1.01 * g)).contains(&false),
+        "a 1 % larger box meets the target over the whole range"
+    );
+}

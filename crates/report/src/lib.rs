@@ -416,6 +416,9 @@ pub fn reproduce_with_progress(
     // Rig-realistic conditions (issue 19): latency and encoder noise, three configurations.
     let (rig_job_list, rig_meta) = rig::rig_jobs(&scenarios);
     jobs.extend(rig_job_list);
+    let n_rig_end = jobs.len();
+    let (motor_job_list, motor_meta) = rig::motor_jobs();
+    jobs.extend(motor_job_list);
 
     // ---- run ----
     let threads = opts.threads.max(1);
@@ -503,9 +506,14 @@ pub fn reproduce_with_progress(
         .zip(&outs[n_realism_end..n_traj_end])
         .map(|((i, scheme), d)| trajectories::entry(&traj_scenarios[*i], scheme, &d.summary))
         .collect();
-    let rig_summaries: Vec<&servolab::summary::Summary> =
-        outs[n_traj_end..].iter().map(|d| &d.summary).collect();
+    let rig_summaries: Vec<&servolab::summary::Summary> = outs[n_traj_end..n_rig_end]
+        .iter()
+        .map(|d| &d.summary)
+        .collect();
     let rig_runs = rig::rig_runs(rig_meta, &rig_summaries);
+    let motor_summaries: Vec<&servolab::summary::Summary> =
+        outs[n_rig_end..].iter().map(|d| &d.summary).collect();
+    let motor_runs = rig::motor_runs(motor_meta, &motor_summaries);
     let ident = identification::run_study(dir, &scenarios, interrupted)?;
 
     // ---- write ----
@@ -533,6 +541,7 @@ pub fn reproduce_with_progress(
     write_json(dir, "trajectories.json", &trajectories)?;
     write_json(dir, "identification.json", &ident)?;
     write_json(dir, "rig_conditions.json", &rig_runs)?;
+    write_json(dir, "rig_motor.json", &motor_runs)?;
     write_text(
         &dir.join(".gitignore"),
         "# Written by `servolab reproduce`: the per-tick CSVs are large (tens of MB each)\n\
@@ -546,7 +555,8 @@ pub fn reproduce_with_progress(
         threads: threads.min(runs.max(1)),
     };
     let with_rig = |text: String, prefix: &str| {
-        let section = rig::rig_section(&rig_runs, prefix);
+        let section =
+            rig::rig_section(&rig_runs, prefix) + &rig::motor_section(&motor_runs, prefix);
         match text.find("## 4. ") {
             Some(i) => format!("{}{section}{}", &text[..i], &text[i..]),
             None => text + &section,

@@ -371,3 +371,359 @@ pub(super) fn rig_section(runs: &[RigRun], prefix: &str) -> String {
     s.push('\n');
     s
 }
+
+// ---- the 1 kHz motor case with the 10000-count encoder ----
+
+/// Command latencies of the motor case, ticks.
+const MOTOR_DELAYS: [u32; 2] = [0, 1];
+
+/// The motor case's rig settings on top of the bundled 10 Hz motor configs: a 1 kHz card
+/// with the 10000-count encoder, a velocity PI retuned for 1 kHz (the paper's `Kp = 2` on
+/// `J = 3.3e-4` is unstable there on its own: `g T / J = 6`) and the supervisor's
+/// encoder and following-error checks loosened to the motor's velocity loop.
+const MOTOR_SETTINGS: [&str; 9] = [
+    "scenario.rate_hz=1000.0",
+    "card.counts_per_rev=10000",
+    "card.watchdog_ticks=5",
+    "supervisor.max_encoder_step_counts=2000",
+    "supervisor.following_error_min_rad=0.5",
+    "supervisor.following_error_max_rad=0.5",
+    "controller.feedback.velocity_pi.velocity_filter_hz=200.0",
+    "controller.feedback.velocity_pi.kp_nm_s_per_rad=0.1",
+    "controller.feedback.velocity_pi.ki_nm_per_rad=2.0",
+];
+
+/// The DOB bandwidth the motor case compares at besides the paper's 100 Hz: the
+/// highest below the 500 Hz Nyquist frequency, where the DOB does best at d = 0 (its
+/// error falls monotonically with the bandwidth up to there: 14.2 rad/s at 100 Hz, 7.0
+/// at 499 Hz).
+const MOTOR_DOB_BEST_HZ: f64 = 499.0;
+
+/// The robust configuration of the motor case: the observer's own tracking velocity
+/// estimator at 450 Hz, `gamma_max = "auto"` designed over +-25 % of the nominal inertia,
+/// from `gamma_min = [0.06, 20]` (chosen as the largest disturbance stiffness `Gamma_i`
+/// for which an automatic box exists over that inertia range, on a grid of estimators
+/// and `gamma_min`: docs/algorithm.md section 12.5), and the predictor over the delay.
+const MOTOR_ROBUST: [&str; 5] = [
+    "controller.compensator.observer.gamma_min=[[0.06, 20.0]]",
+    "controller.compensator.observer.gamma_init=[[0.06, 20.0]]",
+    "controller.compensator.observer.gamma_max=\"auto\"",
+    "controller.compensator.observer.auto_inertia_range=[0.8, 1.25]",
+    "controller.compensator.observer.velocity_estimator={ tracking = { bandwidth_hz = 450.0 } }",
+];
+
+/// The configurations of the motor case.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub(super) enum MotorScheme {
+    /// Velocity PI alone.
+    Pi,
+    /// + the conventional DOB at the paper's 100 Hz.
+    Dob100,
+    /// + the DOB at [`MOTOR_DOB_BEST_HZ`].
+    DobBest,
+    /// + the observer with the paper's settings.
+    Paper,
+    /// + the observer, robust configuration ([`MOTOR_ROBUST`]).
+    Robust,
+}
+
+const MOTOR_SCHEMES: [MotorScheme; 5] = [
+    MotorScheme::Pi,
+    MotorScheme::Dob100,
+    MotorScheme::DobBest,
+    MotorScheme::Paper,
+    MotorScheme::Robust,
+];
+
+impl MotorScheme {
+    fn label(self) -> &'static str {
+        match self {
+            MotorScheme::Pi => "PI",
+            MotorScheme::Dob100 => "PI + DOB 100 Hz",
+            MotorScheme::DobBest => "PI + DOB 499 Hz",
+            MotorScheme::Paper => "PI + proposed (paper settings)",
+            MotorScheme::Robust => "PI + proposed, robust",
+        }
+    }
+
+    fn base(self) -> &'static str {
+        match self {
+            MotorScheme::Pi => "motor-pi-10hz",
+            MotorScheme::Dob100 | MotorScheme::DobBest => "motor-pi-dob-10hz",
+            MotorScheme::Paper | MotorScheme::Robust => "motor-pi-proposed-10hz",
+        }
+    }
+}
+
+/// One run of the motor case.
+#[derive(Debug, Clone, Serialize)]
+pub(super) struct MotorRun {
+    pub(super) scheme: MotorScheme,
+    pub(super) delay_ticks: u32,
+    pub(super) encoder_noise_counts: f64,
+    /// What the robust configuration ended up as.
+    pub(super) note: String,
+    pub(super) status: String,
+    /// Velocity error from the true velocity, rad/s.
+    pub(super) velocity_error_true_rad_s: Option<servolab::metrics::RmsMax>,
+    /// The sampled-loop analysis on the true inertia at this delay (`None`: no model, e.g.
+    /// the DOB).
+    pub(super) analysis: Option<AnalysisJson>,
+}
+
+/// What a motor job is, before it runs.
+pub(super) struct MotorMeta {
+    scheme: MotorScheme,
+    delay_ticks: u32,
+    noise: f64,
+    note: String,
+    analysis: Option<AnalysisJson>,
+}
+
+fn motor_cfg(base: &str, sets: &[String]) -> Result<Config, String> {
+    let src = servolab::bundled::text(base).ok_or_else(|| format!("no bundled {base}"))?;
+    let overrides = sets
+        .iter()
+        .map(|s| s.parse::<servolab::overrides::Override>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
+    servolab::overrides::parse_with(src, base, &overrides).map_err(|e| e.to_string())
+}
+
+/// The analysis of a motor config on its true inertia, at its card's delay.
+fn motor_analysis(cfg: &Config, name: &str) -> Option<AnalysisJson> {
+    let exp = Experiment::from_config(cfg, name).ok()?;
+    let sim = cfg.card.sim.as_ref()?;
+    let servolab::config::SimPlantSection::Motor {
+        inertia_kg_m2,
+        viscous_nm_s_per_rad,
+        ..
+    } = &sim.plant
+    else {
+        return None;
+    };
+    let j_n = match &cfg.controller.compensator {
+        Some(CompensatorSpec::Observer(o)) => o.nominal_inertia_kg_m2,
+        _ => None,
+    };
+    let axis = AxisPlant {
+        nominal_inertia_kg_m2: j_n.unwrap_or(*inertia_kg_m2),
+        plant_inertia_kg_m2: *inertia_kg_m2,
+        plant_viscous_nm_s_per_rad: *viscous_nm_s_per_rad,
+    };
+    analyse(
+        &exp.controller,
+        1.0 / cfg.scenario.rate_hz,
+        &[axis],
+        Some(sim.transport_delay_ticks as usize),
+    )
+    .into_iter()
+    .next()
+    .flatten()
+    .map(AnalysisJson::from)
+}
+
+/// The motor case's jobs (metrics only, in memory).
+pub(super) fn motor_jobs() -> (Vec<Job>, Vec<MotorMeta>) {
+    let mut jobs = Vec::new();
+    let mut meta = Vec::new();
+    for &d in &MOTOR_DELAYS {
+        for &noise in &RIG_NOISE_COUNTS {
+            for scheme in MOTOR_SCHEMES {
+                let mut sets: Vec<String> = MOTOR_SETTINGS.iter().map(|s| s.to_string()).collect();
+                sets.push(format!("card.sim.transport_delay_ticks={d}"));
+                if noise > 0.0 {
+                    sets.push(format!(
+                        "card.sim.faults.encoder_noise.std_counts={noise:?}"
+                    ));
+                }
+                if scheme == MotorScheme::DobBest {
+                    sets.push(format!(
+                        "controller.compensator.dob.bandwidth_hz={MOTOR_DOB_BEST_HZ:?}"
+                    ));
+                }
+                let mut note = String::new();
+                if scheme == MotorScheme::Robust {
+                    sets.extend(MOTOR_ROBUST.iter().map(|s| s.to_string()));
+                    sets.push(format!(
+                        "controller.compensator.observer.predictor_ticks={d}"
+                    ));
+                    note = format!(
+                        "tracking velocity 450 Hz, gamma_min = [0.06, 20], gamma_max = \"auto\" over 0.8..1.25 x J_n, predictor_ticks = {d}"
+                    );
+                    let builds = motor_cfg(scheme.base(), &sets)
+                        .ok()
+                        .is_some_and(|c| Experiment::from_config(&c, "robust").is_ok());
+                    if !builds {
+                        // No automatic box at this delay: the d = 0 box, with the predictor.
+                        let mut at0 = sets.clone();
+                        at0.push("controller.compensator.observer.predictor_ticks=0".into());
+                        let resolved = motor_cfg(scheme.base(), &at0)
+                            .ok()
+                            .and_then(|c| Experiment::from_config(&c, "robust0").ok())
+                            .and_then(|e| {
+                                e.controller
+                                    .compensator()
+                                    .and_then(|c| c.loop_model(0, 1.0))
+                                    .map(|(_, b)| b.max)
+                            });
+                        if let Some(m) = resolved {
+                            sets.push(format!(
+                                "controller.compensator.observer.gamma_max=[[{:?}, {:?}]]",
+                                m[0], m[1]
+                            ));
+                            note = format!(
+                                "tracking velocity 450 Hz, predictor_ticks = {d}; no automatic box meets the margin target at this delay: the d = 0 box [{:.4}, {:.2}]",
+                                m[0], m[1]
+                            );
+                        }
+                    }
+                }
+                let Ok(mut cfg) = motor_cfg(scheme.base(), &sets) else {
+                    continue;
+                };
+                let name = format!("rig motor d{d} noise{noise} {scheme:?}");
+                cfg.scenario.name = format!("{}-rig-1khz-d{d}-noise{noise}", scheme.base());
+                let analysis = motor_analysis(&cfg, &name);
+                meta.push(MotorMeta {
+                    scheme,
+                    delay_ticks: d,
+                    noise,
+                    note,
+                    analysis,
+                });
+                jobs.push(Job {
+                    name,
+                    label: format!(
+                        "{} (rig-realistic motor, 1 kHz, 10000 counts/rev: d = {d}, noise {noise} counts)",
+                        scheme.label()
+                    ),
+                    cfg,
+                    out_dir: None,
+                    columns: &[],
+                });
+            }
+        }
+    }
+    (jobs, meta)
+}
+
+/// The motor runs, from the jobs' metadata and summaries.
+pub(super) fn motor_runs(meta: Vec<MotorMeta>, summaries: &[&Summary]) -> Vec<MotorRun> {
+    meta.into_iter()
+        .zip(summaries)
+        .map(|(m, s)| MotorRun {
+            scheme: m.scheme,
+            delay_ticks: m.delay_ticks,
+            encoder_noise_counts: m.noise,
+            note: m.note,
+            status: s.status.clone(),
+            velocity_error_true_rad_s: s.metrics.velocity_error_true_rad_s,
+            analysis: m.analysis,
+        })
+        .collect()
+}
+
+/// The motor subsection's markdown.
+pub(super) fn motor_section(runs: &[MotorRun], prefix: &str) -> String {
+    let mut s = String::new();
+    if runs.is_empty() {
+        return s;
+    }
+    let get = |scheme: MotorScheme, d: u32, noise: f64| {
+        runs.iter()
+            .find(|r| r.scheme == scheme && r.delay_ticks == d && r.encoder_noise_counts == noise)
+    };
+    let cell = |r: Option<&MotorRun>| match r {
+        None => "-".to_string(),
+        Some(r) if r.status != "completed" => r.status.clone(),
+        Some(r) => r
+            .velocity_error_true_rad_s
+            .map_or("-".into(), |m| format!("{:.2}", m.rms)),
+    };
+    let ok_rms = |r: Option<&MotorRun>| {
+        r.filter(|r| r.status == "completed")
+            .and_then(|r| r.velocity_error_true_rad_s)
+            .map(|m| m.rms)
+    };
+    let _ = writeln!(
+        s,
+        "#### 3.9.1 The 1 kHz motor case with the 10000-count encoder\n\n\
+         The paper's motor case (10 Hz disturbance of 15 N m) on a 1 kHz card with the 10000-count encoder, and 0 or 1 tick of \
+         command latency: the bundled `motor-pi-*-10hz` configs with `{}`. Velocity-error RMS from the true velocity over \
+         0.5..1.5 s, rad/s. The DOB at the paper's 100 Hz and at {MOTOR_DOB_BEST_HZ} Hz, the highest bandwidth below Nyquist, where \
+         it does best (its error falls with the bandwidth all the way up there); the robust configuration: `{}` and \
+         `predictor_ticks = d` (docs/algorithm.md section 12.5). \
+         Machine-readable: [`rig_motor.json`]({prefix}rig_motor.json).\n",
+        MOTOR_SETTINGS.join("`, `"),
+        MOTOR_ROBUST
+            .join("`, `")
+            .replace("controller.compensator.observer.", "")
+    );
+    let _ = writeln!(
+        s,
+        "| d | noise (counts) | PI | PI + DOB 100 Hz | PI + DOB {MOTOR_DOB_BEST_HZ} Hz | paper settings | robust | robust / best completed DOB |"
+    );
+    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|");
+    for &d in &MOTOR_DELAYS {
+        for &noise in &RIG_NOISE_COUNTS {
+            let dob = [MotorScheme::Dob100, MotorScheme::DobBest]
+                .iter()
+                .filter_map(|&k| ok_rms(get(k, d, noise)))
+                .fold(f64::INFINITY, f64::min);
+            let ratio = match ok_rms(get(MotorScheme::Robust, d, noise)) {
+                Some(r) if dob.is_finite() => format!("{:.2}", r / dob),
+                Some(_) => "(no DOB completed)".into(),
+                None => "-".into(),
+            };
+            let _ = writeln!(
+                s,
+                "| {d} | {noise} | {} | {} | {} | {} | {} | {ratio} |",
+                cell(get(MotorScheme::Pi, d, noise)),
+                cell(get(MotorScheme::Dob100, d, noise)),
+                cell(get(MotorScheme::DobBest, d, noise)),
+                cell(get(MotorScheme::Paper, d, noise)),
+                cell(get(MotorScheme::Robust, d, noise)),
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nPredicted (sampled-loop analysis on the true inertia, 20 % above the observer's nominal, at the card's delay) against \
+         simulated; rho / zeta / s as above (the DOB has no model in the analysis).\n"
+    );
+    let _ = writeln!(
+        s,
+        "| d | configuration | rho / zeta / s | simulated RMS (no noise) | configuration used |"
+    );
+    let _ = writeln!(s, "|---|---|---|---:|---|");
+    for &d in &MOTOR_DELAYS {
+        for scheme in MOTOR_SCHEMES {
+            let Some(r) = get(scheme, d, 0.0) else {
+                continue;
+            };
+            let a = r.analysis.map_or("-".to_string(), |a| {
+                format!(
+                    "{:.4} / {:.2} / {}",
+                    a.spectral_radius,
+                    a.min_damping_ratio,
+                    a.stable_scale.map_or("-".into(), |s| format!("{s:.2}"))
+                )
+            });
+            let _ = writeln!(
+                s,
+                "| {d} | {} | {a} | {} | {} |",
+                scheme.label(),
+                cell(Some(r)),
+                if r.note.is_empty() {
+                    "as bundled, with the settings above"
+                } else {
+                    &r.note
+                }
+            );
+        }
+    }
+    s.push('\n');
+    s
+}

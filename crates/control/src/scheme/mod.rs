@@ -479,7 +479,23 @@ fn resolve_auto_gamma_max(
             .iter()
             .zip(gbox.active)
             .any(|(g, on)| on && *g > 0.0);
-        let s = largest_box_scale(&model, &search, &target).filter(|s| lo_ok && *s >= 1.0);
+        // The nominal inertia, and the ends of the uncertainty range if one is given:
+        // the smallest scale that meets the target at every one of them.
+        let factors = spec
+            .auto_inertia_range
+            .map_or([1.0; 3], |[lo, hi]| [lo, 1.0, hi]);
+        let mut s = Some(f64::INFINITY);
+        for k in factors {
+            let m = LoopModel {
+                plant_inertia_kg_m2: j * k,
+                ..model
+            };
+            s = match (s, largest_box_scale(&m, &search, &target)) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                _ => None,
+            };
+        }
+        let s = s.filter(|s| lo_ok && *s >= 1.0);
         let Some(s) = s else {
             return Err(SpecError::new(
                 format!("gamma_max[{a}]"),

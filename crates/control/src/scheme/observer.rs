@@ -52,6 +52,12 @@ pub struct ObserverSpec {
     /// gains. Optional; default 2 (6 dB).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto_gain_margin: Option<f64>,
+    /// Plant inertias `gamma_max = "auto"` designs over, as factors `[lo, hi]` on the
+    /// analysed (nominal) inertia: the box must meet the margin target with the plant's
+    /// inertia at `lo`, 1 and `hi` times it (a known uncertainty of the inertia, e.g.
+    /// `[0.8, 1.25]` for 25 %). Optional; default: the nominal inertia only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto_inertia_range: Option<[f64; 2]>,
     /// Motor rig only: nominal inertia `J_n`, kg m^2 (paper: 2.747e-4).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nominal_inertia_kg_m2: Option<f64>,
@@ -268,6 +274,14 @@ impl BuildCompensator for ObserverSpec {
             return Err(SpecError::new(
                 "auto_gain_margin",
                 format!("must be a finite factor >= 1, got {g}"),
+            ));
+        }
+        if let Some([lo, hi]) = self.auto_inertia_range
+            && !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= 1.0 && hi >= 1.0)
+        {
+            return Err(SpecError::new(
+                "auto_inertia_range",
+                format!("must be finite factors [lo, hi] with 0 < lo <= 1 <= hi, got [{lo}, {hi}]"),
             ));
         }
         let tracking = match self.velocity_estimator {
