@@ -296,3 +296,26 @@ stribeck = {{ kind = "exponential", alpha_s_per_rad = 0.05971 }}
         "{errs:?}"
     );
 }
+
+/// `auto_inertia_range` must be finite factors with `0 < lo <= 1 <= hi`; anything else
+/// is refused with the field named.
+#[test]
+fn auto_inertia_range_is_checked() {
+    for bad in ["[1.2, 1.5]", "[0.0, 1.2]", "[0.8, 0.9]", "[0.8, inf]"] {
+        let text = MOTOR_PROPOSED.replace(
+            "nominal_viscous_nm_s_per_rad = 2.7312e-4\n",
+            &format!("nominal_viscous_nm_s_per_rad = 2.7312e-4\nauto_inertia_range = {bad}\n"),
+        );
+        let errs = spec(&text).build(&motor_ctx()).unwrap_err();
+        assert!(
+            errs.iter()
+                .any(|e| e.field == "compensator.observer.auto_inertia_range"),
+            "{bad}: {errs:?}"
+        );
+    }
+    let ok = MOTOR_PROPOSED.replace(
+        "nominal_viscous_nm_s_per_rad = 2.7312e-4\n",
+        "nominal_viscous_nm_s_per_rad = 2.7312e-4\nauto_inertia_range = [0.8, 1.25]\n",
+    );
+    assert!(spec(&ok).build(&motor_ctx()).is_ok());
+}

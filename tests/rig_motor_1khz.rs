@@ -1,0 +1,74 @@
+//! The 1 kHz motor case with the 10000-count encoder (docs/algorithm.md section 12.5.2,
+//! reproduce section 3.9.1): the robust observer configuration (tracking velocity, the
+//! automatic box designed over +-25 % of the nominal inertia) gives a lower true
+//! velocity-error RMS than PI + DOB at the DOB's best bandwidth (499 Hz, just below
+//! Nyquist), and `validate` finds its box within the margin target on the true inertia.
+
+use servolab::bundled;
+use servolab::config::Config;
+use servolab::overrides::{Override, parse_with};
+use servolab::run::{RunOptions, run};
+
+const SETTINGS: [&str; 9] = [
+    "scenario.rate_hz=1000.0",
+    "card.counts_per_rev=10000",
+    "card.watchdog_ticks=5",
+    "supervisor.max_encoder_step_counts=2000",
+    "supervisor.following_error_min_rad=0.5",
+    "supervisor.following_error_max_rad=0.5",
+    "controller.feedback.velocity_pi.velocity_filter_hz=200.0",
+    "controller.feedback.velocity_pi.kp_nm_s_per_rad=0.1",
+    "controller.feedback.velocity_pi.ki_nm_per_rad=2.0",
+];
+
+fn cfg(base: &str, extra: &[&str]) -> Config {
+    let overrides: Vec<Override> = SETTINGS
+        .iter()
+        .chain(extra)
+        .map(|s| s.parse().unwrap())
+        .collect();
+    parse_with(bundled::text(base).unwrap(), base, &overrides).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn velocity_rms_true(cfg: &Config) -> f64 {
+    let opts = RunOptions {
+        backend: None,
+        out_dir: std::env::temp_dir(),
+        realtime: false,
+        duration_s: None,
+        seed: None,
+        write_files: false,
+    };
+    let r = run(cfg, "motor-1khz", &opts, &|| false).unwrap();
+    assert_eq!(r.summary.status, "completed");
+    r.summary.metrics.velocity_error_true_rad_s.unwrap().rms
+}
+
+/// Measured: robust 5.96 rad/s against the DOB's 7.02 at 499 Hz (14.2 at 100 Hz).
+#[test]
+fn robust_observer_beats_the_dob_at_its_best_bandwidth() {
+    let dob = velocity_rms_true(&cfg(
+        "motor-pi-dob-10hz",
+        &["controller.compensator.dob.bandwidth_hz=499.0"],
+    ));
+    let robust_cfg = cfg(
+        "motor-pi-proposed-10hz",
+        &[
+            "controller.compensator.observer.gamma_min=[[0.06, 20.0]]",
+            "controller.compensator.observer.gamma_init=[[0.06, 20.0]]",
+            "controller.compensator.observer.gamma_max=\"auto\"",
+            "controller.compensator.observer.auto_inertia_range=[0.8, 1.25]",
+            "controller.compensator.observer.velocity_estimator={ tracking = { bandwidth_hz = 450.0 } }",
+        ],
+    );
+    let d = servolab::validate::validate(&robust_cfg, "motor-1khz.toml").unwrap();
+    assert!(
+        !d.warnings
+            .iter()
+            .any(|w| w.contains("margin target") || w.contains("stability limit")),
+        "{:?}",
+        d.warnings
+    );
+    let robust = velocity_rms_true(&robust_cfg);
+    assert!(robust < dob, "robust {robust:.2} vs DOB {dob:.2} rad/s");
+}
