@@ -399,6 +399,11 @@ const MOTOR_SETTINGS: [&str; 9] = [
 /// at 499 Hz).
 const MOTOR_DOB_BEST_HZ: f64 = 499.0;
 
+/// The DOB bandwidth that does best with one tick of latency: the highest, on a 5 Hz
+/// grid, at which the d = 1 run completes (measured: 40 Hz 29.3 rad/s, 60 Hz 21.0, 65 Hz
+/// 21.8, 70 Hz and above diverge). Run at d = 0 too, so each delay has a DOB that completes.
+const MOTOR_DOB_DELAY_HZ: f64 = 60.0;
+
 /// The robust configuration of the motor case: the observer's own tracking velocity
 /// estimator at 450 Hz, `gamma_max = "auto"` designed over +-25 % of the nominal inertia,
 /// from `gamma_min = [0.06, 20]` (chosen as the largest disturbance stiffness `Gamma_i`
@@ -422,16 +427,19 @@ pub(super) enum MotorScheme {
     Dob100,
     /// + the DOB at [`MOTOR_DOB_BEST_HZ`].
     DobBest,
+    /// + the DOB at [`MOTOR_DOB_DELAY_HZ`].
+    DobDelay,
     /// + the observer with the paper's settings.
     Paper,
     /// + the observer, robust configuration ([`MOTOR_ROBUST`]).
     Robust,
 }
 
-const MOTOR_SCHEMES: [MotorScheme; 5] = [
+const MOTOR_SCHEMES: [MotorScheme; 6] = [
     MotorScheme::Pi,
     MotorScheme::Dob100,
     MotorScheme::DobBest,
+    MotorScheme::DobDelay,
     MotorScheme::Paper,
     MotorScheme::Robust,
 ];
@@ -442,6 +450,7 @@ impl MotorScheme {
             MotorScheme::Pi => "PI",
             MotorScheme::Dob100 => "PI + DOB 100 Hz",
             MotorScheme::DobBest => "PI + DOB 499 Hz",
+            MotorScheme::DobDelay => "PI + DOB 60 Hz",
             MotorScheme::Paper => "PI + proposed (paper settings)",
             MotorScheme::Robust => "PI + proposed, robust",
         }
@@ -450,7 +459,9 @@ impl MotorScheme {
     fn base(self) -> &'static str {
         match self {
             MotorScheme::Pi => "motor-pi-10hz",
-            MotorScheme::Dob100 | MotorScheme::DobBest => "motor-pi-dob-10hz",
+            MotorScheme::Dob100 | MotorScheme::DobBest | MotorScheme::DobDelay => {
+                "motor-pi-dob-10hz"
+            }
             MotorScheme::Paper | MotorScheme::Robust => "motor-pi-proposed-10hz",
         }
     }
@@ -538,10 +549,13 @@ pub(super) fn motor_jobs() -> (Vec<Job>, Vec<MotorMeta>) {
                         "card.sim.faults.encoder_noise.std_counts={noise:?}"
                     ));
                 }
-                if scheme == MotorScheme::DobBest {
-                    sets.push(format!(
-                        "controller.compensator.dob.bandwidth_hz={MOTOR_DOB_BEST_HZ:?}"
-                    ));
+                let dob_hz = match scheme {
+                    MotorScheme::DobBest => Some(MOTOR_DOB_BEST_HZ),
+                    MotorScheme::DobDelay => Some(MOTOR_DOB_DELAY_HZ),
+                    _ => None,
+                };
+                if let Some(hz) = dob_hz {
+                    sets.push(format!("controller.compensator.dob.bandwidth_hz={hz:?}"));
                 }
                 let mut note = String::new();
                 if scheme == MotorScheme::Robust {
@@ -653,7 +667,8 @@ pub(super) fn motor_section(runs: &[MotorRun], prefix: &str) -> String {
          The paper's motor case (10 Hz disturbance of 15 N m) on a 1 kHz card with the 10000-count encoder, and 0 or 1 tick of \
          command latency: the bundled `motor-pi-*-10hz` configs with `{}`. Velocity-error RMS from the true velocity over \
          0.5..1.5 s, rad/s. The DOB at the paper's 100 Hz and at {MOTOR_DOB_BEST_HZ} Hz, the highest bandwidth below Nyquist, where \
-         it does best (its error falls with the bandwidth all the way up there); the robust configuration: `{}` and \
+         it does best at d = 0 (its error falls with the bandwidth all the way up there), and at {MOTOR_DOB_DELAY_HZ} Hz, the highest \
+         bandwidth at which it completes at d = 1 (on a 5 Hz grid; 70 Hz and above diverge there); the robust configuration: `{}` and \
          `predictor_ticks = d` (docs/algorithm.md section 12.5). \
          Machine-readable: [`rig_motor.json`]({prefix}rig_motor.json).\n",
         MOTOR_SETTINGS.join("`, `"),
@@ -663,15 +678,19 @@ pub(super) fn motor_section(runs: &[MotorRun], prefix: &str) -> String {
     );
     let _ = writeln!(
         s,
-        "| d | noise (counts) | PI | PI + DOB 100 Hz | PI + DOB {MOTOR_DOB_BEST_HZ} Hz | paper settings | robust | robust / best completed DOB |"
+        "| d | noise (counts) | PI | PI + DOB 100 Hz | PI + DOB {MOTOR_DOB_BEST_HZ} Hz | PI + DOB {MOTOR_DOB_DELAY_HZ} Hz | paper settings | robust | robust / best completed DOB |"
     );
-    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|---:|");
     for &d in &MOTOR_DELAYS {
         for &noise in &RIG_NOISE_COUNTS {
-            let dob = [MotorScheme::Dob100, MotorScheme::DobBest]
-                .iter()
-                .filter_map(|&k| ok_rms(get(k, d, noise)))
-                .fold(f64::INFINITY, f64::min);
+            let dob = [
+                MotorScheme::Dob100,
+                MotorScheme::DobBest,
+                MotorScheme::DobDelay,
+            ]
+            .iter()
+            .filter_map(|&k| ok_rms(get(k, d, noise)))
+            .fold(f64::INFINITY, f64::min);
             let ratio = match ok_rms(get(MotorScheme::Robust, d, noise)) {
                 Some(r) if dob.is_finite() => format!("{:.2}", r / dob),
                 Some(_) => "(no DOB completed)".into(),
@@ -679,10 +698,11 @@ pub(super) fn motor_section(runs: &[MotorRun], prefix: &str) -> String {
             };
             let _ = writeln!(
                 s,
-                "| {d} | {noise} | {} | {} | {} | {} | {} | {ratio} |",
+                "| {d} | {noise} | {} | {} | {} | {} | {} | {} | {ratio} |",
                 cell(get(MotorScheme::Pi, d, noise)),
                 cell(get(MotorScheme::Dob100, d, noise)),
                 cell(get(MotorScheme::DobBest, d, noise)),
+                cell(get(MotorScheme::DobDelay, d, noise)),
                 cell(get(MotorScheme::Paper, d, noise)),
                 cell(get(MotorScheme::Robust, d, noise)),
             );
