@@ -51,7 +51,7 @@ fn config_error(file: &str, field: &str, problem: String) -> ConfigErrors {
 /// board cannot output more levels than its 12-bit PWM has) and said so on stderr;
 /// a `card.dac_range_v` other than the board's +-10 V is refused.
 pub fn hosted_card(cfg: &Config, file: &str) -> Result<(HostedSimCard, u64), ConfigErrors> {
-    let mut exp = Experiment::from_config(cfg, file)?;
+    let mut exp = Experiment::for_run(cfg, file)?;
     let range_v = servolab_hm2_board::Identity::mesa_7i97().analog_range_v;
     let Some(sim) = exp.sim.as_mut() else {
         return Err(config_error(

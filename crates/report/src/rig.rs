@@ -91,7 +91,7 @@ pub(super) struct RigMeta {
 
 /// The analysis of a config at its card's delay (the arm's joints at the tuning pose).
 fn analysis_of(cfg: &Config, name: &str) -> Result<Vec<Option<AnalysisJson>>, String> {
-    let exp = Experiment::from_config(cfg, name).map_err(|e| e.to_string())?;
+    let exp = Experiment::for_run(cfg, name).map_err(|e| e.to_string())?;
     let RigSection::Arm {
         link1,
         link2,
@@ -158,7 +158,7 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                     o.predictor_ticks = d;
                     o.gamma_max = GammaMax::Auto(AutoKeyword::Auto);
                     note = format!("predictor_ticks = {d}, gamma_max = \"auto\"");
-                    if Experiment::from_config(&cfg, &base.name).is_err() {
+                    if Experiment::for_run(&cfg, &base.name).is_err() {
                         if let Some(CompensatorSpec::Observer(o)) =
                             cfg.controller.compensator.as_mut()
                         {

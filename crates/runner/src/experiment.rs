@@ -83,9 +83,10 @@ pub struct Derived {
     pub ticks: u64,
     /// Period, s.
     pub period_s: f64,
-    /// Lines to print (derived values).
+    /// Lines to print (derived values). [`Experiment::for_run`] leaves out the
+    /// sampled-loop analysis lines unless debug logging is on.
     pub lines: Vec<String>,
-    /// Warnings (sampled-loop margins close to or past their limit).
+    /// Warnings (sampled-loop margins close to or past their limit; the same omission).
     pub warnings: Vec<String>,
 }
 
@@ -468,6 +469,21 @@ impl Experiment {
     /// of errors naming the file, the field and the problem (every part's, not just the
     /// first).
     pub fn from_config(cfg: &Config, file: &str) -> Result<Experiment, ConfigErrors> {
+        Self::build(cfg, file, true)
+    }
+
+    /// [`Experiment::from_config`] for a run: the same checks and parts, but the
+    /// sampled-loop analysis lines of `servolab validate` (the gain-box scale searches,
+    /// most of the set-up's time) are derived only when `RUST_LOG=debug` logs the
+    /// derived lines; a run reads nothing else of them (its warnings are `validate`'s).
+    /// What the controller needs of the analysis (`gamma_max = "auto"`) is resolved
+    /// either way.
+    pub fn for_run(cfg: &Config, file: &str) -> Result<Experiment, ConfigErrors> {
+        Self::build(cfg, file, tracing::enabled!(tracing::Level::DEBUG))
+    }
+
+    /// `analysis`: derive the sampled-loop analysis lines and their warnings.
+    fn build(cfg: &Config, file: &str, analysis: bool) -> Result<Experiment, ConfigErrors> {
         let mut c = Checks {
             file,
             errors: Vec::new(),
@@ -768,6 +784,7 @@ impl Experiment {
                     nominal.as_ref(),
                     sim.as_ref(),
                     reference.as_mut(),
+                    analysis,
                 );
                 let mut exp = Experiment {
                     kind,
@@ -1207,6 +1224,7 @@ fn derive_lines(
     nominal: Option<&ArmParams>,
     sim: Option<&SimParts>,
     reference: &mut dyn Reference,
+    analysis: bool,
 ) {
     let card = &cfg.card;
     let mut lines = vec![format!(
@@ -1250,7 +1268,9 @@ fn derive_lines(
                 };
                 let d = sim.map(|s| s.card.transport_delay_ticks as usize);
                 let (l, w) = (&mut c.d.lines, &mut c.d.warnings);
-                crate::stability::analysis_lines(controller, c.d.period_s, &[axis], d, l, w);
+                if analysis {
+                    crate::stability::analysis_lines(controller, c.d.period_s, &[axis], d, l, w);
+                }
             }
             if let Some(CompensatorSpec::Observer(o)) = &cfg.controller.compensator {
                 // The observer's largest velocity-error gain (Gamma bound + J_n k2 of the
@@ -1292,7 +1312,9 @@ fn derive_lines(
             });
             let d = sim.map(|s| s.card.transport_delay_ticks as usize);
             let (l, w) = (&mut c.d.lines, &mut c.d.warnings);
-            crate::stability::analysis_lines(controller, c.d.period_s, &axes, d, l, w);
+            if analysis {
+                crate::stability::analysis_lines(controller, c.d.period_s, &axes, d, l, w);
+            }
             let reach = a.links[0].length_m + a.links[1].length_m;
             let gear_min = a.drives[0].gear_ratio.min(a.drives[1].gear_ratio);
             c.d.lines.push(format!(

@@ -343,7 +343,7 @@ pub fn identify(
     if let Some(b) = &opts.backend {
         cfg.card.backend = b.clone();
     }
-    let mut exp = Experiment::from_config(&cfg, file).map_err(IdentifyRunError::Config)?;
+    let mut exp = Experiment::for_run(&cfg, file).map_err(IdentifyRunError::Config)?;
     if exp.kind != ExperimentKind::Arm {
         return Err(IdentifyRunError::Config(config_error(
             file,

@@ -129,7 +129,7 @@ pub fn run(
     interrupted: &dyn Fn() -> bool,
 ) -> Result<RunResult, RunError> {
     let cfg = effective_config(cfg, opts);
-    let exp = Experiment::from_config(&cfg, file)?;
+    let exp = Experiment::for_run(&cfg, file)?;
     backend::run(exp, opts, interrupted)
 }
 

@@ -1,0 +1,61 @@
+//! `Experiment::for_run` (what `servolab run` builds) skips only the sampled-loop
+//! analysis lines of `Experiment::from_config` (what `servolab validate` prints): for
+//! every bundled config both accept or refuse alike, build the same controller (the
+//! `gamma_max = "auto"` box included), the same run size, and the same derived lines
+//! but the analysis ones; and the analysis lines are there in `from_config`'s.
+//! (No tracing subscriber is installed here, so debug logging is off.)
+
+use servolab::bundled::{self, BUNDLED};
+use servolab::experiment::Experiment;
+
+#[test]
+fn for_run_builds_what_from_config_builds_but_the_analysis_lines() {
+    let mut analysed = 0;
+    for (name, _) in BUNDLED {
+        let cfg = bundled::load(name).unwrap().unwrap();
+        let file = bundled::label(name);
+        let full = Experiment::from_config(&cfg, &file);
+        let lean = Experiment::for_run(&cfg, &file);
+        let (full, lean) = match (full, lean) {
+            (Ok(f), Ok(l)) => (f, l),
+            (Err(f), Err(l)) => {
+                assert_eq!(f.to_string(), l.to_string(), "{name}: the same errors");
+                continue;
+            }
+            (f, l) => panic!(
+                "{name}: from_config ok {} but for_run ok {}",
+                f.is_ok(),
+                l.is_ok()
+            ),
+        };
+        assert_eq!(
+            format!("{:?}", full.controller),
+            format!("{:?}", lean.controller),
+            "{name}: the same controller"
+        );
+        assert_eq!(full.derived.ticks, lean.derived.ticks, "{name}");
+        assert_eq!(full.derived.period_s, lean.derived.period_s, "{name}");
+        assert_eq!(full.start_pos_rad, lean.start_pos_rad, "{name}");
+        assert_eq!(full.reference_warnings, lean.reference_warnings, "{name}");
+        let is_analysis = |l: &String| l.starts_with("sampled-loop analysis");
+        let kept: Vec<&String> = full
+            .derived
+            .lines
+            .iter()
+            .filter(|l| !is_analysis(l))
+            .collect();
+        let lean_lines: Vec<&String> = lean.derived.lines.iter().collect();
+        assert_eq!(kept, lean_lines, "{name}: the other derived lines");
+        assert!(!lean.derived.lines.iter().any(is_analysis), "{name}");
+        for w in &lean.derived.warnings {
+            assert!(full.derived.warnings.contains(w), "{name}: {w}");
+        }
+        if full.derived.lines.iter().any(is_analysis) {
+            analysed += 1;
+        }
+    }
+    assert!(
+        analysed > 0,
+        "some bundled config has the sampled-loop analysis"
+    );
+}
