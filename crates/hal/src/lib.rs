@@ -266,7 +266,10 @@ impl DacSpec {
     /// whose codes span `-2^(bits-1) ..= 2^(bits-1)-1` (so `+range_v` itself saturates
     /// one step below the rail).
     pub fn lsb_v(&self) -> f64 {
-        self.range_v / f64::from(1u32 << (self.clamped_bits() - 1))
+        // range_v / 2^(bits-1) as a product with the exact 2^-(bits-1) (bits <= 24): the
+        // same correctly rounded value as the division, without a divide per call.
+        let exponent = 1023 - u64::from(self.clamped_bits() - 1);
+        self.range_v * f64::from_bits(exponent << 52)
     }
 
     /// Smallest and largest code.
@@ -287,14 +290,16 @@ impl DacSpec {
             return 0;
         }
         let (lo, hi) = self.code_limits();
-        let code = (volts / self.lsb_v()).round();
-        if code <= f64::from(lo) {
-            lo
-        } else if code >= f64::from(hi) {
-            hi
-        } else {
-            code as i32
+        let steps = volts / self.lsb_v();
+        // NaN (only from an invalid spec, e.g. range_v = 0) is code 0, as `NaN as i32`.
+        if steps.is_nan() {
+            return 0;
         }
+        // From 2^52 on every double is an integer, far past either rail.
+        if steps.abs() >= 4_503_599_627_370_496.0 {
+            return if steps > 0.0 { hi } else { lo };
+        }
+        round_half_away(steps).clamp(i64::from(lo), i64::from(hi)) as i32
     }
 
     /// Output voltage for a code.
@@ -321,6 +326,22 @@ impl DacSpec {
         } else {
             None
         }
+    }
+}
+
+/// `x.round()` (to the nearest integer, ties away from zero) for `|x| < 2^52`, as an
+/// integer, without the library call `f64::round` is on the baseline x86-64 target (the
+/// supervisor's quantisation and the card's DAC call it per axis and tick).
+fn round_half_away(x: f64) -> i64 {
+    // Truncation toward zero is exact below 2^52, and so is the fractional part.
+    let t = x as i64;
+    let frac = x - t as f64;
+    if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
     }
 }
 

@@ -107,7 +107,85 @@ fn dac_every_code_round_trips() {
     }
 }
 
+/// The DAC step is `range_v / 2^(bits-1)` to the last bit, and the code is that of
+/// `f64::round` (ties away from zero) for ties, the double just below a tie, and values
+/// far past the rails: `code_for` avoids the library call but not its result.
+#[test]
+fn dac_code_is_f64_round_of_volts_over_the_step() {
+    let below_half = 0.5f64.next_down();
+    for bits in 2u8..=24 {
+        for range_v in [0.1, 1.0, 3.3, 10.0, 12.345_678_9, 100.0] {
+            let d = DacSpec { bits, range_v };
+            let step = range_v / f64::from(1u32 << (bits - 1));
+            assert_eq!(
+                d.lsb_v().to_bits(),
+                step.to_bits(),
+                "bits {bits} range {range_v}"
+            );
+            let (lo, hi) = d.code_limits();
+            let reference = |v: f64| {
+                let c = (v / step).round();
+                if c <= f64::from(lo) {
+                    lo
+                } else if c >= f64::from(hi) {
+                    hi
+                } else {
+                    c as i32
+                }
+            };
+            for q in [
+                0.0,
+                -0.0,
+                0.5,
+                -0.5,
+                1.5,
+                -1.5,
+                2.5,
+                -2.5,
+                below_half,
+                -below_half,
+                1.0 + below_half,
+                -(1.0 + below_half),
+                7.25,
+                -7.75,
+                1e9,
+                -1e9,
+                4.6e18,
+                -4.6e18,
+                1e300,
+                -1e300,
+            ] {
+                let v = q * step;
+                assert_eq!(
+                    d.code_for(v),
+                    reference(v),
+                    "bits {bits} range {range_v} q {q}"
+                );
+            }
+        }
+    }
+    // An invalid spec's step 0 makes 0 V NaN steps and 1 V infinitely many: code 0 and
+    // the rail, as `f64::round` and the saturating casts gave them.
+    let zero = DacSpec {
+        bits: 16,
+        range_v: 0.0,
+    };
+    assert_eq!(zero.code_for(0.0), 0);
+    assert_eq!(zero.code_for(1.0), 32767);
+    assert_eq!(zero.code_for(-1.0), -32768);
+}
+
 proptest! {
+    /// `code_for` gives the code of `f64::round` for any voltage.
+    #[test]
+    fn dac_code_matches_f64_round(bits in 2u8..=24, v in -1e3f64..1e3) {
+        let d = DacSpec { bits, range_v: 10.0 };
+        let (lo, hi) = d.code_limits();
+        let c = (v / d.lsb_v()).round();
+        let expected = if c <= f64::from(lo) { lo } else if c >= f64::from(hi) { hi } else { c as i32 };
+        prop_assert_eq!(d.code_for(v), expected);
+    }
+
     /// Inside the rails the quantisation error is at most half an LSB.
     #[test]
     fn dac_error_within_half_lsb(bits in 2u8..=24, range_v in 0.1f64..100.0, frac in -1.0f64..1.0) {
