@@ -4,7 +4,8 @@
 //! (a pipe, a file, CI): the output there is the same as without progress.
 //!
 //! The run's counters are read from [`servolab::progress::RunProgress`] by a thread of
-//! this module every 100 ms; the loop thread only stores them. Log lines are written
+//! this module every 100 ms (woken at once when the run ends); the loop thread only
+//! stores them. Log lines are written
 //! around the bar ([`suspend`]), so a warning never lands inside it.
 
 use std::io::IsTerminal;
@@ -58,6 +59,9 @@ impl Drop for RunDisplay {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
+            // Wake it from its 100 ms wait: a short run then ends when it is done, not
+            // at the display's next redraw.
+            t.thread().unpark();
             let _ = t.join();
         }
     }
@@ -88,7 +92,12 @@ fn draw_run(p: &RunProgress, stop: &AtomicBool) {
     let started = std::time::Instant::now();
     let mut bar: Option<ProgressBar> = None;
     while !stop.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(100));
+        // Parked, not asleep: dropping the display unparks it (a spurious wake-up only
+        // redraws early).
+        std::thread::park_timeout(Duration::from_millis(100));
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
         let s = p.snapshot();
         if s.finished || s.planned == 0 {
             if s.finished {
