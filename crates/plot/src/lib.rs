@@ -703,9 +703,63 @@ fn raw_polyline(out: &mut String, pts: &[(f64, f64)], style: LineStyle, stroke: 
     stroke_attrs(out, style, stroke);
     out.push_str(" points=\"");
     for &(x, y) in pts {
-        let _ = write!(out, "{x:.1},{y:.1} ");
+        push_one_decimal(out, x);
+        out.push(',');
+        push_one_decimal(out, y);
+        out.push(' ');
     }
     out.push_str("\"/>\n");
+}
+
+/// Append `v` exactly as `write!(out, "{v:.1}")` does (the binary value rounded to one
+/// decimal, ties to even, the sign of any negative value kept), by integer arithmetic for
+/// the finite normal values below 2^52 (every canvas coordinate); others through
+/// `core::fmt`. A polyline has two per point, and `core::fmt`'s exact path was a third
+/// of a run's plot rendering.
+fn push_one_decimal(out: &mut String, v: f64) {
+    let bits = v.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let fraction = bits & ((1u64 << 52) - 1);
+    if !v.is_finite() || v.abs() >= 4_503_599_627_370_496.0 || (biased == 0 && fraction != 0) {
+        let _ = write!(out, "{v:.1}");
+        return;
+    }
+    // |v| = m 2^-s exactly, s >= 1 (|v| < 2^52); tenths = round_half_even(10 m / 2^s).
+    let tenths: u64 = if biased == 0 {
+        0
+    } else {
+        let m = u128::from(fraction | (1u64 << 52));
+        let s = (1075 - biased) as u32;
+        if s >= 64 {
+            // 10 m < 2^57: 10 |v| < 2^-7, far below one half.
+            0
+        } else {
+            let p = m * 10;
+            let q = p >> s;
+            let r = p & ((1u128 << s) - 1);
+            let half = 1u128 << (s - 1);
+            (q + u128::from(r > half || (r == half && q & 1 == 1))) as u64
+        }
+    };
+    if bits >> 63 == 1 {
+        out.push('-');
+    }
+    let mut digits = [0u8; 20];
+    let mut i = digits.len();
+    let mut n = tenths / 10;
+    loop {
+        i -= 1;
+        digits[i] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    for &d in &digits[i..] {
+        out.push(char::from(d));
+    }
+    out.push('.');
+    out.push(char::from(b'0' + (tenths % 10) as u8));
 }
 
 /// A straight `<line>` (legend swatches, reference lines).
@@ -1400,4 +1454,71 @@ where
     ))
     .map_err(backend_err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod one_decimal_tests {
+    use super::push_one_decimal;
+    use std::fmt::Write as _;
+
+    fn check(v: f64) {
+        let mut fast = String::new();
+        push_one_decimal(&mut fast, v);
+        let mut reference = String::new();
+        let _ = write!(reference, "{v:.1}");
+        assert_eq!(fast, reference, "{v:e} (bits {:#x})", v.to_bits());
+    }
+
+    /// `push_one_decimal` writes what `{:.1}` writes: ties (x.x5 is never exact in binary
+    /// but 0.25, 0.75, 1.25 are), both zeros, small negatives that round to -0.0, values
+    /// near 2^52 and past it, subnormals, non-finite values, and 200 000 bit patterns
+    /// and canvas-range values from a fixed-seed generator.
+    #[test]
+    fn one_decimal_matches_core_fmt() {
+        for v in [
+            0.0,
+            -0.0,
+            0.05,
+            -0.05,
+            0.25,
+            -0.25,
+            0.75,
+            1.25,
+            2.5,
+            0.95,
+            9.95,
+            99.95,
+            0.04999,
+            -0.01,
+            1e-300,
+            -1e-300,
+            5e-324,
+            -5e-324,
+            2.2e-308,
+            123.456,
+            799.95,
+            4.5e15,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            1e300,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ] {
+            check(v);
+        }
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            check(f64::from_bits(x));
+            // canvas coordinates: 0..2000 with a few decimals' worth of noise
+            let c = (x >> 11) as f64 / (1u64 << 53) as f64 * 2400.0 - 200.0;
+            check(c);
+            check((c * 20.0).round() / 20.0);
+        }
+    }
 }
