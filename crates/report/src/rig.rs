@@ -111,7 +111,7 @@ pub(super) struct RigMeta {
 
 /// The analysis of a config at its card's delay (the arm's joints at the tuning pose).
 fn analysis_of(cfg: &Config, name: &str) -> Result<Vec<Option<AnalysisJson>>, String> {
-    let exp = Experiment::from_config(cfg, name).map_err(|e| e.to_string())?;
+    let exp = Experiment::for_run(cfg, name).map_err(|e| e.to_string())?;
     let RigSection::Arm {
         link1,
         link2,
@@ -188,7 +188,7 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                     note = format!(
                         "predictor_ticks = {d}, gamma_max = \"auto\", friction.mode = \"observer\""
                     );
-                    if Experiment::from_config(&cfg, &base.name).is_err() {
+                    if Experiment::for_run(&cfg, &base.name).is_err() {
                         if let Some(CompensatorSpec::Observer(o)) =
                             cfg.controller.compensator.as_mut()
                         {
@@ -504,7 +504,7 @@ fn motor_cfg(base: &str, sets: &[String]) -> Result<Config, String> {
 
 /// The analysis of a motor config on its true inertia, at its card's delay.
 fn motor_analysis(cfg: &Config, name: &str) -> Option<AnalysisJson> {
-    let exp = Experiment::from_config(cfg, name).ok()?;
+    let exp = Experiment::for_run(cfg, name).ok()?;
     let sim = cfg.card.sim.as_ref()?;
     let servolab::config::SimPlantSection::Motor {
         inertia_kg_m2,
@@ -568,14 +568,14 @@ pub(super) fn motor_jobs() -> (Vec<Job>, Vec<MotorMeta>) {
                     );
                     let builds = motor_cfg(scheme.base(), &sets)
                         .ok()
-                        .is_some_and(|c| Experiment::from_config(&c, "robust").is_ok());
+                        .is_some_and(|c| Experiment::for_run(&c, "robust").is_ok());
                     if !builds {
                         // No automatic box at this delay: the d = 0 box, with the predictor.
                         let mut at0 = sets.clone();
                         at0.push("controller.compensator.observer.predictor_ticks=0".into());
                         let resolved = motor_cfg(scheme.base(), &at0)
                             .ok()
-                            .and_then(|c| Experiment::from_config(&c, "robust0").ok())
+                            .and_then(|c| Experiment::for_run(&c, "robust0").ok())
                             .and_then(|e| {
                                 e.controller
                                     .compensator()
