@@ -204,12 +204,123 @@ table!(ARM_COLUMNS, ARM_WIDTH, arm_row, |r| {
     "following_err2_true_rad" ["rad"] Number Errors "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
 });
 
+/// A column that is an exact function of two other columns of its layout: `minuend -
+/// subtrahend` as `f64` (IEEE subtraction: the same bits as the column's own value).
+/// Parquet leaves these columns out (they cost as much as the signals themselves and
+/// add nothing: zstd cannot see across columns); [`crate::timeseries::read_columns`]
+/// computes them back, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Derived {
+    /// The column's name.
+    pub name: &'static str,
+    /// The column subtracted from.
+    pub minuend: &'static str,
+    /// The column subtracted.
+    pub subtrahend: &'static str,
+    /// `NaN` where the difference is not finite (the evaluator's following errors);
+    /// otherwise the difference as it is (`inf` included).
+    pub nan_unless_finite: bool,
+}
+
+impl Derived {
+    /// The column's value from its operands.
+    #[inline]
+    pub fn value(&self, minuend: f64, subtrahend: f64) -> f64 {
+        let d = minuend - subtrahend;
+        if self.nan_unless_finite && !d.is_finite() {
+            f64::NAN
+        } else {
+            d
+        }
+    }
+
+    /// The formula as text (`a - b`, for the Parquet schema metadata and the docs).
+    pub fn formula(&self) -> String {
+        let tail = if self.nan_unless_finite {
+            " (NaN where not finite)"
+        } else {
+            ""
+        };
+        format!("{} - {}{tail}", self.minuend, self.subtrahend)
+    }
+}
+
+const fn diff(name: &'static str, minuend: &'static str, subtrahend: &'static str) -> Derived {
+    Derived {
+        name,
+        minuend,
+        subtrahend,
+        nan_unless_finite: false,
+    }
+}
+
+const fn finite_diff(
+    name: &'static str,
+    minuend: &'static str,
+    subtrahend: &'static str,
+) -> Derived {
+    Derived {
+        name,
+        minuend,
+        subtrahend,
+        nan_unless_finite: true,
+    }
+}
+
+/// The motor layout's derived columns (the row function computes each from the same
+/// expressions as its operands' columns; the evaluator's following error is the
+/// reference minus the position where finite, NaN otherwise).
+const MOTOR_DERIVED: [Derived; 4] = [
+    diff("vel_err_meas_rad_s", "vel_ref_rad_s", "vel_meas_rad_s"),
+    diff("vel_err_true_rad_s", "vel_ref_rad_s", "vel_true_rad_s"),
+    finite_diff("following_err_meas_rad", "pos_ref_rad", "pos_meas_rad"),
+    finite_diff("following_err_true_rad", "pos_ref_rad", "pos_true_rad"),
+];
+
+/// The arm layout's derived columns.
+const ARM_DERIVED: [Derived; 4] = [
+    finite_diff("following_err1_meas_rad", "q1_ref_rad", "q1_meas_rad"),
+    finite_diff("following_err2_meas_rad", "q2_ref_rad", "q2_meas_rad"),
+    finite_diff("following_err1_true_rad", "q1_ref_rad", "q1_true_rad"),
+    finite_diff("following_err2_true_rad", "q2_ref_rad", "q2_true_rad"),
+];
+
 impl Layout {
     /// The layout's columns, in file order.
     pub fn columns(self) -> &'static [Column] {
         match self {
             Layout::Motor => &MOTOR_COLUMNS,
             Layout::Arm => &ARM_COLUMNS,
+        }
+    }
+
+    /// The layout's derived columns (exact differences of two other columns).
+    pub fn derived(self) -> &'static [Derived] {
+        match self {
+            Layout::Motor => &MOTOR_DERIVED,
+            Layout::Arm => &ARM_DERIVED,
+        }
+    }
+
+    /// The derived column called `name`, if it is one.
+    pub fn derived_column(self, name: &str) -> Option<&'static Derived> {
+        self.derived().iter().find(|d| d.name == name)
+    }
+
+    /// The layout whose name is `name` (`motor`, `arm`).
+    pub fn from_name(name: &str) -> Option<Layout> {
+        match name {
+            "motor" => Some(Layout::Motor),
+            "arm" => Some(Layout::Arm),
+            _ => None,
+        }
+    }
+
+    /// The layout's name (`motor`, `arm`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Motor => "motor",
+            Layout::Arm => "arm",
         }
     }
 
@@ -699,7 +810,7 @@ pub fn outputs_markdown() -> String {
          `output.format` (`--format`), with the same columns in each:\n\n\
          | format | file | for | layout |\n|---|---|---|---|\n\
          | `csv` (default) | `timeseries.csv` | any tool; small runs | one row per recorded tick, comma-separated, a header of column names; numbers in their shortest round-trip form (`NaN` where unknown), flags `0` or `1` |\n\
-         | `parquet` | `timeseries.parquet` | pandas, polars, DuckDB, MATLAB, Arrow | one column per CSV column and name: numbers `Float64` (`NaN` where unknown), flags `Boolean`; each field's `unit` and `description` in the Arrow field metadata, `servolab.layout` (`arm`/`motor`) in the schema metadata; zstd-compressed, numbers byte-stream-split encoded |\n\
+         | `parquet` | `timeseries.parquet` | pandas, polars, DuckDB, MATLAB, Arrow | one column per CSV column and name, except the derived ones (the `derived` column below: an exact difference of two other columns, which Parquet leaves out and `servolab compare`/`reproduce` compute back bit for bit); numbers `Float64` (`NaN` where unknown), flags `Boolean`; each field's `unit` and `description` in the Arrow field metadata, `servolab.layout` (`arm`/`motor`) and `servolab.derived` (a JSON object: each derived column's formula, `a - b`) in the schema metadata; zstd-compressed, numbers byte-stream-split encoded, one data page per column and row group of 131 072 rows |\n\
          | `mcap` | `timeseries.mcap` | Foxglove, PlotJuggler | one channel per signal group (the `group` column below), topic `/servolab/<group>`, JSON messages with a JSON Schema (`jsonschema`) giving each field's `unit`; one message per group and recorded tick, logged at the tick's time, each holding `time_s` and the group's columns; a non-finite number is `null`; zstd-compressed chunks |\n\n\
          Every column name ends in its unit. The row of a tick in which a fault stopped the \
          run is written with a zero command. `output.record_every = N` (`--record-every N`) \
@@ -720,7 +831,7 @@ pub fn outputs_markdown() -> String {
         ("Arm experiments (`[rig.arm]`)", Layout::Arm),
     ] {
         s.push_str(&format!(
-            "\n## {title}\n\n| # | column | unit | group | what |\n|---|---|---|---|---|\n"
+            "\n## {title}\n\n| # | column | unit | group | derived | what |\n|---|---|---|---|---|---|\n"
         ));
         for (i, c) in layout.columns().iter().enumerate() {
             let unit = if c.unit.is_empty() { "–" } else { c.unit };
@@ -729,12 +840,16 @@ pub fn outputs_markdown() -> String {
             } else {
                 c.group.name()
             };
+            let derived = layout
+                .derived_column(c.name)
+                .map_or_else(String::new, |d| format!("`{}`", d.formula()));
             s.push_str(&format!(
-                "| {} | `{}` | {} | {} | {} |\n",
+                "| {} | `{}` | {} | {} | {} | {} |\n",
                 i + 1,
                 c.name,
                 unit,
                 group,
+                derived,
                 c.description
             ));
         }
@@ -862,6 +977,13 @@ mod tests {
                 assert!(!c.description.is_empty());
             }
             assert_eq!(cols[0].name, "time_s");
+            for d in layout.derived() {
+                for n in [d.name, d.minuend, d.subtrahend] {
+                    assert!(layout.column(n).is_some(), "{n}");
+                }
+                assert!(layout.derived_column(d.minuend).is_none(), "{}", d.name);
+                assert!(layout.derived_column(d.subtrahend).is_none(), "{}", d.name);
+            }
         }
         for name in PLOT_COLUMNS {
             assert!(

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::config::OutputFormat;
-use crate::record::{Column, ColumnKind, Group, Layout};
+use crate::record::{Column, ColumnKind, Derived, Group, Layout};
 
 /// The file name of the CSV time series.
 pub const CSV_FILE: &str = "timeseries.csv";
@@ -180,30 +180,39 @@ pub struct ParquetWriter {
     w: parquet::arrow::ArrowWriter<BufWriter<File>>,
     schema: arrow_schema::SchemaRef,
     columns: &'static [Column],
+    /// Indices (in the layout) of the columns the file stores, in file order.
+    stored: Vec<usize>,
+    /// Per derived column: its index and its operands' indices (in the layout).
+    derived: Vec<(usize, usize, usize, &'static Derived)>,
+    /// Rows written so far (to name a row in an error).
+    rows: u64,
 }
 
-/// Rows per Parquet row group (bounds the writer's memory: about 30 MB of encoded
-/// pages for the arm's 47 columns).
+/// Rows per Parquet row group, and per data page: one page per column chunk, so that
+/// zstd sees 131 072 values of a column at once (20 000-row pages, the crate's default,
+/// compress 8 % worse). The writer holds about a row group in memory: 1 MB a column,
+/// about 40 MB for the arm's stored columns.
 const PARQUET_ROW_GROUP_ROWS: usize = 131_072;
 
 fn pq_err(e: impl std::fmt::Display) -> io::Error {
     io::Error::other(format!("parquet: {e}"))
 }
 
-fn layout_name(layout: Layout) -> &'static str {
-    match layout {
-        Layout::Motor => "motor",
-        Layout::Arm => "arm",
-    }
-}
-
-/// The Arrow schema of a layout: one field per column, its unit and description as
-/// field metadata, the layout's name in the schema metadata.
-pub fn arrow_schema(layout: Layout) -> arrow_schema::Schema {
-    use arrow_schema::{DataType, Field, Schema};
-    let fields: Vec<Field> = layout
+/// The columns of a layout that Parquet stores: all but the derived ones.
+fn parquet_stored(layout: Layout) -> impl Iterator<Item = &'static Column> {
+    layout
         .columns()
         .iter()
+        .filter(move |c| layout.derived_column(c.name).is_none())
+}
+
+/// The Arrow schema of a layout's Parquet file: one field per stored column (every
+/// column but the derived ones), its unit and description as field metadata; the
+/// layout's name, the servolab version and the derived columns' formulas (a JSON
+/// object, name to `a - b`) in the schema metadata.
+pub fn arrow_schema(layout: Layout) -> arrow_schema::Schema {
+    use arrow_schema::{DataType, Field, Schema};
+    let fields: Vec<Field> = parquet_stored(layout)
         .map(|c| {
             let t = match c.kind {
                 ColumnKind::Number => DataType::Float64,
@@ -215,14 +224,20 @@ pub fn arrow_schema(layout: Layout) -> arrow_schema::Schema {
             ])
         })
         .collect();
+    let derived: serde_json::Map<String, serde_json::Value> = layout
+        .derived()
+        .iter()
+        .map(|d| (d.name.to_string(), serde_json::Value::from(d.formula())))
+        .collect();
     Schema::new(fields).with_metadata([
-        (
-            "servolab.layout".to_string(),
-            layout_name(layout).to_string(),
-        ),
+        ("servolab.layout".to_string(), layout.name().to_string()),
         (
             "servolab.version".to_string(),
             env!("CARGO_PKG_VERSION").to_string(),
+        ),
+        (
+            "servolab.derived".to_string(),
+            serde_json::Value::Object(derived).to_string(),
         ),
     ])
 }
@@ -237,6 +252,8 @@ impl ParquetWriter {
         let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).map_err(pq_err)?))
             .set_max_row_group_row_count(Some(PARQUET_ROW_GROUP_ROWS))
+            .set_data_page_row_count_limit(PARQUET_ROW_GROUP_ROWS)
+            .set_data_page_size_limit(2 * 8 * PARQUET_ROW_GROUP_ROWS)
             .set_created_by(format!("servolab {}", env!("CARGO_PKG_VERSION")))
             // A dictionary of up to a row group's distinct floats costs more than it
             // saves (measured on the 80 Hz motor run: 2.6x smaller than the CSV with
@@ -244,7 +261,7 @@ impl ParquetWriter {
             .set_dictionary_enabled(false);
         // Numbers byte-stream-split: zstd then sees the slowly changing sign/exponent
         // bytes apart from the noisy mantissas (3.4x -> 4.3x on the same run).
-        for c in layout.columns() {
+        for c in parquet_stored(layout) {
             if c.kind == ColumnKind::Number {
                 props = props.set_column_encoding(
                     parquet::schema::types::ColumnPath::from(c.name),
@@ -259,25 +276,61 @@ impl ParquetWriter {
             Some(props),
         )
         .map_err(pq_err)?;
+        let index = |name: &str| {
+            layout
+                .column(name)
+                .ok_or_else(|| pq_err(format!("the {} layout has no column {name}", layout.name())))
+        };
+        let stored = parquet_stored(layout)
+            .map(|c| index(c.name))
+            .collect::<io::Result<Vec<_>>>()?;
+        let derived = layout
+            .derived()
+            .iter()
+            .map(|d| Ok((index(d.name)?, index(d.minuend)?, index(d.subtrahend)?, d)))
+            .collect::<io::Result<Vec<_>>>()?;
         Ok(ParquetWriter {
             w,
             schema,
             columns: layout.columns(),
+            stored,
+            derived,
+            rows: 0,
         })
     }
+}
+
+/// The same `f64` (bit for bit, any NaN alike).
+fn same_value(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
 }
 
 impl RowWriter for ParquetWriter {
     fn write_rows(&mut self, rows: &[f64]) -> io::Result<()> {
         use arrow_array::{ArrayRef, BooleanArray, Float64Array, RecordBatch};
         let width = self.columns.len();
+        // A derived column is left out of the file only because it is its formula:
+        // check so every row (a cheap subtraction), so that reading it back stays exact.
+        for (i, r) in rows.chunks_exact(width).enumerate() {
+            for (k, a, b, d) in &self.derived {
+                if !same_value(r[*k], d.value(r[*a], r[*b])) {
+                    return Err(pq_err(format!(
+                        "row {}: {} = {} is not {} = {}: the column cannot be left out",
+                        self.rows + i as u64 + 1,
+                        d.name,
+                        r[*k],
+                        d.formula(),
+                        d.value(r[*a], r[*b])
+                    )));
+                }
+            }
+        }
         let arrays: Vec<ArrayRef> = self
-            .columns
+            .stored
             .iter()
-            .enumerate()
-            .map(|(k, c)| {
+            .map(|&k| {
                 let vals = rows.chunks_exact(width).map(|r| r[k]);
-                match c.kind {
+                match self.columns[k].kind {
                     ColumnKind::Number => {
                         Arc::new(Float64Array::from_iter_values(vals)) as ArrayRef
                     }
@@ -288,6 +341,7 @@ impl RowWriter for ParquetWriter {
             })
             .collect();
         let batch = RecordBatch::try_new(self.schema.clone(), arrays).map_err(pq_err)?;
+        self.rows += (rows.len() / width) as u64;
         self.w.write(&batch).map_err(pq_err)
     }
 
@@ -298,7 +352,8 @@ impl RowWriter for ParquetWriter {
 }
 
 /// Read the named columns of a Parquet file (Float64 columns as they are, Boolean ones
-/// as 0 / 1).
+/// as 0 / 1; a derived column, which the file leaves out, computed from its operands
+/// bit for bit).
 pub fn read_parquet_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
     use arrow_array::{Array, BooleanArray, Float64Array};
     use parquet::arrow::ProjectionMask;
@@ -306,28 +361,52 @@ pub fn read_parquet_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>
     let at = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
     let f = File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
     let b = ParquetRecordBatchReaderBuilder::try_new(f).map_err(|e| at(&e))?;
+    let layout = b
+        .schema()
+        .metadata()
+        .get("servolab.layout")
+        .and_then(|n| Layout::from_name(n));
+    // What to read: each stored column asked for, and each derived one's operands.
+    fn slot<'a>(read: &mut Vec<&'a str>, n: &'a str) -> usize {
+        read.iter().position(|r| *r == n).unwrap_or_else(|| {
+            read.push(n);
+            read.len() - 1
+        })
+    }
+    let mut read: Vec<&str> = Vec::new();
+    let mut plan: Vec<Result<usize, (&'static Derived, usize, usize)>> = Vec::new();
     for n in names {
+        if b.schema().column_with_name(n).is_some() {
+            plan.push(Ok(slot(&mut read, n)));
+        } else if let Some(d) = layout.and_then(|l| l.derived_column(n)) {
+            let (a, s) = (slot(&mut read, d.minuend), slot(&mut read, d.subtrahend));
+            plan.push(Err((d, a, s)));
+        } else {
+            return Err(format!("{} has no column {n:?}", path.display()));
+        }
+    }
+    for n in &read {
         if b.schema().field_with_name(n).is_err() {
             return Err(format!("{} has no column {n:?}", path.display()));
         }
     }
-    let mask = ProjectionMask::columns(b.parquet_schema(), names.iter().copied());
+    let mask = ProjectionMask::columns(b.parquet_schema(), read.iter().copied());
     let reader = b
         .with_projection(mask)
         .with_batch_size(65_536)
         .build()
         .map_err(|e| at(&e))?;
-    let mut out: Vec<Vec<f64>> = names.iter().map(|_| Vec::new()).collect();
+    let mut cols: Vec<Vec<f64>> = read.iter().map(|_| Vec::new()).collect();
     for batch in reader {
         let batch = batch.map_err(|e| at(&e))?;
-        for (k, n) in names.iter().enumerate() {
+        for (k, n) in read.iter().enumerate() {
             let col = batch
                 .column_by_name(n)
                 .ok_or_else(|| format!("{} has no column {n:?}", path.display()))?;
             if let Some(a) = col.as_any().downcast_ref::<Float64Array>() {
-                out[k].extend(a.values().iter().copied());
+                cols[k].extend(a.values().iter().copied());
             } else if let Some(a) = col.as_any().downcast_ref::<BooleanArray>() {
-                out[k].extend((0..a.len()).map(|i| if a.value(i) { 1.0 } else { 0.0 }));
+                cols[k].extend((0..a.len()).map(|i| if a.value(i) { 1.0 } else { 0.0 }));
             } else {
                 return Err(format!(
                     "{}: column {n:?} is {}, not a number",
@@ -337,7 +416,17 @@ pub fn read_parquet_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>
             }
         }
     }
-    Ok(out)
+    Ok(plan
+        .iter()
+        .map(|p| match p {
+            Ok(k) => cols[*k].clone(),
+            Err((d, a, b)) => cols[*a]
+                .iter()
+                .zip(&cols[*b])
+                .map(|(x, y)| d.value(*x, *y))
+                .collect(),
+        })
+        .collect())
 }
 
 // ---- MCAP ----
@@ -383,7 +472,7 @@ fn mcap_schema(layout: Layout, g: Group, idx: &[usize]) -> String {
     let required: Vec<&str> = idx.iter().map(|&i| cols[i].name).collect();
     serde_json::json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": format!("servolab.{}.{}", layout_name(layout), g.name()),
+        "title": format!("servolab.{}.{}", layout.name(), g.name()),
         "type": "object",
         "properties": props,
         "required": required,
@@ -414,7 +503,7 @@ impl McapWriter {
             let schema = mcap_schema(layout, g, &idx);
             let sid = w
                 .add_schema(
-                    &format!("servolab.{}.{}", layout_name(layout), g.name()),
+                    &format!("servolab.{}.{}", layout.name(), g.name()),
                     "jsonschema",
                     schema.as_bytes(),
                 )
@@ -650,6 +739,63 @@ mod tests {
         assert!(b[0][1].is_nan());
         let e = read_csv_columns(&p, &["z"]).unwrap_err();
         assert!(e.contains("\"z\""), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[cfg(test)]
+mod parquet_tests {
+    use super::*;
+
+    /// A derived column is left out of the Parquet file only when every row holds its
+    /// formula: a row where it does not is refused with the column named, and a file
+    /// of consistent rows reads the derived column back bit for bit (inf and NaN
+    /// included).
+    #[test]
+    fn derived_columns_are_checked_and_read_back() {
+        let dir = std::env::temp_dir().join(format!("servolab-pq-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let layout = Layout::Motor;
+        let cols = layout.columns();
+        let at = |n: &str| layout.column(n).unwrap();
+        let mut rows = Vec::new();
+        for (i, (r, m)) in [(1.0, 0.25), (f64::INFINITY, 1.0), (0.5, f64::NAN)]
+            .iter()
+            .enumerate()
+        {
+            let mut row = vec![i as f64; cols.len()];
+            for d in layout.derived() {
+                row[at(d.minuend)] = *r;
+                row[at(d.subtrahend)] = *m;
+            }
+            for d in layout.derived() {
+                row[at(d.name)] = d.value(*r, *m);
+            }
+            rows.extend(row);
+        }
+        let mut w = Box::new(ParquetWriter::create(&dir, layout).unwrap());
+        w.write_rows(&rows).unwrap();
+        w.finish().unwrap();
+        let path = dir.join(OutputFormat::Parquet.file_name());
+        for d in layout.derived() {
+            let got = read_parquet_columns(&path, &[d.name]).unwrap();
+            let want: Vec<f64> = rows.chunks(cols.len()).map(|r| r[at(d.name)]).collect();
+            assert_eq!(got[0].len(), 3);
+            for (a, b) in got[0].iter().zip(&want) {
+                assert!(same_value(*a, *b), "{}: {a} vs {b}", d.name);
+            }
+        }
+        // the inf difference stays inf where the formula keeps it, NaN where not finite
+        let v =
+            read_parquet_columns(&path, &["vel_err_meas_rad_s", "following_err_meas_rad"]).unwrap();
+        assert_eq!(v[0][1], f64::INFINITY);
+        assert!(v[1][1].is_nan());
+        // a row whose derived column is not its formula
+        let mut bad = rows[..cols.len()].to_vec();
+        bad[at("vel_err_meas_rad_s")] += 1e-9;
+        let mut w = Box::new(ParquetWriter::create(&dir, layout).unwrap());
+        let e = w.write_rows(&bad).unwrap_err().to_string();
+        assert!(e.contains("vel_err_meas_rad_s"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -154,14 +154,27 @@ fn parquet_and_mcap_hold_the_csv_values() {
     }
 }
 
-/// The Parquet schema names every column with its unit and description (Arrow field
-/// metadata) and types flags as booleans.
+/// The Parquet schema names every stored column (all but the derived ones) with its
+/// unit and description (Arrow field metadata), types flags as booleans, and gives
+/// each derived column's formula in the schema metadata.
 fn check_parquet_schema(dir: &std::path::Path, layout: Layout) {
     let f = std::fs::File::open(dir.join("timeseries.parquet")).unwrap();
     let b = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f).unwrap();
     let schema = b.schema();
-    assert_eq!(schema.fields().len(), layout.columns().len());
-    for (field, c) in schema.fields().iter().zip(layout.columns()) {
+    let stored: Vec<_> = layout
+        .columns()
+        .iter()
+        .filter(|c| layout.derived_column(c.name).is_none())
+        .collect();
+    assert!(stored.len() < layout.columns().len());
+    assert_eq!(schema.fields().len(), stored.len());
+    // the derived columns left out are named with their formulas
+    let derived: serde_json::Value =
+        serde_json::from_str(&schema.metadata()["servolab.derived"]).unwrap();
+    for d in layout.derived() {
+        assert_eq!(derived[d.name], d.formula().as_str(), "{}", d.name);
+    }
+    for (field, c) in schema.fields().iter().zip(stored) {
         assert_eq!(field.name(), c.name);
         assert_eq!(
             field.metadata().get("unit").map(String::as_str),
@@ -220,8 +233,8 @@ fn check_mcap_schema(dir: &std::path::Path, layout: Layout, rows: usize) {
     }
 }
 
-/// pandas/pyarrow read the Parquet file with the CSV's column names and values (NaN
-/// where the CSV has NaN). Skips, with a note, where Python or pyarrow is absent.
+/// pyarrow reads the Parquet file with the CSV's column names and values (NaN where
+/// the CSV has NaN), the derived columns computed from the formulas of its metadata. Skips, with a note, where Python or pyarrow is absent.
 #[test]
 fn python_reads_the_parquet() {
     let probe = std::process::Command::new("python3")
@@ -238,16 +251,24 @@ fn python_reads_the_parquet() {
         c.output.format = OutputFormat::Parquet
     });
     let script = r#"
-import sys, csv, math
+import sys, csv, math, json
 import pyarrow.parquet as pq
 t = pq.read_table(sys.argv[2])
 rows = list(csv.reader(open(sys.argv[1])))
 head, body = rows[0], rows[1:]
-assert t.column_names == head, (t.column_names, head)
+derived = json.loads(t.schema.metadata[b"servolab.derived"])
+assert t.column_names == [h for h in head if h not in derived], (t.column_names, head)
 assert t.num_rows == len(body), (t.num_rows, len(body))
-for j, name in enumerate(head):
-    col = t.column(name).to_pylist()
+def column(name):
+    if name in derived:
+        f = derived[name]
+        a, b = f.split(" (")[0].split(" - ")
+        d = [x - y for x, y in zip(column(a), column(b))]
+        return [v if "NaN" not in f or math.isfinite(v) else math.nan for v in d]
     assert t.schema.field(name).metadata[b"unit"] is not None
+    return [float(v) for v in t.column(name).to_pylist()]
+for j, name in enumerate(head):
+    col = column(name)
     for i, r in enumerate(body):
         a, b = float(r[j]), float(col[i])
         assert (math.isnan(a) and math.isnan(b)) or a == b, (name, i, a, b)
