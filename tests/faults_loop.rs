@@ -360,31 +360,44 @@ impl TruthProbe<SimCard<TwoLinkArm>> for Overflows {
 
 /// A run whose log holds a non-finite value (here the true friction of an overflowing
 /// model) is not "completed": it ends `faulted`, kind `non_finite`, at the first such
-/// tick, naming the column, with its folder written and consistent.
+/// tick, naming the column and the run's time-series file (whatever its format), with
+/// its folder written and consistent.
 #[test]
 fn a_run_whose_log_holds_non_finite_values_is_a_fault() {
-    let (mut cfg, file) = load_fault_config("ok-added-latency");
-    cfg.card.sim.as_mut().unwrap().faults = Default::default();
-    let rig = CircleRig::new(&cfg, &file);
-    let truth = Overflows {
-        from_call: 500,
-        calls: std::sync::atomic::AtomicU64::new(0),
-    };
-    let out = scratch("non-finite").join("r");
-    let r = rig
-        .exp
-        .run_on(
-            rig.card,
-            Some(&truth),
-            &servolab::run::RunOptions::new(&out),
-            &|| false,
-        )
-        .unwrap();
-    let s = &r.summary;
-    assert_eq!(s.status, "faulted");
-    let f = s.fault.as_ref().unwrap();
-    assert_eq!(f.kind, "non_finite");
-    assert!(f.message.contains("friction1_true_nm"), "{}", f.message);
-    assert!(f.tick > 0 && f.tick <= 500, "{}", f.tick);
-    assert!(servolab::run_dir::verify(&out).unwrap().is_some());
+    for format in [
+        servolab::config::OutputFormat::Csv,
+        servolab::config::OutputFormat::Parquet,
+    ] {
+        let (mut cfg, file) = load_fault_config("ok-added-latency");
+        cfg.card.sim.as_mut().unwrap().faults = Default::default();
+        cfg.output.format = format;
+        let rig = CircleRig::new(&cfg, &file);
+        let truth = Overflows {
+            from_call: 500,
+            calls: std::sync::atomic::AtomicU64::new(0),
+        };
+        let out = scratch(&format!("non-finite-{}", format.name())).join("r");
+        let r = rig
+            .exp
+            .run_on(
+                rig.card,
+                Some(&truth),
+                &servolab::run::RunOptions::new(&out),
+                &|| false,
+            )
+            .unwrap();
+        let s = &r.summary;
+        assert_eq!(s.status, "faulted");
+        let f = s.fault.as_ref().unwrap();
+        assert_eq!(f.kind, "non_finite");
+        assert!(f.message.contains("friction1_true_nm"), "{}", f.message);
+        assert!(
+            f.message.starts_with(format.file_name()),
+            "{format:?}: {}",
+            f.message
+        );
+        assert!(out.join(format.file_name()).is_file(), "{format:?}");
+        assert!(f.tick > 0 && f.tick <= 500, "{}", f.tick);
+        assert!(servolab::run_dir::verify(&out).unwrap().is_some());
+    }
 }

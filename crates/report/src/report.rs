@@ -196,10 +196,16 @@ fn header_section(s: &mut String, prefix: &str, info: &RunInfo) {
          [`results.json`]({prefix}results.json) (one object per paper scenario, `metrics` as in its `summary.json`), \
          [`sweep.json`]({prefix}sweep.json), [`encoder_study.json`]({prefix}encoder_study.json), [`realism_study.json`]({prefix}realism_study.json), \
          [`trajectories.json`]({prefix}trajectories.json) (the other trajectories of Sec. 3.4, with per-segment metrics). \
-         Each paper scenario has its own folder with `summary.json`, its SVG plots and `timeseries.csv` \
-         (the CSVs are not committed: they are tens of MB; re-run the command to get them).\n",
+         Each paper scenario has its own folder with `summary.json`, its SVG plots and `{}` \
+         ({}: they are tens of MB; re-run the command to get them).\n",
         env!("CARGO_PKG_VERSION"),
         info.runs,
+        info.series_file,
+        if info.series_file == "timeseries.csv" {
+            "the CSVs are not committed"
+        } else {
+            "the time-series files are not committed"
+        },
     );
     let _ = writeln!(
         s,

@@ -419,7 +419,7 @@ impl Experiment {
                 kind: "non_finite".into(),
                 tick,
                 message: format!(
-                    "timeseries.csv holds a non-finite value from tick {tick} on (column {column}): a model or controller setting overflowed; check the config's values"
+                    "{series_file} holds a non-finite value from tick {tick} on (column {column}): a model or controller setting overflowed; check the config's values"
                 ),
             });
         }
