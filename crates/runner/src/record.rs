@@ -574,6 +574,8 @@ pub struct RunRecorder {
     pub ticks: u64,
     /// Record every `every`-th tick (`output.record_every`).
     every: u64,
+    /// Ticks until the next recorded one (0: this tick is recorded).
+    until_next: u64,
     /// The first row holding a value that is not finite where a number was computed
     /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
     /// column of a run without truth is by design and not counted. Every tick is
@@ -581,12 +583,32 @@ pub struct RunRecorder {
     pub first_non_finite: Option<(u64, &'static str)>,
 }
 
+/// Whether every value is finite: its exponent bits are not all ones. Branch-free over
+/// the whole row (the compiler vectorises the compare-and-or), where `Iterator::all`'s
+/// early exit cost ~8 instructions a value (callgrind: 172 of the motor's and 354 of
+/// the arm's recording instructions per tick).
+#[inline(always)]
+fn all_finite<const W: usize>(vals: &[f64; W]) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    // all-ones exponent bits + one exponent step carry into the sign bit; any smaller
+    // exponent does not: and, add, or only (no compare, no branch per value).
+    let mut any = 0u64;
+    for v in vals {
+        any |= (v.to_bits() & EXP).wrapping_add(1 << 52);
+    }
+    any >> 63 == 0
+}
+
 /// The first column of `vals` that is not finite where a value is expected: every
 /// column, except the `_true` ones of a run without truth (NaN by design).
-fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Option<&'static str> {
-    if vals.iter().all(|v| v.is_finite()) {
-        return None;
-    }
+/// Called only for a row that is not all finite (rare: out of line).
+#[cold]
+#[inline(never)]
+fn non_finite<const W: usize>(
+    columns: &'static [Column],
+    vals: &[f64; W],
+    has_truth: bool,
+) -> Option<&'static str> {
     columns
         .iter()
         .zip(vals)
@@ -612,6 +634,7 @@ impl RunRecorder {
             rows: 0,
             ticks: 0,
             every,
+            until_next: 0,
             first_non_finite: None,
         };
         if out.is_none() && !opts.keep_series {
@@ -760,21 +783,28 @@ impl RunRecorder {
 
     /// Record one row (the values of the layout's columns).
     #[inline]
-    fn push(
+    fn push<const W: usize>(
         &mut self,
         seq: u64,
         has_truth: bool,
         fault: bool,
-        vals: &[f64],
+        vals: &[f64; W],
     ) -> std::io::Result<()> {
         if self.first_non_finite.is_none()
+            && !all_finite(vals)
             && let Some(c) = non_finite(self.layout.columns(), vals, has_truth)
         {
             self.first_non_finite = Some((seq, c));
         }
-        let tick = self.ticks;
         self.ticks += 1;
-        if !(tick.is_multiple_of(self.every) || fault) {
+        // ticks 0, N, 2N, ...: a countdown, not a division per tick
+        let due = self.until_next == 0;
+        self.until_next = if due {
+            self.every - 1
+        } else {
+            self.until_next - 1
+        };
+        if !(due || fault) {
             return Ok(());
         }
         self.rows += 1;
@@ -949,6 +979,22 @@ pub const METRICS_KEYS: &[(&str, &str, &str, &str)] = &[
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `all_finite` is false for a row with a NaN or an infinity in any position and
+    /// true for finite extremes (subnormals, MAX, -0).
+    #[test]
+    fn all_finite_finds_every_non_finite_value() {
+        let mut row = [1.0, -0.0, f64::MAX, f64::MIN_POSITIVE, 5e-324, -3.5];
+        assert!(all_finite(&row));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -f64::NAN] {
+            for i in 0..row.len() {
+                let keep = row[i];
+                row[i] = bad;
+                assert!(!all_finite(&row), "{bad} at {i}");
+                row[i] = keep;
+            }
+        }
+    }
 
     /// Every column name is unique within its layout and ends in a unit suffix that
     /// agrees with its unit; the plot columns exist in some layout.
