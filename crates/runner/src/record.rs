@@ -421,6 +421,11 @@ impl Series {
     }
 }
 
+const _: () = assert!(
+    ARM_WIDTH >= MOTOR_WIDTH,
+    "the scratch row holds either layout"
+);
+
 /// Rows per block of the recorder's ring.
 pub const BLOCK_ROWS: u64 = 512;
 
@@ -471,7 +476,24 @@ pub struct RingStats {
 
 /// One block of rows, row-major.
 struct Block {
+    /// A block's worth of values, allocated once (the loop writes each row in place).
     vals: Vec<f64>,
+    /// Values filled (whole rows).
+    len: usize,
+}
+
+impl Block {
+    fn new(block_len: usize) -> Self {
+        Block {
+            vals: vec![0.0; block_len],
+            len: 0,
+        }
+    }
+
+    /// The rows filled, row-major.
+    fn filled(&self) -> &[f64] {
+        &self.vals[..self.len]
+    }
 }
 
 /// What the writer thread hands back at the end.
@@ -519,16 +541,16 @@ fn writer_thread(
     let mut result = Ok(());
     let mut row_index = 0u64;
     while let Ok(block) = full_rx.recv() {
-        let rows = (block.vals.len() / width) as u64;
+        let rows = (block.len / width) as u64;
         if result.is_ok()
             && let Some(w) = &mut out
-            && let Err(e) = w.write_rows(&block.vals)
+            && let Err(e) = w.write_rows(block.filled())
         {
             *failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
             result = Err(e);
         }
         if let Some(s) = &mut series {
-            for r in block.vals.chunks_exact(width) {
+            for r in block.filled().chunks_exact(width) {
                 if row_index.is_multiple_of(stride) {
                     s.push(r);
                 }
@@ -576,6 +598,9 @@ pub struct RunRecorder {
     every: u64,
     /// Ticks until the next recorded one (0: this tick is recorded).
     until_next: u64,
+    /// The row of a tick that is not recorded (or of a recorder without a ring), wide
+    /// enough for either layout.
+    scratch: [f64; ARM_WIDTH],
     /// The first row holding a value that is not finite where a number was computed
     /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
     /// column of a run without truth is by design and not counted. Every tick is
@@ -635,6 +660,7 @@ impl RunRecorder {
             ticks: 0,
             every,
             until_next: 0,
+            scratch: [0.0; ARM_WIDTH],
             first_non_finite: None,
         };
         if out.is_none() && !opts.keep_series {
@@ -666,9 +692,7 @@ impl RunRecorder {
         let (free_tx, free_rx) = sync_channel::<Block>(blocks as usize);
         // One block is the loop's, the rest wait in the free channel.
         for _ in 1..blocks {
-            let _ = free_tx.send(Block {
-                vals: Vec::with_capacity(block_len),
-            });
+            let _ = free_tx.send(Block::new(block_len));
         }
         let done_rows = Arc::new(AtomicU64::new(0));
         let failed = Arc::new(Mutex::new(None));
@@ -683,9 +707,7 @@ impl RunRecorder {
                 })?
         };
         rec.ring = Some(Ring {
-            current: Block {
-                vals: Vec::with_capacity(block_len),
-            },
+            current: Block::new(block_len),
             block_len,
             width: width as u64,
             full_tx: Some(full_tx),
@@ -722,7 +744,7 @@ impl RunRecorder {
         let Some(tx) = &ring.full_tx else {
             return Ok(());
         };
-        let in_flight = ring.sent_rows + ring.current.vals.len() as u64 / ring.width
+        let in_flight = ring.sent_rows + ring.current.len as u64 / ring.width
             - ring.done_rows.load(Ordering::Acquire);
         ring.stats.high_water_rows = ring.stats.high_water_rows.max(in_flight);
         let mut next = match ring.free_rx.try_recv() {
@@ -751,9 +773,9 @@ impl RunRecorder {
                 }
             }
         };
-        next.vals.clear();
+        next.len = 0;
         let full = std::mem::replace(&mut ring.current, next);
-        ring.sent_rows += full.vals.len() as u64 / ring.width;
+        ring.sent_rows += full.len as u64 / ring.width;
         // The channel holds every block there is: it is never full.
         tx.send(full)
             .map_err(|_| std::io::Error::other("the writer thread ended early"))
@@ -765,7 +787,7 @@ impl RunRecorder {
         let Some(mut ring) = self.ring.take() else {
             return Ok(());
         };
-        let handed = if ring.current.vals.is_empty() {
+        let handed = if ring.current.len == 0 {
             Ok(())
         } else {
             Self::hand_off(&mut ring)
@@ -781,21 +803,15 @@ impl RunRecorder {
         done.result.and(handed)
     }
 
-    /// Record one row (the values of the layout's columns).
+    /// Record one tick: its row (`row`, from the column table) is written straight into
+    /// the block when the tick is recorded (into a scratch row when not: every tick is
+    /// checked for non-finite values), so the loop's thread moves each value once.
     #[inline]
     fn push<const W: usize>(
         &mut self,
-        seq: u64,
-        has_truth: bool,
-        fault: bool,
-        vals: &[f64; W],
+        r: &TickRecord,
+        row: impl Fn(&TickRecord) -> [f64; W],
     ) -> std::io::Result<()> {
-        if self.first_non_finite.is_none()
-            && !all_finite(vals)
-            && let Some(c) = non_finite(self.layout.columns(), vals, has_truth)
-        {
-            self.first_non_finite = Some((seq, c));
-        }
         self.ticks += 1;
         // ticks 0, N, 2N, ...: a countdown, not a division per tick
         let due = self.until_next == 0;
@@ -804,15 +820,34 @@ impl RunRecorder {
         } else {
             self.until_next - 1
         };
-        if !(due || fault) {
+        let recorded = due || r.fault;
+        let vals: &mut [f64; W] = match &mut self.ring {
+            Some(ring) if recorded => {
+                let b = &mut ring.current;
+                (&mut b.vals[b.len..b.len + W])
+                    .try_into()
+                    .expect("a block holds whole rows")
+            }
+            _ => (&mut self.scratch[..W])
+                .try_into()
+                .expect("the scratch row is the widest layout's"),
+        };
+        *vals = row(r);
+        if self.first_non_finite.is_none()
+            && !all_finite(vals)
+            && let Some(c) = non_finite(self.layout.columns(), vals, r.has_truth)
+        {
+            self.first_non_finite = Some((r.seq, c));
+        }
+        if !recorded {
             return Ok(());
         }
         self.rows += 1;
         let Some(ring) = &mut self.ring else {
             return Ok(());
         };
-        ring.current.vals.extend_from_slice(vals);
-        if ring.current.vals.len() + vals.len() > ring.block_len {
+        ring.current.len += W;
+        if ring.current.len + W > ring.block_len {
             Self::hand_off(ring)?;
         }
         Ok(())
@@ -823,8 +858,8 @@ impl Sink for RunRecorder {
     #[inline]
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         match self.layout {
-            Layout::Motor => self.push(r.seq, r.has_truth, r.fault, &motor_row(r)),
-            Layout::Arm => self.push(r.seq, r.has_truth, r.fault, &arm_row(r)),
+            Layout::Motor => self.push(r, motor_row),
+            Layout::Arm => self.push(r, arm_row),
         }
     }
 }
