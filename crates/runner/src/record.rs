@@ -204,12 +204,123 @@ table!(ARM_COLUMNS, ARM_WIDTH, arm_row, |r| {
     "following_err2_true_rad" ["rad"] Number Errors "joint 2 following error from the true angle (simulator only; NaN otherwise)" => r.eval.following_true_rad[1],
 });
 
+/// A column that is an exact function of two other columns of its layout: `minuend -
+/// subtrahend` as `f64` (IEEE subtraction: the same bits as the column's own value).
+/// Parquet leaves these columns out (they cost as much as the signals themselves and
+/// add nothing: zstd cannot see across columns); [`crate::timeseries::read_columns`]
+/// computes them back, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Derived {
+    /// The column's name.
+    pub name: &'static str,
+    /// The column subtracted from.
+    pub minuend: &'static str,
+    /// The column subtracted.
+    pub subtrahend: &'static str,
+    /// `NaN` where the difference is not finite (the evaluator's following errors);
+    /// otherwise the difference as it is (`inf` included).
+    pub nan_unless_finite: bool,
+}
+
+impl Derived {
+    /// The column's value from its operands.
+    #[inline]
+    pub fn value(&self, minuend: f64, subtrahend: f64) -> f64 {
+        let d = minuend - subtrahend;
+        if self.nan_unless_finite && !d.is_finite() {
+            f64::NAN
+        } else {
+            d
+        }
+    }
+
+    /// The formula as text (`a - b`, for the Parquet schema metadata and the docs).
+    pub fn formula(&self) -> String {
+        let tail = if self.nan_unless_finite {
+            " (NaN where not finite)"
+        } else {
+            ""
+        };
+        format!("{} - {}{tail}", self.minuend, self.subtrahend)
+    }
+}
+
+const fn diff(name: &'static str, minuend: &'static str, subtrahend: &'static str) -> Derived {
+    Derived {
+        name,
+        minuend,
+        subtrahend,
+        nan_unless_finite: false,
+    }
+}
+
+const fn finite_diff(
+    name: &'static str,
+    minuend: &'static str,
+    subtrahend: &'static str,
+) -> Derived {
+    Derived {
+        name,
+        minuend,
+        subtrahend,
+        nan_unless_finite: true,
+    }
+}
+
+/// The motor layout's derived columns (the row function computes each from the same
+/// expressions as its operands' columns; the evaluator's following error is the
+/// reference minus the position where finite, NaN otherwise).
+const MOTOR_DERIVED: [Derived; 4] = [
+    diff("vel_err_meas_rad_s", "vel_ref_rad_s", "vel_meas_rad_s"),
+    diff("vel_err_true_rad_s", "vel_ref_rad_s", "vel_true_rad_s"),
+    finite_diff("following_err_meas_rad", "pos_ref_rad", "pos_meas_rad"),
+    finite_diff("following_err_true_rad", "pos_ref_rad", "pos_true_rad"),
+];
+
+/// The arm layout's derived columns.
+const ARM_DERIVED: [Derived; 4] = [
+    finite_diff("following_err1_meas_rad", "q1_ref_rad", "q1_meas_rad"),
+    finite_diff("following_err2_meas_rad", "q2_ref_rad", "q2_meas_rad"),
+    finite_diff("following_err1_true_rad", "q1_ref_rad", "q1_true_rad"),
+    finite_diff("following_err2_true_rad", "q2_ref_rad", "q2_true_rad"),
+];
+
 impl Layout {
     /// The layout's columns, in file order.
     pub fn columns(self) -> &'static [Column] {
         match self {
             Layout::Motor => &MOTOR_COLUMNS,
             Layout::Arm => &ARM_COLUMNS,
+        }
+    }
+
+    /// The layout's derived columns (exact differences of two other columns).
+    pub fn derived(self) -> &'static [Derived] {
+        match self {
+            Layout::Motor => &MOTOR_DERIVED,
+            Layout::Arm => &ARM_DERIVED,
+        }
+    }
+
+    /// The derived column called `name`, if it is one.
+    pub fn derived_column(self, name: &str) -> Option<&'static Derived> {
+        self.derived().iter().find(|d| d.name == name)
+    }
+
+    /// The layout whose name is `name` (`motor`, `arm`).
+    pub fn from_name(name: &str) -> Option<Layout> {
+        match name {
+            "motor" => Some(Layout::Motor),
+            "arm" => Some(Layout::Arm),
+            _ => None,
+        }
+    }
+
+    /// The layout's name (`motor`, `arm`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Motor => "motor",
+            Layout::Arm => "arm",
         }
     }
 
@@ -310,6 +421,11 @@ impl Series {
     }
 }
 
+const _: () = assert!(
+    ARM_WIDTH >= MOTOR_WIDTH,
+    "the scratch row holds either layout"
+);
+
 /// Rows per block of the recorder's ring.
 pub const BLOCK_ROWS: u64 = 512;
 
@@ -360,7 +476,24 @@ pub struct RingStats {
 
 /// One block of rows, row-major.
 struct Block {
+    /// A block's worth of values, allocated once (the loop writes each row in place).
     vals: Vec<f64>,
+    /// Values filled (whole rows).
+    len: usize,
+}
+
+impl Block {
+    fn new(block_len: usize) -> Self {
+        Block {
+            vals: vec![0.0; block_len],
+            len: 0,
+        }
+    }
+
+    /// The rows filled, row-major.
+    fn filled(&self) -> &[f64] {
+        &self.vals[..self.len]
+    }
 }
 
 /// What the writer thread hands back at the end.
@@ -408,16 +541,16 @@ fn writer_thread(
     let mut result = Ok(());
     let mut row_index = 0u64;
     while let Ok(block) = full_rx.recv() {
-        let rows = (block.vals.len() / width) as u64;
+        let rows = (block.len / width) as u64;
         if result.is_ok()
             && let Some(w) = &mut out
-            && let Err(e) = w.write_rows(&block.vals)
+            && let Err(e) = w.write_rows(block.filled())
         {
             *failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
             result = Err(e);
         }
         if let Some(s) = &mut series {
-            for r in block.vals.chunks_exact(width) {
+            for r in block.filled().chunks_exact(width) {
                 if row_index.is_multiple_of(stride) {
                     s.push(r);
                 }
@@ -463,6 +596,11 @@ pub struct RunRecorder {
     pub ticks: u64,
     /// Record every `every`-th tick (`output.record_every`).
     every: u64,
+    /// Ticks until the next recorded one (0: this tick is recorded).
+    until_next: u64,
+    /// The row of a tick that is not recorded (or of a recorder without a ring), wide
+    /// enough for either layout.
+    scratch: [f64; ARM_WIDTH],
     /// The first row holding a value that is not finite where a number was computed
     /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
     /// column of a run without truth is by design and not counted. Every tick is
@@ -470,12 +608,32 @@ pub struct RunRecorder {
     pub first_non_finite: Option<(u64, &'static str)>,
 }
 
+/// Whether every value is finite: its exponent bits are not all ones. Branch-free over
+/// the whole row (the compiler vectorises the compare-and-or), where `Iterator::all`'s
+/// early exit cost ~8 instructions a value (callgrind: 172 of the motor's and 354 of
+/// the arm's recording instructions per tick).
+#[inline(always)]
+fn all_finite<const W: usize>(vals: &[f64; W]) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    // all-ones exponent bits + one exponent step carry into the sign bit; any smaller
+    // exponent does not: and, add, or only (no compare, no branch per value).
+    let mut any = 0u64;
+    for v in vals {
+        any |= (v.to_bits() & EXP).wrapping_add(1 << 52);
+    }
+    any >> 63 == 0
+}
+
 /// The first column of `vals` that is not finite where a value is expected: every
 /// column, except the `_true` ones of a run without truth (NaN by design).
-fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Option<&'static str> {
-    if vals.iter().all(|v| v.is_finite()) {
-        return None;
-    }
+/// Called only for a row that is not all finite (rare: out of line).
+#[cold]
+#[inline(never)]
+fn non_finite<const W: usize>(
+    columns: &'static [Column],
+    vals: &[f64; W],
+    has_truth: bool,
+) -> Option<&'static str> {
     columns
         .iter()
         .zip(vals)
@@ -501,6 +659,8 @@ impl RunRecorder {
             rows: 0,
             ticks: 0,
             every,
+            until_next: 0,
+            scratch: [0.0; ARM_WIDTH],
             first_non_finite: None,
         };
         if out.is_none() && !opts.keep_series {
@@ -532,9 +692,7 @@ impl RunRecorder {
         let (free_tx, free_rx) = sync_channel::<Block>(blocks as usize);
         // One block is the loop's, the rest wait in the free channel.
         for _ in 1..blocks {
-            let _ = free_tx.send(Block {
-                vals: Vec::with_capacity(block_len),
-            });
+            let _ = free_tx.send(Block::new(block_len));
         }
         let done_rows = Arc::new(AtomicU64::new(0));
         let failed = Arc::new(Mutex::new(None));
@@ -549,9 +707,7 @@ impl RunRecorder {
                 })?
         };
         rec.ring = Some(Ring {
-            current: Block {
-                vals: Vec::with_capacity(block_len),
-            },
+            current: Block::new(block_len),
             block_len,
             width: width as u64,
             full_tx: Some(full_tx),
@@ -588,7 +744,7 @@ impl RunRecorder {
         let Some(tx) = &ring.full_tx else {
             return Ok(());
         };
-        let in_flight = ring.sent_rows + ring.current.vals.len() as u64 / ring.width
+        let in_flight = ring.sent_rows + ring.current.len as u64 / ring.width
             - ring.done_rows.load(Ordering::Acquire);
         ring.stats.high_water_rows = ring.stats.high_water_rows.max(in_flight);
         let mut next = match ring.free_rx.try_recv() {
@@ -617,9 +773,9 @@ impl RunRecorder {
                 }
             }
         };
-        next.vals.clear();
+        next.len = 0;
         let full = std::mem::replace(&mut ring.current, next);
-        ring.sent_rows += full.vals.len() as u64 / ring.width;
+        ring.sent_rows += full.len as u64 / ring.width;
         // The channel holds every block there is: it is never full.
         tx.send(full)
             .map_err(|_| std::io::Error::other("the writer thread ended early"))
@@ -631,7 +787,7 @@ impl RunRecorder {
         let Some(mut ring) = self.ring.take() else {
             return Ok(());
         };
-        let handed = if ring.current.vals.is_empty() {
+        let handed = if ring.current.len == 0 {
             Ok(())
         } else {
             Self::hand_off(&mut ring)
@@ -647,31 +803,51 @@ impl RunRecorder {
         done.result.and(handed)
     }
 
-    /// Record one row (the values of the layout's columns).
+    /// Record one tick: its row (`row`, from the column table) is written straight into
+    /// the block when the tick is recorded (into a scratch row when not: every tick is
+    /// checked for non-finite values), so the loop's thread moves each value once.
     #[inline]
-    fn push(
+    fn push<const W: usize>(
         &mut self,
-        seq: u64,
-        has_truth: bool,
-        fault: bool,
-        vals: &[f64],
+        r: &TickRecord,
+        row: impl Fn(&TickRecord) -> [f64; W],
     ) -> std::io::Result<()> {
-        if self.first_non_finite.is_none()
-            && let Some(c) = non_finite(self.layout.columns(), vals, has_truth)
-        {
-            self.first_non_finite = Some((seq, c));
-        }
-        let tick = self.ticks;
         self.ticks += 1;
-        if !(tick.is_multiple_of(self.every) || fault) {
+        // ticks 0, N, 2N, ...: a countdown, not a division per tick
+        let due = self.until_next == 0;
+        self.until_next = if due {
+            self.every - 1
+        } else {
+            self.until_next - 1
+        };
+        let recorded = due || r.fault;
+        let vals: &mut [f64; W] = match &mut self.ring {
+            Some(ring) if recorded => {
+                let b = &mut ring.current;
+                (&mut b.vals[b.len..b.len + W])
+                    .try_into()
+                    .expect("a block holds whole rows")
+            }
+            _ => (&mut self.scratch[..W])
+                .try_into()
+                .expect("the scratch row is the widest layout's"),
+        };
+        *vals = row(r);
+        if self.first_non_finite.is_none()
+            && !all_finite(vals)
+            && let Some(c) = non_finite(self.layout.columns(), vals, r.has_truth)
+        {
+            self.first_non_finite = Some((r.seq, c));
+        }
+        if !recorded {
             return Ok(());
         }
         self.rows += 1;
         let Some(ring) = &mut self.ring else {
             return Ok(());
         };
-        ring.current.vals.extend_from_slice(vals);
-        if ring.current.vals.len() + vals.len() > ring.block_len {
+        ring.current.len += W;
+        if ring.current.len + W > ring.block_len {
             Self::hand_off(ring)?;
         }
         Ok(())
@@ -682,8 +858,8 @@ impl Sink for RunRecorder {
     #[inline]
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         match self.layout {
-            Layout::Motor => self.push(r.seq, r.has_truth, r.fault, &motor_row(r)),
-            Layout::Arm => self.push(r.seq, r.has_truth, r.fault, &arm_row(r)),
+            Layout::Motor => self.push(r, motor_row),
+            Layout::Arm => self.push(r, arm_row),
         }
     }
 }
@@ -699,7 +875,7 @@ pub fn outputs_markdown() -> String {
          `output.format` (`--format`), with the same columns in each:\n\n\
          | format | file | for | layout |\n|---|---|---|---|\n\
          | `csv` (default) | `timeseries.csv` | any tool; small runs | one row per recorded tick, comma-separated, a header of column names; numbers in their shortest round-trip form (`NaN` where unknown), flags `0` or `1` |\n\
-         | `parquet` | `timeseries.parquet` | pandas, polars, DuckDB, MATLAB, Arrow | one column per CSV column and name: numbers `Float64` (`NaN` where unknown), flags `Boolean`; each field's `unit` and `description` in the Arrow field metadata, `servolab.layout` (`arm`/`motor`) in the schema metadata; zstd-compressed, numbers byte-stream-split encoded |\n\
+         | `parquet` | `timeseries.parquet` | pandas, polars, DuckDB, MATLAB, Arrow | one column per CSV column and name, except the derived ones (the `derived` column below: an exact difference of two other columns, which Parquet leaves out and `servolab compare`/`reproduce` compute back bit for bit); numbers `Float64` (`NaN` where unknown), flags `Boolean`; each field's `unit` and `description` in the Arrow field metadata, `servolab.layout` (`arm`/`motor`) and `servolab.derived` (a JSON object: each derived column's formula, `a - b`) in the schema metadata; zstd-compressed, numbers byte-stream-split encoded, one data page per column and row group of 131 072 rows |\n\
          | `mcap` | `timeseries.mcap` | Foxglove, PlotJuggler | one channel per signal group (the `group` column below), topic `/servolab/<group>`, JSON messages with a JSON Schema (`jsonschema`) giving each field's `unit`; one message per group and recorded tick, logged at the tick's time, each holding `time_s` and the group's columns; a non-finite number is `null`; zstd-compressed chunks |\n\n\
          Every column name ends in its unit. The row of a tick in which a fault stopped the \
          run is written with a zero command. `output.record_every = N` (`--record-every N`) \
@@ -720,7 +896,7 @@ pub fn outputs_markdown() -> String {
         ("Arm experiments (`[rig.arm]`)", Layout::Arm),
     ] {
         s.push_str(&format!(
-            "\n## {title}\n\n| # | column | unit | group | what |\n|---|---|---|---|---|\n"
+            "\n## {title}\n\n| # | column | unit | group | derived | what |\n|---|---|---|---|---|---|\n"
         ));
         for (i, c) in layout.columns().iter().enumerate() {
             let unit = if c.unit.is_empty() { "–" } else { c.unit };
@@ -729,12 +905,16 @@ pub fn outputs_markdown() -> String {
             } else {
                 c.group.name()
             };
+            let derived = layout
+                .derived_column(c.name)
+                .map_or_else(String::new, |d| format!("`{}`", d.formula()));
             s.push_str(&format!(
-                "| {} | `{}` | {} | {} | {} |\n",
+                "| {} | `{}` | {} | {} | {} | {} |\n",
                 i + 1,
                 c.name,
                 unit,
                 group,
+                derived,
                 c.description
             ));
         }
@@ -835,6 +1015,22 @@ pub const METRICS_KEYS: &[(&str, &str, &str, &str)] = &[
 mod tests {
     use super::*;
 
+    /// `all_finite` is false for a row with a NaN or an infinity in any position and
+    /// true for finite extremes (subnormals, MAX, -0).
+    #[test]
+    fn all_finite_finds_every_non_finite_value() {
+        let mut row = [1.0, -0.0, f64::MAX, f64::MIN_POSITIVE, 5e-324, -3.5];
+        assert!(all_finite(&row));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -f64::NAN] {
+            for i in 0..row.len() {
+                let keep = row[i];
+                row[i] = bad;
+                assert!(!all_finite(&row), "{bad} at {i}");
+                row[i] = keep;
+            }
+        }
+    }
+
     /// Every column name is unique within its layout and ends in a unit suffix that
     /// agrees with its unit; the plot columns exist in some layout.
     #[test]
@@ -862,6 +1058,13 @@ mod tests {
                 assert!(!c.description.is_empty());
             }
             assert_eq!(cols[0].name, "time_s");
+            for d in layout.derived() {
+                for n in [d.name, d.minuend, d.subtrahend] {
+                    assert!(layout.column(n).is_some(), "{n}");
+                }
+                assert!(layout.derived_column(d.minuend).is_none(), "{}", d.name);
+                assert!(layout.derived_column(d.subtrahend).is_none(), "{}", d.name);
+            }
         }
         for name in PLOT_COLUMNS {
             assert!(
