@@ -89,6 +89,19 @@ pub(super) struct AnalysisJson {
     pub(super) margin_scale: Option<f64>,
 }
 
+/// An analysis verdict as a table cell: spectral radius / damping ratio / stable scale
+/// (`-` where there is no model).
+fn verdict_cell(a: Option<AnalysisJson>) -> String {
+    a.map_or("-".to_string(), |a| {
+        format!(
+            "{:.4} / {:.2} / {}",
+            a.spectral_radius,
+            a.min_damping_ratio,
+            a.stable_scale.map_or("-".into(), |s| format!("{s:.2}"))
+        )
+    })
+}
+
 impl From<AxisAnalysis> for AnalysisJson {
     fn from(a: AxisAnalysis) -> Self {
         AnalysisJson {
@@ -344,15 +357,7 @@ pub(super) fn rig_section(runs: &[RigRun], prefix: &str) -> String {
             }) else {
                 continue;
             };
-            let cell = |j: usize| match r.analysis.get(j).copied().flatten() {
-                None => "-".to_string(),
-                Some(a) => format!(
-                    "{:.4} / {:.2} / {}",
-                    a.spectral_radius,
-                    a.min_damping_ratio,
-                    a.stable_scale.map_or("-".into(), |s| format!("{s:.2}"))
-                ),
-            };
+            let cell = |j: usize| verdict_cell(r.analysis.get(j).copied().flatten());
             let _ = writeln!(
                 s,
                 "| {d} | {} | {} | {} | {} | {} |",
@@ -723,14 +728,7 @@ pub(super) fn motor_section(runs: &[MotorRun], prefix: &str) -> String {
             let Some(r) = get(scheme, d, 0.0) else {
                 continue;
             };
-            let a = r.analysis.map_or("-".to_string(), |a| {
-                format!(
-                    "{:.4} / {:.2} / {}",
-                    a.spectral_radius,
-                    a.min_damping_ratio,
-                    a.stable_scale.map_or("-".into(), |s| format!("{s:.2}"))
-                )
-            });
+            let a = verdict_cell(r.analysis);
             let _ = writeln!(
                 s,
                 "| {d} | {} | {a} | {} | {} |",
