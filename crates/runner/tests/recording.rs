@@ -290,6 +290,86 @@ print("ok", t.num_rows)
     }
 }
 
+/// Foxglove's own MCAP library for Python (`mcap`, the reader behind its tooling) opens the
+/// MCAP file: the summary lists one channel per signal group, topic `/servolab/<group>`,
+/// JSON messages with a `jsonschema` schema naming each field's unit; every message
+/// holds the CSV's values at its tick (`null` where the CSV has NaN), logged at the
+/// tick's time. Skips, with a note, where Python or its `mcap` package is absent.
+#[test]
+fn foxglove_mcap_library_reads_the_mcap() {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import mcap.reader, zstandard"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        println!(
+            "note: python3 with the mcap package is not installed here; the MCAP read through Foxglove's library is skipped"
+        );
+        return;
+    }
+    let csv = run_with("circle-pi-friction-proposed", "py-mcap-csv", 0.3, |_| {});
+    let mc = run_with("circle-pi-friction-proposed", "py-mcap", 0.3, |c| {
+        c.output.format = OutputFormat::Mcap
+    });
+    let script = r#"
+import sys, csv, json, math
+from mcap.reader import make_reader
+rows = list(csv.reader(open(sys.argv[1])))
+head, body = rows[0], rows[1:]
+index = {name: j for j, name in enumerate(head)}
+with open(sys.argv[2], "rb") as f:
+    reader = make_reader(f)
+    summary = reader.get_summary()
+    assert summary is not None, "no summary section"
+    channels = summary.channels
+    assert len(channels) >= 3, channels
+    for ch in channels.values():
+        assert ch.topic.startswith("/servolab/"), ch.topic
+        assert ch.message_encoding == "json", ch.message_encoding
+        schema = summary.schemas[ch.schema_id]
+        assert schema.encoding == "jsonschema", schema.encoding
+        props = json.loads(schema.data)["properties"]
+        assert "time_s" in props, props.keys()
+    counts = {}
+    seen = set()
+    for schema, channel, message in reader.iter_messages():
+        m = json.loads(message.data)
+        i = counts.get(channel.topic, 0)
+        counts[channel.topic] = i + 1
+        row = body[i]
+        t = float(row[index["time_s"]])
+        assert m["time_s"] == t, (channel.topic, i, m["time_s"], t)
+        assert message.log_time == round(t * 1e9), (message.log_time, t)
+        for name, value in m.items():
+            seen.add(name)
+            if value is None:
+                assert math.isnan(float(row[index[name]])), (name, i, row[index[name]])
+            elif isinstance(value, bool):
+                assert int(value) == int(row[index[name]]), (name, i, value)
+            else:
+                assert float(value) == float(row[index[name]]), (name, i, value, row[index[name]])
+    assert all(n == len(body) for n in counts.values()), (counts, len(body))
+    missing = [h for h in head if h not in seen]
+    assert not missing, missing
+print("ok", len(body), "rows,", len(counts), "channels")
+"#;
+    let out = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(csv.out_dir.join("timeseries.csv"))
+        .arg(mc.out_dir.join("timeseries.mcap"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{}", String::from_utf8_lossy(&out.stdout).trim());
+    for r in [csv, mc] {
+        let _ = std::fs::remove_dir_all(r.out_dir);
+    }
+}
+
 /// The output settings given at their defaults are accepted (not "ignored": they are
 /// serialised only when they differ), and given otherwise they reach the config.
 #[test]
