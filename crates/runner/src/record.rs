@@ -7,10 +7,11 @@
 //! reference in `docs/outputs.md` ([`outputs_markdown`]).
 //!
 //! Recording is split between two threads. On the loop's thread, [`RunRecorder`] only
-//! computes each tick's row from the table and copies it into a preallocated block
-//! (nothing is formatted, written or allocated there); full blocks travel through a
-//! bounded ring to a writer thread, which formats and writes them
-//! ([`crate::timeseries::RowWriter`]) and keeps the plot series. The file is closed and
+//! computes each tick's row from the table, without the derived columns
+//! ([`Layout::derived`]), into a preallocated block (nothing is formatted, written or
+//! allocated there); full blocks travel through a bounded ring to a writer thread,
+//! which computes the derived columns back ([`Expand`]), formats and writes the whole
+//! rows ([`crate::timeseries::RowWriter`]) and keeps the plot series. The file is closed and
 //! the writer joined on every exit path by [`RunRecorder::finish`].
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -103,21 +104,77 @@ impl Group {
 /// Generates a column table and the function that fills a row from the tick record:
 /// the names, units and descriptions, and the value expressions, in one list.
 macro_rules! table {
-    ($columns:ident, $width:ident, $row:ident, |$r:ident| {
+    ($columns:ident, $width:ident, $derived:ident, $primary_width:ident, $row:ident, $primary_row:ident, |$r:ident| {
         $( $name:literal [$unit:literal] $kind:ident $group:ident $desc:literal => $value:expr, )*
     }) => {
         /// Number of columns of the layout.
         pub const $width: usize = [$($name),*].len();
+        /// Number of columns of the layout that are not derived ([`Layout::derived`]):
+        /// the values the loop's thread stores per recorded row.
+        pub const $primary_width: usize = $width - $derived.len();
         /// The columns of the layout, in file order.
         pub const $columns: [Column; $width] = [
             $( Column { name: $name, unit: $unit, description: $desc, kind: ColumnKind::$kind, group: Group::$group }, )*
         ];
-        /// The row of one tick, in column order (flags as 0 / 1).
-        #[inline]
+        /// The row of one tick, in column order (flags as 0 / 1), derived columns
+        /// included (the slow path that names a non-finite column, and the tests).
+        #[cold]
+        #[inline(never)]
         fn $row($r: &TickRecord) -> [f64; $width] {
             [ $( $value, )* ]
         }
+        /// The row of one tick without its derived columns (in column order): what the
+        /// loop's thread stores; the writer thread computes the derived ones back
+        /// ([`Expand`]). The skipped expressions are not evaluated (the indices are
+        /// constants: the branches fold away).
+        #[inline(always)]
+        fn $primary_row($r: &TickRecord, vals: &mut [f64; $primary_width]) {
+            const SKIP: [bool; $width] = derived_mask(&$columns, &$derived);
+            let mut i = 0;
+            let mut j = 0;
+            $(
+                if !SKIP[i] {
+                    vals[j] = $value;
+                    j += 1;
+                }
+                i += 1;
+            )*
+            let _ = (i, j);
+        }
     };
+}
+
+/// `a == b`, in a constant.
+const fn same_name(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// Which of `columns` are derived (named in `derived`).
+const fn derived_mask<const W: usize>(columns: &[Column; W], derived: &[Derived]) -> [bool; W] {
+    let mut mask = [false; W];
+    let mut i = 0;
+    while i < W {
+        let mut k = 0;
+        while k < derived.len() {
+            if same_name(columns[i].name, derived[k].name) {
+                mask[i] = true;
+            }
+            k += 1;
+        }
+        i += 1;
+    }
+    mask
 }
 
 /// `1.0` for `true`.
@@ -130,7 +187,7 @@ fn truth(r: &TickRecord, v: f64) -> f64 {
     if r.has_truth { v } else { f64::NAN }
 }
 
-table!(MOTOR_COLUMNS, MOTOR_WIDTH, motor_row, |r| {
+table!(MOTOR_COLUMNS, MOTOR_WIDTH, MOTOR_DERIVED, MOTOR_PRIMARY_WIDTH, motor_row, motor_primary_row, |r| {
     "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
     "vel_ref_rad_s" ["rad/s"] Number Reference "velocity reference" => r.setpoint.vel_rad_s[0],
     "vel_meas_rad_s" ["rad/s"] Number Measured "velocity estimated from the encoder (filtered difference)" => r.out.vel_est_rad_s[0],
@@ -154,7 +211,7 @@ table!(MOTOR_COLUMNS, MOTOR_WIDTH, motor_row, |r| {
     "following_err_true_rad" ["rad"] Number Errors "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
 });
 
-table!(ARM_COLUMNS, ARM_WIDTH, arm_row, |r| {
+table!(ARM_COLUMNS, ARM_WIDTH, ARM_DERIVED, ARM_PRIMARY_WIDTH, arm_row, arm_primary_row, |r| {
     "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
     "q1_ref_rad" ["rad"] Number Reference "joint 1 angle reference" => r.setpoint.pos_rad[0],
     "q2_ref_rad" ["rad"] Number Reference "joint 2 angle reference" => r.setpoint.pos_rad[1],
@@ -422,9 +479,82 @@ impl Series {
 }
 
 const _: () = assert!(
-    ARM_WIDTH >= MOTOR_WIDTH,
+    ARM_PRIMARY_WIDTH >= MOTOR_PRIMARY_WIDTH,
     "the scratch row holds either layout"
 );
+
+/// Where a value of a whole row comes from, given the row the loop's thread stored.
+#[derive(Debug, Clone, Copy)]
+enum Source {
+    /// The stored row's value at this index.
+    Stored(usize),
+    /// A derived column: its formula of the stored values at these indices.
+    Derived(usize, usize, &'static Derived),
+}
+
+/// Makes whole rows (every column of the layout, in file order) from the rows the
+/// loop's thread stores (the columns that are not derived): on the writer thread, so
+/// that the loop moves 4 values a row fewer. A derived value is its formula
+/// ([`Derived::value`]) of its operands, the same bits the column table computes.
+#[derive(Debug, Clone)]
+pub struct Expand {
+    sources: Vec<Source>,
+    stored_width: usize,
+}
+
+impl Expand {
+    /// The expansion of `layout`'s stored rows.
+    pub fn new(layout: Layout) -> Self {
+        let columns = layout.columns();
+        let stored: Vec<&str> = columns
+            .iter()
+            .map(|c| c.name)
+            .filter(|n| layout.derived_column(n).is_none())
+            .collect();
+        let at = |name: &str| {
+            stored
+                .iter()
+                .position(|n| *n == name)
+                .expect("a derived column's operands are stored")
+        };
+        let sources = columns
+            .iter()
+            .map(|c| match layout.derived_column(c.name) {
+                Some(d) => Source::Derived(at(d.minuend), at(d.subtrahend), d),
+                None => Source::Stored(at(c.name)),
+            })
+            .collect();
+        Expand {
+            sources,
+            stored_width: stored.len(),
+        }
+    }
+
+    /// Values per stored row.
+    pub fn stored_width(&self) -> usize {
+        self.stored_width
+    }
+
+    /// Values per whole row.
+    pub fn width(&self) -> usize {
+        self.sources.len()
+    }
+
+    /// The whole rows of `stored` (whole stored rows) into `out` (as many whole rows).
+    pub fn rows(&self, stored: &[f64], out: &mut [f64]) {
+        for (s, o) in stored
+            .chunks_exact(self.stored_width)
+            .zip(out.chunks_exact_mut(self.sources.len()))
+        {
+            for (v, src) in o.iter_mut().zip(&self.sources) {
+                *v = match *src {
+                    Source::Stored(i) => s[i],
+                    Source::Derived(a, b, d) => d.value(s[a], s[b]),
+                };
+            }
+        }
+    }
+}
 
 /// Rows per block of the recorder's ring.
 pub const BLOCK_ROWS: u64 = 512;
@@ -526,13 +656,16 @@ impl std::fmt::Debug for Ring {
     }
 }
 
-/// The writer thread: write each block, keep the plot series, hand the block back.
+/// The writer thread: make each block's whole rows (`expand`, into `whole`: a block's
+/// worth, allocated by the caller), write them, keep the plot series, hand the block
+/// back.
 #[allow(clippy::too_many_arguments)]
 fn writer_thread(
     mut out: Option<Box<dyn RowWriter>>,
     mut series: Option<Series>,
     stride: u64,
-    width: usize,
+    expand: Expand,
+    mut whole: Vec<f64>,
     full_rx: Receiver<Block>,
     free_tx: SyncSender<Block>,
     done_rows: Arc<AtomicU64>,
@@ -540,26 +673,29 @@ fn writer_thread(
 ) -> WriterDone {
     let mut result = Ok(());
     let mut row_index = 0u64;
+    let width = expand.width();
     while let Ok(block) = full_rx.recv() {
-        let rows = (block.len / width) as u64;
+        let rows = block.len / expand.stored_width();
+        let whole = &mut whole[..rows * width];
+        expand.rows(block.filled(), whole);
+        // The loop may have stopped taking blocks back (at its end): nothing to do.
+        let _ = free_tx.send(block);
         if result.is_ok()
             && let Some(w) = &mut out
-            && let Err(e) = w.write_rows(block.filled())
+            && let Err(e) = w.write_rows(whole)
         {
             *failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
             result = Err(e);
         }
         if let Some(s) = &mut series {
-            for r in block.filled().chunks_exact(width) {
+            for r in whole.chunks_exact(width) {
                 if row_index.is_multiple_of(stride) {
                     s.push(r);
                 }
                 row_index += 1;
             }
         }
-        done_rows.fetch_add(rows, Ordering::Release);
-        // The loop may have stopped taking blocks back (at its end): nothing to do.
-        let _ = free_tx.send(block);
+        done_rows.fetch_add(rows as u64, Ordering::Release);
     }
     if let Some(w) = out.take() {
         let end = w.finish();
@@ -600,7 +736,7 @@ pub struct RunRecorder {
     until_next: u64,
     /// The row of a tick that is not recorded (or of a recorder without a ring), wide
     /// enough for either layout.
-    scratch: [f64; ARM_WIDTH],
+    scratch: [f64; ARM_PRIMARY_WIDTH],
     /// The first row holding a value that is not finite where a number was computed
     /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
     /// column of a run without truth is by design and not counted. Every tick is
@@ -608,18 +744,22 @@ pub struct RunRecorder {
     pub first_non_finite: Option<(u64, &'static str)>,
 }
 
-/// Whether every value is finite: its exponent bits are not all ones. Branch-free over
-/// the whole row (the compiler vectorises the compare-and-or), where `Iterator::all`'s
-/// early exit cost ~8 instructions a value (callgrind: 172 of the motor's and 354 of
-/// the arm's recording instructions per tick).
+/// Whether every value is finite and below 2^1023 in magnitude (its exponent bits are
+/// neither all ones nor all ones but the last), so that the difference of any two of
+/// them is finite too: |a - b| <= |a| + |b| <= 2 (2^1023 - 2^970) = `f64::MAX`, which
+/// rounding cannot exceed. True for a stored row (the columns that are not derived)
+/// means its whole row, derived columns included, is finite; false sends the row to the
+/// exact check of the whole row. Branch-free over the row (the compiler vectorises the
+/// and-add-or), where `Iterator::all`'s early exit cost ~8 instructions a value
+/// (callgrind: 172 of the motor's and 354 of the arm's recording instructions per tick).
 #[inline(always)]
-fn all_finite<const W: usize>(vals: &[f64; W]) -> bool {
+fn all_finite_halves<const W: usize>(vals: &[f64; W]) -> bool {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
-    // all-ones exponent bits + one exponent step carry into the sign bit; any smaller
-    // exponent does not: and, add, or only (no compare, no branch per value).
+    // exponent bits 0x7fe or 0x7ff + two exponent steps carry into the sign bit; any
+    // smaller exponent does not: and, add, or only (no compare, no branch per value).
     let mut any = 0u64;
     for v in vals {
-        any |= (v.to_bits() & EXP).wrapping_add(1 << 52);
+        any |= (v.to_bits() & EXP).wrapping_add(2 << 52);
     }
     any >> 63 == 0
 }
@@ -660,7 +800,7 @@ impl RunRecorder {
             ticks: 0,
             every,
             until_next: 0,
-            scratch: [0.0; ARM_WIDTH],
+            scratch: [0.0; ARM_PRIMARY_WIDTH],
             first_non_finite: None,
         };
         if out.is_none() && !opts.keep_series {
@@ -681,7 +821,8 @@ impl RunRecorder {
                 opts.keep_gains,
             )
         });
-        let width = layout.columns().len();
+        let expand = Expand::new(layout);
+        let width = expand.stored_width();
         let block_rows = BLOCK_ROWS.min(rows.max(1));
         let blocks = opts
             .ring_rows
@@ -694,6 +835,8 @@ impl RunRecorder {
         for _ in 1..blocks {
             let _ = free_tx.send(Block::new(block_len));
         }
+        // The writer's whole rows of a block, allocated here (not on its thread).
+        let whole = vec![0.0; block_rows as usize * expand.width()];
         let done_rows = Arc::new(AtomicU64::new(0));
         let failed = Arc::new(Mutex::new(None));
         let writer = {
@@ -702,7 +845,7 @@ impl RunRecorder {
                 .name("servolab-writer".into())
                 .spawn(move || {
                     writer_thread(
-                        out, series, stride, width, full_rx, free_tx, done_rows, failed,
+                        out, series, stride, expand, whole, full_rx, free_tx, done_rows, failed,
                     )
                 })?
         };
@@ -803,14 +946,18 @@ impl RunRecorder {
         done.result.and(handed)
     }
 
-    /// Record one tick: its row (`row`, from the column table) is written straight into
-    /// the block when the tick is recorded (into a scratch row when not: every tick is
-    /// checked for non-finite values), so the loop's thread moves each value once.
+    /// Record one tick: its stored row (`row`, from the column table: every column but
+    /// the derived ones, which the writer thread computes back) is written straight
+    /// into the block when the tick is recorded (into a scratch row when not: every
+    /// tick is checked for non-finite values), so the loop's thread moves each value
+    /// once. A row that may hold a non-finite value is checked whole (`whole_row`,
+    /// derived columns included, out of line), as if the loop had stored it.
     #[inline]
-    fn push<const W: usize>(
+    fn push<const W: usize, const F: usize>(
         &mut self,
         r: &TickRecord,
-        row: impl Fn(&TickRecord) -> [f64; W],
+        row: impl Fn(&TickRecord, &mut [f64; W]),
+        whole_row: impl Fn(&TickRecord) -> [f64; F],
     ) -> std::io::Result<()> {
         self.ticks += 1;
         // ticks 0, N, 2N, ...: a countdown, not a division per tick
@@ -832,10 +979,10 @@ impl RunRecorder {
                 .try_into()
                 .expect("the scratch row is the widest layout's"),
         };
-        *vals = row(r);
+        row(r, vals);
         if self.first_non_finite.is_none()
-            && !all_finite(vals)
-            && let Some(c) = non_finite(self.layout.columns(), vals, r.has_truth)
+            && !all_finite_halves(vals)
+            && let Some(c) = non_finite(self.layout.columns(), &whole_row(r), r.has_truth)
         {
             self.first_non_finite = Some((r.seq, c));
         }
@@ -858,8 +1005,8 @@ impl Sink for RunRecorder {
     #[inline]
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         match self.layout {
-            Layout::Motor => self.push(r, motor_row),
-            Layout::Arm => self.push(r, arm_row),
+            Layout::Motor => self.push(r, motor_primary_row, motor_row),
+            Layout::Arm => self.push(r, arm_primary_row, arm_row),
         }
     }
 }
@@ -1015,20 +1162,151 @@ pub const METRICS_KEYS: &[(&str, &str, &str, &str)] = &[
 mod tests {
     use super::*;
 
-    /// `all_finite` is false for a row with a NaN or an infinity in any position and
-    /// true for finite extremes (subnormals, MAX, -0).
+    /// `all_finite_halves` is false for a row with a NaN or an infinity in any position,
+    /// or a value of magnitude 2^1023 or more, and true for smaller finite extremes
+    /// (subnormals, the largest double below 2^1023, -0); the difference of any two
+    /// values it accepts is finite.
     #[test]
-    fn all_finite_finds_every_non_finite_value() {
-        let mut row = [1.0, -0.0, f64::MAX, f64::MIN_POSITIVE, 5e-324, -3.5];
-        assert!(all_finite(&row));
-        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -f64::NAN] {
+    fn all_finite_halves_finds_every_value_a_difference_could_overflow() {
+        let below = f64::from_bits(2f64.powi(1023).to_bits() - 1);
+        let mut row = [1.0, -0.0, below, -below, f64::MIN_POSITIVE, 5e-324, -3.5];
+        assert!(all_finite_halves(&row));
+        for a in row {
+            for b in row {
+                assert!((a - b).is_finite(), "{a} - {b}");
+            }
+        }
+        for bad in [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -f64::NAN,
+            f64::MAX,
+            -f64::MAX,
+            2f64.powi(1023),
+        ] {
             for i in 0..row.len() {
                 let keep = row[i];
                 row[i] = bad;
-                assert!(!all_finite(&row), "{bad} at {i}");
+                assert!(!all_finite_halves(&row), "{bad} at {i}");
                 row[i] = keep;
             }
         }
+    }
+
+    /// A tick of the motor or the arm with every field distinct, the evaluator's
+    /// following errors as it computes them (the difference where finite, NaN else).
+    fn tick(k: f64, has_truth: bool) -> TickRecord {
+        let mut r = TickRecord {
+            seq: 7,
+            time_s: 0.125 * k,
+            has_truth,
+            saturated: k > 1.0,
+            segment: 2,
+            ..TickRecord::default()
+        };
+        for a in 0..2 {
+            let x = k + a as f64;
+            r.setpoint.pos_rad[a] = 0.3 * x;
+            r.setpoint.vel_rad_s[a] = -1.7 * x;
+            r.meas_pos_rad[a] = 0.29 * x;
+            r.out.vel_est_rad_s[a] = -1.69 * x;
+            r.truth.q_rad[a] = 0.31 * x;
+            r.truth.qd_rad_s[a] = -1.71 * x;
+            r.out.u_nm[a] = 0.01 * x;
+            r.out.comp_nm[a] = 0.02 * x;
+            r.torque_cmd_nm[a] = 0.03 * x;
+            r.dac_v[a] = 0.04 * x;
+        }
+        r
+    }
+
+    fn evaluate(r: &mut TickRecord) {
+        for a in 0..2 {
+            let e = r.setpoint.pos_rad[a] - r.meas_pos_rad[a];
+            r.eval.following_meas_rad[a] = if e.is_finite() { e } else { f64::NAN };
+            let e = r.setpoint.pos_rad[a] - r.truth.q_rad[a];
+            r.eval.following_true_rad[a] = if r.has_truth && e.is_finite() {
+                e
+            } else {
+                f64::NAN
+            };
+        }
+    }
+
+    /// The loop's stored row made whole by the writer's [`Expand`] is the column
+    /// table's whole row, bit for bit (NaN alike), with and without truth and with
+    /// infinite or NaN operands (an infinite difference, a NaN following error).
+    #[test]
+    fn expanded_rows_are_the_column_tables_rows() {
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+        let mut ticks = Vec::new();
+        for has_truth in [true, false] {
+            ticks.push(tick(0.5, has_truth));
+            ticks.push(tick(3.0, has_truth));
+            let mut r = tick(1.5, has_truth);
+            r.setpoint.vel_rad_s[0] = f64::INFINITY;
+            r.meas_pos_rad[1] = f64::NEG_INFINITY;
+            r.truth.q_rad[0] = f64::NAN;
+            ticks.push(r);
+            let mut r = tick(2.0, has_truth);
+            r.setpoint.pos_rad = [f64::MAX, -f64::MAX];
+            r.meas_pos_rad = [-f64::MAX, f64::MAX];
+            ticks.push(r);
+        }
+        for r in &mut ticks {
+            evaluate(r);
+        }
+        for r in &ticks {
+            let e = Expand::new(Layout::Motor);
+            let mut stored = [0.0; MOTOR_PRIMARY_WIDTH];
+            motor_primary_row(r, &mut stored);
+            let mut whole = [0.0; MOTOR_WIDTH];
+            e.rows(&stored, &mut whole);
+            for (i, (a, b)) in whole.iter().zip(motor_row(r)).enumerate() {
+                assert!(same(*a, b), "motor {}: {a} vs {b}", MOTOR_COLUMNS[i].name);
+            }
+            let e = Expand::new(Layout::Arm);
+            let mut stored = [0.0; ARM_PRIMARY_WIDTH];
+            arm_primary_row(r, &mut stored);
+            let mut whole = [0.0; ARM_WIDTH];
+            e.rows(&stored, &mut whole);
+            for (i, (a, b)) in whole.iter().zip(arm_row(r)).enumerate() {
+                assert!(same(*a, b), "arm {}: {a} vs {b}", ARM_COLUMNS[i].name);
+            }
+        }
+    }
+
+    /// The non-finite check of the stored row names the same tick and column as the
+    /// check of the whole row would: a derived column that overflows from finite
+    /// operands (`vel_ref_rad_s - vel_meas_rad_s` = inf, a following error that is NaN
+    /// because its difference overflowed) is found, and a run without truth does not
+    /// count its NaN truth columns.
+    #[test]
+    fn a_derived_column_that_overflows_is_named() {
+        let run = |r: &TickRecord| {
+            let mut rec = RunRecorder::new(Layout::Motor, None, RecorderOptions::new(1)).unwrap();
+            let mut r = *r;
+            rec.record(&mut r).unwrap();
+            rec.first_non_finite
+        };
+        let mut r = tick(1.0, false);
+        evaluate(&mut r);
+        assert_eq!(run(&r), None);
+        let mut r = tick(1.0, true);
+        r.setpoint.vel_rad_s[0] = f64::MAX;
+        r.out.vel_est_rad_s[0] = -f64::MAX;
+        evaluate(&mut r);
+        assert_eq!(run(&r), Some((7, "vel_err_meas_rad_s")));
+        let mut r = tick(1.0, true);
+        r.setpoint.pos_rad[0] = -f64::MAX;
+        r.meas_pos_rad[0] = f64::MAX;
+        evaluate(&mut r);
+        assert_eq!(run(&r), Some((7, "following_err_meas_rad")));
+        let mut r = tick(1.0, true);
+        r.out.comp_nm[0] = f64::NAN;
+        evaluate(&mut r);
+        assert_eq!(run(&r), Some((7, "comp_nm")));
     }
 
     /// Every column name is unique within its layout and ends in a unit suffix that
