@@ -31,12 +31,8 @@ fn robust(d: u32) -> Config {
 
 fn contour_rms_um(cfg: &Config) -> f64 {
     let opts = RunOptions {
-        backend: None,
-        out_dir: std::env::temp_dir(),
-        realtime: false,
-        duration_s: None,
-        seed: None,
         write_files: false,
+        ..RunOptions::new(std::env::temp_dir())
     };
     let r = run(cfg, "latency", &opts, &|| false).unwrap();
     assert_eq!(r.summary.status, "completed");

@@ -32,12 +32,8 @@ fn cfg(base: &str, extra: &[&str]) -> Config {
 
 fn velocity_rms_true(cfg: &Config) -> f64 {
     let opts = RunOptions {
-        backend: None,
-        out_dir: std::env::temp_dir(),
-        realtime: false,
-        duration_s: None,
-        seed: None,
         write_files: false,
+        ..RunOptions::new(std::env::temp_dir())
     };
     let r = run(cfg, "motor-1khz", &opts, &|| false).unwrap();
     assert_eq!(r.summary.status, "completed");
