@@ -186,6 +186,17 @@ pub fn servolab_binary() -> PathBuf {
     }
 }
 
+/// Run the built `servolab` binary with `args`, without colour (`NO_COLOR=1`) and with
+/// `RUST_LOG` unset, so its output is the plain text a test compares.
+pub fn servolab_plain(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(servolab_binary())
+        .args(args)
+        .env("NO_COLOR", "1")
+        .env_remove("RUST_LOG")
+        .output()
+        .expect("spawn servolab")
+}
+
 /// The circle experiment of a config, built by the runner's public API
 /// ([`Experiment::from_config`]) with its simulated card, for tests that need their own
 /// sink or a spy around the card. `soak.rs` checks that running it through

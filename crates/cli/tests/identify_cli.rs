@@ -10,18 +10,9 @@
 mod faults_support;
 
 use std::path::Path;
-use std::process::{Command, Output};
 
+use faults_support::servolab_plain as servolab;
 use faults_support::*;
-
-fn servolab(args: &[&str]) -> Output {
-    Command::new(servolab_binary())
-        .args(args)
-        .env("NO_COLOR", "1")
-        .env_remove("RUST_LOG")
-        .output()
-        .expect("spawn servolab")
-}
 
 fn circle_config() -> String {
     std::fs::read_to_string(root().join("configs/circle-pi-friction.toml")).unwrap()

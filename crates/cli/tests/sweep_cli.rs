@@ -7,18 +7,10 @@
 mod faults_support;
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
+use faults_support::servolab_plain as servolab;
 use faults_support::*;
-
-fn servolab(args: &[&str]) -> Output {
-    Command::new(servolab_binary())
-        .args(args)
-        .env("NO_COLOR", "1")
-        .env_remove("RUST_LOG")
-        .output()
-        .expect("spawn servolab")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
