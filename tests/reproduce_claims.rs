@@ -175,7 +175,18 @@ fn full_reproduce_writes_a_consistent_report() {
         threads: 2,
         format: Default::default(),
     };
-    let r = reproduce::reproduce(&opts, &|| false).unwrap_or_else(|e| panic!("{e}"));
+    // Progress: one call per finished task, counting 1..=total with one total, and the
+    // total is every run plus the identification study (it runs in the same pool).
+    let calls = std::sync::Mutex::new(Vec::new());
+    let r = reproduce::reproduce_with_progress(&opts, &|| false, &|done, total| {
+        calls.lock().unwrap().push((done, total))
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut calls = calls.into_inner().unwrap();
+    calls.sort();
+    let total = calls.first().map(|c| c.1).expect("progress was reported");
+    assert_eq!(total, r.runs + 1, "runs plus the identification study");
+    assert_eq!(calls, (1..=total).map(|d| (d, total)).collect::<Vec<_>>());
     assert!(r.incomplete.is_empty(), "{:?}", r.incomplete);
     assert!(r.claims.iter().all(|c| c.holds), "{:#?}", r.claims);
 

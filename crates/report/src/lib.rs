@@ -427,16 +427,40 @@ pub fn reproduce_with_progress(
     for j in &mut jobs {
         j.cfg.output.format = opts.format;
     }
+    // The identification study (one `identify` run, the longest task) goes into the same
+    // pool, first, so that it overlaps the short runs instead of following them, and it
+    // counts in the progress display like every other run.
+    enum Task<'a> {
+        Identify,
+        Run(&'a Job),
+    }
+    enum TaskOut {
+        Identify(Result<Option<identification::IdentStudy>, ReproduceError>),
+        // Boxed: a run's outcome (its summary and series) is ~5x the study's.
+        Run(Box<Result<Done, ReproduceError>>),
+    }
+    let tasks: Vec<Task> = std::iter::once(Task::Identify)
+        .chain(jobs.iter().map(Task::Run))
+        .collect();
     let finished = std::sync::atomic::AtomicUsize::new(0);
-    let done = par_map(&jobs, threads, |j| {
-        let r = run_job(j, interrupted);
+    let done = par_map(&tasks, threads, |t| {
+        let r = match t {
+            Task::Identify => {
+                TaskOut::Identify(identification::run_study(dir, &scenarios, interrupted))
+            }
+            Task::Run(j) => TaskOut::Run(Box::new(run_job(j, interrupted))),
+        };
         let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        on_done(n, jobs.len());
+        on_done(n, tasks.len());
         r
     });
-    let mut outs = Vec::with_capacity(done.len());
+    let mut outs = Vec::with_capacity(jobs.len());
+    let mut ident = None;
     for d in done {
-        outs.push(d?);
+        match d {
+            TaskOut::Identify(r) => ident = r?,
+            TaskOut::Run(r) => outs.push((*r)?),
+        }
     }
 
     // ---- collect ----
@@ -516,7 +540,6 @@ pub fn reproduce_with_progress(
     let motor_summaries: Vec<&servolab::summary::Summary> =
         outs[n_rig_end..].iter().map(|d| &d.summary).collect();
     let motor_runs = rig::motor_runs(motor_meta, &motor_summaries);
-    let ident = identification::run_study(dir, &scenarios, interrupted)?;
 
     // ---- write ----
     let claims = evaluate_claims(&results);
