@@ -361,3 +361,108 @@ backstepping_c1_per_s = 10.0
         "a 1 % larger box meets the target over the whole range"
     );
 }
+
+/// `auto_box = "per_entry"` (the one-scale box, then each entry's upper bound grown
+/// alone): on the paper arm's joints with the circle's cascade, at 0 and 2 ticks (known
+/// to the observer through the predictor), the box contains the one-scale box, meets the
+/// default target on its vertices and on the grid the design checks, and also on a
+/// finer grid; and raising any one active entry's upper bound by 1 % breaks the target
+/// on the design's grid (the box cannot grow in any single entry).
+#[test]
+fn per_entry_auto_box_is_maximal_in_every_entry() {
+    use servolab_control::analysis::{GROWTH_GRID_LEVELS, box_meets_target};
+    let ctx = BuildContext {
+        axes: 2,
+        period_s: T,
+        torque_limit_nm: [190.0, 95.0],
+        rig: RigModel::Arm {
+            nominal: ArmParams::paper().without_friction(),
+            tuning_pose_rad: [0.3, 1.48],
+        },
+    };
+    let text = |d: u32, shape: &str| {
+        format!(
+            r#"
+[feedback.cascade]
+position_bandwidth_hz = [6.0, 6.0]
+ki_pos_per_s2 = [0.0, 0.0]
+velocity_bandwidth_hz = [30.0, 30.0]
+velocity_filter_hz = 150.0
+velocity_limit_rad_s = [5.0, 5.0]
+
+[compensator.observer]
+gamma_min = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
+gamma_max = "auto"
+gamma_init = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
+predictor_ticks = {d}
+auto_box = "{shape}"
+
+[compensator.observer.law]
+gamma_type = "pid"
+adaptive = true
+adaptation_rate = 100.0
+adaptation_sign = "corrected"
+robust_term = true
+a_k_lower_row = [-0.5, -0.7]
+q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
+backstepping_c1_per_s = 0.3
+"#
+        )
+    };
+    let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
+    for d in [0_u32, 2] {
+        let build = |shape: &str| {
+            let spec: SchemeSpec = toml::from_str(&text(d, shape)).unwrap();
+            spec.build(&ctx).unwrap_or_else(|e| panic!("{e:?}"))
+        };
+        let (grown, scaled) = (build("per_entry"), build("scale"));
+        for (a, row) in m.iter().enumerate() {
+            let j = row[a];
+            let (model, gbox) = grown.loop_model(a, j, j, 0.0, d as usize, T).unwrap();
+            let gbox = gbox.unwrap();
+            let sbox = scaled
+                .loop_model(a, j, j, 0.0, d as usize, T)
+                .unwrap()
+                .1
+                .unwrap();
+            let models = [model];
+            let meets = |hi: [f64; 3], levels: usize| {
+                box_meets_target(
+                    &models,
+                    gbox.min,
+                    hi,
+                    gbox.active,
+                    levels,
+                    &MarginTarget::DEFAULT,
+                )
+            };
+            for i in 0..3 {
+                assert!(
+                    gbox.max[i] >= sbox.max[i] * (1.0 - 1e-9),
+                    "d = {d}, axis {a}: {gbox:?} does not contain {sbox:?}"
+                );
+            }
+            assert!(
+                check_box(
+                    &model,
+                    gbox.min,
+                    gbox.max,
+                    gbox.active,
+                    &MarginTarget::DEFAULT
+                )
+                .ok,
+                "d = {d}, axis {a}: a vertex of {gbox:?} misses the target"
+            );
+            assert!(meets(gbox.max, GROWTH_GRID_LEVELS), "d = {d}, axis {a}");
+            assert!(meets(gbox.max, 9), "d = {d}, axis {a}: inside the box");
+            for i in (0..3).filter(|&i| gbox.active[i]) {
+                let mut hi = gbox.max;
+                hi[i] *= 1.01;
+                assert!(
+                    !meets(hi, GROWTH_GRID_LEVELS),
+                    "d = {d}, axis {a}: entry {i} grows by 1 % and still meets the target"
+                );
+            }
+        }
+    }
+}

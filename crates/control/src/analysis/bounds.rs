@@ -206,3 +206,116 @@ pub fn largest_gain_scale(
     }
     Some(lo)
 }
+
+/// The points of the box `[lo, hi]` over the entries `active` on a grid of `levels`
+/// evenly spaced values per entry (2: the vertices; 3: the vertices, the edge and face
+/// midpoints and the centre), inactive entries 0.
+pub fn box_grid(lo: [f64; 3], hi: [f64; 3], active: [bool; 3], levels: usize) -> Vec<[f64; 3]> {
+    let levels = levels.max(2);
+    let mut out = vec![[0.0; 3]];
+    for i in 0..3 {
+        if !active[i] {
+            continue;
+        }
+        let mut next = Vec::with_capacity(out.len() * levels);
+        for v in &out {
+            for k in 0..levels {
+                let t = k as f64 / (levels - 1) as f64;
+                let mut w = *v;
+                w[i] = lo[i] + t * (hi[i] - lo[i]);
+                if !next.contains(&w) {
+                    next.push(w);
+                }
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+/// Whether every point of the `levels`-grid of the box `[lo, hi]` ([`box_grid`]) meets
+/// `target` for every model of `models` (the same loop at several plant inertias, e.g.
+/// an uncertainty range).
+pub fn box_meets_target(
+    models: &[LoopModel],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    active: [bool; 3],
+    levels: usize,
+    target: &MarginTarget,
+) -> bool {
+    let points = box_grid(lo, hi, active, levels);
+    models.iter().all(|m| {
+        points
+            .iter()
+            .all(|g| stable_with_margin(&m.with_gains(*g), target))
+    })
+}
+
+/// Most passes of [`grow_box_entries`] over the entries.
+const GROWTH_PASSES: usize = 8;
+
+/// Grid levels per entry [`grow_box_entries`] checks: the vertices and three points between.
+/// (A box grown in one entry far past the others can miss the target inside while its
+/// vertices meet it: measured on the circle's joint 1 at two ticks, the damping ratio
+/// along `Gamma_i` dips below 0.3 between the vertices; a grid of 5 catches it.)
+pub const GROWTH_GRID_LEVELS: usize = 5;
+
+/// Grow the upper corner of the box `[lo, hi]`, one entry at a time, to a box that meets
+/// `target` and in which no entry can grow alone: in the order p, i, d (active entries
+/// only), each entry's upper bound is raised, the others held, to the largest value up to
+/// `max_hi` that still meets the target on the box's [`GROWTH_GRID_LEVELS`]-grid for every
+/// model of `models` (bisection to 0.1 %, assuming the values that do form an interval);
+/// the passes repeat until no entry grows by more than 0.1 % (at most 8). `hi` must
+/// meet the target itself (it is returned unchanged otherwise).
+pub fn grow_box_entries(
+    models: &[LoopModel],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    active: [bool; 3],
+    target: &MarginTarget,
+    max_hi: [f64; 3],
+) -> [f64; 3] {
+    let mut hi = hi;
+    let meets = |h: [f64; 3]| box_meets_target(models, lo, h, active, GROWTH_GRID_LEVELS, target);
+    if !meets(hi) {
+        return hi;
+    }
+    for _ in 0..GROWTH_PASSES {
+        let mut grew = false;
+        for i in 0..3 {
+            if !active[i] || hi[i] <= 0.0 {
+                continue;
+            }
+            let ok = |x: f64| {
+                let mut h = hi;
+                h[i] = x;
+                meets(h)
+            };
+            let (mut a, mut b) = (hi[i], max_hi[i].max(hi[i]));
+            if ok(b) {
+                a = b;
+            } else {
+                for _ in 0..BISECTION_STEPS {
+                    if b - a <= 1e-3 * a {
+                        break;
+                    }
+                    let mid = 0.5 * (a + b);
+                    if ok(mid) {
+                        a = mid;
+                    } else {
+                        b = mid;
+                    }
+                }
+            }
+            if a > hi[i] * (1.0 + 1e-3) {
+                grew = true;
+            }
+            hi[i] = a;
+        }
+        if !grew {
+            break;
+        }
+    }
+    hi
+}

@@ -26,7 +26,9 @@
 //! * Margins ([`MarginTarget`]): the loop must stay stable when the plant's input gain
 //!   (`1 / J`) is multiplied by any factor in `[1 / g, g]` (a gain margin `g`), checked
 //!   on a log-spaced grid of factors.
-//! * The largest box of observer gains meeting a margin target ([`largest_box_scale`]).
+//! * The largest box of observer gains meeting a margin target: one scale on a direction
+//!   ([`largest_box_scale`]), then optionally each entry grown alone
+//!   ([`grow_box_entries`]).
 //!
 //! The arm is analysed per joint with the diagonal inertia `M_jj` (with the paper's
 //! `N = 50` transmission the rotor inertia dominates and the off-diagonal coupling
@@ -36,7 +38,8 @@ mod bounds;
 mod model;
 
 pub use bounds::{
-    BoxSearch, BoxVerdict, GainBox, MarginTarget, box_vertices, check_box, largest_box_scale,
-    largest_gain_scale, stable_with_margin,
+    BoxSearch, BoxVerdict, GROWTH_GRID_LEVELS, GainBox, MarginTarget, box_grid, box_meets_target,
+    box_vertices, check_box, grow_box_entries, largest_box_scale, largest_gain_scale,
+    stable_with_margin,
 };
 pub use model::{EstimatorModel, FeedbackModel, LoopModel, ObserverForm, ObserverModel};

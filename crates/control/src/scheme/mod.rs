@@ -32,7 +32,7 @@ pub use dob::{DobCompensator, DobSpec};
 pub use eso::{EsoCompensator, EsoSpec};
 pub use friction::{FrictionFeedForward, FrictionSpec};
 pub use observer::{
-    AutoKeyword, GammaMax, ObserverCompensator, ObserverSpec, ObserverVelocitySpec,
+    AutoBoxShape, AutoKeyword, GammaMax, ObserverCompensator, ObserverSpec, ObserverVelocitySpec,
 };
 pub use velocity_pi::{VelocityPiFeedback, VelocityPiSpec};
 
@@ -41,7 +41,8 @@ use servolab_plant::ArmParams;
 
 use crate::ControlError;
 use crate::analysis::{
-    BoxSearch, FeedbackModel, GainBox, LoopModel, MarginTarget, ObserverModel, largest_box_scale,
+    BoxSearch, FeedbackModel, GainBox, LoopModel, MarginTarget, ObserverModel, grow_box_entries,
+    largest_box_scale,
 };
 use crate::servo::{AXES, ControlOutput, Measurement, ServoController, Setpoint};
 
@@ -480,17 +481,18 @@ fn resolve_auto_gamma_max(
             .zip(gbox.active)
             .any(|(g, on)| on && *g > 0.0);
         // The nominal inertia, and the ends of the uncertainty range if one is given:
-        // the smallest scale that meets the target at every one of them.
+        // the box must meet the target at every one of them.
         let factors = spec
             .auto_inertia_range
             .map_or([1.0; 3], |[lo, hi]| [lo, 1.0, hi]);
+        let models = factors.map(|k| LoopModel {
+            plant_inertia_kg_m2: j * k,
+            ..model
+        });
+        // The common scale: the smallest over the inertias.
         let mut s = Some(f64::INFINITY);
-        for k in factors {
-            let m = LoopModel {
-                plant_inertia_kg_m2: j * k,
-                ..model
-            };
-            s = match (s, largest_box_scale(&m, &search, &target)) {
+        for m in &models {
+            s = match (s, largest_box_scale(m, &search, &target)) {
                 (Some(a), Some(b)) => Some(a.min(b)),
                 _ => None,
             };
@@ -507,8 +509,20 @@ fn resolve_auto_gamma_max(
                 ),
             ));
         };
+        let scaled = gbox.min.map(|g| s * g);
+        let top = match spec.auto_box.unwrap_or_default() {
+            AutoBoxShape::Scale => scaled,
+            AutoBoxShape::PerEntry => grow_box_entries(
+                &models,
+                gbox.min,
+                scaled,
+                gbox.active,
+                &target,
+                gbox.min.map(|g| search.max_scale * g),
+            ),
+        };
         let n = spec.gamma_min[a].len();
-        let hi: Vec<f64> = (0..n).map(|i| s * gbox.min[i]).collect();
+        let hi: Vec<f64> = top[..n].to_vec();
         if let Some(i) = (0..n).find(|&i| spec.gamma_init[a].get(i).is_some_and(|g| *g > hi[i])) {
             return Err(SpecError::new(
                 format!("gamma_init[{a}][{i}]"),

@@ -58,6 +58,11 @@ pub struct ObserverSpec {
     /// `[0.8, 1.25]` for 25 %). Optional; default: the nominal inertia only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto_inertia_range: Option<[f64; 2]>,
+    /// The shape of the box `gamma_max = "auto"` finds: `scale` (one scale on
+    /// `gamma_min`) or `per_entry` (that box, then each entry grown alone). Optional;
+    /// default `scale`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto_box: Option<AutoBoxShape>,
     /// Motor rig only: nominal inertia `J_n`, kg m^2 (paper: 2.747e-4).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nominal_inertia_kg_m2: Option<f64>,
@@ -100,6 +105,22 @@ impl GammaMax {
 pub enum AutoKeyword {
     /// Let the analysis choose.
     Auto,
+}
+
+/// How `gamma_max = "auto"` shapes the box above `gamma_min`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum AutoBoxShape {
+    /// `[gamma_min, s gamma_min]`: one scale `s` for every entry, the largest meeting the
+    /// margin target on the box's vertices.
+    #[default]
+    Scale,
+    /// That box, then each entry's upper bound grown alone (p, i, d in turn, the others
+    /// held, repeated until none grows) to the largest value meeting the target on a
+    /// 5-level grid of the box (`crate::analysis::grow_box_entries`). Measured on the
+    /// circle it grows only the entries that do not bind (docs/algorithm.md 12.3).
+    PerEntry,
 }
 
 /// The velocity source of the observer.
