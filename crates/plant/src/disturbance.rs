@@ -261,6 +261,22 @@ pub struct DisturbanceSource {
     /// sampler stepped by ([`DisturbanceSource::sampler_cached`]): the plants step by the
     /// same `dt` every tick, so its `sin_cos` is taken once, not per tick.
     rotation: [(f64, f64, f64); MAX_DISTURBANCE_TERMS],
+    /// What the terms add up to, found once at construction: the sampler of a source
+    /// with no term, or with one sine alone, skips the per-slot dispatch.
+    shape: Shape,
+    /// Whether a term is random (only those change in [`DisturbanceSource::end_tick`]).
+    has_random: bool,
+}
+
+/// The terms of a source, as its sampler takes them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Shape {
+    /// Every slot `None`: always zero.
+    Zero,
+    /// One sine in this slot, every other slot `None`.
+    OneSine(usize),
+    /// Anything else: slot by slot.
+    General,
 }
 
 impl DisturbanceSource {
@@ -304,10 +320,19 @@ impl DisturbanceSource {
                 }
             };
         }
+        let mut used = (0..MAX_DISTURBANCE_TERMS).filter(|&i| !matches!(terms[i], TermState::None));
+        let shape = match (used.next(), used.next()) {
+            (None, _) => Shape::Zero,
+            (Some(i), None) if matches!(terms[i], TermState::Sine { .. }) => Shape::OneSine(i),
+            _ => Shape::General,
+        };
+        let has_random = terms.iter().any(|t| matches!(t, TermState::Random { .. }));
         Ok(Self {
             config,
             terms,
             rotation: [(f64::NAN, 0.0, 1.0); MAX_DISTURBANCE_TERMS],
+            shape,
+            has_random,
         })
     }
 
@@ -350,7 +375,7 @@ impl DisturbanceSource {
     /// Advance the random terms' held value by one tick of `dt_s` seconds (the plant
     /// calls this after each `advance`). No effect for `dt_s <= 0` or non-finite.
     pub fn end_tick(&mut self, dt_s: f64) {
-        if !(dt_s.is_finite() && dt_s > 0.0) {
+        if !(self.has_random && dt_s.is_finite() && dt_s > 0.0) {
             return;
         }
         for term in &mut self.terms {
@@ -375,54 +400,76 @@ impl DisturbanceSource {
 /// a tick of `n` RK4 sub-steps costs one `sin_cos` per sine term instead of `2n`.
 /// The recurrence's rounding grows by ~1e-16 per sample and restarts exactly every tick.
 #[derive(Debug, Clone, Copy)]
-pub struct DisturbanceSampler {
-    terms: [SamplerTerm; MAX_DISTURBANCE_TERMS],
-    t0_s: f64,
-    dt_s: f64,
-    k: u32,
+pub struct DisturbanceSampler(SamplerKind);
+
+/// A sampler by the shape of its source: the same sums, without visiting empty slots
+/// (adding the `0.0` of an empty slot to a sum that started at `0.0` never changes it,
+/// so every shape gives the bits of the slot-by-slot sum).
+#[derive(Debug, Clone, Copy)]
+enum SamplerKind {
+    Zero,
+    OneSine(SineRotation),
+    General {
+        terms: [SamplerTerm; MAX_DISTURBANCE_TERMS],
+        t0_s: f64,
+        dt_s: f64,
+        k: u32,
+    },
+}
+
+/// One sine term rotated by a fixed angle per sample.
+#[derive(Debug, Clone, Copy)]
+struct SineRotation {
+    a_nm: f64,
+    sin: f64,
+    cos: f64,
+    rot_sin: f64,
+    rot_cos: f64,
+}
+
+impl SineRotation {
+    /// The sample at the current angle, then rotate by one step.
+    #[inline(always)]
+    fn next_nm(&mut self) -> f64 {
+        let value = self.a_nm * self.sin;
+        let (s, c) = (self.sin, self.cos);
+        self.sin = s * self.rot_cos + c * self.rot_sin;
+        self.cos = c * self.rot_cos - s * self.rot_sin;
+        value
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
 enum SamplerTerm {
     Zero,
     Constant(f64),
-    Sine {
-        a_nm: f64,
-        sin: f64,
-        cos: f64,
-        rot_sin: f64,
-        rot_cos: f64,
-    },
-    Step {
-        a_nm: f64,
-        start_s: f64,
-    },
+    Sine(SineRotation),
+    Step { a_nm: f64, start_s: f64 },
 }
 
 impl DisturbanceSampler {
     /// The sample at `t0 + k dt` for the current `k`, then advance `k`.
     #[inline]
     pub fn next_nm(&mut self) -> f64 {
-        let t = self.t0_s + f64::from(self.k) * self.dt_s;
-        self.k += 1;
+        let (terms, t0_s, dt_s, k) = match &mut self.0 {
+            SamplerKind::Zero => return 0.0,
+            // `0.0 + x`, as the slot-by-slot sum starts (it turns a -0.0 into 0.0).
+            SamplerKind::OneSine(s) => return 0.0 + s.next_nm(),
+            SamplerKind::General {
+                terms,
+                t0_s,
+                dt_s,
+                k,
+            } => (terms, *t0_s, *dt_s, k),
+        };
+        let t = t0_s + f64::from(*k) * dt_s;
+        *k += 1;
         let mut d = 0.0;
-        for term in &mut self.terms {
+        for term in terms {
             d += match term {
                 SamplerTerm::Zero => 0.0,
                 SamplerTerm::Constant(v) => *v,
-                SamplerTerm::Sine {
-                    a_nm,
-                    sin,
-                    cos,
-                    rot_sin,
-                    rot_cos,
-                } => {
-                    let value = *a_nm * *sin;
-                    let (s, c) = (*sin, *cos);
-                    *sin = s * *rot_cos + c * *rot_sin;
-                    *cos = c * *rot_cos - s * *rot_sin;
-                    value
-                }
+                SamplerTerm::Sine(s) => s.next_nm(),
                 SamplerTerm::Step { a_nm, start_s } => {
                     if t >= *start_s {
                         *a_nm
@@ -442,14 +489,14 @@ impl DisturbanceSource {
     #[inline]
     pub fn sampler(&self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
         let mut rotation = [(f64::NAN, 0.0, 1.0); MAX_DISTURBANCE_TERMS];
-        Self::sampler_with(&self.terms, t0_s, dt_s, &mut rotation)
+        Self::sampler_with(&self.terms, t0_s, dt_s, &mut rotation, self.shape)
     }
 
     /// [`DisturbanceSource::sampler`] that keeps each sine term's rotation by `dt_s`
     /// from the last call with the same `dt_s` (the same values, computed once).
     #[inline]
     pub fn sampler_cached(&mut self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
-        Self::sampler_with(&self.terms, t0_s, dt_s, &mut self.rotation)
+        Self::sampler_with(&self.terms, t0_s, dt_s, &mut self.rotation, self.shape)
     }
 
     #[inline(always)]
@@ -458,40 +505,66 @@ impl DisturbanceSource {
         t0_s: f64,
         dt_s: f64,
         rotation: &mut [(f64, f64, f64); MAX_DISTURBANCE_TERMS],
+        shape: Shape,
     ) -> DisturbanceSampler {
+        match shape {
+            Shape::Zero => return DisturbanceSampler(SamplerKind::Zero),
+            Shape::OneSine(i) => {
+                if let Some(s) = Self::sine_rotation(&terms_in[i], t0_s, dt_s, &mut rotation[i]) {
+                    return DisturbanceSampler(SamplerKind::OneSine(s));
+                }
+            }
+            Shape::General => {}
+        }
         let mut terms = [SamplerTerm::Zero; MAX_DISTURBANCE_TERMS];
         for ((out, term), rot) in terms.iter_mut().zip(terms_in).zip(rotation.iter_mut()) {
             *out = match *term {
                 TermState::None => SamplerTerm::Zero,
-                TermState::Sine {
-                    a_nm,
-                    w_rad_s,
-                    phase_rad,
-                } => {
-                    let (sin, cos) = (w_rad_s * t0_s + phase_rad).sin_cos();
-                    if rot.0 != dt_s {
-                        let (rs, rc) = (w_rad_s * dt_s).sin_cos();
-                        *rot = (dt_s, rs, rc);
-                    }
-                    let (rot_sin, rot_cos) = (rot.1, rot.2);
-                    SamplerTerm::Sine {
-                        a_nm,
-                        sin,
-                        cos,
-                        rot_sin,
-                        rot_cos,
-                    }
-                }
+                TermState::Sine { .. } => match Self::sine_rotation(term, t0_s, dt_s, rot) {
+                    Some(s) => SamplerTerm::Sine(s),
+                    None => SamplerTerm::Zero,
+                },
                 TermState::Step { a_nm, start_s } => SamplerTerm::Step { a_nm, start_s },
                 TermState::Random { value_nm, .. } => SamplerTerm::Constant(value_nm),
             };
         }
-        DisturbanceSampler {
+        DisturbanceSampler(SamplerKind::General {
             terms,
             t0_s,
             dt_s,
             k: 0,
+        })
+    }
+
+    /// The rotation state of a sine term at `t0_s`, stepping by `dt_s` (`rot` keeps
+    /// `sin_cos(w dt)` for the last `dt`); `None` for a term that is not a sine.
+    #[inline(always)]
+    fn sine_rotation(
+        term: &TermState,
+        t0_s: f64,
+        dt_s: f64,
+        rot: &mut (f64, f64, f64),
+    ) -> Option<SineRotation> {
+        let TermState::Sine {
+            a_nm,
+            w_rad_s,
+            phase_rad,
+        } = *term
+        else {
+            return None;
+        };
+        let (sin, cos) = (w_rad_s * t0_s + phase_rad).sin_cos();
+        if rot.0 != dt_s {
+            let (rs, rc) = (w_rad_s * dt_s).sin_cos();
+            *rot = (dt_s, rs, rc);
         }
+        Some(SineRotation {
+            a_nm,
+            sin,
+            cos,
+            rot_sin: rot.1,
+            rot_cos: rot.2,
+        })
     }
 }
 
