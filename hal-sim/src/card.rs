@@ -9,7 +9,7 @@ use servolab_hal::{
 use servolab_plant::Plant;
 
 use crate::SimError;
-use crate::config::{GlitchMode, SimCardConfig};
+use crate::config::{FaultPlan, GlitchMode, SimCardConfig};
 use crate::noise::NoiseSource;
 
 /// Shortest servo period the simulated timer accepts, ns (1 MHz).
@@ -51,6 +51,15 @@ pub struct SimCard<P: ?Sized> {
     /// Torque constant per axis, N m/V.
     kt: [f64; MAX_AXES],
     plant_axes: usize,
+    /// `caps.dac.lsb_v()`, taken once (the DAC does not change).
+    lsb_v: f64,
+    /// The encoder counter's mask (what `wrap_count` keeps), taken once.
+    counter_mask: u64,
+    /// Nothing is injected (an empty fault plan) and the command path has no transport
+    /// delay: a tick then skips every fault-injection check and the delay line's
+    /// indexing, with the same result (none of them can fire, the delay line of one
+    /// slot hands back the command just latched).
+    quiet: bool,
     card_cfg: Option<CardConfig>,
     period_s: f64,
     /// The lifecycle state; every transition goes through it.
@@ -113,7 +122,11 @@ impl<P: Plant> SimCard<P> {
         };
         let delay_len = config.max_delay_ticks() as usize + 1;
         let noise = NoiseSource::new(config.seed);
+        let quiet = config.faults == FaultPlan::default() && config.transport_delay_ticks == 0;
         let mut card = SimCard {
+            lsb_v: caps.dac.lsb_v(),
+            counter_mask: u64::from(wrap_count(-1, config.encoder_counter_bits)),
+            quiet,
             config,
             caps,
             kt,
@@ -225,6 +238,9 @@ impl<P: Plant + ?Sized> SimCard<P> {
     /// Samples every encoder at the current plant state into `raw_counts`. Returns a
     /// divergence fault if the plant's motor angle is non-finite.
     fn sample_encoders(&mut self) -> Option<SimError> {
+        if self.quiet {
+            return self.sample_encoders_quiet();
+        }
         let faults = &self.config.faults;
         let cpr = f64::from(self.config.counts_per_rev);
         let bits = self.config.encoder_counter_bits;
@@ -273,6 +289,27 @@ impl<P: Plant + ?Sized> SimCard<P> {
         diverged
     }
 
+    /// [`SimCard::sample_encoders`] with nothing injected: no noise draw (there is no
+    /// noise source), no lost, stuck or glitched counter, no slip (only a glitch slips).
+    #[inline]
+    fn sample_encoders_quiet(&mut self) -> Option<SimError> {
+        let cpr = f64::from(self.config.counts_per_rev);
+        let mut diverged = None;
+        for axis in 0..self.plant_axes {
+            let angle = self.plant.motor_angle_rad(axis);
+            if !angle.is_finite() {
+                diverged.get_or_insert(SimError::PlantDiverged {
+                    axis,
+                    tick: self.seq,
+                });
+                continue;
+            }
+            let count = (angle * cpr / TAU).floor() as i64;
+            self.raw_counts[axis] = ((count as u64) & self.counter_mask) as u32;
+        }
+        diverged
+    }
+
     /// Command-path delay at tick `seq`, ticks.
     fn delay_at(&self, seq: u64) -> u64 {
         let added = self
@@ -282,6 +319,46 @@ impl<P: Plant + ?Sized> SimCard<P> {
             .filter(|l| seq >= l.from_tick)
             .map_or(0, |l| l.ticks);
         u64::from(self.config.transport_delay_ticks) + u64::from(added)
+    }
+
+    /// The rest of [`SimCard::step_period`] for a quiet card (no fault plan, no
+    /// transport delay): the watchdog is the only fault a tick can raise; the command
+    /// applied is the one latched now (the one-slot delay line holds it, and no index
+    /// can lag behind `n`).
+    #[inline]
+    fn step_period_quiet(&mut self, n: u64, seq: u64, watchdog_ticks: u32) -> Option<SimError> {
+        let mut fault = None;
+        if self.silent_ticks >= u64::from(watchdog_ticks) {
+            let f = SimError::Watchdog {
+                tick: seq,
+                silent_ticks: self.silent_ticks,
+                watchdog_ticks,
+            };
+            self.latch_fault(f);
+            fault = Some(f);
+        }
+        self.delay_line[0] = self.latched_code;
+        self.last_applied_index = n;
+        self.applied_code = if self.amps_on {
+            self.latched_code
+        } else {
+            [0; MAX_AXES]
+        };
+        let lsb_v = self.lsb_v;
+        for axis in 0..self.plant_axes {
+            self.applied_torque_nm[axis] =
+                f64::from(self.applied_code[axis]) * lsb_v * self.kt[axis];
+        }
+        self.plant
+            .advance(self.period_s, &self.applied_torque_nm[..self.plant_axes]);
+        self.lifetime_ticks = n;
+        self.seq = seq;
+        if let Some(d) = self.sample_encoders_quiet() {
+            self.diverged.get_or_insert(d);
+            self.latch_fault(d);
+            return Some(d);
+        }
+        fault
     }
 
     /// Simulates one period ending at tick `seq + 1`. `first` is true for the period
@@ -298,6 +375,10 @@ impl<P: Plant + ?Sized> SimCard<P> {
             self.silent_ticks += 1;
         }
         self.written_since_tick = false;
+
+        if self.quiet {
+            return self.step_period_quiet(n, seq, watchdog_ticks);
+        }
 
         let len = self.delay_line.len() as u64;
         self.delay_line[(n % len) as usize] = self.latched_code;
@@ -341,7 +422,7 @@ impl<P: Plant + ?Sized> SimCard<P> {
         };
         // The axes past the plant's are never written (their codes stay 0, their
         // torque 0): convert the plant's only, with the DAC step taken once.
-        let lsb_v = self.caps.dac.lsb_v();
+        let lsb_v = self.lsb_v;
         for axis in 0..self.plant_axes {
             self.applied_torque_nm[axis] =
                 f64::from(self.applied_code[axis]) * lsb_v * self.kt[axis];
@@ -427,12 +508,15 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
                 state: self.state(),
             });
         };
-        let missed = self
-            .config
-            .faults
-            .missed_ticks
-            .filter(|m| m.at_tick == self.seq + 1)
-            .map_or(0, |m| m.count);
+        let missed = if self.quiet {
+            0
+        } else {
+            self.config
+                .faults
+                .missed_ticks
+                .filter(|m| m.at_tick == self.seq + 1)
+                .map_or(0, |m| m.count)
+        };
         let start_seq = self.seq;
         let mut fault = None;
         for period in 0..=missed {
@@ -545,5 +629,72 @@ impl<P: ?Sized> core::fmt::Debug for SimCard<P> {
             .field("latched", &self.latched)
             .field("capabilities", &self.caps)
             .finish_non_exhaustive()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::AmplifierFaultAt;
+    use servolab_plant::{Disturbance, Motor, MotorParams};
+
+    fn card(faults: FaultPlan) -> SimCard<Motor> {
+        let motor = Motor::new(MotorParams::paper(), Disturbance::sine(15.0, 80.0), 1).unwrap();
+        let config = SimCardConfig {
+            faults,
+            ..SimCardConfig::default()
+        };
+        let mut card = SimCard::new(motor, config).unwrap();
+        let cfg = CardConfig::matching(&card.capabilities(), 10_000, 3);
+        card.configure(&cfg).unwrap();
+        card.enable().unwrap();
+        card.start().unwrap();
+        card
+    }
+
+    /// A card with nothing injected takes the quiet path (no fault checks, no delay-line
+    /// indexing) and gives the same bits as the general path, here forced by a fault
+    /// that never fires: the same counts, applied torque and plant state every tick,
+    /// and the same watchdog trip at the same tick once the writes stop.
+    #[test]
+    fn quiet_path_matches_the_general_path() {
+        let never = FaultPlan {
+            amplifier_fault: Some(AmplifierFaultAt {
+                axis: 0,
+                tick: u64::MAX,
+            }),
+            ..FaultPlan::default()
+        };
+        let mut quiet = card(FaultPlan::default());
+        let mut general = card(never);
+        assert!(quiet.quiet && !general.quiet);
+        let (mut fq, mut fg) = (Feedback::default(), Feedback::default());
+        let mut cmd = Command::zero(1);
+        for k in 0..3_000u32 {
+            let writes = k < 2_500;
+            if writes {
+                cmd.dac_v[0] = 2.0 * (f64::from(k) * 0.01).sin();
+                quiet.write(&cmd).unwrap();
+                general.write(&cmd).unwrap();
+            }
+            let (tq, tg) = (quiet.wait_tick(), general.wait_tick());
+            assert_eq!(tq, tg, "tick {k}");
+            if tq.is_err() {
+                assert!(!writes, "a trip while writing at tick {k}");
+                assert!(matches!(tq, Err(SimError::Watchdog { .. })), "{tq:?}");
+                return;
+            }
+            quiet.read(&mut fq).unwrap();
+            general.read(&mut fg).unwrap();
+            assert_eq!(fq, fg, "tick {k}");
+            assert_eq!(
+                quiet.applied_motor_torque_nm(0).to_bits(),
+                general.applied_motor_torque_nm(0).to_bits()
+            );
+            let (pq, pg) = (quiet.plant(), general.plant());
+            assert_eq!(pq.position_rad().to_bits(), pg.position_rad().to_bits());
+            assert_eq!(pq.velocity_rad_s().to_bits(), pg.velocity_rad_s().to_bits());
+        }
+        panic!("the watchdog never tripped after the writes stopped");
     }
 }
