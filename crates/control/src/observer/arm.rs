@@ -11,7 +11,7 @@
 use servolab_plant::{ArmParams, rk4_step};
 
 use super::{
-    AdaptationSign, AdaptiveLawConfig, GammaType, check_gain_box, check_scalar, masked,
+    AdaptationSign, AdaptiveLawConfig, GammaType, all_finite, check_gain_box, check_scalar, masked,
     projection_step,
 };
 use crate::ControlError;
@@ -253,13 +253,23 @@ impl ArmObserver {
         qd_meas_rad_s: [f64; 2],
         u_nm: [f64; 2],
     ) -> Result<ArmObserverOutput, ControlError> {
-        for (name, v) in [
-            ("q_meas_rad", q_meas_rad),
-            ("qd_meas_rad_s", qd_meas_rad_s),
-            ("u_nm", u_nm),
-        ] {
-            if !(v[0].is_finite() && v[1].is_finite()) {
-                return Err(ControlError::NonFiniteInput(name));
+        let inputs = [
+            q_meas_rad[0],
+            q_meas_rad[1],
+            qd_meas_rad_s[0],
+            qd_meas_rad_s[1],
+            u_nm[0],
+            u_nm[1],
+        ];
+        if !all_finite(inputs) {
+            for (name, v) in [
+                ("q_meas_rad", q_meas_rad),
+                ("qd_meas_rad_s", qd_meas_rad_s),
+                ("u_nm", u_nm),
+            ] {
+                if !(v[0].is_finite() && v[1].is_finite()) {
+                    return Err(ControlError::NonFiniteInput(name));
+                }
             }
         }
         let cfg = &self.cfg;
@@ -345,14 +355,23 @@ impl ArmObserver {
         next.q_r_rad = q1;
         next.qd_r_rad_s = qd1;
 
-        let finite = out
-            .compensation_nm
-            .iter()
-            .chain(next.q_r_rad.iter())
-            .chain(next.qd_r_rad_s.iter())
-            .chain(next.int_err_rad_s.iter())
-            .chain(next.gamma.iter().flatten())
-            .all(|v| v.is_finite());
+        let [g0, g1] = next.gamma;
+        let finite = all_finite([
+            out.compensation_nm[0],
+            out.compensation_nm[1],
+            next.q_r_rad[0],
+            next.q_r_rad[1],
+            next.qd_r_rad_s[0],
+            next.qd_r_rad_s[1],
+            next.int_err_rad_s[0],
+            next.int_err_rad_s[1],
+            g0[0],
+            g0[1],
+            g0[2],
+            g1[0],
+            g1[1],
+            g1[2],
+        ]);
         if !finite {
             return Err(ControlError::NonFiniteInput("u_nm"));
         }

@@ -92,6 +92,20 @@ impl AdaptationSign {
     }
 }
 
+/// Whether every value is finite, in one test: `v - v` is `0.0` for a finite `v` and
+/// NaN for an infinite or NaN one, and a sum with a NaN in it is NaN. The same answer
+/// as `values.iter().all(|v| v.is_finite())`, with one compare for all of them.
+#[inline(always)]
+// `v - v` is the test itself (0 for a finite value, NaN for any other).
+#[allow(clippy::eq_op)]
+pub(crate) fn all_finite<const N: usize>(values: [f64; N]) -> bool {
+    let mut z = 0.0;
+    for v in values {
+        z += v - v;
+    }
+    z == 0.0
+}
+
 /// One step of the discrete projection (Eq. 19): forward Euler of the adaptive law, then
 /// a clamp onto `[gamma_min, gamma_max]`.
 ///

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{
-    AdaptationSign, AdaptiveLawConfig, GammaType, check_gain_box, check_scalar, masked,
+    AdaptationSign, AdaptiveLawConfig, GammaType, all_finite, check_gain_box, check_scalar, masked,
     projection_step,
 };
 use crate::ControlError;
@@ -287,13 +287,15 @@ impl MotorObserver {
         vel_meas_rad_s: f64,
         u_nm: f64,
     ) -> Result<ObserverOutput, ControlError> {
-        for (name, v) in [
-            ("pos_meas_rad", pos_meas_rad),
-            ("vel_meas_rad_s", vel_meas_rad_s),
-            ("u_nm", u_nm),
-        ] {
-            if !v.is_finite() {
-                return Err(ControlError::NonFiniteInput(name));
+        if !all_finite([pos_meas_rad, vel_meas_rad_s, u_nm]) {
+            for (name, v) in [
+                ("pos_meas_rad", pos_meas_rad),
+                ("vel_meas_rad_s", vel_meas_rad_s),
+                ("u_nm", u_nm),
+            ] {
+                if !v.is_finite() {
+                    return Err(ControlError::NonFiniteInput(name));
+                }
             }
         }
         let cfg = &self.cfg;
@@ -357,7 +359,7 @@ impl MotorObserver {
             error_pos_rad: e,
             error_vel_rad_s: ev,
         };
-        let all_finite = [
+        let finite = all_finite([
             out.compensation_nm,
             next.pos_n_rad,
             next.vel_n_rad_s,
@@ -366,10 +368,8 @@ impl MotorObserver {
             next.gamma[0],
             next.gamma[1],
             next.gamma[2],
-        ]
-        .iter()
-        .all(|v| v.is_finite());
-        if !all_finite {
+        ]);
+        if !finite {
             return Err(ControlError::NonFiniteInput("u_nm"));
         }
         self.state = next;

@@ -395,13 +395,14 @@ impl Compensator for ObserverCompensator {
         comp_nm: &mut [f64; AXES],
     ) -> Result<(), ControlError> {
         // Work on copies: a rejected step must leave every part unchanged.
-        let mut tracking = self.tracking.clone();
         let mut vel = input.vel_est_rad_s;
-        if let Some(t) = &mut tracking {
+        let tracking = self.tracking.as_ref().map(|t| {
+            let mut t = t.clone();
             for a in 0..self.axes {
                 vel[a] = t[a].update(input.meas.pos_rad[a]);
             }
-        }
+            t
+        });
         let mut pos = input.meas.pos_rad;
         if self.predictor.ticks > 0 {
             self.predict(&mut pos, &mut vel);
@@ -419,7 +420,9 @@ impl Compensator for ObserverCompensator {
                 comp = r.compensation_nm;
             }
         }
-        self.tracking = tracking;
+        if tracking.is_some() {
+            self.tracking = tracking;
+        }
         self.nominal_delay.push(input.u_nm);
         let mut pending = [0.0; AXES];
         for a in 0..self.axes {
