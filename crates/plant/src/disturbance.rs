@@ -449,7 +449,7 @@ enum SamplerTerm {
 
 impl DisturbanceSampler {
     /// The sample at `t0 + k dt` for the current `k`, then advance `k`.
-    #[inline]
+    #[inline(always)]
     pub fn next_nm(&mut self) -> f64 {
         let (terms, t0_s, dt_s, k) = match &mut self.0 {
             SamplerKind::Zero => return 0.0,
@@ -494,7 +494,7 @@ impl DisturbanceSource {
 
     /// [`DisturbanceSource::sampler`] that keeps each sine term's rotation by `dt_s`
     /// from the last call with the same `dt_s` (the same values, computed once).
-    #[inline]
+    #[inline(always)]
     pub fn sampler_cached(&mut self, t0_s: f64, dt_s: f64) -> DisturbanceSampler {
         Self::sampler_with(&self.terms, t0_s, dt_s, &mut self.rotation, self.shape)
     }
