@@ -7,11 +7,13 @@
 //! reference in `docs/outputs.md` ([`outputs_markdown`]).
 //!
 //! Recording is split between two threads. On the loop's thread, [`RunRecorder`] only
-//! computes each tick's row from the table, without the derived columns
-//! ([`Layout::derived`]), into a preallocated block (nothing is formatted, written or
+//! stores each recorded tick's tag (sequence number, truth flag) and row from the
+//! table, without the derived columns ([`Layout::derived`]) and with the truth as the
+//! probe gave it, into a preallocated block (nothing is formatted, checked, written or
 //! allocated there); full blocks travel through a bounded ring to a writer thread,
-//! which computes the derived columns back ([`Expand`]), formats and writes the whole
-//! rows ([`crate::timeseries::RowWriter`]) and keeps the plot series. The file is closed and
+//! which makes the rows whole ([`Expand`]: truth NaN in a tick without it, the derived
+//! columns), checks them for non-finite values, formats and writes them
+//! ([`crate::timeseries::RowWriter`]) and keeps the plot series. The file is closed and
 //! the writer joined on every exit path by [`RunRecorder::finish`].
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -104,7 +106,7 @@ impl Group {
 /// Generates a column table and the function that fills a row from the tick record:
 /// the names, units and descriptions, and the value expressions, in one list.
 macro_rules! table {
-    ($columns:ident, $width:ident, $derived:ident, $primary_width:ident, $row:ident, $primary_row:ident, |$r:ident| {
+    ($columns:ident, $width:ident, $derived:ident, $primary_width:ident, $truth_cols:ident, $row:ident, $primary_row:ident, $tagged_row:ident, |$r:ident| {
         $( $name:literal [$unit:literal] $kind:ident $group:ident $desc:literal => $value:expr, )*
     }) => {
         /// Number of columns of the layout.
@@ -116,6 +118,9 @@ macro_rules! table {
         pub const $columns: [Column; $width] = [
             $( Column { name: $name, unit: $unit, description: $desc, kind: ColumnKind::$kind, group: Group::$group }, )*
         ];
+        /// Which columns are a truth select (`truth(r, v)`: the true value, NaN in a
+        /// tick without truth), in column order.
+        const $truth_cols: [bool; $width] = [ $( starts_with(stringify!($value), "truth(") ),* ];
         /// The row of one tick, in column order (flags as 0 / 1), derived columns
         /// included (the slow path that names a non-finite column, and the tests).
         #[cold]
@@ -124,9 +129,9 @@ macro_rules! table {
             [ $( $value, )* ]
         }
         /// The row of one tick without its derived columns (in column order): what the
-        /// loop's thread stores; the writer thread computes the derived ones back
-        /// ([`Expand`]). The skipped expressions are not evaluated (the indices are
-        /// constants: the branches fold away).
+        /// loop's thread checks for a tick it does not hand to the writer. The skipped
+        /// expressions are not evaluated (the indices are constants: the branches fold
+        /// away).
         #[inline(always)]
         fn $primary_row($r: &TickRecord, vals: &mut [f64; $primary_width]) {
             const SKIP: [bool; $width] = derived_mask(&$columns, &$derived);
@@ -141,7 +146,62 @@ macro_rules! table {
             )*
             let _ = (i, j);
         }
+        /// What the loop's thread stores of a recorded tick for the writer thread: the
+        /// tick's tag ([`tag`]: its sequence number and whether it had truth) and the
+        /// row without its derived columns, the truth columns as the probe left them
+        /// (no select per value: the writer thread makes them NaN for a tick without
+        /// truth, [`Expand::row`]).
+        #[inline(always)]
+        fn $tagged_row($r: &TickRecord, vals: &mut [f64; $primary_width + 1]) {
+            /// The raw true value: this function's `truth(r, v)` (the select is the
+            /// writer's).
+            #[inline(always)]
+            fn truth(_: &TickRecord, v: f64) -> f64 {
+                v
+            }
+            const SKIP: [bool; $width] = derived_mask(&$columns, &$derived);
+            vals[0] = tag($r);
+            let mut i = 0;
+            let mut j = 1;
+            $(
+                if !SKIP[i] {
+                    vals[j] = $value;
+                    j += 1;
+                }
+                i += 1;
+            )*
+            let _ = (i, j);
+        }
     };
+}
+
+/// `s` begins with `prefix`, in a constant.
+const fn starts_with(s: &str, prefix: &str) -> bool {
+    let (s, p) = (s.as_bytes(), prefix.as_bytes());
+    if s.len() < p.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < p.len() {
+        if s[i] != p[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// A recorded tick's tag, stored as the first value of its row for the writer thread:
+/// the bits of `seq * 2 + has_truth` (sequence numbers stay far below 2^63).
+#[inline(always)]
+fn tag(r: &TickRecord) -> f64 {
+    f64::from_bits((r.seq << 1) | u64::from(r.has_truth))
+}
+
+/// The tick's sequence number and whether it had truth, from its tag ([`tag`]).
+fn untag(t: f64) -> (u64, bool) {
+    let b = t.to_bits();
+    (b >> 1, b & 1 == 1)
 }
 
 /// `a == b`, in a constant.
@@ -187,7 +247,7 @@ fn truth(r: &TickRecord, v: f64) -> f64 {
     if r.has_truth { v } else { f64::NAN }
 }
 
-table!(MOTOR_COLUMNS, MOTOR_WIDTH, MOTOR_DERIVED, MOTOR_PRIMARY_WIDTH, motor_row, motor_primary_row, |r| {
+table!(MOTOR_COLUMNS, MOTOR_WIDTH, MOTOR_DERIVED, MOTOR_PRIMARY_WIDTH, MOTOR_TRUTH, motor_row, motor_primary_row, motor_tagged_row, |r| {
     "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
     "vel_ref_rad_s" ["rad/s"] Number Reference "velocity reference" => r.setpoint.vel_rad_s[0],
     "vel_meas_rad_s" ["rad/s"] Number Measured "velocity estimated from the encoder (filtered difference)" => r.out.vel_est_rad_s[0],
@@ -211,7 +271,7 @@ table!(MOTOR_COLUMNS, MOTOR_WIDTH, MOTOR_DERIVED, MOTOR_PRIMARY_WIDTH, motor_row
     "following_err_true_rad" ["rad"] Number Errors "following error from the true position (simulator only; NaN otherwise)" => r.eval.following_true_rad[0],
 });
 
-table!(ARM_COLUMNS, ARM_WIDTH, ARM_DERIVED, ARM_PRIMARY_WIDTH, arm_row, arm_primary_row, |r| {
+table!(ARM_COLUMNS, ARM_WIDTH, ARM_DERIVED, ARM_PRIMARY_WIDTH, ARM_TRUTH, arm_row, arm_primary_row, arm_tagged_row, |r| {
     "time_s" ["s"] Number Time "card time of the tick (sequence x period)" => r.time_s,
     "q1_ref_rad" ["rad"] Number Reference "joint 1 angle reference" => r.setpoint.pos_rad[0],
     "q2_ref_rad" ["rad"] Number Reference "joint 2 angle reference" => r.setpoint.pos_rad[1],
@@ -359,6 +419,15 @@ impl Layout {
         }
     }
 
+    /// Which columns (in file order) are the simulator's truth as the probe gives it,
+    /// NaN in a tick without truth.
+    pub fn truth_columns(self) -> &'static [bool] {
+        match self {
+            Layout::Motor => &MOTOR_TRUTH,
+            Layout::Arm => &ARM_TRUTH,
+        }
+    }
+
     /// The derived column called `name`, if it is one.
     pub fn derived_column(self, name: &str) -> Option<&'static Derived> {
         self.derived().iter().find(|d| d.name == name)
@@ -493,12 +562,16 @@ enum Source {
 }
 
 /// Makes whole rows (every column of the layout, in file order) from the rows the
-/// loop's thread stores (the columns that are not derived): on the writer thread, so
-/// that the loop moves 4 values a row fewer. A derived value is its formula
+/// loop's thread stores (a tag, [`tag`], and the columns that are not derived, truth
+/// columns as the probe left them): on the writer thread, so that the loop moves 4
+/// values a row fewer and selects nothing. A truth column of a tick without truth is
+/// NaN (what the column table's `truth(r, v)` gives); a derived value is its formula
 /// ([`Derived::value`]) of its operands, the same bits the column table computes.
 #[derive(Debug, Clone)]
 pub struct Expand {
     sources: Vec<Source>,
+    /// Indices in the stored row of the truth columns.
+    truth: Vec<usize>,
     stored_width: usize,
 }
 
@@ -506,15 +579,14 @@ impl Expand {
     /// The expansion of `layout`'s stored rows.
     pub fn new(layout: Layout) -> Self {
         let columns = layout.columns();
-        let stored: Vec<&str> = columns
-            .iter()
-            .map(|c| c.name)
-            .filter(|n| layout.derived_column(n).is_none())
+        let stored: Vec<usize> = (0..columns.len())
+            .filter(|&i| layout.derived_column(columns[i].name).is_none())
             .collect();
+        // 1 + : the tag comes first
         let at = |name: &str| {
-            stored
+            1 + stored
                 .iter()
-                .position(|n| *n == name)
+                .position(|&i| columns[i].name == name)
                 .expect("a derived column's operands are stored")
         };
         let sources = columns
@@ -524,13 +596,19 @@ impl Expand {
                 None => Source::Stored(at(c.name)),
             })
             .collect();
+        let truth = stored
+            .iter()
+            .filter(|&&i| layout.truth_columns()[i])
+            .map(|&i| at(columns[i].name))
+            .collect();
         Expand {
             sources,
-            stored_width: stored.len(),
+            truth,
+            stored_width: 1 + stored.len(),
         }
     }
 
-    /// Values per stored row.
+    /// Values per stored row (the tag and the columns that are not derived).
     pub fn stored_width(&self) -> usize {
         self.stored_width
     }
@@ -540,19 +618,23 @@ impl Expand {
         self.sources.len()
     }
 
-    /// The whole rows of `stored` (whole stored rows) into `out` (as many whole rows).
-    pub fn rows(&self, stored: &[f64], out: &mut [f64]) {
-        for (s, o) in stored
-            .chunks_exact(self.stored_width)
-            .zip(out.chunks_exact_mut(self.sources.len()))
-        {
-            for (v, src) in o.iter_mut().zip(&self.sources) {
-                *v = match *src {
-                    Source::Stored(i) => s[i],
-                    Source::Derived(a, b, d) => d.value(s[a], s[b]),
-                };
+    /// The whole row of one stored row (`stored`, its truth columns made NaN here for a
+    /// tick without truth) into `out`; returns the tick's sequence number and whether
+    /// it had truth (its tag).
+    pub fn row(&self, stored: &mut [f64], out: &mut [f64]) -> (u64, bool) {
+        let (seq, has_truth) = untag(stored[0]);
+        if !has_truth {
+            for &i in &self.truth {
+                stored[i] = f64::NAN;
             }
         }
+        for (v, src) in out.iter_mut().zip(&self.sources) {
+            *v = match *src {
+                Source::Stored(i) => stored[i],
+                Source::Derived(a, b, d) => d.value(stored[a], stored[b]),
+            };
+        }
+        (seq, has_truth)
     }
 }
 
@@ -619,17 +701,15 @@ impl Block {
             len: 0,
         }
     }
-
-    /// The rows filled, row-major.
-    fn filled(&self) -> &[f64] {
-        &self.vals[..self.len]
-    }
 }
 
 /// What the writer thread hands back at the end.
 struct WriterDone {
     series: Series,
     result: std::io::Result<()>,
+    /// The first row it got holding a value that is not finite where a number was
+    /// computed (`(tick, column)`, as [`RunRecorder::first_non_finite`]).
+    first_non_finite: Option<(u64, &'static str)>,
 }
 
 /// The loop's end of the ring: the block being filled, the channels, the writer.
@@ -657,10 +737,11 @@ impl std::fmt::Debug for Ring {
 }
 
 /// The writer thread: make each block's whole rows (`expand`, into `whole`: a block's
-/// worth, allocated by the caller), write them, keep the plot series, hand the block
-/// back.
+/// worth, allocated by the caller), check them for non-finite values (the first is
+/// handed back), write them, keep the plot series, hand the block back.
 #[allow(clippy::too_many_arguments)]
 fn writer_thread(
+    layout: Layout,
     mut out: Option<Box<dyn RowWriter>>,
     mut series: Option<Series>,
     stride: u64,
@@ -673,11 +754,24 @@ fn writer_thread(
 ) -> WriterDone {
     let mut result = Ok(());
     let mut row_index = 0u64;
+    let mut first_non_finite = None;
     let width = expand.width();
-    while let Ok(block) = full_rx.recv() {
+    while let Ok(mut block) = full_rx.recv() {
         let rows = block.len / expand.stored_width();
         let whole = &mut whole[..rows * width];
-        expand.rows(block.filled(), whole);
+        let len = block.len;
+        for (s, o) in block.vals[..len]
+            .chunks_exact_mut(expand.stored_width())
+            .zip(whole.chunks_exact_mut(width))
+        {
+            let (seq, has_truth) = expand.row(s, o);
+            if first_non_finite.is_none()
+                && !all_finite_halves(o)
+                && let Some(c) = non_finite(layout.columns(), o, has_truth)
+            {
+                first_non_finite = Some((seq, c));
+            }
+        }
         // The loop may have stopped taking blocks back (at its end): nothing to do.
         let _ = free_tx.send(block);
         if result.is_ok()
@@ -706,12 +800,13 @@ fn writer_thread(
     WriterDone {
         series: series.unwrap_or_default(),
         result,
+        first_non_finite,
     }
 }
 
-/// Records a run: on the loop's thread it only computes the tick's row (the column
-/// table), checks it for non-finite values and copies the recorded ticks into a
-/// preallocated block; full blocks go through a bounded ring (two channels of
+/// Records a run: on the loop's thread it only stores each recorded tick's row (the
+/// column table) into a preallocated block, and checks the ticks it does not record
+/// for non-finite values (the writer thread checks the recorded ones); full blocks go through a bounded ring (two channels of
 /// preallocated blocks, full ones to the writer thread and empty ones back) to a writer
 /// thread that formats and writes them ([`RowWriter`]) and keeps the plot series. No
 /// formatting, I/O or allocation on the loop's thread; when the writer falls a whole
@@ -732,15 +827,17 @@ pub struct RunRecorder {
     pub ticks: u64,
     /// Record every `every`-th tick (`output.record_every`).
     every: u64,
-    /// Ticks until the next recorded one (0: this tick is recorded).
-    until_next: u64,
-    /// The row of a tick that is not recorded (or of a recorder without a ring), wide
-    /// enough for either layout.
+    /// The index (in [`RunRecorder::ticks`]) of the next tick to record.
+    next_recorded: u64,
+    /// The row of a tick that is not handed to a writer thread (not recorded, or a
+    /// recorder without one), wide enough for either layout.
     scratch: [f64; ARM_PRIMARY_WIDTH],
     /// The first row holding a value that is not finite where a number was computed
     /// (`(tick, column)`): an overflowing model, a diverging controller. NaN in a truth
     /// column of a run without truth is by design and not counted. Every tick is
-    /// checked, recorded or not.
+    /// checked, recorded or not: on the loop's thread when it is not handed to the
+    /// writer thread, on the writer thread when it is; complete once
+    /// [`RunRecorder::finish`] has joined the writer.
     pub first_non_finite: Option<(u64, &'static str)>,
 }
 
@@ -753,7 +850,7 @@ pub struct RunRecorder {
 /// and-add-or), where `Iterator::all`'s early exit cost ~8 instructions a value
 /// (callgrind: 172 of the motor's and 354 of the arm's recording instructions per tick).
 #[inline(always)]
-fn all_finite_halves<const W: usize>(vals: &[f64; W]) -> bool {
+fn all_finite_halves(vals: &[f64]) -> bool {
     const EXP: u64 = 0x7ff0_0000_0000_0000;
     // exponent bits 0x7fe or 0x7ff + two exponent steps carry into the sign bit; any
     // smaller exponent does not: and, add, or only (no compare, no branch per value).
@@ -769,11 +866,7 @@ fn all_finite_halves<const W: usize>(vals: &[f64; W]) -> bool {
 /// Called only for a row that is not all finite (rare: out of line).
 #[cold]
 #[inline(never)]
-fn non_finite<const W: usize>(
-    columns: &'static [Column],
-    vals: &[f64; W],
-    has_truth: bool,
-) -> Option<&'static str> {
+fn non_finite(columns: &'static [Column], vals: &[f64], has_truth: bool) -> Option<&'static str> {
     columns
         .iter()
         .zip(vals)
@@ -799,7 +892,7 @@ impl RunRecorder {
             rows: 0,
             ticks: 0,
             every,
-            until_next: 0,
+            next_recorded: 0,
             scratch: [0.0; ARM_PRIMARY_WIDTH],
             first_non_finite: None,
         };
@@ -845,7 +938,8 @@ impl RunRecorder {
                 .name("servolab-writer".into())
                 .spawn(move || {
                     writer_thread(
-                        out, series, stride, expand, whole, full_rx, free_tx, done_rows, failed,
+                        layout, out, series, stride, expand, whole, full_rx, free_tx, done_rows,
+                        failed,
                     )
                 })?
         };
@@ -943,42 +1037,56 @@ impl RunRecorder {
             None => return Ok(()),
         };
         self.series = done.series;
+        // The first non-finite row of the run: the loop's (ticks it did not hand over)
+        // or the writer's (the rows it got), whichever tick came first.
+        self.first_non_finite = match (self.first_non_finite, done.first_non_finite) {
+            (Some(a), Some(b)) => Some(if b.0 < a.0 { b } else { a }),
+            (a, b) => a.or(b),
+        };
         done.result.and(handed)
     }
 
-    /// Record one tick: its stored row (`row`, from the column table: every column but
-    /// the derived ones, which the writer thread computes back) is written straight
-    /// into the block when the tick is recorded (into a scratch row when not: every
-    /// tick is checked for non-finite values), so the loop's thread moves each value
-    /// once. A row that may hold a non-finite value is checked whole (`whole_row`,
-    /// derived columns included, out of line), as if the loop had stored it.
+    /// Record one tick. A recorded tick with a writer thread is stored straight into
+    /// the block (`tagged_row`: its tag, every column but the derived ones, truth as the
+    /// probe gave it) and left to the writer thread to make whole and check for
+    /// non-finite values, so the loop's thread moves each value once and checks
+    /// nothing. Any other tick (not recorded, or no writer) is checked here: its row
+    /// without the derived columns (`row`, into a scratch row), and when that may hold
+    /// a non-finite value the whole row (`whole_row`, derived columns included, out of
+    /// line), as the writer checks it.
     #[inline]
-    fn push<const W: usize, const F: usize>(
+    fn push<const W: usize, const S: usize, const F: usize>(
         &mut self,
         r: &TickRecord,
         row: impl Fn(&TickRecord, &mut [f64; W]),
+        tagged_row: impl Fn(&TickRecord, &mut [f64; S]),
         whole_row: impl Fn(&TickRecord) -> [f64; F],
     ) -> std::io::Result<()> {
-        self.ticks += 1;
-        // ticks 0, N, 2N, ...: a countdown, not a division per tick
-        let due = self.until_next == 0;
-        self.until_next = if due {
-            self.every - 1
-        } else {
-            self.until_next - 1
-        };
+        // ticks 0, N, 2N, ...: the next recorded tick's index, not a division per tick
+        let k = self.ticks;
+        self.ticks = k + 1;
+        let due = k == self.next_recorded;
+        if due {
+            self.next_recorded = k + self.every;
+        }
         let recorded = due || r.fault;
-        let vals: &mut [f64; W] = match &mut self.ring {
-            Some(ring) if recorded => {
-                let b = &mut ring.current;
-                (&mut b.vals[b.len..b.len + W])
-                    .try_into()
-                    .expect("a block holds whole rows")
-            }
-            _ => (&mut self.scratch[..W])
+        if recorded && let Some(ring) = &mut self.ring {
+            self.rows += 1;
+            let b = &mut ring.current;
+            let at = b.len;
+            let vals: &mut [f64; S] = (&mut b.vals[at..at + S])
                 .try_into()
-                .expect("the scratch row is the widest layout's"),
-        };
+                .expect("a block holds whole rows");
+            tagged_row(r, vals);
+            b.len = at + S;
+            if at + 2 * S > ring.block_len {
+                Self::hand_off(ring)?;
+            }
+            return Ok(());
+        }
+        let vals: &mut [f64; W] = (&mut self.scratch[..W])
+            .try_into()
+            .expect("the scratch row is the widest layout's");
         row(r, vals);
         if self.first_non_finite.is_none()
             && !all_finite_halves(vals)
@@ -986,16 +1094,8 @@ impl RunRecorder {
         {
             self.first_non_finite = Some((r.seq, c));
         }
-        if !recorded {
-            return Ok(());
-        }
-        self.rows += 1;
-        let Some(ring) = &mut self.ring else {
-            return Ok(());
-        };
-        ring.current.len += W;
-        if ring.current.len + W > ring.block_len {
-            Self::hand_off(ring)?;
+        if recorded {
+            self.rows += 1;
         }
         Ok(())
     }
@@ -1005,8 +1105,8 @@ impl Sink for RunRecorder {
     #[inline]
     fn record(&mut self, r: &mut TickRecord) -> std::io::Result<()> {
         match self.layout {
-            Layout::Motor => self.push(r, motor_primary_row, motor_row),
-            Layout::Arm => self.push(r, arm_primary_row, arm_row),
+            Layout::Motor => self.push(r, motor_primary_row, motor_tagged_row, motor_row),
+            Layout::Arm => self.push(r, arm_primary_row, arm_tagged_row, arm_row),
         }
     }
 }
@@ -1234,9 +1334,11 @@ mod tests {
         }
     }
 
-    /// The loop's stored row made whole by the writer's [`Expand`] is the column
-    /// table's whole row, bit for bit (NaN alike), with and without truth and with
-    /// infinite or NaN operands (an infinite difference, a NaN following error).
+    /// The loop's stored row (tag, raw truth) made whole by the writer's [`Expand`] is
+    /// the column table's whole row, bit for bit (NaN alike), with and without truth
+    /// (the probe's values left in a tick without truth become NaN) and with infinite
+    /// or NaN operands (an infinite difference, a NaN following error); the tag gives
+    /// back the tick's sequence number and truth flag.
     #[test]
     fn expanded_rows_are_the_column_tables_rows() {
         let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
@@ -1259,18 +1361,20 @@ mod tests {
         }
         for r in &ticks {
             let e = Expand::new(Layout::Motor);
-            let mut stored = [0.0; MOTOR_PRIMARY_WIDTH];
-            motor_primary_row(r, &mut stored);
+            let mut stored = [0.0; MOTOR_PRIMARY_WIDTH + 1];
+            motor_tagged_row(r, &mut stored);
+            // the loop stores the probe's value as it is (no select per value)
+            assert!(stored.contains(&r.truth.qd_rad_s[0]), "{stored:?}");
             let mut whole = [0.0; MOTOR_WIDTH];
-            e.rows(&stored, &mut whole);
+            assert_eq!(e.row(&mut stored, &mut whole), (r.seq, r.has_truth));
             for (i, (a, b)) in whole.iter().zip(motor_row(r)).enumerate() {
                 assert!(same(*a, b), "motor {}: {a} vs {b}", MOTOR_COLUMNS[i].name);
             }
             let e = Expand::new(Layout::Arm);
-            let mut stored = [0.0; ARM_PRIMARY_WIDTH];
-            arm_primary_row(r, &mut stored);
+            let mut stored = [0.0; ARM_PRIMARY_WIDTH + 1];
+            arm_tagged_row(r, &mut stored);
             let mut whole = [0.0; ARM_WIDTH];
-            e.rows(&stored, &mut whole);
+            assert_eq!(e.row(&mut stored, &mut whole), (r.seq, r.has_truth));
             for (i, (a, b)) in whole.iter().zip(arm_row(r)).enumerate() {
                 assert!(same(*a, b), "arm {}: {a} vs {b}", ARM_COLUMNS[i].name);
             }
@@ -1307,6 +1411,102 @@ mod tests {
         r.out.comp_nm[0] = f64::NAN;
         evaluate(&mut r);
         assert_eq!(run(&r), Some((7, "comp_nm")));
+    }
+
+    /// The truth columns the writer makes NaN in a tick without truth are exactly the
+    /// columns the table gives NaN then while the probe's state is finite (the truth
+    /// selects): 3 for the motor, 6 for the arm.
+    #[test]
+    fn the_truth_columns_are_the_truth_selects() {
+        let r = tick(1.0, false);
+        for (layout, whole) in [
+            (Layout::Motor, motor_row(&r).to_vec()),
+            (Layout::Arm, arm_row(&r).to_vec()),
+        ] {
+            let mut with = tick(1.0, true);
+            evaluate(&mut with);
+            let with = match layout {
+                Layout::Motor => motor_row(&with).to_vec(),
+                Layout::Arm => arm_row(&with).to_vec(),
+            };
+            let selects: Vec<bool> = whole
+                .iter()
+                .zip(&with)
+                .map(|(a, b)| a.is_nan() && b.is_finite())
+                .collect();
+            // the evaluator's true columns are NaN without truth too, but not selects
+            let derived_or_eval = |n: &str| {
+                layout.derived_column(n).is_some()
+                    || ["x_true_m", "y_true_m", "contour_err_true_um", "lag_true_um"].contains(&n)
+            };
+            for (i, c) in layout.columns().iter().enumerate() {
+                if !derived_or_eval(c.name) {
+                    assert_eq!(layout.truth_columns()[i], selects[i], "{}", c.name);
+                }
+            }
+            let n = layout.truth_columns().iter().filter(|t| **t).count();
+            assert_eq!(n, if layout == Layout::Motor { 3 } else { 6 });
+        }
+    }
+
+    /// With a writer thread the recorded rows are checked there and the others on the
+    /// loop's thread; after `finish` the recorder names the first non-finite tick and
+    /// column of the run either way, as the loop's own check of every tick would: a
+    /// recorded tick's, an unrecorded tick's (`every` 3), the earlier of the two, and a
+    /// NaN truth column of a tick without truth not at all.
+    #[test]
+    fn a_non_finite_value_is_named_on_either_thread() {
+        let run = |every: u64, bad: &[(u64, bool)]| {
+            let opts = RecorderOptions {
+                keep_series: true,
+                every,
+                ..RecorderOptions::new(12)
+            };
+            let mut rec = RunRecorder::new(Layout::Motor, None, opts).unwrap();
+            for k in 0..12u64 {
+                let mut r = tick(1.0, true);
+                r.seq = k + 1;
+                if let Some(&(_, comp)) = bad.iter().find(|(t, _)| *t == k) {
+                    if comp {
+                        r.out.comp_nm[0] = f64::INFINITY;
+                    } else {
+                        r.truth.disturbance_nm[0] = f64::NAN;
+                    }
+                }
+                evaluate(&mut r);
+                rec.record(&mut r).unwrap();
+            }
+            rec.finish().unwrap();
+            rec.first_non_finite
+        };
+        // every tick recorded: the writer's check
+        assert_eq!(run(1, &[(4, true), (7, false)]), Some((5, "comp_nm")));
+        assert_eq!(run(1, &[(7, false)]), Some((8, "disturbance_true_nm")));
+        assert_eq!(run(1, &[]), None);
+        // every 3rd: ticks 0, 3, 6, 9 go to the writer, the others are the loop's
+        assert_eq!(run(3, &[(4, true), (6, false)]), Some((5, "comp_nm")));
+        assert_eq!(
+            run(3, &[(3, false), (4, true)]),
+            Some((4, "disturbance_true_nm"))
+        );
+        assert_eq!(run(3, &[(8, true)]), Some((9, "comp_nm")));
+        // without truth the truth columns are NaN by design
+        let opts = RecorderOptions {
+            keep_series: true,
+            ..RecorderOptions::new(3)
+        };
+        let mut rec = RunRecorder::new(Layout::Motor, None, opts).unwrap();
+        for k in 0..3u64 {
+            let mut r = tick(1.0, false);
+            r.seq = k + 1;
+            r.truth.qd_rad_s[0] = f64::INFINITY;
+            evaluate(&mut r);
+            rec.record(&mut r).unwrap();
+        }
+        rec.finish().unwrap();
+        assert_eq!(rec.first_non_finite, None);
+        assert_eq!(rec.series.get("vel_true_rad_s").len(), 3);
+        assert!(rec.series.get("vel_true_rad_s").iter().all(|v| v.is_nan()));
     }
 
     /// Every column name is unique within its layout and ends in a unit suffix that
