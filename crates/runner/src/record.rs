@@ -1027,7 +1027,18 @@ impl RunRecorder {
         let handed = if ring.current.len == 0 {
             Ok(())
         } else {
-            Self::hand_off(&mut ring)
+            let handed = Self::hand_off(&mut ring);
+            if handed.is_err()
+                && ring.current.len > 0
+                && let Some(tx) = &ring.full_tx
+            {
+                // After a write error the writer still checks the rows it gets for
+                // non-finite values (it writes nothing more): the last rows go to it
+                // too, as the loop's own check of them did. The channel holds every
+                // block there is: never full.
+                let _ = tx.send(std::mem::replace(&mut ring.current, Block::new(0)));
+            }
+            handed
         };
         self.ring_final = ring.stats;
         drop(ring.full_tx.take());
@@ -1507,6 +1518,52 @@ mod tests {
         assert_eq!(rec.first_non_finite, None);
         assert_eq!(rec.series.get("vel_true_rad_s").len(), 3);
         assert!(rec.series.get("vel_true_rad_s").iter().all(|v| v.is_nan()));
+    }
+
+    /// After the writer thread failed to write, the rows still recorded (the last,
+    /// partial block) are checked for non-finite values all the same: `finish` reports
+    /// the write error and the first non-finite tick of those rows.
+    #[test]
+    fn rows_after_a_write_error_are_still_checked() {
+        struct Fails;
+        impl RowWriter for Fails {
+            fn write_rows(&mut self, _rows: &[f64]) -> std::io::Result<()> {
+                Err(std::io::Error::other("disk full"))
+            }
+            fn finish(self: Box<Self>) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let ticks = BLOCK_ROWS + 3;
+        let mut rec = RunRecorder::new(
+            Layout::Motor,
+            Some(Box::new(Fails)),
+            RecorderOptions::new(ticks),
+        )
+        .unwrap();
+        let record = |rec: &mut RunRecorder, k: u64| {
+            let mut r = tick(1.0, true);
+            r.seq = k + 1;
+            if k == BLOCK_ROWS + 1 {
+                r.out.u_nm[0] = f64::NAN;
+            }
+            evaluate(&mut r);
+            rec.record(&mut r).unwrap();
+        };
+        for k in 0..BLOCK_ROWS {
+            record(&mut rec, k);
+        }
+        // the first block went to the writer, which failed on it
+        let failed = rec.ring.as_ref().unwrap().failed.clone();
+        while failed.lock().unwrap().is_none() {
+            std::thread::yield_now();
+        }
+        for k in BLOCK_ROWS..ticks {
+            record(&mut rec, k);
+        }
+        let e = rec.finish().unwrap_err();
+        assert!(e.to_string().contains("disk full"), "{e}");
+        assert_eq!(rec.first_non_finite, Some((BLOCK_ROWS + 2, "u_nm")));
     }
 
     /// Every column name is unique within its layout and ends in a unit suffix that
