@@ -707,10 +707,12 @@ impl Block {
 struct WriterDone {
     series: Series,
     result: std::io::Result<()>,
-    /// The first row it got holding a value that is not finite where a number was
-    /// computed (`(tick, column)`, as [`RunRecorder::first_non_finite`]).
-    first_non_finite: Option<(u64, &'static str)>,
 }
+
+/// The first row the writer thread got holding a value that is not finite where a
+/// number was computed (`(tick, column)`, as [`RunRecorder::first_non_finite`]): shared,
+/// so that it is known even if the writer thread panics after finding it.
+type FirstNonFinite = Arc<Mutex<Option<(u64, &'static str)>>>;
 
 /// The loop's end of the ring: the block being filled, the channels, the writer.
 struct Ring {
@@ -725,6 +727,8 @@ struct Ring {
     done_rows: Arc<AtomicU64>,
     /// The writer's first error, once there is one.
     failed: Arc<Mutex<Option<String>>>,
+    /// The first non-finite row the writer found.
+    non_finite_at: FirstNonFinite,
     stats: RingStats,
     /// Rows handed to the writer so far.
     sent_rows: u64,
@@ -751,6 +755,7 @@ fn writer_thread(
     free_tx: SyncSender<Block>,
     done_rows: Arc<AtomicU64>,
     failed: Arc<Mutex<Option<String>>>,
+    non_finite_at: FirstNonFinite,
 ) -> WriterDone {
     let mut result = Ok(());
     let mut row_index = 0u64;
@@ -770,6 +775,7 @@ fn writer_thread(
                 && let Some(c) = non_finite(layout.columns(), o, has_truth)
             {
                 first_non_finite = Some((seq, c));
+                *non_finite_at.lock().unwrap_or_else(|p| p.into_inner()) = first_non_finite;
             }
         }
         // The loop may have stopped taking blocks back (at its end): nothing to do.
@@ -800,7 +806,6 @@ fn writer_thread(
     WriterDone {
         series: series.unwrap_or_default(),
         result,
-        first_non_finite,
     }
 }
 
@@ -932,14 +937,16 @@ impl RunRecorder {
         let whole = vec![0.0; block_rows as usize * expand.width()];
         let done_rows = Arc::new(AtomicU64::new(0));
         let failed = Arc::new(Mutex::new(None));
+        let non_finite_at: FirstNonFinite = Arc::new(Mutex::new(None));
         let writer = {
-            let (done_rows, failed) = (done_rows.clone(), failed.clone());
+            let (done_rows, failed, at) =
+                (done_rows.clone(), failed.clone(), non_finite_at.clone());
             std::thread::Builder::new()
                 .name("servolab-writer".into())
                 .spawn(move || {
                     writer_thread(
                         layout, out, series, stride, expand, whole, full_rx, free_tx, done_rows,
-                        failed,
+                        failed, at,
                     )
                 })?
         };
@@ -952,6 +959,7 @@ impl RunRecorder {
             writer: Some(writer),
             done_rows,
             failed,
+            non_finite_at,
             stats: RingStats {
                 capacity_rows: blocks * block_rows,
                 ..RingStats::default()
@@ -1042,18 +1050,21 @@ impl RunRecorder {
         };
         self.ring_final = ring.stats;
         drop(ring.full_tx.take());
-        let done = match ring.writer.take().map(JoinHandle::join) {
+        let joined = ring.writer.take().map(JoinHandle::join);
+        // The first non-finite row of the run: the loop's (ticks it did not hand over)
+        // or the writer's (the rows it got), whichever tick came first; the writer's
+        // is known even if it panicked afterwards.
+        let writer_found = *ring.non_finite_at.lock().unwrap_or_else(|p| p.into_inner());
+        self.first_non_finite = match (self.first_non_finite, writer_found) {
+            (Some(a), Some(b)) => Some(if b.0 < a.0 { b } else { a }),
+            (a, b) => a.or(b),
+        };
+        let done = match joined {
             Some(Ok(done)) => done,
             Some(Err(_)) => return Err(std::io::Error::other("the writer thread panicked")),
             None => return Ok(()),
         };
         self.series = done.series;
-        // The first non-finite row of the run: the loop's (ticks it did not hand over)
-        // or the writer's (the rows it got), whichever tick came first.
-        self.first_non_finite = match (self.first_non_finite, done.first_non_finite) {
-            (Some(a), Some(b)) => Some(if b.0 < a.0 { b } else { a }),
-            (a, b) => a.or(b),
-        };
         done.result.and(handed)
     }
 
@@ -1564,6 +1575,40 @@ mod tests {
         let e = rec.finish().unwrap_err();
         assert!(e.to_string().contains("disk full"), "{e}");
         assert_eq!(rec.first_non_finite, Some((BLOCK_ROWS + 2, "u_nm")));
+    }
+
+    /// A non-finite row the writer thread found is reported even when the writer then
+    /// panics (here in the file's `write_rows`, after its check of the block): `finish`
+    /// says the writer panicked and names the tick and column.
+    #[test]
+    fn a_non_finite_row_is_named_when_the_writer_panics() {
+        struct Panics;
+        impl RowWriter for Panics {
+            fn write_rows(&mut self, _rows: &[f64]) -> std::io::Result<()> {
+                panic!("a writer bug");
+            }
+            fn finish(self: Box<Self>) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let mut rec = RunRecorder::new(
+            Layout::Motor,
+            Some(Box::new(Panics)),
+            RecorderOptions::new(4),
+        )
+        .unwrap();
+        for k in 0..4u64 {
+            let mut r = tick(1.0, true);
+            r.seq = k + 1;
+            if k == 2 {
+                r.dac_v[0] = f64::NEG_INFINITY;
+            }
+            evaluate(&mut r);
+            rec.record(&mut r).unwrap();
+        }
+        let e = rec.finish().unwrap_err();
+        assert!(e.to_string().contains("panicked"), "{e}");
+        assert_eq!(rec.first_non_finite, Some((3, "dac_v")));
     }
 
     /// Every column name is unique within its layout and ends in a unit suffix that
