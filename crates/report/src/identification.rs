@@ -116,6 +116,9 @@ pub(super) fn run_study(
     scenarios: &[Scenario],
     interrupted: &(dyn Fn() -> bool + Sync),
 ) -> Result<Option<IdentStudy>, ReproduceError> {
+    if interrupted() {
+        return Err(ReproduceError::Interrupted);
+    }
     let Some(base) = scenarios.iter().find(|s| s.name == BASE) else {
         return Ok(None);
     };
@@ -132,6 +135,8 @@ pub(super) fn run_study(
         interrupted,
     )
     .map_err(|e| match e {
+        // Stopped by the interrupt (as a run job would be): the reproduction was interrupted.
+        _ if interrupted() => ReproduceError::Interrupted,
         IdentifyRunError::Config(c) => ReproduceError::Config {
             name: base.name.clone(),
             source: c,
