@@ -95,6 +95,15 @@ pub trait Reference: Send {
         let _ = segment;
         None
     }
+    /// Whether anything reads [`Setpoint::acc_rad_s2`] of the samples that follow (a
+    /// controller's feed-forward). Decided once before a run, never per tick. A reference
+    /// may then skip computing the accelerations and write zeros (what
+    /// [`Setpoint::acc_rad_s2`] holds where a reference does not provide them); it must
+    /// compute them again once told `true`. Default: ignored (always computed).
+    /// Non-realtime.
+    fn set_acceleration_needed(&mut self, needed: bool) {
+        let _ = needed;
+    }
 }
 
 /// Where a segment of a reference comes from in its description, for messages
@@ -143,6 +152,9 @@ impl<R: Reference + ?Sized> Reference for Box<R> {
     }
     fn segment_origin(&self, segment: u32) -> Option<SegmentOrigin> {
         (**self).segment_origin(segment)
+    }
+    fn set_acceleration_needed(&mut self, needed: bool) {
+        (**self).set_acceleration_needed(needed)
     }
 }
 

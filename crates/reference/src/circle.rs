@@ -72,6 +72,9 @@ pub struct CircleTrajectory {
     pub cruise_s: f64,
     /// Start angle on the circle, rad.
     pub start_angle_rad: f64,
+    /// Whether [`Reference::sample`] computes the joint accelerations (zeros when not:
+    /// see [`Reference::set_acceleration_needed`]).
+    acceleration: bool,
 }
 
 impl CircleTrajectory {
@@ -86,6 +89,7 @@ impl CircleTrajectory {
             ramp_s: path.ramp_s.max(0.0),
             cruise_s: path.revolutions * path.period_s,
             start_angle_rad: path.start_angle_rad,
+            acceleration: true,
         }
     }
 
@@ -293,11 +297,13 @@ impl Reference for CircleTrajectory {
         let p = self
             .at_phase(phi, phid)
             .map_err(|e| kinematics_error(t_s, e))?;
-        let acc = self.joint_acceleration_at(phid, self.phase_acceleration(t_s), &p);
         out.setpoint.pos_rad = p.q_rad;
         out.setpoint.vel_rad_s = p.qd_rad_s;
         out.setpoint.acc_rad_s2 = [0.0; AXES];
-        out.setpoint.acc_rad_s2[..2].copy_from_slice(&acc);
+        if self.acceleration {
+            let acc = self.joint_acceleration_at(phid, self.phase_acceleration(t_s), &p);
+            out.setpoint.acc_rad_s2[..2].copy_from_slice(&acc);
+        }
         out.tool_m = p.tool_m;
         out.segment = 0;
         Ok(())
@@ -309,6 +315,10 @@ impl Reference for CircleTrajectory {
 
     fn tool_path(&self) -> Option<Arc<dyn ToolPath>> {
         Some(Arc::new(self.circle()))
+    }
+
+    fn set_acceleration_needed(&mut self, needed: bool) {
+        self.acceleration = needed;
     }
 }
 
@@ -331,6 +341,35 @@ mod tests {
             ramp_s,
             start_angle_rad: start,
             elbow: Elbow::Down,
+        }
+    }
+
+    /// A circle told that no one reads its accelerations writes the same positions,
+    /// velocities and tool points bit for bit with zero accelerations (in the ramps too,
+    /// where they are not zero), and computes them again once told they are needed.
+    #[test]
+    fn accelerations_skipped_only_when_not_needed() {
+        let mut c =
+            CircleTrajectory::new(ArmParams::paper(), &path([0.25, 0.0], 2.0, 1.0, 0.5, 0.3));
+        let ts = [0.0, 0.1, 0.25, 0.7, 1.3, 2.6, 2.9, 4.0];
+        let sample = |c: &mut CircleTrajectory, t: f64| {
+            let mut s = RefSample::default();
+            c.sample(t, &mut s).unwrap();
+            s
+        };
+        let full: Vec<RefSample> = ts.iter().map(|&t| sample(&mut c, t)).collect();
+        assert!(full[1].setpoint.acc_rad_s2.iter().any(|a| a.abs() > 1e-3));
+        c.set_acceleration_needed(false);
+        for (&t, f) in ts.iter().zip(&full) {
+            let s = sample(&mut c, t);
+            assert_eq!(s.setpoint.pos_rad, f.setpoint.pos_rad);
+            assert_eq!(s.setpoint.vel_rad_s, f.setpoint.vel_rad_s);
+            assert_eq!((s.tool_m, s.segment), (f.tool_m, f.segment));
+            assert_eq!(s.setpoint.acc_rad_s2, [0.0; AXES]);
+        }
+        c.set_acceleration_needed(true);
+        for (&t, f) in ts.iter().zip(&full) {
+            assert_eq!(&sample(&mut c, t), f);
         }
     }
 

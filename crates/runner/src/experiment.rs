@@ -1021,7 +1021,12 @@ impl Experiment {
             Ok(s) => s,
             Err(e) => unreachable!("validated supervisor limits refused: {e}"),
         };
-        ServoLoop {
+        // Only the friction feed-forward's lead reads the reference's accelerations (no
+        // other controller part and no recorded column does): without it the reference
+        // may skip them for this run.
+        let acceleration = self.reads_reference_acceleration();
+        self.reference.set_acceleration_needed(acceleration);
+        let outcome = ServoLoop {
             card,
             controller: &mut self.controller,
             reference: &mut self.reference,
@@ -1031,7 +1036,19 @@ impl Experiment {
             pacer,
             interrupted,
         }
-        .run(&self.plan)
+        .run(&self.plan);
+        self.reference.set_acceleration_needed(true);
+        outcome
+    }
+
+    /// Whether the run's controller reads the reference's joint accelerations: the
+    /// friction feed-forward led by `lead_ticks > 0` (`v_ref + lead T a_ref`).
+    pub fn reads_reference_acceleration(&self) -> bool {
+        self.cfg
+            .controller
+            .friction
+            .as_ref()
+            .is_some_and(|f| f.lead_ticks > 0)
     }
 }
 

@@ -59,3 +59,46 @@ fn for_run_builds_what_from_config_builds_but_the_analysis_lines() {
         "some bundled config has the sampled-loop analysis"
     );
 }
+
+/// The reference's joint accelerations are skipped only for runs that do not read them:
+/// the default circle (no feed-forward lead) does not; with `friction.lead_ticks = 1` the
+/// run reads them, and they reach the feed-forward (`v_ref + T a_ref`): its metrics
+/// differ from the unled run's, which they would not if the accelerations were zeros.
+#[test]
+fn a_led_feed_forward_gets_the_reference_accelerations() {
+    use servolab::run::{RunOptions, run};
+    let (cfg, file) = bundled::default_config();
+    let opts = RunOptions {
+        backend: None,
+        out_dir: std::env::temp_dir().join("servolab-test-unused"),
+        realtime: false,
+        duration_s: Some(1.0),
+        seed: None,
+        write_files: false,
+    };
+    let mut led = cfg.clone();
+    led.controller
+        .friction
+        .as_mut()
+        .expect("the default circle has a friction feed-forward")
+        .lead_ticks = 1;
+    assert!(
+        !Experiment::for_run(&cfg, &file)
+            .unwrap()
+            .reads_reference_acceleration()
+    );
+    assert!(
+        Experiment::for_run(&led, &file)
+            .unwrap()
+            .reads_reference_acceleration()
+    );
+    let plain = run(&cfg, &file, &opts, &|| false).unwrap();
+    let led = run(&led, &file, &opts, &|| false).unwrap();
+    assert_eq!(plain.summary.status, "completed");
+    assert_eq!(led.summary.status, "completed");
+    assert_ne!(
+        format!("{:?}", plain.summary.metrics),
+        format!("{:?}", led.summary.metrics),
+        "the lead changes the run"
+    );
+}
