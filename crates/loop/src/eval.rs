@@ -20,6 +20,7 @@
 //! * an optional end of the window ([`EvalOptions::metrics_end_s`]), so that a long
 //!   rest after the motion does not dilute the figures.
 
+use std::borrow::Cow;
 use std::sync::Arc;
 
 use servolab_control::AXES;
@@ -131,6 +132,8 @@ pub struct Evaluator<S> {
     pub following_encoders: [ErrorStats; AXES],
     /// Following error per joint from the true state, rad.
     pub following_truth: [ErrorStats; AXES],
+    /// Per-segment table; with one segment only its window (`first_s`, `last_s`) is kept
+    /// here, its statistics are the whole-run ones (the same rows, in the same order).
     per_segment: Vec<SegmentStats>,
     last: EvalRecord,
 }
@@ -196,9 +199,19 @@ impl<S: Sink> Evaluator<S> {
         (self.window_start_s, self.metrics_end_s)
     }
 
-    /// Statistics per reference segment (index = segment).
-    pub fn segments(&self) -> &[SegmentStats] {
-        &self.per_segment
+    /// Statistics per reference segment (index = segment). With one segment they are
+    /// the whole-run statistics (not accumulated twice per row). Non-realtime.
+    pub fn segments(&self) -> Cow<'_, [SegmentStats]> {
+        match self.per_segment.as_slice() {
+            [only] => Cow::Owned(vec![SegmentStats {
+                from_encoders: self.from_encoders,
+                from_truth: self.from_truth,
+                lag_encoders: self.lag_encoders,
+                lag_truth: self.lag_truth,
+                ..*only
+            }]),
+            all => Cow::Borrowed(all),
+        }
     }
 
     /// What was evaluated of the last row (its [`EvalRecord`]: contour error, lag,
@@ -223,6 +236,8 @@ impl<S: Sink> Sink for Evaluator<S> {
             && r.time_s >= self.window_start_s
             && self.metrics_end_s.is_none_or(|end| r.time_s <= end);
         let seg = (r.segment as usize).min(self.per_segment.len() - 1);
+        // with one segment its statistics are the whole-run ones (see `segments`)
+        let split = self.per_segment.len() > 1;
         // the lag and following-error fields are written at every row (NaN where not
         // evaluated); the tool and contour fields as before
         let mut tick = EvalRecord::default();
@@ -247,19 +262,27 @@ impl<S: Sink> Sink for Evaluator<S> {
                     }
                 }
                 if counted {
-                    let s = &mut self.per_segment[seg];
                     self.from_encoders.push(r.eval.contour_meas_m);
-                    s.from_encoders.push(r.eval.contour_meas_m);
                     if tick.lag_meas_m.is_finite() {
                         self.lag_encoders.push(tick.lag_meas_m);
-                        s.lag_encoders.push(tick.lag_meas_m);
                     }
                     if r.has_truth {
                         self.from_truth.push(r.eval.contour_true_m);
-                        s.from_truth.push(r.eval.contour_true_m);
                         if tick.lag_true_m.is_finite() {
                             self.lag_truth.push(tick.lag_true_m);
-                            s.lag_truth.push(tick.lag_true_m);
+                        }
+                    }
+                    if split {
+                        let s = &mut self.per_segment[seg];
+                        s.from_encoders.push(r.eval.contour_meas_m);
+                        if tick.lag_meas_m.is_finite() {
+                            s.lag_encoders.push(tick.lag_meas_m);
+                        }
+                        if r.has_truth {
+                            s.from_truth.push(r.eval.contour_true_m);
+                            if tick.lag_true_m.is_finite() {
+                                s.lag_truth.push(tick.lag_true_m);
+                            }
                         }
                     }
                 }
@@ -268,13 +291,17 @@ impl<S: Sink> Sink for Evaluator<S> {
             EvalMode::Velocity { axis } => {
                 let a = *axis;
                 if counted {
-                    let s = &mut self.per_segment[seg];
                     let w = r.setpoint.vel_rad_s[a];
                     self.from_encoders.push(w - r.out.vel_est_rad_s[a]);
-                    s.from_encoders.push(w - r.out.vel_est_rad_s[a]);
                     if r.has_truth {
                         self.from_truth.push(w - r.truth.qd_rad_s[a]);
-                        s.from_truth.push(w - r.truth.qd_rad_s[a]);
+                    }
+                    if split {
+                        let s = &mut self.per_segment[seg];
+                        s.from_encoders.push(w - r.out.vel_est_rad_s[a]);
+                        if r.has_truth {
+                            s.from_truth.push(w - r.truth.qd_rad_s[a]);
+                        }
                     }
                 }
                 a..(a + 1).min(AXES)

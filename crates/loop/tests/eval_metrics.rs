@@ -167,3 +167,39 @@ fn new_counts_from_window_start_to_the_end() {
     assert_eq!(ev.from_encoders.max_abs(), Some(0.004));
     assert_eq!(ev.window_end_s, 28.0 * 1e-3);
 }
+
+/// With one segment the per-segment table is the whole run: the same counts, AIAE, RMS,
+/// MAX and lag (bit for bit, since they are the same rows), from the encoders and the
+/// truth, and the segment's window is that of the counted rows (rows before the window
+/// start are not in it).
+#[test]
+fn one_segment_table_is_the_whole_run() {
+    let mode = EvalMode::Contour {
+        fk: identity(),
+        path: Arc::new(Ring),
+    };
+    let mut ev = Evaluator::with_options(mode, EvalOptions::from(0.01), Discard);
+    for k in 0..50 {
+        let t = k as f64 * 1e-3;
+        let a = 0.1 * k as f64;
+        let off = 1.0 + 1e-3 * (k % 7) as f64;
+        let mut r = row(
+            t,
+            0,
+            [a.cos(), a.sin()],
+            [off * (a - 0.01).cos(), off * (a - 0.01).sin()],
+        );
+        r.has_truth = true;
+        r.truth.q_rad = [1.002 * (a + 0.02).cos(), 1.002 * (a + 0.02).sin()];
+        ev.record(&mut r).unwrap();
+    }
+    let s = ev.segments();
+    assert_eq!(s.len(), 1);
+    assert_eq!(s[0].from_encoders, ev.from_encoders);
+    assert_eq!(s[0].from_truth, ev.from_truth);
+    assert_eq!(s[0].lag_encoders, ev.lag_encoders);
+    assert_eq!(s[0].lag_truth, ev.lag_truth);
+    assert_eq!(s[0].from_encoders.count(), 40);
+    assert!(s[0].lag_truth.count() == 40 && s[0].lag_truth.max_abs().unwrap() > 0.0);
+    assert_eq!((s[0].first_s, s[0].last_s), (10.0 * 1e-3, 49.0 * 1e-3));
+}
