@@ -23,6 +23,51 @@ fn motor_ctx() -> BuildContext {
     }
 }
 
+/// The paper arm (its nominal model without friction, tuned at a mid pose) at 1 kHz.
+fn arm_ctx() -> BuildContext {
+    BuildContext {
+        axes: 2,
+        period_s: T,
+        torque_limit_nm: [190.0, 95.0],
+        rig: RigModel::Arm {
+            nominal: ArmParams::paper().without_friction(),
+            tuning_pose_rad: [0.3, 1.48],
+        },
+    }
+}
+
+/// The default circle's cascade + observer (paper `gamma_min`, law and settings) with
+/// `gamma_max = "auto"`, and `extra` lines in `[compensator.observer]`.
+fn arm_auto_observer(extra: &str) -> SchemeSpec {
+    let text = format!(
+        r#"
+[feedback.cascade]
+position_bandwidth_hz = [6.0, 6.0]
+ki_pos_per_s2 = [0.0, 0.0]
+velocity_bandwidth_hz = [30.0, 30.0]
+velocity_filter_hz = 150.0
+velocity_limit_rad_s = [5.0, 5.0]
+
+[compensator.observer]
+gamma_min = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
+gamma_max = "auto"
+gamma_init = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
+{extra}
+
+[compensator.observer.law]
+gamma_type = "pid"
+adaptive = true
+adaptation_rate = 100.0
+adaptation_sign = "corrected"
+robust_term = true
+a_k_lower_row = [-0.5, -0.7]
+q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
+backstepping_c1_per_s = 0.3
+"#
+    );
+    toml::from_str(&text).unwrap_or_else(|e| panic!("{e}"))
+}
+
 /// A cascade + observer (position output, like the arm's joints) on a one-axis rig with
 /// inertia `J`, at fixed gains `gains`.
 fn cascade_observer(gains: [f64; 3], extra: &str, nominal_delay: u32) -> SchemeSpec {
@@ -207,40 +252,8 @@ fn paper_box_fails_at_two_ticks_and_the_predictor_restores_it() {
 /// is the largest such box.
 #[test]
 fn auto_gamma_max_is_stable_with_its_margin() {
-    let ctx = BuildContext {
-        axes: 2,
-        period_s: T,
-        torque_limit_nm: [190.0, 95.0],
-        rig: RigModel::Arm {
-            nominal: ArmParams::paper().without_friction(),
-            tuning_pose_rad: [0.3, 1.48],
-        },
-    };
-    let text = r#"
-[feedback.cascade]
-position_bandwidth_hz = [6.0, 6.0]
-ki_pos_per_s2 = [0.0, 0.0]
-velocity_bandwidth_hz = [30.0, 30.0]
-velocity_filter_hz = 150.0
-velocity_limit_rad_s = [5.0, 5.0]
-
-[compensator.observer]
-gamma_min = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
-gamma_max = "auto"
-gamma_init = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
-nominal_input_delay_ticks = 1
-
-[compensator.observer.law]
-gamma_type = "pid"
-adaptive = true
-adaptation_rate = 100.0
-adaptation_sign = "corrected"
-robust_term = true
-a_k_lower_row = [-0.5, -0.7]
-q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
-backstepping_c1_per_s = 0.3
-"#;
-    let spec: SchemeSpec = toml::from_str(text).unwrap();
+    let ctx = arm_ctx();
+    let spec = arm_auto_observer("nominal_input_delay_ticks = 1");
     assert!(matches!(
         spec.compensator.as_ref().map(|c| match c {
             servolab_control::scheme::CompensatorSpec::Observer(o) => o.gamma_max.clone(),
@@ -371,49 +384,13 @@ backstepping_c1_per_s = 10.0
 #[test]
 fn per_entry_auto_box_is_maximal_in_every_entry() {
     use servolab_control::analysis::{GROWTH_GRID_LEVELS, box_meets_target};
-    let ctx = BuildContext {
-        axes: 2,
-        period_s: T,
-        torque_limit_nm: [190.0, 95.0],
-        rig: RigModel::Arm {
-            nominal: ArmParams::paper().without_friction(),
-            tuning_pose_rad: [0.3, 1.48],
-        },
-    };
-    let text = |d: u32, shape: &str| {
-        format!(
-            r#"
-[feedback.cascade]
-position_bandwidth_hz = [6.0, 6.0]
-ki_pos_per_s2 = [0.0, 0.0]
-velocity_bandwidth_hz = [30.0, 30.0]
-velocity_filter_hz = 150.0
-velocity_limit_rad_s = [5.0, 5.0]
-
-[compensator.observer]
-gamma_min = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
-gamma_max = "auto"
-gamma_init = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
-predictor_ticks = {d}
-auto_box = "{shape}"
-
-[compensator.observer.law]
-gamma_type = "pid"
-adaptive = true
-adaptation_rate = 100.0
-adaptation_sign = "corrected"
-robust_term = true
-a_k_lower_row = [-0.5, -0.7]
-q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
-backstepping_c1_per_s = 0.3
-"#
-        )
-    };
+    let ctx = arm_ctx();
     let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
     for d in [0_u32, 2] {
         let build = |shape: &str| {
-            let spec: SchemeSpec = toml::from_str(&text(d, shape)).unwrap();
-            spec.build(&ctx).unwrap_or_else(|e| panic!("{e:?}"))
+            arm_auto_observer(&format!("predictor_ticks = {d}\nauto_box = \"{shape}\""))
+                .build(&ctx)
+                .unwrap_or_else(|e| panic!("{e:?}"))
         };
         let (grown, scaled) = (build("per_entry"), build("scale"));
         for (a, row) in m.iter().enumerate() {
