@@ -321,6 +321,25 @@ impl<P: Plant + ?Sized> SimCard<P> {
         u64::from(self.config.transport_delay_ticks) + u64::from(added)
     }
 
+    /// Applies `code` (zero with the amplifiers off) as the period's DAC output, drives
+    /// the plant through the period with its torque, and ends the period at tick `n`
+    /// (`seq`): the part of a period the quiet and the general path share.
+    #[inline(always)]
+    fn apply_and_advance(&mut self, code: [i32; MAX_AXES], n: u64, seq: u64) {
+        self.applied_code = if self.amps_on { code } else { [0; MAX_AXES] };
+        // The axes past the plant's are never written (their codes stay 0, their
+        // torque 0): convert the plant's only, with the DAC step taken once.
+        let lsb_v = self.lsb_v;
+        for axis in 0..self.plant_axes {
+            self.applied_torque_nm[axis] =
+                f64::from(self.applied_code[axis]) * lsb_v * self.kt[axis];
+        }
+        self.plant
+            .advance(self.period_s, &self.applied_torque_nm[..self.plant_axes]);
+        self.lifetime_ticks = n;
+        self.seq = seq;
+    }
+
     /// The rest of [`SimCard::step_period`] for a quiet card (no fault plan, no
     /// transport delay): the watchdog is the only fault a tick can raise; the command
     /// applied is the one latched now (the one-slot delay line holds it, and no index
@@ -339,20 +358,8 @@ impl<P: Plant + ?Sized> SimCard<P> {
         }
         self.delay_line[0] = self.latched_code;
         self.last_applied_index = n;
-        self.applied_code = if self.amps_on {
-            self.latched_code
-        } else {
-            [0; MAX_AXES]
-        };
-        let lsb_v = self.lsb_v;
-        for axis in 0..self.plant_axes {
-            self.applied_torque_nm[axis] =
-                f64::from(self.applied_code[axis]) * lsb_v * self.kt[axis];
-        }
-        self.plant
-            .advance(self.period_s, &self.applied_torque_nm[..self.plant_axes]);
-        self.lifetime_ticks = n;
-        self.seq = seq;
+        let code = self.latched_code;
+        self.apply_and_advance(code, n, seq);
         if let Some(d) = self.sample_encoders_quiet() {
             self.diverged.get_or_insert(d);
             self.latch_fault(d);
@@ -415,22 +422,8 @@ impl<P: Plant + ?Sized> SimCard<P> {
             .saturating_sub(self.delay_at(seq))
             .max(self.last_applied_index);
         self.last_applied_index = index;
-        self.applied_code = if self.amps_on {
-            self.delay_line[(index % len) as usize]
-        } else {
-            [0; MAX_AXES]
-        };
-        // The axes past the plant's are never written (their codes stay 0, their
-        // torque 0): convert the plant's only, with the DAC step taken once.
-        let lsb_v = self.lsb_v;
-        for axis in 0..self.plant_axes {
-            self.applied_torque_nm[axis] =
-                f64::from(self.applied_code[axis]) * lsb_v * self.kt[axis];
-        }
-        self.plant
-            .advance(self.period_s, &self.applied_torque_nm[..self.plant_axes]);
-        self.lifetime_ticks = n;
-        self.seq = seq;
+        let code = self.delay_line[(index % len) as usize];
+        self.apply_and_advance(code, n, seq);
 
         if let Some(d) = self.sample_encoders() {
             self.diverged.get_or_insert(d);
