@@ -416,10 +416,10 @@ pub fn reproduce_with_progress(
     let n_traj_end = jobs.len();
 
     // Rig-realistic conditions (issue 19): latency and encoder noise, three configurations.
-    let (rig_job_list, rig_meta) = rig::rig_jobs(&scenarios);
+    let (rig_job_list, mut rig_meta) = rig::rig_jobs(&scenarios);
     jobs.extend(rig_job_list);
     let n_rig_end = jobs.len();
-    let (motor_job_list, motor_meta) = rig::motor_jobs();
+    let (motor_job_list, mut motor_meta) = rig::motor_jobs();
     jobs.extend(motor_job_list);
 
     // ---- run ----
@@ -430,18 +430,28 @@ pub fn reproduce_with_progress(
     // The identification study (one `identify` run, the longest task) goes into the same
     // pool, first, so that it overlaps the short runs instead of following them, and it
     // counts in the progress display like every other run.
+    // The rig studies' sampled-loop analyses (~20 ms a config, 0.9 s in all) go into the
+    // pool too, last, where they fill the tail; they are not runs and do not count in the
+    // progress display.
     enum Task<'a> {
         Identify,
         Run(&'a Job),
+        RigAnalysis(&'a Job),
+        MotorAnalysis(&'a Job),
     }
     enum TaskOut {
         Identify(Result<Option<identification::IdentStudy>, ReproduceError>),
         // Boxed: a run's outcome (its summary and series) is ~5x the study's.
         Run(Box<Result<Done, ReproduceError>>),
+        RigAnalysis(Vec<Option<rig::AnalysisJson>>),
+        MotorAnalysis(Option<rig::AnalysisJson>),
     }
     let tasks: Vec<Task> = std::iter::once(Task::Identify)
         .chain(jobs.iter().map(Task::Run))
+        .chain(jobs[n_traj_end..n_rig_end].iter().map(Task::RigAnalysis))
+        .chain(jobs[n_rig_end..].iter().map(Task::MotorAnalysis))
         .collect();
+    let progress_total = 1 + jobs.len();
     let finished = std::sync::atomic::AtomicUsize::new(0);
     let done = par_map(&tasks, threads, |t| {
         let r = match t {
@@ -449,17 +459,32 @@ pub fn reproduce_with_progress(
                 TaskOut::Identify(identification::run_study(dir, &scenarios, interrupted))
             }
             Task::Run(j) => TaskOut::Run(Box::new(run_job(j, interrupted))),
+            Task::RigAnalysis(j) => return TaskOut::RigAnalysis(rig::RigMeta::analysis_task(j)),
+            Task::MotorAnalysis(j) => {
+                return TaskOut::MotorAnalysis(rig::MotorMeta::analysis_task(j));
+            }
         };
         let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        on_done(n, tasks.len());
+        on_done(n, progress_total);
         r
     });
     let mut outs = Vec::with_capacity(jobs.len());
     let mut ident = None;
+    let (mut rig_a, mut motor_a) = (rig_meta.iter_mut(), motor_meta.iter_mut());
     for d in done {
         match d {
             TaskOut::Identify(r) => ident = r?,
             TaskOut::Run(r) => outs.push((*r)?),
+            TaskOut::RigAnalysis(a) => {
+                if let Some(m) = rig_a.next() {
+                    m.set_analysis(a);
+                }
+            }
+            TaskOut::MotorAnalysis(a) => {
+                if let Some(m) = motor_a.next() {
+                    m.set_analysis(a);
+                }
+            }
         }
     }
 

@@ -122,6 +122,30 @@ pub(super) struct RigMeta {
     analysis: Vec<Option<AnalysisJson>>,
 }
 
+impl RigMeta {
+    /// The sampled-loop analysis of `job` (this meta's job), for the job pool.
+    pub(super) fn analysis_task(job: &Job) -> Vec<Option<AnalysisJson>> {
+        analysis_of(&job.cfg, &job.name).unwrap_or_default()
+    }
+
+    /// Sets the analysis [`RigMeta::analysis_task`] computed.
+    pub(super) fn set_analysis(&mut self, a: Vec<Option<AnalysisJson>>) {
+        self.analysis = a;
+    }
+}
+
+impl MotorMeta {
+    /// The sampled-loop analysis of `job` (this meta's job), for the job pool.
+    pub(super) fn analysis_task(job: &Job) -> Option<AnalysisJson> {
+        motor_analysis(&job.cfg, &job.name)
+    }
+
+    /// Sets the analysis [`MotorMeta::analysis_task`] computed.
+    pub(super) fn set_analysis(&mut self, a: Option<AnalysisJson>) {
+        self.analysis = a;
+    }
+}
+
 /// The analysis of a config at its card's delay (the arm's joints at the tuning pose).
 fn analysis_of(cfg: &Config, name: &str) -> Result<Vec<Option<AnalysisJson>>, String> {
     let exp = Experiment::for_run(cfg, name).map_err(|e| e.to_string())?;
@@ -214,13 +238,14 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                 }
                 let name = format!("rig d{d} noise{noise} {:?}", scheme);
                 cfg.scenario.name = format!("{}-rig-d{d}-noise{noise}", base.name);
-                let analysis = analysis_of(&cfg, &name).unwrap_or_default();
+                // The analysis (Schur decompositions in the gain-box bisections, ~20 ms a
+                // config) is computed in the job pool: `RigMeta::analysis_task`.
                 meta.push(RigMeta {
                     scheme,
                     delay_ticks: d,
                     noise,
                     note,
-                    analysis,
+                    analysis: Vec::new(),
                 });
                 jobs.push(Job {
                     name,
@@ -604,13 +629,12 @@ pub(super) fn motor_jobs() -> (Vec<Job>, Vec<MotorMeta>) {
                 };
                 let name = format!("rig motor d{d} noise{noise} {scheme:?}");
                 cfg.scenario.name = format!("{}-rig-1khz-d{d}-noise{noise}", scheme.base());
-                let analysis = motor_analysis(&cfg, &name);
                 meta.push(MotorMeta {
                     scheme,
                     delay_ticks: d,
                     noise,
                     note,
-                    analysis,
+                    analysis: None,
                 });
                 jobs.push(Job {
                     name,
