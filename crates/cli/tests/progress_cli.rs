@@ -50,13 +50,15 @@ fn shell_quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', "'\\''"))
 }
 
-/// A 30 s (simulated) motor run with nothing written: about a second of wall time.
+/// A 120 s (simulated) motor run with nothing written: 12 M ticks, about 2 s of wall time
+/// at ~170 ns a tick, well past the display's 500 ms before it shows (a 30 s run, 0.5 s
+/// since the 100 kHz tick got faster, ended before its bar appeared).
 fn long_run(out: &str) -> Vec<String> {
     [
         "run",
         "motor-pi-10hz",
         "--set",
-        "scenario.duration_s=30",
+        "scenario.duration_s=120",
         "--set",
         "output.csv=false",
         "--set",
@@ -78,7 +80,7 @@ fn run_progress_on_a_terminal_only() {
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     if let Some(screen) = on_terminal(&args) {
         assert!(screen.contains("simulated"), "{screen}");
-        assert!(screen.contains("/ 30.0 s"), "{screen}");
+        assert!(screen.contains("/ 120.0 s"), "{screen}");
         assert!(screen.contains("ETA"), "{screen}");
     }
     let o = piped(&args, None);
