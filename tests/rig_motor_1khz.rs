@@ -9,17 +9,8 @@ use servolab::config::Config;
 use servolab::overrides::{Override, parse_with};
 use servolab::run::{RunOptions, run};
 
-const SETTINGS: [&str; 9] = [
-    "scenario.rate_hz=1000.0",
-    "card.counts_per_rev=10000",
-    "card.watchdog_ticks=5",
-    "supervisor.max_encoder_step_counts=2000",
-    "supervisor.following_error_min_rad=0.5",
-    "supervisor.following_error_max_rad=0.5",
-    "controller.feedback.velocity_pi.velocity_filter_hz=200.0",
-    "controller.feedback.velocity_pi.kp_nm_s_per_rad=0.1",
-    "controller.feedback.velocity_pi.ki_nm_per_rad=2.0",
-];
+// The motor case's rig settings, as `reproduce` section 3.9.1 runs them (one source).
+use servolab_report::RIG_MOTOR_SETTINGS as SETTINGS;
 
 fn cfg(base: &str, extra: &[&str]) -> Config {
     let overrides: Vec<Override> = SETTINGS

@@ -68,6 +68,7 @@ pub use json::{
     Claim, EncoderPoint, RealismEntry, RealismRun, RealismStudy, ResultEntry, SweepPoint,
     TrajectoryEntry,
 };
+pub use rig::MOTOR_SETTINGS as RIG_MOTOR_SETTINGS;
 pub use servolab::timeseries::{read_columns, read_csv_columns};
 pub use servolab_plot::nice_floor;
 pub use studies::{

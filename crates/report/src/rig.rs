@@ -411,7 +411,7 @@ const MOTOR_DELAYS: [u32; 2] = [0, 1];
 /// with the 10000-count encoder, a velocity PI retuned for 1 kHz (the paper's `Kp = 2` on
 /// `J = 3.3e-4` is unstable there on its own: `g T / J = 6`) and the supervisor's
 /// encoder and following-error checks loosened to the motor's velocity loop.
-const MOTOR_SETTINGS: [&str; 9] = [
+pub const MOTOR_SETTINGS: [&str; 9] = [
     "scenario.rate_hz=1000.0",
     "card.counts_per_rev=10000",
     "card.watchdog_ticks=5",
