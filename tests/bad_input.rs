@@ -391,6 +391,7 @@ fn run_rejects_a_bad_config_before_creating_outputs() {
         duration_s: None,
         seed: None,
         write_files: true,
+        keep_series: false,
     };
     match servolab::run::run(&cfg, FILE, &opts, &|| false) {
         Err(RunError::Config(e)) => assert!(e.0.iter().any(|e| e.field.starts_with("reference"))),
@@ -414,6 +415,7 @@ fn unwritable_output_folder_is_an_error_before_running() {
         duration_s: None,
         seed: None,
         write_files: true,
+        keep_series: false,
     };
     let calls = std::cell::Cell::new(0u32);
     let flag = || {

@@ -227,6 +227,7 @@ fn judge(text: String) -> Verdict {
         duration_s: duration,
         seed: None,
         write_files: true,
+        keep_series: false,
     };
     let result = servolab::run::run(&cfg, FILE, &opts, &|| false);
     let _ = std::fs::remove_dir_all(&out);

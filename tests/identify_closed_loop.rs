@@ -17,6 +17,7 @@ fn contour_rms_um(cfg: &servolab::config::Config) -> f64 {
         duration_s: None,
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let r = run(cfg, "closed-loop", &opts, &|| false).unwrap();
     assert_eq!(r.summary.status, "completed");

@@ -24,6 +24,7 @@ fn contour_rms_um(nominal_delay: u32) -> f64 {
         duration_s: None,
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let r = run(&cfg, "latency", &opts, &|| false).unwrap();
     assert_eq!(r.summary.status, "completed");

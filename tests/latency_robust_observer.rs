@@ -32,6 +32,7 @@ fn robust(d: u32) -> Config {
 fn contour_rms_um(cfg: &Config) -> f64 {
     let opts = RunOptions {
         write_files: false,
+        keep_series: false,
         ..RunOptions::new(std::env::temp_dir())
     };
     let r = run(cfg, "latency", &opts, &|| false).unwrap();

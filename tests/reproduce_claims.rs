@@ -28,6 +28,7 @@ fn run_bundled(name: &str) -> Summary {
         duration_s: None,
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let r = run::run(&cfg, &bundled::label(name), &opts, &|| false)
         .unwrap_or_else(|e| panic!("{name}: {e}"));

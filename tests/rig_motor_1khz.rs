@@ -24,6 +24,7 @@ fn cfg(base: &str, extra: &[&str]) -> Config {
 fn velocity_rms_true(cfg: &Config) -> f64 {
     let opts = RunOptions {
         write_files: false,
+        keep_series: false,
         ..RunOptions::new(std::env::temp_dir())
     };
     let r = run(cfg, "motor-1khz", &opts, &|| false).unwrap();

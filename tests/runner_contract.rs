@@ -20,6 +20,7 @@ fn opts(out: &Path) -> RunOptions {
         duration_s: None,
         seed: None,
         write_files: true,
+        keep_series: false,
     }
 }
 

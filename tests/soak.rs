@@ -206,6 +206,7 @@ fn soak_rig_is_the_production_run() {
         duration_s: None,
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let prod = servolab::run::run(&cfg, &file, &opts, &|| false)
         .unwrap()

@@ -63,6 +63,7 @@ pub fn run_to(cfg: &Config, file: &str, out: &Path) -> RunResult {
         duration_s: None,
         seed: None,
         write_files: true,
+        keep_series: false,
     };
     servolab::run::run(cfg, file, &opts, &|| false).unwrap_or_else(|e| panic!("{e}"))
 }

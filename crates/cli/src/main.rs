@@ -466,6 +466,7 @@ fn real_main() -> ExitCode {
                 duration_s: duration,
                 seed,
                 write_files: true,
+                keep_series: false,
             };
             let interrupted = signal::interrupt_flag();
             let display = progress::run_display();

@@ -25,6 +25,7 @@ fn interrupted_run(realtime: bool, stop: &dyn Fn() -> bool) -> (serde_json::Valu
         duration_s: None,
         seed: None,
         write_files: true,
+        keep_series: false,
     };
     let r = servolab::run::run(&cfg, &file, &opts, stop).unwrap();
     assert_eq!(r.summary.status, "interrupted");

@@ -86,6 +86,7 @@ fn circle_run(
         duration_s: None,
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let span = tracing::error_span!("run", run = %label);
     let _in = span.enter();

@@ -65,6 +65,7 @@ pub(super) fn run_job(
         duration_s: None,
         seed: None,
         write_files: job.out_dir.is_some(),
+        keep_series: !job.columns.is_empty(),
     };
     // Every log line of the run names it (the span is shown by the log's formatter;
     // an error-level span is enabled whatever the filter lets through).
@@ -83,17 +84,25 @@ pub(super) fn run_job(
     if r.summary.status == "interrupted" {
         return Err(ReproduceError::Interrupted);
     }
-    let columns = match (&job.out_dir, job.columns.is_empty()) {
-        (Some(dir), false) => {
-            servolab::timeseries::read_columns(dir, job.columns).map_err(|problem| {
-                ReproduceError::Run {
+    // The columns as the run kept them in memory: the same numbers the time-series
+    // file holds (it writes each value in its shortest round-trip form, so reading it
+    // back gives these bits), without parsing a file of up to 50 MB again. The file is
+    // read only if the run thinned its series or did not keep a column.
+    let kept: Option<Vec<Vec<f64>>> = job
+        .columns
+        .iter()
+        .map(|c| r.series.every_row(c).map(<[f64]>::to_vec))
+        .collect();
+    let columns =
+        match (&job.out_dir, job.columns.is_empty(), kept) {
+            (_, false, Some(kept)) => kept,
+            (Some(dir), false, None) => servolab::timeseries::read_columns(dir, job.columns)
+                .map_err(|problem| ReproduceError::Run {
                     name: job.name.clone(),
                     problem,
-                }
-            })?
-        }
-        _ => Vec::new(),
-    };
+                })?,
+            _ => Vec::new(),
+        };
     Ok(Done {
         summary: r.summary,
         columns,

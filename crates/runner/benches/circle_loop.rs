@@ -20,6 +20,7 @@ fn bench(c: &mut Criterion) {
         duration_s: None,
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let mut group = c.benchmark_group("circle_loop");
     group.sample_size(20);

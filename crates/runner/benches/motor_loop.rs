@@ -21,6 +21,7 @@ fn bench(c: &mut Criterion) {
         duration_s: Some(1.0),
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let mut group = c.benchmark_group("motor_loop");
     group.sample_size(10);

@@ -29,6 +29,7 @@
 //!     duration_s: Some(1.0),
 //!     seed: None,
 //!     write_files: true,
+//!     keep_series: false,
 //! };
 //! let result = servolab::run::run(&cfg, &file, &opts, &|| false).unwrap();
 //! println!("{}", result.summary.human());

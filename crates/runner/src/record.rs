@@ -513,10 +513,12 @@ pub struct Series {
     /// `(column index in the layout, values)` of each kept column.
     kept: Vec<(usize, Vec<f64>)>,
     layout: Option<Layout>,
+    /// Every `stride`-th recorded row is kept (1: every row; 0 in an empty series).
+    stride: u64,
 }
 
 impl Series {
-    fn new(layout: Layout, n: usize, keep_gains: bool) -> Self {
+    fn new(layout: Layout, n: usize, keep_gains: bool, stride: u64) -> Self {
         let kept = PLOT_COLUMNS
             .iter()
             .filter(|name| keep_gains || !name.starts_with("gamma_"))
@@ -526,7 +528,22 @@ impl Series {
         Series {
             kept,
             layout: Some(layout),
+            stride,
         }
+    }
+
+    /// The values of column `name` if it was kept for every recorded row (not thinned,
+    /// see [`MAX_PLOT_SAMPLES`]): the same numbers the time-series file holds, in the
+    /// same order. `None` if the column was not kept or the series is thinned.
+    pub fn every_row(&self, name: &str) -> Option<&[f64]> {
+        let i = self.layout.and_then(|l| l.column(name))?;
+        if self.stride != 1 {
+            return None;
+        }
+        self.kept
+            .iter()
+            .find(|(k, _)| *k == i)
+            .map(|(_, v)| v.as_slice())
     }
 
     /// The kept values of column `name` (empty if it was not kept).
@@ -917,6 +934,7 @@ impl RunRecorder {
                 layout,
                 (rows.saturating_add(1) / stride + 1) as usize,
                 opts.keep_gains,
+                stride,
             )
         });
         let expand = Expand::new(layout);

@@ -38,6 +38,11 @@ pub struct RunOptions {
     pub seed: Option<u64>,
     /// Write files (CSV, JSON, plots). `false` runs the loop only (benchmarks).
     pub write_files: bool,
+    /// Keep the plot columns ([`crate::record::PLOT_COLUMNS`], the gains included) in
+    /// memory and hand them back in [`RunResult::series`], whether or not plots are
+    /// drawn: `reproduce` takes its figures' columns from there instead of reading the
+    /// time-series file back. Needs `write_files`.
+    pub keep_series: bool,
 }
 
 /// Why a run could not start (exit code 2).
@@ -87,6 +92,9 @@ pub struct RunResult {
     pub summary: Summary,
     /// Where the files are.
     pub out_dir: PathBuf,
+    /// The plot columns kept in memory (empty unless plots were drawn or
+    /// [`RunOptions::keep_series`] asked for them).
+    pub series: crate::record::Series,
 }
 
 impl RunOptions {
@@ -100,6 +108,7 @@ impl RunOptions {
             duration_s: None,
             seed: None,
             write_files: true,
+            keep_series: false,
         }
     }
 }
@@ -276,13 +285,13 @@ impl Experiment {
             ),
             _ => None,
         };
-        let keep_series = opts.write_files && cfg.output.plots;
+        let keep_series = opts.write_files && (cfg.output.plots || opts.keep_series);
         let recorder = RunRecorder::new(
             layout,
             file,
             RecorderOptions {
                 keep_series,
-                keep_gains: with_gains,
+                keep_gains: with_gains || opts.keep_series,
                 every: cfg.output.record_every,
                 ..RecorderOptions::new(plan.end_seq)
             },
@@ -504,6 +513,7 @@ impl Experiment {
         Ok(RunResult {
             summary,
             out_dir: out.clone(),
+            series: std::mem::take(&mut sink.inner_mut().series),
         })
     }
 }

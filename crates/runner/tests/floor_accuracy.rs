@@ -23,6 +23,7 @@ fn opts(duration_s: Option<f64>) -> RunOptions {
         duration_s,
         seed: None,
         write_files: false,
+        keep_series: false,
     }
 }
 

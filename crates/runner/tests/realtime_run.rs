@@ -18,6 +18,7 @@ fn realtime_run_fills_the_wall_clock_stats() {
         duration_s: Some(0.2),
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let r = run(&cfg, &file, &opts, &|| false).unwrap();
     let l = &r.summary.loop_stats;
@@ -44,6 +45,7 @@ fn realtime_run_stops_on_interrupt() {
         duration_s: Some(10.0),
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let t0 = std::time::Instant::now();
     let flag = move || t0.elapsed().as_secs_f64() > 0.1;

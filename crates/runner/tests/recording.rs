@@ -389,3 +389,54 @@ fn output_settings_at_their_defaults_are_accepted() {
         assert_eq!(cfg.output.format, format);
     }
 }
+
+/// `RunOptions::keep_series` hands back the plot columns, gains included, holding the
+/// very bits the time-series file gives when read back, for every recorded row (with
+/// `record_every` too), also when no plots are drawn. `reproduce` relies on this to
+/// take its figures' columns from memory instead of parsing the files again.
+#[test]
+fn kept_series_are_the_files_columns_bit_for_bit() {
+    for (scenario, duration_s, every, columns) in [
+        (
+            "circle-pi-friction-proposed",
+            0.3,
+            1,
+            &["time_s", "x_true_m", "contour_err_meas_um", "gamma_d2"][..],
+        ),
+        (
+            "motor-pi-80hz",
+            0.02,
+            3,
+            &["time_s", "vel_true_rad_s", "vel_err_true_rad_s", "gamma_p"][..],
+        ),
+    ] {
+        let mut cfg = bundled::load(scenario).unwrap().unwrap();
+        cfg.scenario.metrics_start_s = 0.0;
+        cfg.output.plots = false;
+        cfg.output.record_every = every;
+        let o = RunOptions {
+            duration_s: Some(duration_s),
+            keep_series: true,
+            ..RunOptions::new(tmp_dir(&format!("{scenario}-kept")))
+        };
+        let r = run(&cfg, scenario, &o, &|| false).unwrap();
+        assert_eq!(r.summary.status, "completed", "{scenario}");
+        let file = timeseries::read_columns(&r.out_dir, columns).unwrap();
+        for (name, from_file) in columns.iter().zip(&file) {
+            let kept = r
+                .series
+                .every_row(name)
+                .unwrap_or_else(|| panic!("{scenario}: column {name} kept"));
+            assert!(from_file.len() > 10, "{scenario}: {name} has rows");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(kept), bits(from_file), "{scenario}: {name}");
+        }
+        // Without keep_series (and no plots) nothing is kept.
+        let o = RunOptions {
+            duration_s: Some(duration_s),
+            ..RunOptions::new(tmp_dir(&format!("{scenario}-not-kept")))
+        };
+        let r = run(&cfg, scenario, &o, &|| false).unwrap();
+        assert!(r.series.every_row(columns[0]).is_none(), "{scenario}");
+    }
+}

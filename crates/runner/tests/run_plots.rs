@@ -23,6 +23,7 @@ fn run_bundled(name: &str, duration_s: f64) -> PathBuf {
         duration_s: Some(duration_s),
         seed: None,
         write_files: true,
+        keep_series: false,
     };
     let r = run(&cfg, name, &o, &|| false).unwrap();
     assert_eq!(r.summary.status, "completed");

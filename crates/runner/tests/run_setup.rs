@@ -75,6 +75,7 @@ fn a_led_feed_forward_gets_the_reference_accelerations() {
         duration_s: Some(1.0),
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let mut led = cfg.clone();
     led.controller

@@ -33,6 +33,7 @@ fn run_with_substeps(cfg: &Config, name: &str, substeps: u32) -> Metrics {
         duration_s: None,
         seed: None,
         write_files: false,
+        keep_series: false,
     };
     let r = run(&cfg, &bundled::label(name), &opts, &|| false).unwrap();
     assert_eq!(

@@ -88,6 +88,7 @@ pub fn opts(write_files: bool, dir: &str) -> RunOptions {
         duration_s: None,
         seed: None,
         write_files,
+        keep_series: false,
     }
 }
 
