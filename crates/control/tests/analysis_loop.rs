@@ -4,7 +4,8 @@
 //! stable with its margin.
 
 use servolab_control::analysis::{
-    LoopModel, MarginTarget, check_box, largest_gain_scale, stable_with_margin,
+    BoxSearch, LoopModel, MarginTarget, box_grid, box_meets_target, box_vertices, check_box,
+    largest_box_scale, largest_gain_scale, stable_with_margin,
 };
 use servolab_control::scheme::{BuildContext, GammaMax, RigModel, Scheme, SchemeSpec};
 use servolab_control::{ControlOutput, Measurement, ServoController, Setpoint};
@@ -440,6 +441,75 @@ fn per_entry_auto_box_is_maximal_in_every_entry() {
                     "d = {d}, axis {a}: entry {i} grows by 1 % and still meets the target"
                 );
             }
+        }
+    }
+}
+
+/// The box checks (which compute the feedback law's own damping once per search and stop
+/// at the first point that misses) give the answer of the definition: `stable_with_margin`
+/// at every point of the box, on boxes from well inside to well past the automatic one,
+/// at 0, 1 and 2 ticks; and the largest box scale is the definition's boundary (met at
+/// it, missed 1 % beyond).
+#[test]
+fn box_checks_agree_with_the_pointwise_definition() {
+    let ctx = arm_ctx();
+    let target = MarginTarget::DEFAULT;
+    let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
+    for d in 0..3usize {
+        let spec = arm_auto_observer(&format!("predictor_ticks = {d}"));
+        let scheme = spec.build(&ctx).unwrap();
+        for (a, row) in m.iter().enumerate() {
+            let (model, gbox) = scheme.loop_model(a, row[a], row[a], 0.0, d, T).unwrap();
+            let gbox = gbox.unwrap();
+            let defined = |lo: [f64; 3], hi: [f64; 3], levels: usize| {
+                box_grid(lo, hi, gbox.active, levels)
+                    .iter()
+                    .all(|g| stable_with_margin(&model.with_gains(*g), &target))
+            };
+            let (mut met, mut missed) = (0, 0);
+            for k in [0.3, 0.7, 0.95, 1.0, 1.05, 1.4, 3.0] {
+                let hi = gbox.max.map(|g| k * g);
+                let want = defined(gbox.min, hi, 2);
+                assert_eq!(
+                    check_box(&model, gbox.min, hi, gbox.active, &target).ok,
+                    want,
+                    "d {d} axis {a} x{k}: vertices"
+                );
+                assert_eq!(
+                    box_meets_target(&[model], gbox.min, hi, gbox.active, 2, &target),
+                    want,
+                    "d {d} axis {a} x{k}: vertices"
+                );
+                assert_eq!(
+                    box_meets_target(&[model], gbox.min, hi, gbox.active, 5, &target),
+                    defined(gbox.min, hi, 5),
+                    "d {d} axis {a} x{k}: 5-level grid"
+                );
+                if want {
+                    met += 1;
+                } else {
+                    missed += 1;
+                }
+            }
+            assert!(
+                met > 0 && missed > 0,
+                "d {d} axis {a}: both answers checked"
+            );
+            let search = BoxSearch {
+                gamma_min: gbox.min,
+                direction: gbox.min,
+                active: gbox.active,
+                max_scale: 1e3,
+            };
+            let s = largest_box_scale(&model, &search, &target).unwrap();
+            let at = |k: f64| {
+                let hi = gbox.min.map(|g| k * g);
+                box_vertices(gbox.min, hi, gbox.active)
+                    .iter()
+                    .all(|g| stable_with_margin(&model.with_gains(*g), &target))
+            };
+            assert!(at(s), "d {d} axis {a}: met at the scale found");
+            assert!(!at(1.01 * s), "d {d} axis {a}: missed 1 % beyond");
         }
     }
 }

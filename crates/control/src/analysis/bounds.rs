@@ -56,20 +56,45 @@ fn gain_factors(target: &MarginTarget) -> impl Iterator<Item = f64> + '_ {
 /// factor in `[1, g]` (5 points, log-spaced), the spectral radius is below
 /// `max_spectral_radius`.
 pub fn stable_with_margin(model: &LoopModel, target: &MarginTarget) -> bool {
-    let rho_max = target.max_spectral_radius.min(1.0 - 1e-9);
-    let gains = model.observer.map_or([0.0; 3], |o| o.gains);
-    if target.min_damping_ratio > 0.0 {
+    meets_above(model, target, damping_floor(model, target))
+}
+
+/// The damping ratio the observer's loop must keep under `target` (`None`: no damping
+/// target): the target's, or the feedback law's own less 1e-6 where that is lower. It
+/// does not depend on the observer's gains, so a search over gains computes it once.
+fn damping_floor(model: &LoopModel, target: &MarginTarget) -> Option<f64> {
+    (target.min_damping_ratio > 0.0).then(|| {
         let alone = LoopModel {
             observer: None,
             ..*model
         }
         .min_damping_ratio();
-        let zeta_min = target.min_damping_ratio.min(alone - 1e-6);
-        if model.min_damping_ratio() < zeta_min {
-            return false;
-        }
+        target.min_damping_ratio.min(alone - 1e-6)
+    })
+}
+
+/// [`stable_with_margin`] with the damping floor ([`damping_floor`]) given.
+fn meets_above(model: &LoopModel, target: &MarginTarget, floor: Option<f64>) -> bool {
+    let rho_max = target.max_spectral_radius.min(1.0 - 1e-9);
+    let gains = model.observer.map_or([0.0; 3], |o| o.gains);
+    if let Some(zeta_min) = floor
+        && model.min_damping_ratio() < zeta_min
+    {
+        return false;
     }
     gain_factors(target).all(|k| model.with_gains(gains.map(|g| k * g)).spectral_radius() < rho_max)
+}
+
+/// Whether `model` with each of the observer gain vectors `points` meets `target` (the
+/// same answer as [`stable_with_margin`] at each, in any order). Stops at the first
+/// that does not; `points` are tried from the last, which for [`box_vertices`] and
+/// [`box_grid`] is the upper corner, where a box that is too large fails first.
+fn all_meet(model: &LoopModel, points: &[[f64; 3]], target: &MarginTarget) -> bool {
+    let floor = damping_floor(model, target);
+    points
+        .iter()
+        .rev()
+        .all(|g| meets_above(&model.with_gains(*g), target, floor))
 }
 
 /// The vertices of the box `[lo, hi]` over the entries `active` (inactive entries 0).
@@ -113,10 +138,11 @@ pub fn check_box(
 ) -> BoxVerdict {
     let mut ok = true;
     let mut worst = 0.0_f64;
+    let floor = damping_floor(model, target);
     for v in box_vertices(lo, hi, active) {
         let m = model.with_gains(v);
         worst = worst.max(m.spectral_radius());
-        ok &= stable_with_margin(&m, target);
+        ok &= meets_above(&m, target, floor);
     }
     BoxVerdict {
         ok,
@@ -152,7 +178,7 @@ pub fn largest_box_scale(
     let ok = |s: f64| {
         let hi = search.direction.map(|d| s * d);
         let lo = [0, 1, 2].map(|i| search.gamma_min[i].min(hi[i]));
-        check_box(model, lo, hi, search.active, target).ok
+        all_meet(model, &box_vertices(lo, hi, search.active), target)
     };
     if !ok(0.0) {
         return None;
@@ -185,7 +211,8 @@ pub fn largest_gain_scale(
     max_scale: f64,
     target: &MarginTarget,
 ) -> Option<f64> {
-    let ok = |s: f64| stable_with_margin(&model.with_gains(dir.map(|d| s * d)), target);
+    let floor = damping_floor(model, target);
+    let ok = |s: f64| meets_above(&model.with_gains(dir.map(|d| s * d)), target, floor);
     if !ok(0.0) {
         return None;
     }
@@ -245,11 +272,7 @@ pub fn box_meets_target(
     target: &MarginTarget,
 ) -> bool {
     let points = box_grid(lo, hi, active, levels);
-    models.iter().all(|m| {
-        points
-            .iter()
-            .all(|g| stable_with_margin(&m.with_gains(*g), target))
-    })
+    models.iter().all(|m| all_meet(m, &points, target))
 }
 
 /// Most passes of [`grow_box_entries`] over the entries.
