@@ -109,6 +109,41 @@ impl SegmentStats {
             ..SegmentStats::default()
         }
     }
+
+    /// One counted row of the contour mode: its contour error and lag from the encoders,
+    /// and from the true state if known (a lag is counted only where it is finite).
+    #[inline]
+    fn push_contour(&mut self, contour_m: f64, lag_m: f64, truth: Option<(f64, f64)>) {
+        self.from_encoders.push(contour_m);
+        if lag_m.is_finite() {
+            self.lag_encoders.push(lag_m);
+        }
+        if let Some((contour_m, lag_m)) = truth {
+            self.from_truth.push(contour_m);
+            if lag_m.is_finite() {
+                self.lag_truth.push(lag_m);
+            }
+        }
+    }
+
+    /// One counted row of the velocity mode: its velocity error from the encoders, and
+    /// from the true state if known.
+    #[inline]
+    fn push_velocity(&mut self, err_rad_s: f64, truth: Option<f64>) {
+        self.from_encoders.push(err_rad_s);
+        if let Some(e) = truth {
+            self.from_truth.push(e);
+        }
+    }
+
+    /// A counted row at `time_s` (the span `first_s`..`last_s`).
+    #[inline]
+    fn span(&mut self, time_s: f64) {
+        if self.first_s.is_nan() {
+            self.first_s = time_s;
+        }
+        self.last_s = time_s;
+    }
 }
 
 /// Evaluates each record, keeps the statistics over the window, forwards the record.
@@ -118,22 +153,16 @@ pub struct Evaluator<S> {
     window_start_s: f64,
     metrics_end_s: Option<f64>,
     inner: S,
-    /// Error from the encoders: contour error, m, or velocity error, rad/s.
-    pub from_encoders: ErrorStats,
-    /// Error from the true state (stays empty without truth).
-    pub from_truth: ErrorStats,
-    /// Time of the last row counted, s.
-    pub window_end_s: f64,
-    /// Lag along the path from the encoders, m (contour mode).
-    pub lag_encoders: ErrorStats,
-    /// Lag along the path from the true state, m.
-    pub lag_truth: ErrorStats,
+    /// The statistics of the whole window: contour error (m) or velocity error (rad/s)
+    /// and lag (m, contour mode), from the encoders and from the true state (empty
+    /// without truth); `first_s`, `last_s`: the first and last rows counted.
+    pub whole: SegmentStats,
     /// Following error per joint from the encoders, rad.
     pub following_encoders: [ErrorStats; AXES],
     /// Following error per joint from the true state, rad.
     pub following_truth: [ErrorStats; AXES],
-    /// Per-segment table; with one segment only its window (`first_s`, `last_s`) is kept
-    /// here, its statistics are the whole-run ones (the same rows, in the same order).
+    /// Per-segment table, kept only with more than one segment (with one, its
+    /// statistics are [`Evaluator::whole`]: the same rows, in the same order).
     per_segment: Vec<SegmentStats>,
     last: EvalRecord,
 }
@@ -162,11 +191,7 @@ impl<S: Sink> Evaluator<S> {
             window_start_s: options.window_start_s,
             metrics_end_s: options.metrics_end_s,
             inner,
-            from_encoders: ErrorStats::default(),
-            from_truth: ErrorStats::default(),
-            window_end_s: f64::NAN,
-            lag_encoders: ErrorStats::default(),
-            lag_truth: ErrorStats::default(),
+            whole: SegmentStats::empty(),
             following_encoders: [ErrorStats::default(); AXES],
             following_truth: [ErrorStats::default(); AXES],
             per_segment: vec![SegmentStats::empty(); segments],
@@ -203,13 +228,7 @@ impl<S: Sink> Evaluator<S> {
     /// the whole-run statistics (not accumulated twice per row). Non-realtime.
     pub fn segments(&self) -> Cow<'_, [SegmentStats]> {
         match self.per_segment.as_slice() {
-            [only] => Cow::Owned(vec![SegmentStats {
-                from_encoders: self.from_encoders,
-                from_truth: self.from_truth,
-                lag_encoders: self.lag_encoders,
-                lag_truth: self.lag_truth,
-                ..*only
-            }]),
+            [_] => Cow::Owned(vec![self.whole]),
             all => Cow::Borrowed(all),
         }
     }
@@ -262,28 +281,17 @@ impl<S: Sink> Sink for Evaluator<S> {
                     }
                 }
                 if counted {
-                    self.from_encoders.push(r.eval.contour_meas_m);
-                    if tick.lag_meas_m.is_finite() {
-                        self.lag_encoders.push(tick.lag_meas_m);
-                    }
-                    if r.has_truth {
-                        self.from_truth.push(r.eval.contour_true_m);
-                        if tick.lag_true_m.is_finite() {
-                            self.lag_truth.push(tick.lag_true_m);
-                        }
-                    }
+                    let truth = r
+                        .has_truth
+                        .then_some((r.eval.contour_true_m, tick.lag_true_m));
+                    self.whole
+                        .push_contour(r.eval.contour_meas_m, tick.lag_meas_m, truth);
                     if split {
-                        let s = &mut self.per_segment[seg];
-                        s.from_encoders.push(r.eval.contour_meas_m);
-                        if tick.lag_meas_m.is_finite() {
-                            s.lag_encoders.push(tick.lag_meas_m);
-                        }
-                        if r.has_truth {
-                            s.from_truth.push(r.eval.contour_true_m);
-                            if tick.lag_true_m.is_finite() {
-                                s.lag_truth.push(tick.lag_true_m);
-                            }
-                        }
+                        self.per_segment[seg].push_contour(
+                            r.eval.contour_meas_m,
+                            tick.lag_meas_m,
+                            truth,
+                        );
                     }
                 }
                 0..2
@@ -292,16 +300,11 @@ impl<S: Sink> Sink for Evaluator<S> {
                 let a = *axis;
                 if counted {
                     let w = r.setpoint.vel_rad_s[a];
-                    self.from_encoders.push(w - r.out.vel_est_rad_s[a]);
-                    if r.has_truth {
-                        self.from_truth.push(w - r.truth.qd_rad_s[a]);
-                    }
+                    let err = w - r.out.vel_est_rad_s[a];
+                    let truth = r.has_truth.then(|| w - r.truth.qd_rad_s[a]);
+                    self.whole.push_velocity(err, truth);
                     if split {
-                        let s = &mut self.per_segment[seg];
-                        s.from_encoders.push(w - r.out.vel_est_rad_s[a]);
-                        if r.has_truth {
-                            s.from_truth.push(w - r.truth.qd_rad_s[a]);
-                        }
+                        self.per_segment[seg].push_velocity(err, truth);
                     }
                 }
                 a..(a + 1).min(AXES)
@@ -326,12 +329,10 @@ impl<S: Sink> Sink for Evaluator<S> {
             }
         }
         if counted {
-            self.window_end_s = r.time_s;
-            let s = &mut self.per_segment[seg];
-            if s.first_s.is_nan() {
-                s.first_s = r.time_s;
+            self.whole.span(r.time_s);
+            if split {
+                self.per_segment[seg].span(r.time_s);
             }
-            s.last_s = r.time_s;
         }
         r.eval.lag_meas_m = tick.lag_meas_m;
         r.eval.lag_true_m = tick.lag_true_m;

@@ -109,18 +109,18 @@ fn per_segment_lag_following_and_window_end() {
     assert!(close(s[1].from_encoders.rms(), 0.003));
     assert!(close(s[1].lag_encoders.max_abs(), 0.001));
     assert_eq!((s[1].first_s, s[1].last_s), (40.0 * 1e-3, 59.0 * 1e-3));
-    assert_eq!(ev.from_encoders.count(), 60);
+    assert_eq!(ev.whole.from_encoders.count(), 60);
     assert!(close(
-        ev.from_encoders.mean_abs(),
+        ev.whole.from_encoders.mean_abs(),
         (40.0 * 0.001 + 20.0 * 0.003) / 60.0
     ));
-    assert!(close(ev.from_encoders.max_abs(), 0.003));
-    assert_eq!(ev.window_end_s, 59.0 * 1e-3);
+    assert!(close(ev.whole.from_encoders.max_abs(), 0.003));
+    assert_eq!(ev.whole.last_s, 59.0 * 1e-3);
     // following error: x behind by 2 mm in segment 0, -3 mm in segment 1
     assert!(close(ev.following_encoders[0].max_abs(), 0.003));
     assert_eq!(ev.following_encoders[1].count(), 60);
     assert!(ev.last_tick().lag_meas_m < 0.0, "the last row is ahead");
-    assert!(ev.from_truth.count() == 0 && ev.lag_truth.count() == 0);
+    assert!(ev.whole.from_truth.count() == 0 && ev.whole.lag_truth.count() == 0);
 }
 
 /// On a closed segment the lag is taken modulo its length: a tool just before the start
@@ -163,9 +163,9 @@ fn new_counts_from_window_start_to_the_end() {
         r.fault = k == 29;
         ev.record(&mut r).unwrap();
     }
-    assert_eq!(ev.from_encoders.count(), 19);
-    assert_eq!(ev.from_encoders.max_abs(), Some(0.004));
-    assert_eq!(ev.window_end_s, 28.0 * 1e-3);
+    assert_eq!(ev.whole.from_encoders.count(), 19);
+    assert_eq!(ev.whole.from_encoders.max_abs(), Some(0.004));
+    assert_eq!(ev.whole.last_s, 28.0 * 1e-3);
 }
 
 /// With one segment the per-segment table is the whole run: the same counts, AIAE, RMS,
@@ -195,10 +195,10 @@ fn one_segment_table_is_the_whole_run() {
     }
     let s = ev.segments();
     assert_eq!(s.len(), 1);
-    assert_eq!(s[0].from_encoders, ev.from_encoders);
-    assert_eq!(s[0].from_truth, ev.from_truth);
-    assert_eq!(s[0].lag_encoders, ev.lag_encoders);
-    assert_eq!(s[0].lag_truth, ev.lag_truth);
+    assert_eq!(s[0].from_encoders, ev.whole.from_encoders);
+    assert_eq!(s[0].from_truth, ev.whole.from_truth);
+    assert_eq!(s[0].lag_encoders, ev.whole.lag_encoders);
+    assert_eq!(s[0].lag_truth, ev.whole.lag_truth);
     assert_eq!(s[0].from_encoders.count(), 40);
     assert!(s[0].lag_truth.count() == 40 && s[0].lag_truth.max_abs().unwrap() > 0.0);
     assert_eq!((s[0].first_s, s[0].last_s), (10.0 * 1e-3, 49.0 * 1e-3));

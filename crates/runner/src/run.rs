@@ -674,7 +674,7 @@ fn make_summary(
     let axes = plan.axes.min(AXES);
     let mut metrics = MetricsJson {
         window_s: [cfg.scenario.metrics_start_s, window_end_s],
-        samples: eval.from_encoders.count(),
+        samples: eval.whole.from_encoders.count(),
         following_error_rad: eval.following_encoders[..axes]
             .iter()
             .map(|s| metrics::aiae_rms_max(s, 1.0))
@@ -686,13 +686,13 @@ fn make_summary(
         ..MetricsJson::default()
     };
     if arm {
-        metrics.contour_error_um = metrics::contour(&eval.from_encoders, 1e6);
-        metrics.contour_error_true_um = metrics::contour(&eval.from_truth, 1e6);
-        metrics.lag_um = Some(metrics::aiae_rms_max(&eval.lag_encoders, 1e6));
-        metrics.lag_true_um = Some(metrics::aiae_rms_max(&eval.lag_truth, 1e6));
+        metrics.contour_error_um = metrics::contour(&eval.whole.from_encoders, 1e6);
+        metrics.contour_error_true_um = metrics::contour(&eval.whole.from_truth, 1e6);
+        metrics.lag_um = Some(metrics::aiae_rms_max(&eval.whole.lag_encoders, 1e6));
+        metrics.lag_true_um = Some(metrics::aiae_rms_max(&eval.whole.lag_truth, 1e6));
     } else {
-        metrics.velocity_error_rad_s = metrics::rms_max(&eval.from_encoders);
-        metrics.velocity_error_true_rad_s = metrics::rms_max(&eval.from_truth);
+        metrics.velocity_error_rad_s = metrics::rms_max(&eval.whole.from_encoders);
+        metrics.velocity_error_true_rad_s = metrics::rms_max(&eval.whole.from_truth);
     }
     metrics.segments = eval
         .segments()
