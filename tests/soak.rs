@@ -188,7 +188,7 @@ fn soak(duration_s: f64) -> (LoopOutcome, SoakCheck, Option<u64>, ErrorStats) {
     let outcome = rig
         .exp
         .run_loop(&mut rig.card, Some(&SimTruth), &mut sink, None, &|| false);
-    let truth = sink.from_truth;
+    let truth = sink.whole.from_truth;
     let check = sink.into_inner();
     let rss_end = rss_bytes();
     (outcome, check, rss_end, truth)
