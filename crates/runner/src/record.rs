@@ -1169,9 +1169,10 @@ pub fn outputs_markdown() -> String {
          keeps the ticks 0, N, 2N, ... (and the tick a fault stopped the run in); the \
          metrics of `summary.json` are computed from every tick regardless, the plots draw \
          the recorded rows, and the manifest entry of the file states `every_ticks` and \
-         `rows`. `servolab compare` and `servolab reproduce` read whichever format a run \
-         wrote (`reproduce --format parquet` writes its runs in Parquet; the figures are the \
-         same).\n\n\
+         `rows`. `servolab compare` reads whichever format a run wrote. `servolab reproduce` \
+         draws its figures from the columns each run kept in memory, the numbers the file \
+         holds (it reads the file only when a series was thinned); `reproduce --format \
+         parquet` writes its runs in Parquet, and the figures are the same.\n\n\
          The loop's thread only copies each recorded tick's row into a preallocated block; a \
          writer thread formats and writes the blocks (see docs/architecture.md). With \
          `--realtime`, `summary.json` reports the ring between them as `loop.record_ring`: \
