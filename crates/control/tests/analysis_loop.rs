@@ -443,3 +443,165 @@ fn per_entry_auto_box_is_maximal_in_every_entry() {
         }
     }
 }
+
+/// The paper's hand-picked upper bounds, as `auto_reference`.
+const PAPER_BOX: &str = "[[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]]";
+
+/// `auto_box = "clip"` with the paper's box as `auto_reference` (it misses the default
+/// target at 0 and 2 ticks): on the paper arm's joints at 0 and 2 ticks (known to the
+/// observer through the predictor), the clipped box lies between `gamma_min` and the
+/// reference and differs from the reference, meets the default target on its vertices,
+/// on the design's grid and on a finer grid, and no shrunk entry can be relaxed alone by
+/// 1 % toward the reference without breaking the target on the design's grid (a local
+/// least change). Given the clipped box itself as the reference (it meets the target),
+/// the clip returns it unchanged.
+#[test]
+fn clipped_auto_box_meets_the_target_inside_the_reference_with_least_change() {
+    use servolab_control::analysis::{GROWTH_GRID_LEVELS, box_meets_target};
+    let ctx = arm_ctx();
+    let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
+    let reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]];
+    let fmt = |b: &[[f64; 3]; 2]| {
+        format!(
+            "[[{}, {}, {}], [{}, {}, {}]]",
+            b[0][0], b[0][1], b[0][2], b[1][0], b[1][1], b[1][2]
+        )
+    };
+    for d in [0_u32, 2] {
+        let build = |reference: &str| {
+            arm_auto_observer(&format!(
+                "predictor_ticks = {d}\nauto_box = \"clip\"\nauto_reference = {reference}"
+            ))
+            .build(&ctx)
+            .unwrap_or_else(|e| panic!("{e:?}"))
+        };
+        let clipped = build(PAPER_BOX);
+        let mut tops = [[0.0; 3]; 2];
+        for (a, row) in m.iter().enumerate() {
+            let j = row[a];
+            let (model, gbox) = clipped.loop_model(a, j, j, 0.0, d as usize, T).unwrap();
+            let gbox = gbox.unwrap();
+            tops[a] = gbox.max;
+            let models = [model];
+            let meets = |hi: [f64; 3], levels: usize| {
+                box_meets_target(
+                    &models,
+                    gbox.min,
+                    hi,
+                    gbox.active,
+                    levels,
+                    &MarginTarget::DEFAULT,
+                )
+            };
+            let r = reference[a];
+            assert!(
+                !meets(r, GROWTH_GRID_LEVELS),
+                "d = {d}, axis {a}: the paper box meets the target (nothing to clip)"
+            );
+            for i in 0..3 {
+                assert!(
+                    gbox.min[i] <= gbox.max[i] && gbox.max[i] <= r[i],
+                    "d = {d}, axis {a}: {gbox:?} is not inside [gamma_min, {r:?}]"
+                );
+            }
+            assert_ne!(gbox.max, r, "d = {d}, axis {a}");
+            assert!(
+                check_box(
+                    &model,
+                    gbox.min,
+                    gbox.max,
+                    gbox.active,
+                    &MarginTarget::DEFAULT
+                )
+                .ok,
+                "d = {d}, axis {a}: a vertex of {gbox:?} misses the target"
+            );
+            assert!(meets(gbox.max, GROWTH_GRID_LEVELS), "d = {d}, axis {a}");
+            assert!(meets(gbox.max, 9), "d = {d}, axis {a}: inside the box");
+            for i in (0..3).filter(|&i| gbox.active[i] && gbox.max[i] < r[i]) {
+                let mut hi = gbox.max;
+                hi[i] = (1.01 * hi[i]).min(r[i]);
+                assert!(
+                    !meets(hi, GROWTH_GRID_LEVELS),
+                    "d = {d}, axis {a}: entry {i} relaxes to {hi:?} and still meets the target"
+                );
+            }
+        }
+        // A reference that meets the target is kept as it is.
+        let again = build(&fmt(&tops));
+        for (a, row) in m.iter().enumerate() {
+            let j = row[a];
+            let kept = again
+                .loop_model(a, j, j, 0.0, d as usize, T)
+                .unwrap()
+                .1
+                .unwrap();
+            assert_eq!(kept.max, tops[a], "d = {d}, axis {a}");
+        }
+    }
+}
+
+/// `auto_box = "clip"` and `auto_reference` go together, with `gamma_max = "auto"`, and
+/// the reference has `gamma_max`'s shape above `gamma_min`: every other combination is
+/// refused with the offending field named.
+#[test]
+fn clip_and_its_reference_are_checked_together() {
+    let ctx = arm_ctx();
+    let field_of = |spec: SchemeSpec| -> Vec<String> {
+        spec.build(&ctx)
+            .map(|_| Vec::new())
+            .unwrap_or_else(|errs| errs.into_iter().map(|e| e.field).collect())
+    };
+    let cases = [
+        (
+            "auto_box = \"clip\"".to_string(),
+            "compensator.observer.auto_reference",
+        ),
+        (
+            format!("auto_reference = {PAPER_BOX}"),
+            "compensator.observer.auto_reference",
+        ),
+        (
+            format!("auto_box = \"per_entry\"\nauto_reference = {PAPER_BOX}"),
+            "compensator.observer.auto_reference",
+        ),
+        (
+            "auto_box = \"clip\"\nauto_reference = [[60.0, 30.0, 50.0]]".to_string(),
+            "compensator.observer.auto_reference",
+        ),
+        (
+            "auto_box = \"clip\"\nauto_reference = [[60.0, 30.0], [50.0, 20.0, 40.0]]".to_string(),
+            "compensator.observer.auto_reference[0]",
+        ),
+        (
+            "auto_box = \"clip\"\nauto_reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 3.0]]"
+                .to_string(),
+            "compensator.observer.auto_reference[1][2]",
+        ),
+    ];
+    for (extra, field) in cases {
+        let fields = field_of(arm_auto_observer(&extra));
+        assert!(fields.iter().any(|f| f == field), "{extra}: {fields:?}");
+    }
+    // "clip" with a given gamma_max: the shape is the one at fault.
+    let mut numeric = arm_auto_observer(&format!(
+        "auto_box = \"clip\"\nauto_reference = {PAPER_BOX}"
+    ));
+    if let Some(servolab_control::scheme::CompensatorSpec::Observer(o)) =
+        numeric.compensator.as_mut()
+    {
+        o.gamma_max = GammaMax::Values(vec![vec![60.0, 30.0, 50.0], vec![50.0, 20.0, 40.0]]);
+    }
+    let fields = field_of(numeric);
+    assert!(
+        fields.iter().any(|f| f == "compensator.observer.auto_box"),
+        "{fields:?}"
+    );
+    // ... and the right combination builds.
+    assert_eq!(
+        field_of(arm_auto_observer(&format!(
+            "auto_box = \"clip\"\nauto_reference = {PAPER_BOX}"
+        ))),
+        Vec::<String>::new()
+    );
+}

@@ -56,14 +56,27 @@ fn gain_factors(target: &MarginTarget) -> impl Iterator<Item = f64> + '_ {
 /// factor in `[1, g]` (5 points, log-spaced), the spectral radius is below
 /// `max_spectral_radius`.
 pub fn stable_with_margin(model: &LoopModel, target: &MarginTarget) -> bool {
-    let rho_max = target.max_spectral_radius.min(1.0 - 1e-9);
-    let gains = model.observer.map_or([0.0; 3], |o| o.gains);
-    if target.min_damping_ratio > 0.0 {
-        let alone = LoopModel {
+    stable_with_margin_given(model, target, feedback_damping(model, target))
+}
+
+/// The damping ratio of `model`'s loop without the observer, if `target` asks for one
+/// (the same for every gain vector of a box: computed once per model by the searches).
+fn feedback_damping(model: &LoopModel, target: &MarginTarget) -> Option<f64> {
+    (target.min_damping_ratio > 0.0).then(|| {
+        LoopModel {
             observer: None,
             ..*model
         }
-        .min_damping_ratio();
+        .min_damping_ratio()
+    })
+}
+
+/// [`stable_with_margin`] with the feedback's own damping ratio given
+/// ([`feedback_damping`] of `model`).
+fn stable_with_margin_given(model: &LoopModel, target: &MarginTarget, alone: Option<f64>) -> bool {
+    let rho_max = target.max_spectral_radius.min(1.0 - 1e-9);
+    let gains = model.observer.map_or([0.0; 3], |o| o.gains);
+    if let Some(alone) = alone {
         let zeta_min = target.min_damping_ratio.min(alone - 1e-6);
         if model.min_damping_ratio() < zeta_min {
             return false;
@@ -318,4 +331,379 @@ pub fn grow_box_entries(
         }
     }
     hi
+}
+
+/// Tolerance of [`clip_box_to_target`]'s searches, on a log-shrink `ln(reference / top)`:
+/// 0.1 % of a gain.
+const CLIP_TOLERANCE: f64 = 1e-3;
+
+/// Log-shrink standing for "down to `gamma_min`" on an entry whose lower bound is 0
+/// (`e^-30` of the reference, far below anything the target resolves).
+const CLIP_FLOOR_SHRINK: f64 = 30.0;
+
+/// Angle steps of the direction search, rad: the first on the vertices, the first on the
+/// grid (from the vertices' direction), the last of both.
+const CLIP_ANGLE_STEPS: [f64; 3] = [0.25, 0.06, 0.02];
+
+/// Most moves of one direction search.
+const CLIP_SEARCH_MOVES: usize = 40;
+
+/// First bracket around a known value in the clip's bisections, in log-shrink.
+const CLIP_BRACKET: f64 = 0.01;
+
+/// [`box_meets_target`] for a search that checks many boxes of the same models: the same
+/// verdict, with the feedback's own damping computed once per model and the grid point
+/// that failed last checked first (in a bisection about half the boxes fail, mostly at
+/// the same point).
+struct GridCheck<'a> {
+    models: &'a [LoopModel],
+    alone: Vec<Option<f64>>,
+    lo: [f64; 3],
+    active: [bool; 3],
+    levels: usize,
+    target: &'a MarginTarget,
+    last_fail: core::cell::Cell<Option<(usize, usize)>>,
+}
+
+impl<'a> GridCheck<'a> {
+    fn new(
+        models: &'a [LoopModel],
+        lo: [f64; 3],
+        active: [bool; 3],
+        levels: usize,
+        target: &'a MarginTarget,
+    ) -> Self {
+        GridCheck {
+            models,
+            alone: models.iter().map(|m| feedback_damping(m, target)).collect(),
+            lo,
+            active,
+            levels,
+            target,
+            last_fail: core::cell::Cell::new(None),
+        }
+    }
+
+    fn meets(&self, hi: [f64; 3]) -> bool {
+        let points = box_grid(self.lo, hi, self.active, self.levels);
+        let ok = |m: usize, k: usize| {
+            stable_with_margin_given(
+                &self.models[m].with_gains(points[k]),
+                self.target,
+                self.alone[m],
+            )
+        };
+        let first = self
+            .last_fail
+            .get()
+            .filter(|&(m, k)| m < self.models.len() && k < points.len());
+        if let Some((m, k)) = first
+            && !ok(m, k)
+        {
+            return false;
+        }
+        for m in 0..self.models.len() {
+            for k in 0..points.len() {
+                if first != Some((m, k)) && !ok(m, k) {
+                    self.last_fail.set(Some((m, k)));
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// The log-shrinks `x_i = ln(reference_i / top_i)` of [`clip_box_to_target`] over its free
+/// entries (active, reference above lo), and rays of them by their angles.
+struct ShrinkSpace {
+    reference: [f64; 3],
+    lo: [f64; 3],
+    free: Vec<usize>,
+    /// Largest log-shrink per entry (down to lo).
+    cap: [f64; 3],
+}
+
+impl ShrinkSpace {
+    fn top(&self, x: [f64; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|i| {
+            if x[i] >= self.cap[i] {
+                self.lo[i]
+            } else {
+                (self.reference[i] * (-x[i]).exp()).max(self.lo[i])
+            }
+        })
+    }
+
+    fn meets(&self, check: &GridCheck<'_>, x: [f64; 3]) -> bool {
+        check.meets(self.top(x))
+    }
+
+    /// The unit direction of the angles on the sphere of the free entries.
+    fn direction(&self, ang: &[f64]) -> Vec<f64> {
+        match self.free.len() {
+            1 => vec![1.0],
+            2 => vec![ang[0].cos(), ang[0].sin()],
+            _ => vec![
+                ang[0].cos(),
+                ang[0].sin() * ang[1].cos(),
+                ang[0].sin() * ang[1].sin(),
+            ],
+        }
+    }
+
+    /// The angles of the common shrink (every free entry alike).
+    fn common_angles(&self) -> Vec<f64> {
+        match self.free.len() {
+            0 | 1 => vec![],
+            2 => vec![core::f64::consts::FRAC_PI_4],
+            _ => vec![(1.0 / 3f64.sqrt()).acos(), core::f64::consts::FRAC_PI_4],
+        }
+    }
+
+    /// The point at `t` along the unit direction `u`, capped.
+    fn point(&self, u: &[f64], t: f64) -> [f64; 3] {
+        let mut x = [0.0; 3];
+        for (k, &i) in self.free.iter().enumerate() {
+            x[i] = (t * u[k]).min(self.cap[i]);
+        }
+        x
+    }
+
+    /// Where the ray along `u` is capped in every entry it moves.
+    fn t_max(&self, u: &[f64]) -> f64 {
+        self.free
+            .iter()
+            .zip(u)
+            .filter(|(_, uk)| **uk > 1e-12)
+            .map(|(&i, uk)| self.cap[i] / uk)
+            .fold(0.0, f64::max)
+    }
+
+    /// Bisection on the ray between `a` (misses) and `b` (meets): the smallest `t`
+    /// meeting the target, to the tolerance.
+    fn bisect(&self, check: &GridCheck<'_>, u: &[f64], mut a: f64, mut b: f64) -> f64 {
+        for _ in 0..BISECTION_STEPS {
+            if b - a <= CLIP_TOLERANCE {
+                break;
+            }
+            let mid = 0.5 * (a + b);
+            if self.meets(check, self.point(u, mid)) {
+                b = mid;
+            } else {
+                a = mid;
+            }
+        }
+        b
+    }
+
+    /// The smallest `t` meeting the target along `u`, given one `b` that meets it
+    /// (the bracket is tried just below it first).
+    fn below(&self, check: &GridCheck<'_>, u: &[f64], b: f64) -> f64 {
+        let below = b - CLIP_BRACKET;
+        if below <= 0.0 {
+            self.bisect(check, u, 0.0, b)
+        } else if self.meets(check, self.point(u, below)) {
+            self.bisect(check, u, 0.0, below)
+        } else {
+            self.bisect(check, u, below, b)
+        }
+    }
+
+    /// The `t` at which the ray's point is `goal` from 0 (the norm grows with `t`;
+    /// capped entries stop growing): its end if it never gets that far.
+    fn t_at_norm(&self, u: &[f64], goal: f64) -> f64 {
+        let (mut a, mut b) = (0.0, self.t_max(u));
+        if norm(self.point(u, b)) <= goal {
+            return b;
+        }
+        while b - a > 1e-9 * b.max(1.0) {
+            let mid = 0.5 * (a + b);
+            if norm(self.point(u, mid)) <= goal {
+                a = mid;
+            } else {
+                b = mid;
+            }
+        }
+        a
+    }
+
+    /// The compass search on the angles from `angles` (its point `x` meeting the target,
+    /// from 0 at `norm(x)`), steps from `step` halved down to the last of
+    /// [`CLIP_ANGLE_STEPS`]: a neighbouring direction is taken when its ray meets the
+    /// target nearer 0 than the best so far (one check decides it; the new point by
+    /// bisection).
+    fn search(
+        &self,
+        check: &GridCheck<'_>,
+        mut angles: Vec<f64>,
+        mut x: [f64; 3],
+        mut step: f64,
+    ) -> (Vec<f64>, [f64; 3]) {
+        let mut moves = 0;
+        while step >= CLIP_ANGLE_STEPS[2] && moves < CLIP_SEARCH_MOVES && !angles.is_empty() {
+            let mut moved = false;
+            'neighbours: for k in 0..angles.len() {
+                for sign in [-1.0, 1.0] {
+                    let mut a = angles.clone();
+                    a[k] = (a[k] + sign * step).clamp(0.0, core::f64::consts::FRAC_PI_2);
+                    if a[k] == angles[k] {
+                        continue;
+                    }
+                    let u = self.direction(&a);
+                    let t_goal = self.t_at_norm(&u, norm(x) - CLIP_TOLERANCE);
+                    if t_goal <= 0.0 || !self.meets(check, self.point(&u, t_goal)) {
+                        continue;
+                    }
+                    x = self.point(&u, self.below(check, &u, t_goal));
+                    angles = a;
+                    moved = true;
+                    break 'neighbours;
+                }
+            }
+            if moved {
+                moves += 1;
+            } else {
+                step *= 0.5;
+            }
+        }
+        (angles, x)
+    }
+
+    /// Each log-shrink of `x` lowered alone to the smallest that meets the target. One
+    /// pass is enough: lowering a later entry cannot make an earlier one lowerable.
+    fn polish(&self, check: &GridCheck<'_>, mut x: [f64; 3]) -> [f64; 3] {
+        for &i in &self.free {
+            if x[i] <= 0.0 {
+                continue;
+            }
+            let with = |s: f64| {
+                let mut y = x;
+                y[i] = s;
+                y
+            };
+            let below = (x[i] - CLIP_BRACKET).max(0.0);
+            let (mut a, mut b) = if self.meets(check, with(below)) {
+                if below == 0.0 || self.meets(check, with(0.0)) {
+                    x[i] = 0.0;
+                    continue;
+                }
+                (0.0, below)
+            } else {
+                (below, x[i])
+            };
+            for _ in 0..BISECTION_STEPS {
+                if b - a <= CLIP_TOLERANCE {
+                    break;
+                }
+                let mid = 0.5 * (a + b);
+                if self.meets(check, with(mid)) {
+                    b = mid;
+                } else {
+                    a = mid;
+                }
+            }
+            x[i] = b;
+        }
+        x
+    }
+}
+
+/// Euclidean norm.
+fn norm(x: [f64; 3]) -> f64 {
+    x.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+/// The box `[lo, top]` with `top` the `reference` upper corner clipped to `target` with
+/// the least change: among upper corners `lo <= top <= reference` (active entries) whose
+/// box meets the target on its [`GROWTH_GRID_LEVELS`]-grid for every model of `models`
+/// (the check [`grow_box_entries`] makes), the one with the least sum of squared
+/// log-shrinks `sum_i ln(reference_i / top_i)^2` over the active entries. A reference
+/// that meets the target is returned unchanged. `None`: not even `lo` itself meets the
+/// target (no box inside the reference does).
+///
+/// Assumes, like the other searches here, that the boxes meeting the target are closed
+/// under shrinking (a smaller box of one that meets it meets it too). The search looks
+/// for the point `x` nearest 0 that meets the target, `x_i = ln(reference_i / top_i)`
+/// between 0 and `ln(reference_i / lo_i)`:
+/// 1. along the common shrink (every entry by the same factor: the reference's own scale
+///    to the target), the smallest shrink meeting the target (bisection to 0.1 %);
+/// 2. the direction of `x`, by its angles on the unit sphere, moved by a compass search
+///    (steps 0.25 rad halved down to 0.02 rad) to the ray that meets the target nearest 0;
+///    steps 1 and 2 first on the box's vertices alone (a sixteenth of the grid's points,
+///    a necessary condition), then again on the grid from that direction (steps from
+///    0.06 rad);
+/// 3. that point polished entry by entry: each log-shrink lowered alone to the smallest
+///    that still meets the target (bisection to 0.1 %), so no entry can be relaxed alone,
+///    which the least change satisfies as well.
+pub fn clip_box_to_target(
+    models: &[LoopModel],
+    lo: [f64; 3],
+    reference: [f64; 3],
+    active: [bool; 3],
+    target: &MarginTarget,
+) -> Option<[f64; 3]> {
+    let grid = GridCheck::new(models, lo, active, GROWTH_GRID_LEVELS, target);
+    if grid.meets(reference) {
+        return Some(reference);
+    }
+    let floor = [0, 1, 2].map(|i| if active[i] { lo[i] } else { reference[i] });
+    if !grid.meets(floor) {
+        return None;
+    }
+    let space = ShrinkSpace {
+        reference,
+        lo,
+        free: (0..3)
+            .filter(|&i| active[i] && reference[i] > lo[i])
+            .collect(),
+        cap: [0, 1, 2].map(|i| {
+            if lo[i] > 0.0 {
+                (reference[i] / lo[i]).ln().max(0.0)
+            } else {
+                CLIP_FLOOR_SHRINK
+            }
+        }),
+    };
+    if space.free.is_empty() {
+        // Every active entry of the reference is at lo (unreachable after the checks
+        // above, which then gave the same verdict).
+        return Some(floor);
+    }
+    // Steps 1 and 2 on the vertices: their common-shrink ray meets them at the latest
+    // where every entry is at lo.
+    let vertices = GridCheck::new(models, lo, active, 2, target);
+    let angles = space.common_angles();
+    let u = space.direction(&angles);
+    let t = space.bisect(&vertices, &u, 0.0, space.t_max(&u));
+    let (angles, x) = space.search(&vertices, angles, space.point(&u, t), CLIP_ANGLE_STEPS[0]);
+    // ... and on the grid, from that direction: the grid's boundary lies beyond the
+    // vertices' (t and past it, up to where the ray ends at lo).
+    // (If that ray's end misses the grid, an entry it holds at the reference has to
+    // shrink: start again from the common shrink, whose end is lo.)
+    let (angles, u) = {
+        let u = space.direction(&angles);
+        if space.meets(&grid, space.point(&u, space.t_max(&u))) {
+            (angles, u)
+        } else {
+            let a = space.common_angles();
+            let u = space.direction(&a);
+            (a, u)
+        }
+    };
+    let t_end = space.t_max(&u);
+    let t_v = norm(x).min(t_end);
+    let t = if space.meets(&grid, space.point(&u, t_v)) {
+        space.below(&grid, &u, t_v)
+    } else {
+        let above = t_v + CLIP_BRACKET;
+        if above < t_end && space.meets(&grid, space.point(&u, above)) {
+            space.bisect(&grid, &u, t_v, above)
+        } else {
+            space.bisect(&grid, &u, t_v, t_end)
+        }
+    };
+    let (_, x) = space.search(&grid, angles, space.point(&u, t), CLIP_ANGLE_STEPS[1]);
+    // Step 3.
+    Some(space.top(space.polish(&grid, x)))
 }

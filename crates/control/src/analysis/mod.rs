@@ -28,7 +28,8 @@
 //!   on a log-spaced grid of factors.
 //! * The largest box of observer gains meeting a margin target: one scale on a direction
 //!   ([`largest_box_scale`]), then optionally each entry grown alone
-//!   ([`grow_box_entries`]).
+//!   ([`grow_box_entries`]); or a given box clipped to the target with the least change
+//!   ([`clip_box_to_target`]).
 //!
 //! The arm is analysed per joint with the diagonal inertia `M_jj` (with the paper's
 //! `N = 50` transmission the rotor inertia dominates and the off-diagonal coupling
@@ -39,7 +40,7 @@ mod model;
 
 pub use bounds::{
     BoxSearch, BoxVerdict, GROWTH_GRID_LEVELS, GainBox, MarginTarget, box_grid, box_meets_target,
-    box_vertices, check_box, grow_box_entries, largest_box_scale, largest_gain_scale,
-    stable_with_margin,
+    box_vertices, check_box, clip_box_to_target, grow_box_entries, largest_box_scale,
+    largest_gain_scale, stable_with_margin,
 };
 pub use model::{EstimatorModel, FeedbackModel, LoopModel, ObserverForm, ObserverModel};

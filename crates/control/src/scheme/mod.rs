@@ -41,8 +41,8 @@ use servolab_plant::ArmParams;
 
 use crate::ControlError;
 use crate::analysis::{
-    BoxSearch, FeedbackModel, GainBox, LoopModel, MarginTarget, ObserverModel, grow_box_entries,
-    largest_box_scale,
+    BoxSearch, FeedbackModel, GainBox, LoopModel, MarginTarget, ObserverModel, clip_box_to_target,
+    grow_box_entries, largest_box_scale,
 };
 use crate::servo::{AXES, ControlOutput, Measurement, ServoController, Setpoint};
 
@@ -284,6 +284,9 @@ macro_rules! registry {
         }
     ) => {
         $(#[$meta])*
+        // Config data, built into the running parts once per run: the size of the
+        // observer's spec (its gain boxes) against the others' does not matter.
+        #[allow(clippy::large_enum_variant)]
         #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
         #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
         #[serde(deny_unknown_fields)]
@@ -433,7 +436,8 @@ fn analysis_inertia(ctx: &BuildContext, a: usize, motor_j: Option<f64>) -> Optio
 
 /// `gamma_max = "auto"`: per axis, the largest box `[gamma_min, s gamma_min]` the
 /// sampled-loop analysis finds stable with the spec's gain margin, on the nominal
-/// plant, with the delay the observer is told about.
+/// plant, with the delay the observer is told about (`auto_box = "per_entry"`: then
+/// grown entry by entry; `"clip"`: instead `auto_reference` clipped to the target).
 fn resolve_auto_gamma_max(
     spec: &ObserverSpec,
     feedback: &dyn FeedbackLaw,
@@ -489,17 +493,8 @@ fn resolve_auto_gamma_max(
             plant_inertia_kg_m2: j * k,
             ..model
         });
-        // The common scale: the smallest over the inertias.
-        let mut s = Some(f64::INFINITY);
-        for m in &models {
-            s = match (s, largest_box_scale(m, &search, &target)) {
-                (Some(a), Some(b)) => Some(a.min(b)),
-                _ => None,
-            };
-        }
-        let s = s.filter(|s| lo_ok && *s >= 1.0);
-        let Some(s) = s else {
-            return Err(SpecError::new(
+        let no_box = || {
+            SpecError::new(
                 format!("gamma_max[{a}]"),
                 format!(
                     "auto: no box above gamma_min[{a}] meets the margin target (gain margin {}, \
@@ -507,19 +502,38 @@ fn resolve_auto_gamma_max(
                      > 0 and meet it itself: lower it)",
                     target.gain_factor, target.min_damping_ratio
                 ),
-            ));
+            )
         };
-        let scaled = gbox.min.map(|g| s * g);
-        let top = match spec.auto_box.unwrap_or_default() {
-            AutoBoxShape::Scale => scaled,
-            AutoBoxShape::PerEntry => grow_box_entries(
-                &models,
-                gbox.min,
-                scaled,
-                gbox.active,
-                &target,
-                gbox.min.map(|g| search.max_scale * g),
-            ),
+        let shape = spec.auto_box.unwrap_or_default();
+        let top = if shape == AutoBoxShape::Clip {
+            // The reference is checked by the provisional build above.
+            let reference = spec.reference_box(a).ok_or_else(|| {
+                SpecError::new("auto_reference", "needed with auto_box = \"clip\"")
+            })?;
+            clip_box_to_target(&models, gbox.min, reference, gbox.active, &target)
+                .ok_or_else(no_box)?
+        } else {
+            // The common scale: the smallest over the inertias.
+            let mut s = Some(f64::INFINITY);
+            for m in &models {
+                s = match (s, largest_box_scale(m, &search, &target)) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    _ => None,
+                };
+            }
+            let s = s.filter(|s| lo_ok && *s >= 1.0).ok_or_else(no_box)?;
+            let scaled = gbox.min.map(|g| s * g);
+            match shape {
+                AutoBoxShape::PerEntry => grow_box_entries(
+                    &models,
+                    gbox.min,
+                    scaled,
+                    gbox.active,
+                    &target,
+                    gbox.min.map(|g| search.max_scale * g),
+                ),
+                AutoBoxShape::Scale | AutoBoxShape::Clip => scaled,
+            }
         };
         let n = spec.gamma_min[a].len();
         let hi: Vec<f64> = top[..n].to_vec();
@@ -535,6 +549,10 @@ fn resolve_auto_gamma_max(
         max.push(hi);
     }
     out.gamma_max = GammaMax::Values(max);
+    // Resolved: the final build sees a plain numeric box (the shape and its reference
+    // belong to "auto").
+    out.auto_box = None;
+    out.auto_reference = None;
     Ok(out)
 }
 

@@ -59,10 +59,18 @@ pub struct ObserverSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto_inertia_range: Option<[f64; 2]>,
     /// The shape of the box `gamma_max = "auto"` finds: `scale` (one scale on
-    /// `gamma_min`) or `per_entry` (that box, then each entry grown alone). Optional;
-    /// default `scale`.
+    /// `gamma_min`), `per_entry` (that box, then each entry grown alone) or `clip`
+    /// (the box `auto_reference` clipped to the margin target with the least change).
+    /// Optional; default `scale`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto_box: Option<AutoBoxShape>,
+    /// With `auto_box = "clip"` (and only then): the hand-picked upper bounds per axis
+    /// that `gamma_max = "auto"` clips to the margin target, changing them as little as
+    /// possible (the shape of `gamma_max`, e.g. the paper's `[[60, 30, 50], [50, 20,
+    /// 40]]`, each entry at least `gamma_min`'s). A box that meets the target already is
+    /// kept as it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto_reference: Option<Vec<Vec<f64>>>,
     /// Motor rig only: nominal inertia `J_n`, kg m^2 (paper: 2.747e-4).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nominal_inertia_kg_m2: Option<f64>,
@@ -121,6 +129,12 @@ pub enum AutoBoxShape {
     /// 5-level grid of the box (`crate::analysis::grow_box_entries`). Measured on the
     /// circle it grows only the entries that do not bind (docs/algorithm.md 12.3).
     PerEntry,
+    /// The hand-picked box `auto_reference`, its upper bounds lowered (never raised,
+    /// never below `gamma_min`) to a box meeting the margin target on the same 5-level
+    /// grid, with the least sum of squared log-shrinks `ln(reference / gamma_max)^2`
+    /// over the entries (`crate::analysis::clip_box_to_target`); unchanged if it meets
+    /// the target already.
+    Clip,
 }
 
 /// The velocity source of the observer.
@@ -206,6 +220,88 @@ impl ObserverSpec {
             }
         }
         Ok(out)
+    }
+}
+
+impl ObserverSpec {
+    /// `auto_box = "clip"` and `auto_reference` go together, with `gamma_max = "auto"`;
+    /// the reference has `gamma_max`'s shape, finite entries >= `gamma_min` (`min`, per
+    /// axis as `[p, i, d]`).
+    fn check_reference(&self, axes: usize, min: &[[f64; 3]; AXES]) -> Result<(), SpecError> {
+        let clip = self.auto_box == Some(AutoBoxShape::Clip);
+        let auto = matches!(self.gamma_max, GammaMax::Auto(_));
+        let reference = match (&self.auto_reference, clip) {
+            (_, true) if !auto => {
+                return Err(SpecError::new(
+                    "auto_box",
+                    "\"clip\" is a shape of gamma_max = \"auto\" (it clips the box \
+                     auto_reference to the margin target): set gamma_max = \"auto\" and put \
+                     the box to clip in auto_reference",
+                ));
+            }
+            (None, true) => {
+                return Err(SpecError::new(
+                    "auto_reference",
+                    "needed with auto_box = \"clip\": the hand-picked upper bounds to clip \
+                     to the margin target, one list per axis like gamma_max",
+                ));
+            }
+            (Some(_), false) => {
+                return Err(SpecError::new(
+                    "auto_reference",
+                    "only with gamma_max = \"auto\" and auto_box = \"clip\" (the box that \
+                     shape clips): remove it, or set both",
+                ));
+            }
+            (None, false) => return Ok(()),
+            (Some(r), true) => r,
+        };
+        let n = gamma_len(self.law.gamma_type);
+        if reference.len() != axes {
+            return Err(SpecError::new(
+                "auto_reference",
+                format!(
+                    "needs {axes} gain lists (one per axis), got {}",
+                    reference.len()
+                ),
+            ));
+        }
+        for (a, v) in reference.iter().enumerate() {
+            if v.len() != n {
+                return Err(SpecError::new(
+                    format!("auto_reference[{a}]"),
+                    format!(
+                        "gamma_type `{:?}` needs {n} entries ([p, i, d] prefix), got {}",
+                        self.law.gamma_type,
+                        v.len()
+                    ),
+                ));
+            }
+            for (i, x) in v.iter().enumerate() {
+                if !(x.is_finite() && *x >= min[a][i]) {
+                    return Err(SpecError::new(
+                        format!("auto_reference[{a}][{i}]"),
+                        format!(
+                            "must be finite and >= gamma_min[{a}][{i}] = {} (the clipped box \
+                             lies between the two), got {x}",
+                            min[a][i]
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The reference box of `auto_box = "clip"` on axis `a`, as `[p, i, d]` (unused
+    /// entries zero); `None` without one.
+    pub(super) fn reference_box(&self, a: usize) -> Option<[f64; 3]> {
+        let v = self.auto_reference.as_ref()?.get(a)?;
+        let mut out = [0.0; 3];
+        for (o, x) in out.iter_mut().zip(v) {
+            *o = *x;
+        }
+        Some(out)
     }
 }
 
@@ -317,6 +413,7 @@ impl BuildCompensator for ObserverSpec {
             }
         };
         let [min, max, init] = self.boxes(ctx.axes)?;
+        self.check_reference(ctx.axes, &min)?;
         let motor_only = |field: &str, present: bool| {
             if present {
                 Err(SpecError::new(field, "only for a motor rig"))
