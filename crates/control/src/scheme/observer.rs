@@ -27,8 +27,10 @@ pub struct ObserverSpec {
     /// `[[60, 40]]`), or `"auto"`: the largest box `[gamma_min, s gamma_min]` that the
     /// sampled-loop analysis finds stable with the gain margin `auto_gain_margin`, for the
     /// configured rate, feedback, velocity estimate and known delay (the larger of
-    /// `nominal_input_delay_ticks` and `predictor_ticks`). Resolved when the scheme is
-    /// built ([`crate::scheme::SchemeSpec::build`]); `validate` prints the result.
+    /// `nominal_input_delay_ticks` and `predictor_ticks`); `auto_box` picks another
+    /// shape (`clip`: the hand-picked `auto_reference` clipped to that target). Resolved
+    /// when the scheme is built ([`crate::scheme::SchemeSpec::build`]); `validate` prints
+    /// the result.
     pub gamma_max: GammaMax,
     /// Initial gains per axis, within the box.
     pub gamma_init: Vec<Vec<f64>>,
