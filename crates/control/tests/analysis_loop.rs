@@ -4,8 +4,8 @@
 //! stable with its margin.
 
 use servolab_control::analysis::{
-    BoxSearch, LoopModel, MarginTarget, box_grid, box_meets_target, box_vertices, check_box,
-    largest_box_scale, largest_gain_scale, stable_with_margin,
+    BoxSearch, GROWTH_GRID_LEVELS, GainBox, LoopModel, MarginTarget, box_grid, box_meets_target,
+    box_vertices, check_box, largest_box_scale, largest_gain_scale, stable_with_margin,
 };
 use servolab_control::scheme::{BuildContext, GammaMax, RigModel, Scheme, SchemeSpec};
 use servolab_control::{ControlOutput, Measurement, ServoController, Setpoint};
@@ -384,7 +384,6 @@ backstepping_c1_per_s = 10.0
 /// on the design's grid (the box cannot grow in any single entry).
 #[test]
 fn per_entry_auto_box_is_maximal_in_every_entry() {
-    use servolab_control::analysis::{GROWTH_GRID_LEVELS, box_meets_target};
     let ctx = arm_ctx();
     let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
     for d in [0_u32, 2] {
@@ -403,36 +402,14 @@ fn per_entry_auto_box_is_maximal_in_every_entry() {
                 .unwrap()
                 .1
                 .unwrap();
-            let models = [model];
-            let meets = |hi: [f64; 3], levels: usize| {
-                box_meets_target(
-                    &models,
-                    gbox.min,
-                    hi,
-                    gbox.active,
-                    levels,
-                    &MarginTarget::DEFAULT,
-                )
-            };
+            let meets = |hi: [f64; 3], levels: usize| meets_on_grid(&model, &gbox, hi, levels);
             for i in 0..3 {
                 assert!(
                     gbox.max[i] >= sbox.max[i] * (1.0 - 1e-9),
                     "d = {d}, axis {a}: {gbox:?} does not contain {sbox:?}"
                 );
             }
-            assert!(
-                check_box(
-                    &model,
-                    gbox.min,
-                    gbox.max,
-                    gbox.active,
-                    &MarginTarget::DEFAULT
-                )
-                .ok,
-                "d = {d}, axis {a}: a vertex of {gbox:?} misses the target"
-            );
-            assert!(meets(gbox.max, GROWTH_GRID_LEVELS), "d = {d}, axis {a}");
-            assert!(meets(gbox.max, 9), "d = {d}, axis {a}: inside the box");
+            assert_meets_inside(&model, &gbox, &format!("d = {d}, axis {a}"));
             for i in (0..3).filter(|&i| gbox.active[i]) {
                 let mut hi = gbox.max;
                 hi[i] *= 1.01;
@@ -526,7 +503,6 @@ const PAPER_BOX: &str = "[[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]]";
 /// the clip returns it unchanged.
 #[test]
 fn clipped_auto_box_meets_the_target_inside_the_reference_with_least_change() {
-    use servolab_control::analysis::{GROWTH_GRID_LEVELS, box_meets_target};
     let ctx = arm_ctx();
     let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
     let reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]];
@@ -551,17 +527,7 @@ fn clipped_auto_box_meets_the_target_inside_the_reference_with_least_change() {
             let (model, gbox) = clipped.loop_model(a, j, j, 0.0, d as usize, T).unwrap();
             let gbox = gbox.unwrap();
             tops[a] = gbox.max;
-            let models = [model];
-            let meets = |hi: [f64; 3], levels: usize| {
-                box_meets_target(
-                    &models,
-                    gbox.min,
-                    hi,
-                    gbox.active,
-                    levels,
-                    &MarginTarget::DEFAULT,
-                )
-            };
+            let meets = |hi: [f64; 3], levels: usize| meets_on_grid(&model, &gbox, hi, levels);
             let r = reference[a];
             assert!(
                 !meets(r, GROWTH_GRID_LEVELS),
@@ -574,19 +540,7 @@ fn clipped_auto_box_meets_the_target_inside_the_reference_with_least_change() {
                 );
             }
             assert_ne!(gbox.max, r, "d = {d}, axis {a}");
-            assert!(
-                check_box(
-                    &model,
-                    gbox.min,
-                    gbox.max,
-                    gbox.active,
-                    &MarginTarget::DEFAULT
-                )
-                .ok,
-                "d = {d}, axis {a}: a vertex of {gbox:?} misses the target"
-            );
-            assert!(meets(gbox.max, GROWTH_GRID_LEVELS), "d = {d}, axis {a}");
-            assert!(meets(gbox.max, 9), "d = {d}, axis {a}: inside the box");
+            assert_meets_inside(&model, &gbox, &format!("d = {d}, axis {a}"));
             for i in (0..3).filter(|&i| gbox.active[i] && gbox.max[i] < r[i]) {
                 let mut hi = gbox.max;
                 hi[i] = (1.01 * hi[i]).min(r[i]);
@@ -672,5 +626,41 @@ fn clip_and_its_reference_are_checked_together() {
             "auto_box = \"clip\"\nauto_reference = {PAPER_BOX}"
         ))),
         Vec::<String>::new()
+    );
+}
+
+/// Whether the box `[gbox.min, hi]` meets the default target on its `levels`-grid.
+fn meets_on_grid(model: &LoopModel, gbox: &GainBox, hi: [f64; 3], levels: usize) -> bool {
+    box_meets_target(
+        &[*model],
+        gbox.min,
+        hi,
+        gbox.active,
+        levels,
+        &MarginTarget::DEFAULT,
+    )
+}
+
+/// `gbox` meets the default target at its vertices, on the growth searches' grid and on
+/// a finer 9-level grid (inside the box, not only at its corners).
+fn assert_meets_inside(model: &LoopModel, gbox: &GainBox, what: &str) {
+    assert!(
+        check_box(
+            model,
+            gbox.min,
+            gbox.max,
+            gbox.active,
+            &MarginTarget::DEFAULT
+        )
+        .ok,
+        "{what}: a vertex of {gbox:?} misses the target"
+    );
+    assert!(
+        meets_on_grid(model, gbox, gbox.max, GROWTH_GRID_LEVELS),
+        "{what}"
+    );
+    assert!(
+        meets_on_grid(model, gbox, gbox.max, 9),
+        "{what}: inside the box"
     );
 }
