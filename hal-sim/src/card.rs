@@ -3,8 +3,8 @@
 use core::f64::consts::TAU;
 
 use servolab_hal::{
-    Capabilities, CardConfig, CardState, Command, DacSpec, Feedback, Lifecycle, MAX_AXES,
-    MotionCard, Operation, TickInfo, wrap_count,
+    Capabilities, CardConfig, CardState, Command, DacQuantiser, DacSpec, Feedback, Lifecycle,
+    MAX_AXES, MotionCard, Operation, TickInfo, wrap_count,
 };
 use servolab_plant::Plant;
 
@@ -53,6 +53,8 @@ pub struct SimCard<P: ?Sized> {
     plant_axes: usize,
     /// `caps.dac.lsb_v()`, taken once (the DAC does not change).
     lsb_v: f64,
+    /// `caps.dac.quantiser()`, taken once: the step and code limits `write` rounds with.
+    dac_q: DacQuantiser,
     /// The encoder counter's mask (what `wrap_count` keeps), taken once.
     counter_mask: u64,
     /// Nothing is injected (an empty fault plan) and the command path has no transport
@@ -125,6 +127,7 @@ impl<P: Plant> SimCard<P> {
         let quiet = config.faults == FaultPlan::default() && config.transport_delay_ticks == 0;
         let mut card = SimCard {
             lsb_v: caps.dac.lsb_v(),
+            dac_q: caps.dac.quantiser(),
             counter_mask: u64::from(wrap_count(-1, config.encoder_counter_bits)),
             quiet,
             config,
@@ -501,15 +504,29 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
                 state: self.state(),
             });
         };
-        let missed = if self.quiet {
-            0
-        } else {
-            self.config
-                .faults
-                .missed_ticks
-                .filter(|m| m.at_tick == self.seq + 1)
-                .map_or(0, |m| m.count)
-        };
+        if self.quiet {
+            // No missed-tick injection: exactly one period, which the quiet step always
+            // completes (`seq` advances by one), so the tick's figures are the general
+            // path's with `elapsed = 1`.
+            let fault = self.step_period(true, cfg.watchdog_ticks);
+            self.last_tick = TickInfo {
+                seq: self.seq,
+                timestamp_ns: self.seq.saturating_mul(cfg.period_ns),
+                nominal_period_ns: cfg.period_ns,
+                measured_period_ns: cfg.period_ns,
+                missed_ticks: 0,
+            };
+            return match fault {
+                Some(f) => Err(f),
+                None => Ok(self.last_tick),
+            };
+        }
+        let missed = self
+            .config
+            .faults
+            .missed_ticks
+            .filter(|m| m.at_tick == self.seq + 1)
+            .map_or(0, |m| m.count);
         let start_seq = self.seq;
         let mut fault = None;
         for period in 0..=missed {
@@ -572,7 +589,7 @@ impl<P: Plant + ?Sized> MotionCard for SimCard<P> {
         }
         let mut codes = [0; MAX_AXES];
         for (code, volts) in codes.iter_mut().zip(&command.dac_v[..cfg.axes]) {
-            *code = self.caps.dac.code_for(*volts);
+            *code = self.dac_q.code_for(*volts);
         }
         self.latched_code = codes;
         self.written_since_tick = true;

@@ -286,30 +286,29 @@ impl DacSpec {
     /// The code a DAC writes for `volts`: rounded to the nearest step and saturated at
     /// the rails. Non-finite input maps to code 0 (and should have been refused earlier).
     pub fn code_for(&self, volts: f64) -> i32 {
-        if !volts.is_finite() {
-            return 0;
-        }
-        let (lo, hi) = self.code_limits();
-        let steps = volts / self.lsb_v();
-        // NaN (only from an invalid spec, e.g. range_v = 0) is code 0, as `NaN as i32`.
-        if steps.is_nan() {
-            return 0;
-        }
-        // From 2^52 on every double is an integer, far past either rail.
-        if steps.abs() >= 4_503_599_627_370_496.0 {
-            return if steps > 0.0 { hi } else { lo };
-        }
-        round_half_away(steps).clamp(i64::from(lo), i64::from(hi)) as i32
+        self.quantiser().code_for(volts)
     }
 
     /// Output voltage for a code.
     pub fn volts_for(&self, code: i32) -> f64 {
-        f64::from(code) * self.lsb_v()
+        self.quantiser().volts_for(code)
     }
 
     /// `volts` as the DAC actually outputs it (quantised and saturated).
     pub fn quantise_v(&self, volts: f64) -> f64 {
-        self.volts_for(self.code_for(volts))
+        self.quantiser().quantise_v(volts)
+    }
+
+    /// The step and code limits taken once, for per-tick quantisation: the same codes
+    /// and volts as [`Self::code_for`], [`Self::volts_for`] and [`Self::quantise_v`]
+    /// (which are this quantiser's, derived at each call).
+    pub fn quantiser(&self) -> DacQuantiser {
+        let (lo, hi) = self.code_limits();
+        DacQuantiser {
+            lsb_v: self.lsb_v(),
+            lo,
+            hi,
+        }
     }
 
     /// True when the spec is usable (bits in 2..=24, finite positive range).
@@ -329,9 +328,59 @@ impl DacSpec {
     }
 }
 
+/// A [`DacSpec`]'s step ([`DacSpec::lsb_v`]) and code limits ([`DacSpec::code_limits`])
+/// derived once ([`DacSpec::quantiser`]), so that a loop quantising every tick does not
+/// derive them again per call. The one implementation of the DAC's rounding.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DacQuantiser {
+    lsb_v: f64,
+    lo: i32,
+    hi: i32,
+}
+
+impl DacQuantiser {
+    /// Volts per code ([`DacSpec::lsb_v`]).
+    #[inline]
+    pub fn lsb_v(&self) -> f64 {
+        self.lsb_v
+    }
+
+    /// The code a DAC writes for `volts`: rounded to the nearest step and saturated at
+    /// the rails. Non-finite input maps to code 0 (and should have been refused earlier).
+    #[inline]
+    pub fn code_for(&self, volts: f64) -> i32 {
+        if !volts.is_finite() {
+            return 0;
+        }
+        let steps = volts / self.lsb_v;
+        // NaN (only from an invalid spec, e.g. range_v = 0) is code 0, as `NaN as i32`.
+        if steps.is_nan() {
+            return 0;
+        }
+        // From 2^52 on every double is an integer, far past either rail.
+        if steps.abs() >= 4_503_599_627_370_496.0 {
+            return if steps > 0.0 { self.hi } else { self.lo };
+        }
+        round_half_away(steps).clamp(i64::from(self.lo), i64::from(self.hi)) as i32
+    }
+
+    /// Output voltage for a code.
+    #[inline]
+    pub fn volts_for(&self, code: i32) -> f64 {
+        f64::from(code) * self.lsb_v
+    }
+
+    /// `volts` as the DAC actually outputs it (quantised and saturated).
+    #[inline]
+    pub fn quantise_v(&self, volts: f64) -> f64 {
+        self.volts_for(self.code_for(volts))
+    }
+}
+
 /// `x.round()` (to the nearest integer, ties away from zero) for `|x| < 2^52`, as an
 /// integer, without the library call `f64::round` is on the baseline x86-64 target (the
 /// supervisor's quantisation and the card's DAC call it per axis and tick).
+#[inline]
 fn round_half_away(x: f64) -> i64 {
     // Truncation toward zero is exact below 2^52, and so is the fractional part.
     let t = x as i64;

@@ -164,7 +164,6 @@ pub struct Evaluator<S> {
     /// Per-segment table, kept only with more than one segment (with one, its
     /// statistics are [`Evaluator::whole`]: the same rows, in the same order).
     per_segment: Vec<SegmentStats>,
-    last: EvalRecord,
 }
 
 /// `x` modulo `period` into `[-period/2, period/2)`.
@@ -195,7 +194,6 @@ impl<S: Sink> Evaluator<S> {
             following_encoders: [ErrorStats::default(); AXES],
             following_truth: [ErrorStats::default(); AXES],
             per_segment: vec![SegmentStats::empty(); segments],
-            last: EvalRecord::default(),
         }
     }
 
@@ -231,12 +229,6 @@ impl<S: Sink> Evaluator<S> {
             [_] => Cow::Owned(vec![self.whole]),
             all => Cow::Borrowed(all),
         }
-    }
-
-    /// What was evaluated of the last row (its [`EvalRecord`]: contour error, lag,
-    /// following error).
-    pub fn last_tick(&self) -> &EvalRecord {
-        &self.last
     }
 }
 
@@ -339,7 +331,6 @@ impl<S: Sink> Sink for Evaluator<S> {
         r.eval.along_ref_m = tick.along_ref_m;
         r.eval.following_meas_rad = tick.following_meas_rad;
         r.eval.following_true_rad = tick.following_true_rad;
-        self.last = r.eval;
         self.inner.record(r)
     }
 }

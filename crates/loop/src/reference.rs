@@ -24,6 +24,7 @@ pub struct RefSample {
 }
 
 impl Default for RefSample {
+    #[inline]
     fn default() -> Self {
         RefSample {
             setpoint: Setpoint::default(),

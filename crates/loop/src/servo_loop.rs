@@ -388,7 +388,6 @@ struct Track {
     counts: [i64; AXES],
     meas: Measurement,
     last_seq: u64,
-    last_out: ControlOutput,
 }
 
 impl<C, K, R, S> Ticker<'_, '_, C, K, R, S>
@@ -447,7 +446,6 @@ where
             counts: [0; AXES],
             meas: Measurement::default(),
             last_seq: 0,
-            last_out: ControlOutput::default(),
         };
         if let Err(e) = card.read(&mut tr.fb) {
             return LoopEnd::Faulted(card_fault(&e, 0));
@@ -486,7 +484,8 @@ where
         let mut consecutive_timeouts = 0u32;
         let ticks_per_second = ((1.0 / plan.period_s).round() as u64).max(1);
         let mut missed_window = (0u64, 0u64); // (second of card time, ticks missed in it)
-        let dac = plan.card.dac;
+        // The DAC's step and code limits, taken once for the run.
+        let dac = plan.card.dac.quantiser();
 
         while tr.last_seq < plan.end_seq {
             if (self.interrupted)() {
@@ -597,28 +596,30 @@ where
             // Reference at this tick.
             let mut sample = RefSample::default();
             let ref_result = self.reference.sample(t, &mut sample);
-            let r = sample.setpoint;
 
             if tick.missed_ticks > 0 {
                 self.controller.missed_periods(tick.missed_ticks);
             }
-            let mut out = ControlOutput::default();
+            // The controller writes its output straight into the record (cleared first,
+            // as a fresh output would be): no per-tick copies of the 128-byte output.
+            // Until the next tick's step, `rec.out` is also the last output a fault row
+            // shows (sinks only annotate `rec.eval`).
+            rec.out = ControlOutput::default();
             let ctrl_result = if ref_result.is_ok() {
-                self.controller.step(&tr.meas, &r, &applied, &mut out)
+                self.controller
+                    .step(&tr.meas, &sample.setpoint, &applied, &mut rec.out)
             } else {
                 Ok(())
             };
-            tr.last_out = out;
 
             // Fill the record before any trip so a faulting tick is logged too.
             rec.seq = tick.seq;
             rec.time_s = t;
-            rec.setpoint = r;
+            rec.setpoint = sample.setpoint;
             rec.tool_ref_m = sample.tool_m;
             rec.segment = sample.segment;
             rec.meas_pos_rad = tr.meas.pos_rad;
             rec.counts = tr.counts;
-            rec.out = out;
             rec.missed_ticks = tick.missed_ticks;
             rec.has_truth = self.read_truth(&*card, &mut rec);
             rec.fault = false;
@@ -667,14 +668,14 @@ where
             if let Err(trip) = self.supervisor.check_feedback(
                 &step_counts,
                 &tr.meas.pos_rad,
-                &out.vel_est_rad_s,
-                &r.pos_rad,
-                &r.vel_rad_s,
+                &rec.out.vel_est_rad_s,
+                &rec.setpoint.pos_rad,
+                &rec.setpoint.vel_rad_s,
                 plan.check_following,
             ) {
                 return self.fault_tick(card, &mut rec, trip.kind(), trip.message());
             }
-            let mut torque = out.torque_nm;
+            let mut torque = rec.out.torque_nm;
             rec.saturated = match self.supervisor.limit_command(&mut torque) {
                 Ok(s) => s,
                 Err(trip) => {
@@ -691,7 +692,7 @@ where
                 warned_saturation = true;
                 tracing::warn!(
                     tick = tick.seq,
-                    torque_nm = ?&out.torque_nm[..axes],
+                    torque_nm = ?&rec.out.torque_nm[..axes],
                     "torque command saturated at the supervisor's limit (a degradation, not a trip; the count is in summary loop.saturated_ticks)"
                 );
             }
@@ -709,7 +710,7 @@ where
                 rec.dac_v = [cmd.dac_v[0], cmd.dac_v[1]];
                 latched_dac_v = rec.dac_v;
             }
-            self.outcome.gains_final = out.gains;
+            self.outcome.gains_final = rec.out.gains;
             if let Err(e) = self.sink.record(&mut rec) {
                 return LoopEnd::Faulted(LoopFault {
                     kind: "output".into(),
@@ -767,9 +768,12 @@ where
         rec.segment = sample.segment;
         rec.meas_pos_rad = tr.meas.pos_rad;
         rec.counts = tr.counts;
+        // `rec.out` still holds the last tick's output (the controller writes it in
+        // place; no tick has stepped since): keep its estimates and gains.
+        let last_out = rec.out;
         rec.out = ControlOutput {
-            vel_est_rad_s: tr.last_out.vel_est_rad_s,
-            gains: tr.last_out.gains,
+            vel_est_rad_s: last_out.vel_est_rad_s,
+            gains: last_out.gains,
             ..ControlOutput::default()
         };
         rec.missed_ticks = missed_ticks;
@@ -780,7 +784,7 @@ where
         self.outcome.ticks += 1;
         self.outcome.missed_ticks += missed_ticks;
         self.outcome.sim_time_s = t;
-        self.outcome.gains_final = tr.last_out.gains;
+        self.outcome.gains_final = last_out.gains;
         rec.torque_cmd_nm = [0.0; AXES];
         rec.dac_v = [0.0; AXES];
         let _ = self.sink.record(rec);

@@ -328,6 +328,7 @@ impl Supervisor {
 
     /// Check the feedback of one tick: encoder steps, stuck encoder, position and
     /// velocity limits and following error (position reference vs measured position).
+    #[inline]
     pub fn check_feedback(
         &mut self,
         step_counts: &[i64; AXES],
@@ -392,6 +393,7 @@ impl Supervisor {
     }
 
     /// Saturate a torque command in place; trips on a non-finite value.
+    #[inline]
     pub fn limit_command(&mut self, torque_nm: &mut [f64; AXES]) -> Result<bool, Trip> {
         if let Some(t) = self.tripped {
             return Err(t);

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use servolab_loop::eval::{EvalMode, EvalOptions, Evaluator};
 use servolab_loop::reference::{PathLocation, ToolPath};
-use servolab_loop::sink::{Discard, Sink, TickRecord};
+use servolab_loop::sink::{Discard, EvalRecord, Sink, TickRecord};
 
 /// An L-shaped path: segment 0 from (0, 0) to (1, 0), segment 1 from (1, 0) to (1, 1).
 #[derive(Debug)]
@@ -86,6 +86,8 @@ fn per_segment_lag_following_and_window_end() {
     };
     let mut ev = Evaluator::with_options(mode, opts, Discard);
     assert_eq!(ev.segments().len(), 2);
+    // what the evaluator wrote into the last row
+    let mut last = EvalRecord::default();
     for k in 0..100 {
         let t = k as f64 * 1e-3;
         let mut r = if k < 40 {
@@ -96,6 +98,7 @@ fn per_segment_lag_following_and_window_end() {
             row(t, 1, [1.0, y], [1.003, y + 0.001])
         };
         ev.record(&mut r).unwrap();
+        last = r.eval;
     }
     let s = ev.segments();
     let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-12;
@@ -119,7 +122,7 @@ fn per_segment_lag_following_and_window_end() {
     // following error: x behind by 2 mm in segment 0, -3 mm in segment 1
     assert!(close(ev.following_encoders[0].max_abs(), 0.003));
     assert_eq!(ev.following_encoders[1].count(), 60);
-    assert!(ev.last_tick().lag_meas_m < 0.0, "the last row is ahead");
+    assert!(last.lag_meas_m < 0.0, "the last row is ahead");
     assert!(ev.whole.from_truth.count() == 0 && ev.whole.lag_truth.count() == 0);
 }
 
@@ -140,9 +143,9 @@ fn lag_wraps_on_a_closed_segment() {
     let mut r = row(0.0, 0, [a.cos(), a.sin()], [(-a).cos(), (-a).sin()]);
     ev.record(&mut r).unwrap();
     assert!(
-        (ev.last_tick().lag_meas_m - 2.0 * a).abs() < 1e-12,
+        (r.eval.lag_meas_m - 2.0 * a).abs() < 1e-12,
         "{}",
-        ev.last_tick().lag_meas_m
+        r.eval.lag_meas_m
     );
 }
 

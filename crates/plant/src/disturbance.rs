@@ -374,8 +374,18 @@ impl DisturbanceSource {
 
     /// Advance the random terms' held value by one tick of `dt_s` seconds (the plant
     /// calls this after each `advance`). No effect for `dt_s <= 0` or non-finite.
+    #[inline]
     pub fn end_tick(&mut self, dt_s: f64) {
-        if !(self.has_random && dt_s.is_finite() && dt_s > 0.0) {
+        // Inlined into the plant's step: a source without random terms (every bundled
+        // one) returns here without a call.
+        if self.has_random {
+            self.end_tick_random(dt_s);
+        }
+    }
+
+    /// The body of [`Self::end_tick`] for a source with random terms.
+    fn end_tick_random(&mut self, dt_s: f64) {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
             return;
         }
         for term in &mut self.terms {
