@@ -328,7 +328,7 @@ impl Supervisor {
 
     /// Check the feedback of one tick: encoder steps, stuck encoder, position and
     /// velocity limits and following error (position reference vs measured position).
-    #[inline]
+    #[inline(always)]
     pub fn check_feedback(
         &mut self,
         step_counts: &[i64; AXES],
