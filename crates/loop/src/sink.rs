@@ -94,7 +94,10 @@ pub struct TickRecord {
 ///
 /// The record is lent mutably so that a stage can annotate it in place before passing
 /// it on (the evaluator fills [`TickRecord::eval`]) without copying it every tick; the
-/// loop overwrites every other field at the next tick.
+/// loop overwrites every other field at the next tick. A stage writes only `eval`: the
+/// loop reads the record's other fields again (the controller writes its output into
+/// [`TickRecord::out`], and the row of a tick the card faults in shows the last tick's
+/// velocity estimates and gains from there).
 pub trait Sink {
     /// Record one tick. An error stops the loop safely (kind `output`).
     fn record(&mut self, rec: &mut TickRecord) -> std::io::Result<()>;
