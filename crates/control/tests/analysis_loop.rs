@@ -40,6 +40,7 @@ fn arm_ctx() -> BuildContext {
 /// The default circle's cascade + observer (paper `gamma_min`, law and settings) with
 /// `gamma_max = "auto"`, and `extra` lines in `[compensator.observer]`.
 fn arm_auto_observer(extra: &str) -> SchemeSpec {
+    let law = observer_law(true);
     let text = format!(
         r#"
 [feedback.cascade]
@@ -55,9 +56,19 @@ gamma_max = "auto"
 gamma_init = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
 {extra}
 
-[compensator.observer.law]
+{law}
+"#
+    );
+    toml::from_str(&text).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The observer law of these tests (the paper's PID structure and robust-term settings),
+/// adaptive or with its gains frozen.
+fn observer_law(adaptive: bool) -> String {
+    format!(
+        r#"[compensator.observer.law]
 gamma_type = "pid"
-adaptive = true
+adaptive = {adaptive}
 adaptation_rate = 100.0
 adaptation_sign = "corrected"
 robust_term = true
@@ -65,13 +76,13 @@ a_k_lower_row = [-0.5, -0.7]
 q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
 backstepping_c1_per_s = 0.3
 "#
-    );
-    toml::from_str(&text).unwrap_or_else(|e| panic!("{e}"))
+    )
 }
 
 /// A cascade + observer (position output, like the arm's joints) on a one-axis rig with
 /// inertia `J`, at fixed gains `gains`.
 fn cascade_observer(gains: [f64; 3], extra: &str, nominal_delay: u32) -> SchemeSpec {
+    let law = observer_law(false);
     let text = format!(
         r#"
 [feedback.cascade]
@@ -92,15 +103,7 @@ output = "position"
 nominal_input_delay_ticks = {nominal_delay}
 {extra}
 
-[compensator.observer.law]
-gamma_type = "pid"
-adaptive = false
-adaptation_rate = 100.0
-adaptation_sign = "corrected"
-robust_term = true
-a_k_lower_row = [-0.5, -0.7]
-q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
-backstepping_c1_per_s = 0.3
+{law}
 "#,
         g0 = gains[0],
         g1 = gains[1],
