@@ -192,6 +192,7 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
     };
     let mut jobs = Vec::new();
     let mut meta = Vec::new();
+    let mut checks = Vec::new();
     for &d in &RIG_DELAYS {
         for &noise in &RIG_NOISE_COUNTS {
             for scheme in RIG_SCHEMES {
@@ -225,16 +226,15 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                     note = format!(
                         "predictor_ticks = {d}, gamma_max = \"auto\", friction.mode = \"observer\""
                     );
-                    if Experiment::for_run(&cfg, &base.name).is_err() {
-                        if let Some(CompensatorSpec::Observer(o)) =
-                            cfg.controller.compensator.as_mut()
-                        {
-                            o.gamma_max = paper_box;
-                        }
-                        note = format!(
-                            "predictor_ticks = {d}, friction.mode = \"observer\"; no automatic box meets the margin target at this delay: the paper's box"
-                        );
-                    }
+                    // Whether an automatic box exists is found by building the config,
+                    // on the job pool's threads after the list (below).
+                    checks.push(RobustCheck {
+                        job: jobs.len(),
+                        cfg: cfg.clone(),
+                        file: base.name.clone(),
+                        paper_box,
+                        delay_ticks: d,
+                    });
                 }
                 let name = format!("rig d{d} noise{noise} {:?}", scheme);
                 cfg.scenario.name = format!("{}-rig-d{d}-noise{noise}", base.name);
@@ -260,7 +260,37 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
             }
         }
     }
+    // A robust config whose automatic box does not exist (no box meets the margin
+    // target at its delay) runs with the paper's box instead, and says so. Each check
+    // builds the config (its gain-box search, ~15 ms): in parallel.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let failed = super::jobs::par_map(&checks, threads, |c: &RobustCheck| {
+        Experiment::for_run(&c.cfg, &c.file).is_err()
+    });
+    for (c, failed) in checks.into_iter().zip(failed) {
+        if !failed {
+            continue;
+        }
+        if let Some(CompensatorSpec::Observer(o)) = jobs[c.job].cfg.controller.compensator.as_mut()
+        {
+            o.gamma_max = c.paper_box;
+        }
+        meta[c.job].note = format!(
+            "predictor_ticks = {}, friction.mode = \"observer\"; no automatic box meets the margin target at this delay: the paper's box",
+            c.delay_ticks
+        );
+    }
     (jobs, meta)
+}
+
+/// A robust configuration of [`rig_jobs`] to build before it runs: its job's index, the
+/// config as checked (before the run's renaming), and the paper's box to fall back on.
+struct RobustCheck {
+    job: usize,
+    cfg: Config,
+    file: String,
+    paper_box: GammaMax,
+    delay_ticks: u32,
 }
 
 /// The runs, from the jobs' metadata and summaries.
