@@ -153,6 +153,29 @@ pub fn check_box(
 /// Most halvings of a bisection: 0.1 % of the start after ten, 2^-40 of it after forty.
 const BISECTION_STEPS: usize = 40;
 
+/// Bisection between `pass` (meets `ok`) and `fail` (does not), on either side of it:
+/// halves until `close(pass, fail)` or [`BISECTION_STEPS`] halvings, and returns the last
+/// value that passed.
+fn bisect(
+    mut pass: f64,
+    mut fail: f64,
+    close: impl Fn(f64, f64) -> bool,
+    mut ok: impl FnMut(f64) -> bool,
+) -> f64 {
+    for _ in 0..BISECTION_STEPS {
+        if close(pass, fail) {
+            break;
+        }
+        let mid = 0.5 * (pass + fail);
+        if ok(mid) {
+            pass = mid;
+        } else {
+            fail = mid;
+        }
+    }
+    pass
+}
+
 /// Where to search for the largest box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxSearch {
@@ -186,21 +209,14 @@ pub fn largest_box_scale(
     if ok(search.max_scale) {
         return Some(search.max_scale);
     }
-    let (mut lo, mut hi) = (0.0, search.max_scale);
     // relative tolerance, and a bounded number of halvings: when only s = 0 passes, hi
     // would otherwise halve down through the subnormals (a thousand box checks)
-    for _ in 0..BISECTION_STEPS {
-        if hi - lo <= 1e-3 * hi {
-            break;
-        }
-        let mid = 0.5 * (lo + hi);
-        if ok(mid) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Some(lo)
+    Some(bisect(
+        0.0,
+        search.max_scale,
+        |lo, hi| hi - lo <= 1e-3 * hi,
+        ok,
+    ))
 }
 
 /// The largest scale `s` for which the single gain vector `s dir` meets `target`
@@ -219,19 +235,7 @@ pub fn largest_gain_scale(
     if ok(max_scale) {
         return Some(max_scale);
     }
-    let (mut lo, mut hi) = (0.0, max_scale);
-    for _ in 0..BISECTION_STEPS {
-        if hi - lo <= 1e-3 * hi {
-            break;
-        }
-        let mid = 0.5 * (lo + hi);
-        if ok(mid) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Some(lo)
+    Some(bisect(0.0, max_scale, |lo, hi| hi - lo <= 1e-3 * hi, ok))
 }
 
 /// The points of the box `[lo, hi]` over the entries `active` on a grid of `levels`
@@ -315,22 +319,12 @@ pub fn grow_box_entries(
                 h[i] = x;
                 meets(h)
             };
-            let (mut a, mut b) = (hi[i], max_hi[i].max(hi[i]));
-            if ok(b) {
-                a = b;
+            let b = max_hi[i].max(hi[i]);
+            let a = if ok(b) {
+                b
             } else {
-                for _ in 0..BISECTION_STEPS {
-                    if b - a <= 1e-3 * a {
-                        break;
-                    }
-                    let mid = 0.5 * (a + b);
-                    if ok(mid) {
-                        a = mid;
-                    } else {
-                        b = mid;
-                    }
-                }
-            }
+                bisect(hi[i], b, |a, b| b - a <= 1e-3 * a, ok)
+            };
             if a > hi[i] * (1.0 + 1e-3) {
                 grew = true;
             }
@@ -493,19 +487,13 @@ impl ShrinkSpace {
 
     /// Bisection on the ray between `a` (misses) and `b` (meets): the smallest `t`
     /// meeting the target, to the tolerance.
-    fn bisect(&self, check: &GridCheck<'_>, u: &[f64], mut a: f64, mut b: f64) -> f64 {
-        for _ in 0..BISECTION_STEPS {
-            if b - a <= CLIP_TOLERANCE {
-                break;
-            }
-            let mid = 0.5 * (a + b);
-            if self.meets(check, self.point(u, mid)) {
-                b = mid;
-            } else {
-                a = mid;
-            }
-        }
-        b
+    fn bisect(&self, check: &GridCheck<'_>, u: &[f64], a: f64, b: f64) -> f64 {
+        bisect(
+            b,
+            a,
+            |b, a| b - a <= CLIP_TOLERANCE,
+            |t| self.meets(check, self.point(u, t)),
+        )
     }
 
     /// The smallest `t` meeting the target along `u`, given one `b` that meets it
@@ -594,7 +582,7 @@ impl ShrinkSpace {
                 y
             };
             let below = (x[i] - CLIP_BRACKET).max(0.0);
-            let (mut a, mut b) = if self.meets(check, with(below)) {
+            let (a, b) = if self.meets(check, with(below)) {
                 if below == 0.0 || self.meets(check, with(0.0)) {
                     x[i] = 0.0;
                     continue;
@@ -603,18 +591,12 @@ impl ShrinkSpace {
             } else {
                 (below, x[i])
             };
-            for _ in 0..BISECTION_STEPS {
-                if b - a <= CLIP_TOLERANCE {
-                    break;
-                }
-                let mid = 0.5 * (a + b);
-                if self.meets(check, with(mid)) {
-                    b = mid;
-                } else {
-                    a = mid;
-                }
-            }
-            x[i] = b;
+            x[i] = bisect(
+                b,
+                a,
+                |b, a| b - a <= CLIP_TOLERANCE,
+                |t| self.meets(check, with(t)),
+            );
         }
         x
     }
