@@ -10,7 +10,8 @@
 //! 2. **Atomic.** Every file is written into the sibling `DIR~incomplete`. When the run
 //!    is over, each file is flushed to disk (`fsync`), `summary.json` is written last,
 //!    listing every file beside it with its byte size and row count
-//!    ([`crate::summary::ManifestEntry`]), then fsynced, and only then is the folder
+//!    ([`crate::summary::ManifestEntry`]), written as `summary.json~partial`, fsynced and
+//!    renamed onto its name (so `DIR~incomplete` too holds no torn summary), and only then is the folder
 //!    renamed into place (an earlier `DIR` is first renamed to `DIR~replaced` and
 //!    removed after). So at any instant, a process killed included, `DIR` is absent or
 //!    complete: either it has no `summary.json`, or the summary matches the files
@@ -48,6 +49,9 @@ pub const RUN_FILES: &[&str] = &[
     // written (and removed) by earlier versions' writability probe
     ".servolab-write-test",
 ];
+
+/// The name `summary.json` is written under before it is renamed onto its own name.
+const SUMMARY_PARTIAL: &str = "summary.json~partial";
 
 /// The suffix of the folder a run is written into before it is renamed into place.
 pub const INCOMPLETE_SUFFIX: &str = "~incomplete";
@@ -259,13 +263,18 @@ impl RunDir {
         summary.files.push("summary.json".into());
         let mut text = serde_json::to_string_pretty(summary).map_err(io::Error::other)?;
         text.push('\n');
-        let path = self.work.join("summary.json");
+        // Written beside its name and renamed onto it: a kill between the file's creation
+        // and its last byte must not leave an empty or torn `summary.json` (the folder
+        // would then contradict its summary); the partial file has a name no reader
+        // takes for a summary, in a folder that is incomplete by its name.
+        let partial = self.work.join(SUMMARY_PARTIAL);
         {
             use std::io::Write as _;
-            let mut f = File::create(&path)?;
+            let mut f = File::create(&partial)?;
             f.write_all(text.as_bytes())?;
             f.sync_all()?;
         }
+        fs::rename(&partial, self.work.join("summary.json"))?;
         fsync(&self.work)?;
         let had_old = fs::symlink_metadata(&self.dir).is_ok();
         if had_old {
