@@ -144,10 +144,13 @@ export RTAPI_FIFO_PATH=$FIFO_DIR/rtapi.sock
 # This sandbox is not realtime (rtapi reports "POSIX non-realtime"). With a 1 ms thread
 # and hm2_eth's default read timeout (80 % of the period), replies that waited up to
 # ~0.8 ms for a CPU timed out now and then, and after a few hm2_eth gave up with
-# "error finishing read". A 2 ms thread and a 20 ms watchdog keep scheduling noise
-# out of the verdict; the protocol exchanged is the same.
+# "error finishing read". A 2 ms thread and a 100 ms watchdog keep scheduling noise
+# out of the verdict; the protocol exchanged is the same. (A 20 ms watchdog bit once
+# in CI while the thread was running: the host left LinuxCNC's thread unscheduled for
+# longer than that. The board's log says how long the host was silent before each
+# bite.) The pause after the stop (1 s) is ten watchdog periods.
 SERVO_PERIOD_NS=${SERVO_PERIOD_NS:-2000000}
-WATCHDOG_NS=${WATCHDOG_NS:-20000000}
+WATCHDOG_NS=${WATCHDOG_NS:-100000000}
 B=hm2_7i97.0
 HAL=$LOG_DIR/interop.hal
 SAMPLES=$LOG_DIR/samples
@@ -195,7 +198,7 @@ loadusr -w $SAMPLE reverse.velocity $B.encoder.00.velocity
 loadusr -w $SAMPLE running.has_bit $B.watchdog.has_bit
 loadusr -w $SAMPLE stop.epoch
 stop
-loadusr -w sleep 0.5
+loadusr -w sleep 1.0
 loadusr -w $SAMPLE restart.epoch
 start
 loadusr -w sleep 0.3

@@ -109,6 +109,8 @@ pub struct Board<C: MotionCard> {
 
     wd_timer: u32,
     wd_deadline_ns: Option<u64>,
+    /// Board time of the last timer load or pet.
+    wd_pet_ns: u64,
     wd_status: u32,
 
     io_out: [u32; PORTS],
@@ -199,6 +201,7 @@ impl<C: MotionCard> Board<C> {
             plant_time_ns: 0,
             wd_timer: watchdog::TIMER_DISABLE,
             wd_deadline_ns: None,
+            wd_pet_ns: 0,
             wd_status: 0,
             io_out: [0; PORTS],
             io_ddr: [0; PORTS],
@@ -269,6 +272,12 @@ impl<C: MotionCard> Board<C> {
     /// True once after each bite (for the server's log).
     pub fn take_bite(&mut self) -> bool {
         core::mem::take(&mut self.bite_pending)
+    }
+
+    /// Board time, ns, of the watchdog's last timer load or pet: with
+    /// [`Board::time_ns`] at a bite, how long the host was silent.
+    pub fn watchdog_pet_ns(&self) -> u64 {
+        self.wd_pet_ns
     }
 
     /// The last error the hosted card returned, if any.
@@ -607,6 +616,7 @@ impl<C: MotionCard> Board<C> {
     }
 
     fn wd_reload(&mut self) {
+        self.wd_pet_ns = self.time_ns;
         self.wd_deadline_ns = if self.wd_timer & watchdog::TIMER_DISABLE != 0 {
             None
         } else {
@@ -1085,6 +1095,11 @@ mod tests {
         assert!(!b.watchdog_bitten(), "2 ms after the last pet");
         b.handle(tick.bytes());
         assert!(b.watchdog_bitten(), "3 ms after the last pet");
+        assert_eq!(
+            b.time_ns() - b.watchdog_pet_ns(),
+            3_000_000,
+            "the silence a bite log reports"
+        );
         assert_eq!(b.output_volts()[0], 0.0);
         assert_eq!(b.stats().watchdog_bites, 1);
         let mut clear = Packet::new();

@@ -145,6 +145,8 @@ pub enum BoardEvent<'a> {
     WatchdogBite {
         /// Board time, ns.
         time_ns: u64,
+        /// Board time, ns, of the last pet (or timer load) before the bite.
+        pet_ns: u64,
     },
     /// The MAC reported to a new peer, and the interface it came from.
     Peer {
@@ -332,6 +334,7 @@ impl<C: MotionCard> BoardServer<C> {
             if self.board.take_bite() {
                 log(BoardEvent::WatchdogBite {
                     time_ns: self.board.time_ns(),
+                    pet_ns: self.board.watchdog_pet_ns(),
                 });
             }
         }

@@ -195,13 +195,14 @@ fn main() -> ExitCode {
                 _ if trace => eprintln!("[{t:10.6}] {peer}: {:?}:{}", handled, describe(bytes)),
                 _ => {}
             },
-            BoardEvent::WatchdogBite { time_ns } => {
+            BoardEvent::WatchdogBite { time_ns, pet_ns } => {
                 let epoch = std::time::SystemTime::now()
                     .duration_since(std::time::UNIX_EPOCH)
                     .map_or(0.0, |d| d.as_secs_f64());
                 eprintln!(
-                    "[{t:10.6}] watchdog bit at board time {:.6} s (epoch {epoch:.6})",
-                    time_ns as f64 * 1e-9
+                    "[{t:10.6}] watchdog bit at board time {:.6} s (epoch {epoch:.6}), {:.3} ms after the last pet",
+                    time_ns as f64 * 1e-9,
+                    time_ns.saturating_sub(pet_ns) as f64 * 1e-6
                 )
             }
             BoardEvent::Peer {
