@@ -93,8 +93,12 @@ pub trait RowWriter: Send {
 /// its shortest round-trip form (see [`csv_row`]).
 pub struct CsvWriter {
     w: BufWriter<File>,
-    columns: &'static [Column],
+    text: CsvText,
 }
+
+/// Text of rows not yet handed to the file, in bytes: the writer formats rows into
+/// one block and writes it whole (one `write_all` per block instead of two per value).
+const CSV_BLOCK_BYTES: usize = 1 << 16;
 
 impl CsvWriter {
     /// Create `dir/timeseries.csv` and write its header.
@@ -104,25 +108,144 @@ impl CsvWriter {
 
     /// A CSV on an open file (header written here).
     pub fn from_file(f: File, layout: Layout) -> io::Result<Self> {
-        let mut w = BufWriter::with_capacity(1 << 16, f);
+        let mut w = BufWriter::with_capacity(CSV_BLOCK_BYTES, f);
         writeln!(w, "{}", layout.header())?;
         Ok(CsvWriter {
             w,
-            columns: layout.columns(),
+            text: CsvText::new(layout.columns()),
         })
     }
 }
 
 impl RowWriter for CsvWriter {
     fn write_rows(&mut self, rows: &[f64]) -> io::Result<()> {
-        for r in rows.chunks_exact(self.columns.len()) {
-            csv_row(&mut self.w, self.columns, r)?;
+        let width = self.text.columns.len();
+        for r in rows.chunks_exact(width) {
+            self.text.row(r);
+            if self.text.len >= CSV_BLOCK_BYTES {
+                self.w.write_all(self.text.text())?;
+                self.text.len = 0;
+            }
         }
         Ok(())
     }
 
     fn finish(mut self: Box<Self>) -> io::Result<()> {
+        self.w.write_all(self.text.text())?;
+        self.text.len = 0;
         self.w.flush()
+    }
+}
+
+/// The longest shortest-round-trip form of an `f64` (`-2.2250738585072014e-308`).
+const F64_TEXT_MAX: usize = 24;
+
+/// A column's last value and its text.
+#[derive(Clone, Copy)]
+struct LastValue {
+    bits: u64,
+    len: usize,
+    text: [u8; F64_TEXT_MAX],
+}
+
+/// `src` (at most [`F64_TEXT_MAX`] bytes) into the front of `dst` by two overlapping
+/// fixed-size copies, which compile to a few moves where a copy of a run-time length
+/// is a call to `memcpy` (a quarter of the writer's instructions at ~20 bytes a value).
+#[inline(always)]
+fn copy_short(dst: &mut [u8; F64_TEXT_MAX], src: &[u8]) {
+    let n = src.len();
+    if n >= 16 {
+        dst[..16].copy_from_slice(&src[..16]);
+        dst[n - 8..n].copy_from_slice(&src[n - 8..]);
+    } else if n >= 8 {
+        dst[..8].copy_from_slice(&src[..8]);
+        dst[n - 8..n].copy_from_slice(&src[n - 8..]);
+    } else if n >= 4 {
+        dst[..4].copy_from_slice(&src[..4]);
+        dst[n - 4..n].copy_from_slice(&src[n - 4..]);
+    } else {
+        for (d, s) in dst.iter_mut().zip(src) {
+            *d = *s;
+        }
+    }
+}
+
+/// Formats rows into CSV text ([`csv_row`]'s bytes exactly), remembering each
+/// column's last value: a value bit-for-bit equal to the one above it in its column
+/// (a constant set-point, a gain at its bound) reuses that text instead of being
+/// formatted again. The text goes into a fixed block (`out[..len]`) by fixed-size
+/// copies; the caller empties it once it holds [`CSV_BLOCK_BYTES`].
+struct CsvText {
+    columns: &'static [Column],
+    last: Vec<LastValue>,
+    out: Vec<u8>,
+    len: usize,
+    buf: zmij::Buffer,
+}
+
+impl CsvText {
+    fn new(columns: &'static [Column]) -> Self {
+        // A NaN payload no computation produces: the first value of every column is
+        // formatted (and a real NaN of this payload would still print "NaN").
+        let unset = LastValue {
+            bits: 0x7ff8_dead_beef_0001,
+            len: 3,
+            text: *b"NaN\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0\0",
+        };
+        CsvText {
+            columns,
+            last: vec![unset; columns.len()],
+            out: vec![0; CSV_BLOCK_BYTES + Self::row_max(columns.len())],
+            len: 0,
+            buf: zmij::Buffer::new(),
+        }
+    }
+
+    /// The most bytes a row of `width` values takes, with room for the last
+    /// fixed-size copy past its end.
+    const fn row_max(width: usize) -> usize {
+        width * (F64_TEXT_MAX + 1) + 1
+    }
+
+    /// The text so far.
+    fn text(&self) -> &[u8] {
+        &self.out[..self.len]
+    }
+
+    /// Append one row (its [`Self::columns`] values) and its newline. The text must
+    /// hold less than [`CSV_BLOCK_BYTES`] before.
+    fn row(&mut self, vals: &[f64]) {
+        let mut pos = self.len;
+        debug_assert!(pos + Self::row_max(self.columns.len()) <= self.out.len());
+        for (k, ((c, v), last)) in self
+            .columns
+            .iter()
+            .zip(vals)
+            .zip(&mut self.last)
+            .enumerate()
+        {
+            if k > 0 {
+                self.out[pos] = b',';
+                pos += 1;
+            }
+            if c.kind == ColumnKind::Flag {
+                self.out[pos] = if *v != 0.0 { b'1' } else { b'0' };
+                pos += 1;
+                continue;
+            }
+            let bits = v.to_bits();
+            if last.bits != bits {
+                let s = self.buf.format(*v).as_bytes();
+                last.bits = bits;
+                last.len = s.len();
+                copy_short(&mut last.text, s);
+            }
+            // All 24 bytes (one fixed-size copy); only `len` of them count.
+            self.out[pos..pos + F64_TEXT_MAX].copy_from_slice(&last.text);
+            pos += last.len;
+        }
+        self.out[pos] = b'\n';
+        self.len = pos + 1;
     }
 }
 
@@ -133,7 +256,8 @@ impl RowWriter for CsvWriter {
 /// for very small/large magnitudes (`1e-7`, not `0.0000001`), which every CSV reader
 /// parses. Formatting dominated a run's wall time with `write!("{v}")` (about 1000
 /// instructions per value under callgrind, 38 values x 10 000 rows); this is several
-/// times cheaper and writes straight into the `BufWriter`, allocation-free.
+/// times cheaper and allocation-free. [`CsvWriter`] writes these bytes through a
+/// per-column memory of the last value (docs/performance.md, "The CSV writer").
 pub fn csv_row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> io::Result<()> {
     let mut buf = zmij::Buffer::new();
     for (k, (c, v)) in columns.iter().zip(vals).enumerate() {
@@ -675,6 +799,69 @@ pub fn read_csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, St
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The writer's per-column memory changes no byte: rows with runs of repeated
+    /// values, signed zeros, NaN, infinities, subnormals and flags come out exactly as
+    /// `csv_row` formats them one by one (20 000 rows, several blocks).
+    #[test]
+    fn remembered_values_give_the_same_bytes_as_formatting_each() {
+        let mut cols = vec![
+            Column {
+                name: "x",
+                unit: "",
+                description: "",
+                kind: ColumnKind::Number,
+                group: Group::Time,
+            };
+            6
+        ];
+        cols[5].kind = ColumnKind::Flag;
+        let cols: &'static [Column] = Box::leak(cols.into_boxed_slice());
+        let specials = [
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::from_bits(0x7ff8_dead_beef_0001), // the "not yet seen" mark
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            5e-324,
+            -2.2250738585072014e-308,
+            1.4999900000000002,
+            100.0,
+        ];
+        // xorshift: deterministic, no dependency
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut text = CsvText::new(cols);
+        let mut expected = Vec::new();
+        let mut got = Vec::new();
+        let mut row = [0.0; 6];
+        for _ in 0..20_000 {
+            for v in row.iter_mut() {
+                let r = next();
+                match r % 4 {
+                    0 => {} // repeat the value above
+                    1 => *v = specials[(r >> 8) as usize % specials.len()],
+                    2 => *v = f64::from_bits(next()),
+                    _ => *v = (r >> 11) as f64 * 1e-9 - 4.0e6,
+                }
+            }
+            csv_row(&mut expected, cols, &row).unwrap();
+            text.row(&row);
+            if text.len >= CSV_BLOCK_BYTES {
+                got.extend_from_slice(text.text());
+                text.len = 0;
+            }
+        }
+        got.extend_from_slice(text.text());
+        assert!(expected.len() > 3 * CSV_BLOCK_BYTES, "several blocks");
+        assert_eq!(got, expected);
+    }
 
     /// A CSV row parses back to exactly the values written (shortest round-trip
     /// formatting loses nothing), non-finite values included, and a flag column is
