@@ -1,7 +1,8 @@
 //! The latency-robust observer configuration of docs/algorithm.md section 12 on the
 //! simulated card (driven through the `MotionCard` trait by the runner): the state
-//! predictor over the known delay with `gamma_max = "auto"` and the LuGre model driven by
-//! the measured velocity. With one and with two ticks of command latency it meets issue
+//! predictor over the known delay with `gamma_max = "auto"` (the paper's box narrowed from
+//! both ends to the margin target, `auto_box = "inside"`) and the LuGre model driven by
+//! the measured velocity. With none, one and two ticks of command latency it meets issue
 //! 19's targets against PI + friction and against the paper's settings; and the
 //! sampled-loop analysis's verdict on the paper's box at two ticks (unstable) shows in
 //! the simulation as a contour error far above PI + friction.
@@ -10,7 +11,7 @@ use servolab::bundled;
 use servolab::config::Config;
 use servolab::run::{RunOptions, run};
 use servolab_control::friction::FrictionCompMode;
-use servolab_control::scheme::{AutoKeyword, CompensatorSpec, GammaMax};
+use servolab_control::scheme::{AutoBoxShape, AutoKeyword, CompensatorSpec, GammaMax};
 
 fn with_delay(name: &str, d: u32) -> Config {
     let mut cfg = bundled::load(name).unwrap().unwrap();
@@ -24,6 +25,12 @@ fn robust(d: u32) -> Config {
         panic!("the default runs the observer")
     };
     o.predictor_ticks = d;
+    // The paper's box, narrowed from both ends to the margin target.
+    let GammaMax::Values(paper_box) = &o.gamma_max else {
+        panic!("the default has a numeric box")
+    };
+    o.auto_reference = Some(paper_box.clone());
+    o.auto_box = Some(AutoBoxShape::Inside);
     o.gamma_max = GammaMax::Auto(AutoKeyword::Auto);
     cfg.controller.friction.as_mut().unwrap().mode = FrictionCompMode::Observer;
     cfg
@@ -57,14 +64,29 @@ fn meets_the_targets(d: u32) {
     );
 }
 
-/// One tick (measured: 3.82 um against 9.80 and 42.1 um).
+/// No latency: the robust configuration (the paper's box narrowed to the margin target)
+/// is no worse than the paper's settings, whose box misses the target (measured:
+/// 3.5607 against 3.5612 um), and at least 30 % better than PI + friction (10.32 um).
+#[test]
+fn robust_configuration_is_no_worse_than_the_paper_without_latency() {
+    let pf = contour_rms_um(&with_delay("circle-pi-friction", 0));
+    let paper = contour_rms_um(&with_delay("circle-pi-friction-proposed", 0));
+    let rob = contour_rms_um(&robust(0));
+    assert!(rob <= paper, "robust {rob:.4} um vs paper {paper:.4} um");
+    assert!(
+        rob < 0.7 * pf,
+        "robust {rob:.2} um vs PI + friction {pf:.2} um"
+    );
+}
+
+/// One tick (measured: 3.68 um against 9.80 and 42.1 um).
 #[test]
 fn robust_configuration_meets_the_targets_at_one_tick() {
     meets_the_targets(1);
 }
 
-/// Two ticks (measured: 5.22 um against 13.2 and 108 um; without the measured-velocity
-/// friction model 48.5 um, docs/algorithm.md section 12.5).
+/// Two ticks (measured: 5.74 um against 13.2 and 108 um; docs/algorithm.md section 12.5
+/// for the parts).
 #[test]
 fn robust_configuration_meets_the_targets_at_two_ticks() {
     meets_the_targets(2);

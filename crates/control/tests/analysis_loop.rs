@@ -567,6 +567,112 @@ fn clipped_auto_box_meets_the_target_inside_the_reference_with_least_change() {
     }
 }
 
+/// Sum over the active entries of the squared log-changes of a box's bounds against
+/// `[lo, reference]`.
+fn log_change(gbox: &GainBox, lo: [f64; 3], reference: [f64; 3]) -> f64 {
+    (0..3)
+        .filter(|&i| gbox.active[i])
+        .map(|i| {
+            let top = (reference[i] / gbox.max[i]).ln();
+            let bottom = if lo[i] > 0.0 {
+                (gbox.min[i] / lo[i]).ln()
+            } else {
+                0.0
+            };
+            top * top + bottom * bottom
+        })
+        .sum()
+}
+
+/// `auto_box = "inside"` (the reference narrowed from both ends): on the paper arm's
+/// joints at 0 and 2 ticks the resolved box lies inside `[gamma_min, reference]`, meets
+/// the default target on its vertices, the design's grid and a finer grid, and no changed
+/// bound can be relaxed alone by 1 % (a raised lower bound lowered, a lowered upper
+/// bound raised) without breaking the target; it changes the paper's box no more than
+/// `clip` does (whose box is one of those it chooses from); at d = 0, where the paper's
+/// box misses the damping target at `[Gamma_p,min, Gamma_i,max, Gamma_d,max]`, it raises
+/// `Gamma_p`'s lower bound on both joints; and the gains start inside the resolved box.
+#[test]
+fn inside_auto_box_is_the_least_changed_box_inside_the_reference() {
+    let ctx = arm_ctx();
+    let m = ArmParams::paper().mass_matrix([0.3, 1.48]);
+    let reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]];
+    let lo = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]];
+    for d in [0_u32, 2] {
+        let build = |shape: &str| {
+            arm_auto_observer(&format!(
+                "predictor_ticks = {d}\nauto_box = \"{shape}\"\nauto_reference = {PAPER_BOX}"
+            ))
+            .build(&ctx)
+            .unwrap_or_else(|e| panic!("{e:?}"))
+        };
+        let inside = build("inside");
+        let clip = build("clip");
+        let start = inside.compensator().unwrap().gains().unwrap();
+        for (a, row) in m.iter().enumerate() {
+            let j = row[a];
+            let what = format!("d = {d}, axis {a}");
+            let (model, gbox) = inside.loop_model(a, j, j, 0.0, d as usize, T).unwrap();
+            let gbox = gbox.unwrap();
+            let clipped = clip
+                .loop_model(a, j, j, 0.0, d as usize, T)
+                .unwrap()
+                .1
+                .unwrap();
+            let (r, l) = (reference[a], lo[a]);
+            for i in 0..3 {
+                assert!(
+                    l[i] <= gbox.min[i] && gbox.min[i] <= gbox.max[i] && gbox.max[i] <= r[i],
+                    "{what}: {gbox:?} is not inside [{l:?}, {r:?}]"
+                );
+                assert!(
+                    gbox.min[i] <= start[a][i] && start[a][i] <= gbox.max[i],
+                    "{what}: the gains start at {:?}, outside {gbox:?}",
+                    start[a]
+                );
+            }
+            assert_meets_inside(&model, &gbox, &what);
+            let meets = |lo: [f64; 3], hi: [f64; 3]| {
+                box_meets_target(
+                    &[model],
+                    lo,
+                    hi,
+                    gbox.active,
+                    GROWTH_GRID_LEVELS,
+                    &MarginTarget::DEFAULT,
+                )
+            };
+            for i in (0..3).filter(|&i| gbox.active[i]) {
+                if gbox.max[i] < r[i] {
+                    let mut hi = gbox.max;
+                    hi[i] = (1.01 * hi[i]).min(r[i]);
+                    assert!(!meets(gbox.min, hi), "{what}: top {i} relaxes to {hi:?}");
+                }
+                if gbox.min[i] > l[i] {
+                    let mut bottom = gbox.min;
+                    bottom[i] = (bottom[i] / 1.01).max(l[i]);
+                    assert!(
+                        !meets(bottom, gbox.max),
+                        "{what}: bottom {i} relaxes to {bottom:?}"
+                    );
+                }
+            }
+            let (ci, cc) = (log_change(&gbox, l, r), log_change(&clipped, l, r));
+            assert!(
+                ci <= cc + 1e-3,
+                "{what}: inside changes {ci:.4}, clip {cc:.4}"
+            );
+            if d == 0 {
+                assert!(gbox.min[0] > l[0] * 1.01, "{what}: {gbox:?}");
+                assert!(
+                    ci < 0.9 * cc,
+                    "{what}: inside changes {ci:.4}, clip {cc:.4}"
+                );
+            }
+        }
+    }
+}
+
 /// `auto_box = "clip"` and `auto_reference` go together, with `gamma_max = "auto"`, and
 /// the reference has `gamma_max`'s shape above `gamma_min`: every other combination is
 /// refused with the offending field named.
@@ -590,6 +696,15 @@ fn clip_and_its_reference_are_checked_together() {
         (
             format!("auto_box = \"per_entry\"\nauto_reference = {PAPER_BOX}"),
             "compensator.observer.auto_reference",
+        ),
+        (
+            "auto_box = \"inside\"".to_string(),
+            "compensator.observer.auto_reference",
+        ),
+        (
+            "auto_box = \"inside\"\nauto_reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 3.0]]"
+                .to_string(),
+            "compensator.observer.auto_reference[1][2]",
         ),
         (
             "auto_box = \"clip\"\nauto_reference = [[60.0, 30.0, 50.0]]".to_string(),

@@ -15,7 +15,7 @@ use servolab::metrics::ContourMetrics;
 use servolab::stability::{AxisAnalysis, AxisPlant, analyse};
 use servolab::summary::Summary;
 use servolab_control::friction::FrictionCompMode;
-use servolab_control::scheme::{AutoKeyword, CompensatorSpec, GammaMax};
+use servolab_control::scheme::{AutoBoxShape, AutoKeyword, CompensatorSpec, GammaMax};
 use servolab_hal_sim::EncoderNoise;
 
 use super::jobs::Job;
@@ -34,8 +34,9 @@ pub(super) enum RigScheme {
     PiFriction,
     /// + the observer with the paper's settings, told nothing about the delay.
     Paper,
-    /// The observer with `predictor_ticks = d` and `gamma_max = "auto"`, and the
-    /// friction model driven by the measured velocity (`friction.mode = "observer"`).
+    /// The observer with `predictor_ticks = d` and `gamma_max = "auto"` (the paper's box
+    /// narrowed to the margin target, `auto_box = "inside"`), and the friction model
+    /// driven by the measured velocity (`friction.mode = "observer"`).
     Robust,
     /// Cascade + LuGre friction driven by the measured velocity (the baseline with the
     /// robust configuration's friction part).
@@ -222,9 +223,14 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                 {
                     let paper_box = o.gamma_max.clone();
                     o.predictor_ticks = d;
+                    // The paper's box narrowed, from both ends, to the margin target.
+                    if let GammaMax::Values(v) = &paper_box {
+                        o.auto_box = Some(AutoBoxShape::Inside);
+                        o.auto_reference = Some(v.clone());
+                    }
                     o.gamma_max = GammaMax::Auto(AutoKeyword::Auto);
                     note = format!(
-                        "predictor_ticks = {d}, gamma_max = \"auto\", friction.mode = \"observer\""
+                        "predictor_ticks = {d}, gamma_max = \"auto\" with auto_box = \"inside\" (the paper's box as auto_reference), friction.mode = \"observer\""
                     );
                     // Whether an automatic box exists is found by building the config,
                     // on the job pool's threads after the list (below).
@@ -274,6 +280,8 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
         if let Some(CompensatorSpec::Observer(o)) = jobs[c.job].cfg.controller.compensator.as_mut()
         {
             o.gamma_max = c.paper_box;
+            o.auto_box = None;
+            o.auto_reference = None;
         }
         meta[c.job].note = format!(
             "predictor_ticks = {}, friction.mode = \"observer\"; no automatic box meets the margin target at this delay: the paper's box",
@@ -331,8 +339,10 @@ pub(super) fn rig_section(runs: &[RigRun], prefix: &str) -> String {
         "The default circle with `card.sim.transport_delay_ticks = d` (a command computed at tick k acts from k + d) \
          and, in the noisy rows, `card.sim.faults.encoder_noise = {{ std_counts = 1.0 }}`. Configurations: {}; {}; {}; {}: \
          the observer compares the nominal model with the measured state predicted over the d commands sent but not yet applied \
-         (`predictor_ticks = d`), its gain box is `[gamma_min, s gamma_min]` with the largest `s` the sampled-loop analysis \
-         finds with 6 dB gain margin and a damping ratio of 0.3 (`gamma_max = \"auto\"`), and the LuGre model is driven by the \
+         (`predictor_ticks = d`), its gain box is the paper's box narrowed from both ends (upper bounds lowered, lower bounds \
+         raised) to the box inside it that the sampled-loop analysis finds with 6 dB gain margin and a damping ratio of 0.3, \
+         with the least sum of squared log-changes of its bounds (`gamma_max = \"auto\"`, `auto_box = \"inside\"`, \
+         `auto_reference` the paper's box), and the LuGre model is driven by the \
          measured velocity (`friction.mode = \"observer\"`), so that the bristle damping of any deviation from the reference is \
          cancelled and the plant the observer sees is the free inertia of its nominal model (docs/algorithm.md section 12). \
          Contour RMS from the encoders, um. Machine-readable: [`rig_conditions.json`]({prefix}rig_conditions.json).\n",
@@ -372,6 +382,26 @@ pub(super) fn rig_section(runs: &[RigRun], prefix: &str) -> String {
                 change(po, ro)
             );
         }
+    }
+    // d = 0 to the last digits: the robust box is the paper's narrowed to the target,
+    // and the two are close there.
+    let at0: Vec<String> = RIG_NOISE_COUNTS
+        .iter()
+        .filter_map(|&noise| {
+            let pa = rms(runs, RigScheme::Paper, 0, noise)?;
+            let ro = rms(runs, RigScheme::Robust, 0, noise)?;
+            Some(format!(
+                "{ro:.4} um against {pa:.4} um with {noise} counts of noise ({:+.2} %)",
+                100.0 * (ro - pa) / pa
+            ))
+        })
+        .collect();
+    if !at0.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nAt d = 0, robust against the paper's settings: {}.",
+            at0.join("; ")
+        );
     }
     let _ = writeln!(
         s,

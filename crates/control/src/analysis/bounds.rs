@@ -390,7 +390,12 @@ impl<'a> GridCheck<'a> {
     }
 
     fn meets(&self, hi: [f64; 3]) -> bool {
-        let points = box_grid(self.lo, hi, self.active, self.levels);
+        self.meets_box(self.lo, hi)
+    }
+
+    /// The same check for the box `[lo, hi]` (its lower corner other than `self.lo`).
+    fn meets_box(&self, lo: [f64; 3], hi: [f64; 3]) -> bool {
+        let points = box_grid(lo, hi, self.active, self.levels);
         let ok = |m: usize, k: usize| {
             meets_above(
                 &self.models[m].with_gains(points[k]),
@@ -419,18 +424,25 @@ impl<'a> GridCheck<'a> {
     }
 }
 
-/// The log-shrinks `x_i = ln(reference_i / top_i)` of [`clip_box_to_target`] over its free
-/// entries (active, reference above lo), and rays of them by their angles.
+/// Variables of the clip's search: the log-shrinks of the upper corner,
+/// `x_i = ln(reference_i / top_i)` (indices 0..3), and of the lower corner,
+/// `x_{3+i} = ln(floor_i / gamma_min_i)` (3..6, free only for [`clip_box_inside`]).
+type Shrinks = [f64; 6];
+
+/// The log-shrinks of [`clip_box_to_target`] (and [`clip_box_inside`]) over their free
+/// variables, and rays of them by their angles.
 struct ShrinkSpace {
     reference: [f64; 3],
     lo: [f64; 3],
+    /// Free variables (indices into [`Shrinks`]).
     free: Vec<usize>,
-    /// Largest log-shrink per entry (down to lo).
-    cap: [f64; 3],
+    /// Largest log-shrink per variable (the corner moved all the way to the other
+    /// corner's original value).
+    cap: Shrinks,
 }
 
 impl ShrinkSpace {
-    fn top(&self, x: [f64; 3]) -> [f64; 3] {
+    fn top(&self, x: Shrinks) -> [f64; 3] {
         [0, 1, 2].map(|i| {
             if x[i] >= self.cap[i] {
                 self.lo[i]
@@ -440,42 +452,78 @@ impl ShrinkSpace {
         })
     }
 
-    fn meets(&self, check: &GridCheck<'_>, x: [f64; 3]) -> bool {
-        check.meets(self.top(x))
+    /// The box of `x`: its lower corner raised (never above its upper corner), and its
+    /// upper corner.
+    fn corners(&self, x: Shrinks) -> ([f64; 3], [f64; 3]) {
+        let hi = self.top(x);
+        let lo = [0, 1, 2].map(|i| {
+            if x[3 + i] > 0.0 {
+                (self.lo[i] * x[3 + i].exp()).min(hi[i])
+            } else {
+                self.lo[i]
+            }
+        });
+        (lo, hi)
     }
 
-    /// The unit direction of the angles on the sphere of the free entries.
+    fn meets(&self, check: &GridCheck<'_>, x: Shrinks) -> bool {
+        let (lo, hi) = self.corners(x);
+        if lo == self.lo {
+            check.meets(hi)
+        } else {
+            check.meets_box(lo, hi)
+        }
+    }
+
+    /// The unit direction of the angles on the sphere of the free variables
+    /// (hyperspherical coordinates, every angle in `[0, pi/2]`: the non-negative orthant).
     fn direction(&self, ang: &[f64]) -> Vec<f64> {
-        match self.free.len() {
-            1 => vec![1.0],
-            2 => vec![ang[0].cos(), ang[0].sin()],
-            _ => vec![
-                ang[0].cos(),
-                ang[0].sin() * ang[1].cos(),
-                ang[0].sin() * ang[1].sin(),
-            ],
+        let m = self.free.len();
+        let mut u = Vec::with_capacity(m);
+        let mut sines = 1.0;
+        for k in 0..m {
+            if k + 1 < m {
+                u.push(if k == 0 {
+                    ang[0].cos()
+                } else {
+                    sines * ang[k].cos()
+                });
+                sines = if k == 0 {
+                    ang[0].sin()
+                } else {
+                    sines * ang[k].sin()
+                };
+            } else {
+                u.push(sines);
+            }
         }
+        u
     }
 
-    /// The angles of the common shrink (every free entry alike).
+    /// The angles of the common shrink (every free variable alike).
     fn common_angles(&self) -> Vec<f64> {
-        match self.free.len() {
-            0 | 1 => vec![],
-            2 => vec![core::f64::consts::FRAC_PI_4],
-            _ => vec![(1.0 / 3f64.sqrt()).acos(), core::f64::consts::FRAC_PI_4],
-        }
+        let m = self.free.len();
+        (0..m.saturating_sub(1))
+            .map(|k| {
+                if k + 2 == m {
+                    core::f64::consts::FRAC_PI_4
+                } else {
+                    (1.0 / ((m - k) as f64).sqrt()).acos()
+                }
+            })
+            .collect()
     }
 
     /// The point at `t` along the unit direction `u`, capped.
-    fn point(&self, u: &[f64], t: f64) -> [f64; 3] {
-        let mut x = [0.0; 3];
+    fn point(&self, u: &[f64], t: f64) -> Shrinks {
+        let mut x = [0.0; 6];
         for (k, &i) in self.free.iter().enumerate() {
             x[i] = (t * u[k]).min(self.cap[i]);
         }
         x
     }
 
-    /// Where the ray along `u` is capped in every entry it moves.
+    /// Where the ray along `u` is capped in every variable it moves.
     fn t_max(&self, u: &[f64]) -> f64 {
         self.free
             .iter()
@@ -536,9 +584,9 @@ impl ShrinkSpace {
         &self,
         check: &GridCheck<'_>,
         mut angles: Vec<f64>,
-        mut x: [f64; 3],
+        mut x: Shrinks,
         mut step: f64,
-    ) -> (Vec<f64>, [f64; 3]) {
+    ) -> (Vec<f64>, Shrinks) {
         let mut moves = 0;
         while step >= CLIP_ANGLE_STEPS[2] && moves < CLIP_SEARCH_MOVES && !angles.is_empty() {
             let mut moved = false;
@@ -571,7 +619,7 @@ impl ShrinkSpace {
 
     /// Each log-shrink of `x` lowered alone to the smallest that meets the target. One
     /// pass is enough: lowering a later entry cannot make an earlier one lowerable.
-    fn polish(&self, check: &GridCheck<'_>, mut x: [f64; 3]) -> [f64; 3] {
+    fn polish(&self, check: &GridCheck<'_>, mut x: Shrinks) -> Shrinks {
         for &i in &self.free {
             if x[i] <= 0.0 {
                 continue;
@@ -603,7 +651,7 @@ impl ShrinkSpace {
 }
 
 /// Euclidean norm.
-fn norm(x: [f64; 3]) -> f64 {
+fn norm(x: Shrinks) -> f64 {
     x.iter().map(|v| v * v).sum::<f64>().sqrt()
 }
 
@@ -636,32 +684,71 @@ pub fn clip_box_to_target(
     active: [bool; 3],
     target: &MarginTarget,
 ) -> Option<[f64; 3]> {
+    clip_box(models, lo, reference, active, target, false).map(|(_, hi)| hi)
+}
+
+/// [`clip_box_to_target`] with both corners free: the box inside `[lo, reference]`
+/// (active entries) that meets `target` on its [`GROWTH_GRID_LEVELS`]-grid for every
+/// model of `models` with the least sum of squared log-changes of its bounds,
+/// `sum_i ln(reference_i / top_i)^2 + ln(bottom_i / lo_i)^2`: an upper bound may fall
+/// and a lower bound rise (a lower bound of 0 stays). Returns `(bottom, top)`; the box
+/// `[lo, reference]` itself if it meets the target; `None` if `lo` does not (as for
+/// [`clip_box_to_target`]). The same search, over up to six log-changes.
+///
+/// Why the lower corner: a box can miss the target at a vertex that mixes a low bound
+/// with high ones (the paper's circle box at d = 0 misses the damping ratio at
+/// `[Gamma_p,min, Gamma_i,max, Gamma_d,max]`), which raising that low bound mends at
+/// less change than lowering the high ones.
+pub fn clip_box_inside(
+    models: &[LoopModel],
+    lo: [f64; 3],
+    reference: [f64; 3],
+    active: [bool; 3],
+    target: &MarginTarget,
+) -> Option<([f64; 3], [f64; 3])> {
+    clip_box(models, lo, reference, active, target, true)
+}
+
+/// [`clip_box_to_target`] (`floors` false: the lower corner stays `lo`) and
+/// [`clip_box_inside`] (`floors` true).
+fn clip_box(
+    models: &[LoopModel],
+    lo: [f64; 3],
+    reference: [f64; 3],
+    active: [bool; 3],
+    target: &MarginTarget,
+    floors: bool,
+) -> Option<([f64; 3], [f64; 3])> {
     let grid = GridCheck::new(models, lo, active, GROWTH_GRID_LEVELS, target);
     if grid.meets(reference) {
-        return Some(reference);
+        return Some((lo, reference));
     }
     let floor = [0, 1, 2].map(|i| if active[i] { lo[i] } else { reference[i] });
     if !grid.meets(floor) {
         return None;
     }
+    let moves = |i: usize| active[i] && reference[i] > lo[i];
+    let mut free: Vec<usize> = (0..3).filter(|&i| moves(i)).collect();
+    if floors {
+        free.extend((0..3).filter(|&i| moves(i) && lo[i] > 0.0).map(|i| 3 + i));
+    }
+    let range = |i: usize| {
+        if lo[i] > 0.0 {
+            (reference[i] / lo[i]).ln().max(0.0)
+        } else {
+            CLIP_FLOOR_SHRINK
+        }
+    };
     let space = ShrinkSpace {
         reference,
         lo,
-        free: (0..3)
-            .filter(|&i| active[i] && reference[i] > lo[i])
-            .collect(),
-        cap: [0, 1, 2].map(|i| {
-            if lo[i] > 0.0 {
-                (reference[i] / lo[i]).ln().max(0.0)
-            } else {
-                CLIP_FLOOR_SHRINK
-            }
-        }),
+        free,
+        cap: [0, 1, 2, 3, 4, 5].map(|v| range(v % 3)),
     };
     if space.free.is_empty() {
         // Every active entry of the reference is at lo (unreachable after the checks
         // above, which then gave the same verdict).
-        return Some(floor);
+        return Some((lo, floor));
     }
     // Steps 1 and 2 on the vertices: their common-shrink ray meets them at the latest
     // where every entry is at lo.
@@ -698,5 +785,5 @@ pub fn clip_box_to_target(
     };
     let (_, x) = space.search(&grid, angles, space.point(&u, t), CLIP_ANGLE_STEPS[1]);
     // Step 3.
-    Some(space.top(space.polish(&grid, x)))
+    Some(space.corners(space.polish(&grid, x)))
 }

@@ -40,7 +40,7 @@ mod model;
 
 pub use bounds::{
     BoxSearch, BoxVerdict, GROWTH_GRID_LEVELS, GainBox, MarginTarget, box_grid, box_meets_target,
-    box_vertices, check_box, clip_box_to_target, grow_box_entries, largest_box_scale,
-    largest_gain_scale, stable_with_margin,
+    box_vertices, check_box, clip_box_inside, clip_box_to_target, grow_box_entries,
+    largest_box_scale, largest_gain_scale, stable_with_margin,
 };
 pub use model::{EstimatorModel, FeedbackModel, LoopModel, ObserverForm, ObserverModel};

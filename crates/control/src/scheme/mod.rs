@@ -41,8 +41,8 @@ use servolab_plant::ArmParams;
 
 use crate::ControlError;
 use crate::analysis::{
-    BoxSearch, FeedbackModel, GainBox, LoopModel, MarginTarget, ObserverModel, clip_box_to_target,
-    grow_box_entries, largest_box_scale,
+    BoxSearch, FeedbackModel, GainBox, LoopModel, MarginTarget, ObserverModel, clip_box_inside,
+    clip_box_to_target, grow_box_entries, largest_box_scale,
 };
 use crate::servo::{AXES, ControlOutput, Measurement, ServoController, Setpoint};
 
@@ -505,13 +505,24 @@ fn resolve_auto_gamma_max(
             )
         };
         let shape = spec.auto_box.unwrap_or_default();
-        let top = if shape == AutoBoxShape::Clip {
+        let mut bottom = gbox.min;
+        let top = if shape.uses_reference() {
             // The reference is checked by the provisional build above.
             let reference = spec.reference_box(a).ok_or_else(|| {
-                SpecError::new("auto_reference", "needed with auto_box = \"clip\"")
+                SpecError::new(
+                    "auto_reference",
+                    format!("needed with auto_box = \"{}\"", shape.name()),
+                )
             })?;
-            clip_box_to_target(&models, gbox.min, reference, gbox.active, &target)
-                .ok_or_else(no_box)?
+            if shape == AutoBoxShape::Inside {
+                let (b, t) = clip_box_inside(&models, gbox.min, reference, gbox.active, &target)
+                    .ok_or_else(no_box)?;
+                bottom = b;
+                t
+            } else {
+                clip_box_to_target(&models, gbox.min, reference, gbox.active, &target)
+                    .ok_or_else(no_box)?
+            }
         } else {
             // The common scale: the smallest over the inertias.
             let mut s = Some(f64::INFINITY);
@@ -532,12 +543,19 @@ fn resolve_auto_gamma_max(
                     &target,
                     gbox.min.map(|g| search.max_scale * g),
                 ),
-                AutoBoxShape::Scale | AutoBoxShape::Clip => scaled,
+                AutoBoxShape::Scale | AutoBoxShape::Clip | AutoBoxShape::Inside => scaled,
             }
         };
         let n = spec.gamma_min[a].len();
         let hi: Vec<f64> = top[..n].to_vec();
-        if let Some(i) = (0..n).find(|&i| spec.gamma_init[a].get(i).is_some_and(|g| *g > hi[i])) {
+        if shape == AutoBoxShape::Inside {
+            // The lower corner resolves too; the gains start inside the resolved box.
+            out.gamma_min[a] = bottom[..n].to_vec();
+            for (i, g) in out.gamma_init[a].iter_mut().enumerate().take(n) {
+                *g = g.clamp(bottom[i], hi[i]);
+            }
+        }
+        if let Some(i) = (0..n).find(|&i| out.gamma_init[a].get(i).is_some_and(|g| *g > hi[i])) {
             return Err(SpecError::new(
                 format!("gamma_init[{a}][{i}]"),
                 format!(

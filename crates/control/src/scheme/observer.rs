@@ -61,12 +61,13 @@ pub struct ObserverSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto_inertia_range: Option<[f64; 2]>,
     /// The shape of the box `gamma_max = "auto"` finds: `scale` (one scale on
-    /// `gamma_min`), `per_entry` (that box, then each entry grown alone) or `clip`
-    /// (the box `auto_reference` clipped to the margin target with the least change).
-    /// Optional; default `scale`.
+    /// `gamma_min`), `per_entry` (that box, then each entry grown alone), `clip`
+    /// (the box `auto_reference` clipped to the margin target with the least change) or
+    /// `inside` (the same, its lower bounds free to rise as well). Optional; default
+    /// `scale`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub auto_box: Option<AutoBoxShape>,
-    /// With `auto_box = "clip"` (and only then): the hand-picked upper bounds per axis
+    /// With `auto_box = "clip"` or `"inside"` (and only then): the hand-picked upper bounds per axis
     /// that `gamma_max = "auto"` clips to the margin target, changing them as little as
     /// possible (the shape of `gamma_max`, e.g. the paper's `[[60, 30, 50], [50, 20,
     /// 40]]`, each entry at least `gamma_min`'s). A box that meets the target already is
@@ -137,6 +138,29 @@ pub enum AutoBoxShape {
     /// over the entries (`crate::analysis::clip_box_to_target`); unchanged if it meets
     /// the target already.
     Clip,
+    /// The box `[gamma_min, auto_reference]` narrowed from both ends: upper bounds
+    /// lowered and lower bounds raised (a lower bound of 0 stays), to the box inside it
+    /// that meets the margin target on the 5-level grid with the least sum of squared
+    /// log-changes of all its bounds (`crate::analysis::clip_box_inside`). `gamma_min`
+    /// resolves with `gamma_max`, and `gamma_init` is projected into the resolved box.
+    Inside,
+}
+
+impl AutoBoxShape {
+    /// Its name in a config.
+    pub fn name(self) -> &'static str {
+        match self {
+            AutoBoxShape::Scale => "scale",
+            AutoBoxShape::PerEntry => "per_entry",
+            AutoBoxShape::Clip => "clip",
+            AutoBoxShape::Inside => "inside",
+        }
+    }
+
+    /// Whether the shape narrows the hand-picked box `auto_reference`.
+    pub fn uses_reference(self) -> bool {
+        matches!(self, AutoBoxShape::Clip | AutoBoxShape::Inside)
+    }
 }
 
 /// The velocity source of the observer.
@@ -230,29 +254,35 @@ impl ObserverSpec {
     /// the reference has `gamma_max`'s shape, finite entries >= `gamma_min` (`min`, per
     /// axis as `[p, i, d]`).
     fn check_reference(&self, axes: usize, min: &[[f64; 3]; AXES]) -> Result<(), SpecError> {
-        let clip = self.auto_box == Some(AutoBoxShape::Clip);
+        let shape = self.auto_box.filter(|s| s.uses_reference());
+        let clip = shape.is_some();
+        let name = shape.map_or("clip", AutoBoxShape::name);
         let auto = matches!(self.gamma_max, GammaMax::Auto(_));
         let reference = match (&self.auto_reference, clip) {
             (_, true) if !auto => {
                 return Err(SpecError::new(
                     "auto_box",
-                    "\"clip\" is a shape of gamma_max = \"auto\" (it clips the box \
-                     auto_reference to the margin target): set gamma_max = \"auto\" and put \
-                     the box to clip in auto_reference",
+                    format!(
+                        "\"{name}\" is a shape of gamma_max = \"auto\" (it narrows the box \
+                         auto_reference to the margin target): set gamma_max = \"auto\" and \
+                         put the box to narrow in auto_reference"
+                    ),
                 ));
             }
             (None, true) => {
                 return Err(SpecError::new(
                     "auto_reference",
-                    "needed with auto_box = \"clip\": the hand-picked upper bounds to clip \
-                     to the margin target, one list per axis like gamma_max",
+                    format!(
+                        "needed with auto_box = \"{name}\": the hand-picked upper bounds to \
+                         narrow to the margin target, one list per axis like gamma_max"
+                    ),
                 ));
             }
             (Some(_), false) => {
                 return Err(SpecError::new(
                     "auto_reference",
-                    "only with gamma_max = \"auto\" and auto_box = \"clip\" (the box that \
-                     shape clips): remove it, or set both",
+                    "only with gamma_max = \"auto\" and auto_box = \"clip\" or \"inside\" \
+                     (the box those shapes narrow): remove it, or set both",
                 ));
             }
             (None, false) => return Ok(()),
