@@ -113,6 +113,44 @@ fn paper_box_predicted_unstable_at_two_ticks_is_bad_in_simulation() {
     );
 }
 
+/// Three ticks, where no box meets the margin target: the reproduce study's fallback, the
+/// box resolved at two ticks run with the predictor at three, completes even with encoder
+/// noise (the paper's box there trips the following-error limit with noise) and stays
+/// below PI + friction (measured: 63.8 against 73.5 um with noise).
+#[test]
+fn fallback_box_at_three_ticks_completes_with_noise() {
+    let exp = servolab::experiment::Experiment::for_run(&robust(2), "d2").unwrap();
+    let boxes: Vec<_> = (0..2)
+        .map(|a| {
+            exp.controller
+                .compensator()
+                .and_then(|c| c.loop_model(a, 1.0))
+                .unwrap()
+                .1
+        })
+        .collect();
+    let noisy = |mut cfg: Config| {
+        cfg.card.sim.as_mut().unwrap().faults.encoder_noise =
+            Some(servolab_hal_sim::EncoderNoise { std_counts: 1.0 });
+        cfg
+    };
+    let mut cfg = noisy(with_delay("circle-pi-friction-proposed", 3));
+    let Some(CompensatorSpec::Observer(o)) = cfg.controller.compensator.as_mut() else {
+        panic!("the default runs the observer")
+    };
+    o.predictor_ticks = 3;
+    o.gamma_min = boxes.iter().map(|b| b.min.to_vec()).collect();
+    o.gamma_init = o.gamma_min.clone();
+    o.gamma_max = GammaMax::Values(boxes.iter().map(|b| b.max.to_vec()).collect());
+    cfg.controller.friction.as_mut().unwrap().mode = FrictionCompMode::Observer;
+    let fallback = contour_rms_um(&cfg);
+    let pf = contour_rms_um(&noisy(with_delay("circle-pi-friction", 3)));
+    assert!(
+        fallback < pf,
+        "fallback {fallback:.2} um vs PI + friction {pf:.2} um"
+    );
+}
+
 /// `gamma_max = "auto"` that no box satisfies (three ticks, predictor on) is refused by
 /// the validator with the field named.
 #[test]

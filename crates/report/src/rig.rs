@@ -240,6 +240,7 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                         file: base.name.clone(),
                         paper_box,
                         delay_ticks: d,
+                        noise,
                     });
                 }
                 let name = format!("rig d{d} noise{noise} {:?}", scheme);
@@ -267,38 +268,87 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
         }
     }
     // A robust config whose automatic box does not exist (no box meets the margin
-    // target at its delay) runs with the paper's box instead, and says so. Each check
-    // builds the config (its gain-box search, ~15 ms): in parallel.
+    // target at its delay) runs with the box found at the largest smaller delay (the
+    // motor case's rule, `motor_jobs`), with the predictor at its own delay, and says
+    // so; with none, the paper's box. Each check builds the config (its gain-box
+    // search, ~15 ms): in parallel.
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let failed = super::jobs::par_map(&checks, threads, |c: &RobustCheck| {
-        Experiment::for_run(&c.cfg, &c.file).is_err()
+    let resolved = super::jobs::par_map(&checks, threads, |c: &RobustCheck| {
+        Experiment::for_run(&c.cfg, &c.file).ok().map(|e| {
+            (0..2)
+                .filter_map(|a| {
+                    e.controller
+                        .compensator()
+                        .and_then(|o| o.loop_model(a, 1.0))
+                        .map(|(_, b)| (b.min, b.max))
+                })
+                .collect::<Vec<_>>()
+        })
     });
-    for (c, failed) in checks.into_iter().zip(failed) {
-        if !failed {
+    for (k, c) in checks.iter().enumerate() {
+        if resolved[k].is_some() {
             continue;
         }
-        if let Some(CompensatorSpec::Observer(o)) = jobs[c.job].cfg.controller.compensator.as_mut()
-        {
-            o.gamma_max = c.paper_box;
-            o.auto_box = None;
-            o.auto_reference = None;
+        let nearest = checks
+            .iter()
+            .zip(&resolved)
+            .filter(|(o, r)| r.is_some() && o.noise == c.noise && o.delay_ticks < c.delay_ticks)
+            .max_by_key(|(o, _)| o.delay_ticks)
+            .and_then(|(o, r)| r.as_ref().map(|r| (o.delay_ticks, r)));
+        let Some(CompensatorSpec::Observer(o)) = jobs[c.job].cfg.controller.compensator.as_mut()
+        else {
+            continue;
+        };
+        o.auto_box = None;
+        o.auto_reference = None;
+        match nearest {
+            Some((d0, boxes)) => {
+                let n = o.gamma_min.first().map_or(3, Vec::len);
+                o.gamma_min = boxes.iter().map(|(lo, _)| lo[..n].to_vec()).collect();
+                o.gamma_max =
+                    GammaMax::Values(boxes.iter().map(|(_, hi)| hi[..n].to_vec()).collect());
+                for (init, (lo, hi)) in o.gamma_init.iter_mut().zip(boxes) {
+                    for (i, g) in init.iter_mut().enumerate().take(n) {
+                        *g = g.clamp(lo[i], hi[i]);
+                    }
+                }
+                let shown: Vec<String> = boxes
+                    .iter()
+                    .map(|(lo, hi)| {
+                        format!(
+                            "[{:.4}, {:.4}, {:.4}] .. [{:.4}, {:.4}, {:.4}]",
+                            lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]
+                        )
+                    })
+                    .collect();
+                meta[c.job].note = format!(
+                    "predictor_ticks = {}, friction.mode = \"observer\"; no automatic box meets the margin target at this delay: the d = {d0} box {}",
+                    c.delay_ticks,
+                    shown.join(", ")
+                );
+            }
+            None => {
+                o.gamma_max = c.paper_box.clone();
+                meta[c.job].note = format!(
+                    "predictor_ticks = {}, friction.mode = \"observer\"; no automatic box meets the margin target at this delay: the paper's box",
+                    c.delay_ticks
+                );
+            }
         }
-        meta[c.job].note = format!(
-            "predictor_ticks = {}, friction.mode = \"observer\"; no automatic box meets the margin target at this delay: the paper's box",
-            c.delay_ticks
-        );
     }
     (jobs, meta)
 }
 
 /// A robust configuration of [`rig_jobs`] to build before it runs: its job's index, the
-/// config as checked (before the run's renaming), and the paper's box to fall back on.
+/// config as checked (before the run's renaming), the paper's box to fall back on, and
+/// its delay and noise (to find the box of a smaller delay).
 struct RobustCheck {
     job: usize,
     cfg: Config,
     file: String,
     paper_box: GammaMax,
     delay_ticks: u32,
+    noise: f64,
 }
 
 /// The runs, from the jobs' metadata and summaries.
