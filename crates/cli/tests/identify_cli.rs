@@ -155,6 +155,10 @@ fn latency_alone_measures_the_card_delay() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(stdout.contains("nominal_input_delay_ticks = 1"), "{stdout}");
+    assert!(
+        stdout.contains("predictor_ticks = 1, gamma_max = \"auto\", auto_box = \"inside\""),
+        "{stdout}"
+    );
     assert!(!out.join("friction_map.csv").exists());
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

@@ -288,6 +288,12 @@ impl IdentifyResult {
                 s,
                 "  for the latency-aware observer: nominal_input_delay_ticks = {d} (or predictor_ticks = {d})"
             );
+            let _ = writeln!(
+                s,
+                "  the latency-robust configuration (docs/algorithm.md 12.5): in [controller.compensator.observer] predictor_ticks = {d}, \
+                 gamma_max = \"auto\", auto_box = \"inside\", auto_reference = your hand-tuned gamma_max; in [controller.friction] \
+                 mode = \"observer\"; then `servolab validate` prints the resolved box"
+            );
         }
         for p in &self.identification.problems {
             let _ = writeln!(s, "quality test failed: {p}");
