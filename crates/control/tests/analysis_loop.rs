@@ -398,13 +398,8 @@ fn per_entry_auto_box_is_maximal_in_every_entry() {
         let (grown, scaled) = (build("per_entry"), build("scale"));
         for (a, row) in m.iter().enumerate() {
             let j = row[a];
-            let (model, gbox) = grown.loop_model(a, j, j, 0.0, d as usize, T).unwrap();
-            let gbox = gbox.unwrap();
-            let sbox = scaled
-                .loop_model(a, j, j, 0.0, d as usize, T)
-                .unwrap()
-                .1
-                .unwrap();
+            let (model, gbox) = joint_box(&grown, a, j, d);
+            let sbox = joint_box(&scaled, a, j, d).1;
             let meets = |hi: [f64; 3], levels: usize| meets_on_grid(&model, &gbox, hi, levels);
             for i in 0..3 {
                 assert!(
@@ -516,13 +511,7 @@ fn clipped_auto_box_meets_the_target_inside_the_reference_with_least_change() {
         )
     };
     for d in [0_u32, 2] {
-        let build = |reference: &str| {
-            arm_auto_observer(&format!(
-                "predictor_ticks = {d}\nauto_box = \"clip\"\nauto_reference = {reference}"
-            ))
-            .build(&ctx)
-            .unwrap_or_else(|e| panic!("{e:?}"))
-        };
+        let build = |reference: &str| shaped_auto_box(&ctx, d, "clip", reference);
         let clipped = build(PAPER_BOX);
         let mut tops = [[0.0; 3]; 2];
         for (a, row) in m.iter().enumerate() {
@@ -567,6 +556,23 @@ fn clipped_auto_box_meets_the_target_inside_the_reference_with_least_change() {
     }
 }
 
+/// Joint `a` of `scheme` on a plant of inertia `j` (nominal and true) with `d` ticks of
+/// delay: its loop model and its (resolved) gain box.
+fn joint_box(scheme: &Scheme, a: usize, j: f64, d: u32) -> (LoopModel, GainBox) {
+    let (model, gbox) = scheme.loop_model(a, j, j, 0.0, d as usize, T).unwrap();
+    (model, gbox.unwrap())
+}
+
+/// The default circle's scheme with `gamma_max = "auto"` of shape `shape` on the box
+/// `reference`, the predictor over `d` ticks.
+fn shaped_auto_box(ctx: &BuildContext, d: u32, shape: &str, reference: &str) -> Scheme {
+    arm_auto_observer(&format!(
+        "predictor_ticks = {d}\nauto_box = \"{shape}\"\nauto_reference = {reference}"
+    ))
+    .build(ctx)
+    .unwrap_or_else(|e| panic!("{e:?}"))
+}
+
 /// Sum over the active entries of the squared log-changes of a box's bounds against
 /// `[lo, reference]`.
 fn log_change(gbox: &GainBox, lo: [f64; 3], reference: [f64; 3]) -> f64 {
@@ -599,26 +605,14 @@ fn inside_auto_box_is_the_least_changed_box_inside_the_reference() {
     let reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]];
     let lo = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]];
     for d in [0_u32, 2] {
-        let build = |shape: &str| {
-            arm_auto_observer(&format!(
-                "predictor_ticks = {d}\nauto_box = \"{shape}\"\nauto_reference = {PAPER_BOX}"
-            ))
-            .build(&ctx)
-            .unwrap_or_else(|e| panic!("{e:?}"))
-        };
-        let inside = build("inside");
-        let clip = build("clip");
+        let inside = shaped_auto_box(&ctx, d, "inside", PAPER_BOX);
+        let clip = shaped_auto_box(&ctx, d, "clip", PAPER_BOX);
         let start = inside.compensator().unwrap().gains().unwrap();
         for (a, row) in m.iter().enumerate() {
             let j = row[a];
             let what = format!("d = {d}, axis {a}");
-            let (model, gbox) = inside.loop_model(a, j, j, 0.0, d as usize, T).unwrap();
-            let gbox = gbox.unwrap();
-            let clipped = clip
-                .loop_model(a, j, j, 0.0, d as usize, T)
-                .unwrap()
-                .1
-                .unwrap();
+            let (model, gbox) = joint_box(&inside, a, j, d);
+            let clipped = joint_box(&clip, a, j, d).1;
             let (r, l) = (reference[a], lo[a]);
             for i in 0..3 {
                 assert!(

@@ -800,11 +800,8 @@ pub fn read_csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, St
 mod tests {
     use super::*;
 
-    /// The writer's per-column memory changes no byte: rows with runs of repeated
-    /// values, signed zeros, NaN, infinities, subnormals and flags come out exactly as
-    /// `csv_row` formats them one by one (20 000 rows, several blocks).
-    #[test]
-    fn remembered_values_give_the_same_bytes_as_formatting_each() {
+    /// `n` columns: numbers, the last a flag.
+    fn numbers_then_a_flag(n: usize) -> Vec<Column> {
         let mut cols = vec![
             Column {
                 name: "x",
@@ -813,10 +810,18 @@ mod tests {
                 kind: ColumnKind::Number,
                 group: Group::Time,
             };
-            6
+            n
         ];
-        cols[5].kind = ColumnKind::Flag;
-        let cols: &'static [Column] = Box::leak(cols.into_boxed_slice());
+        cols[n - 1].kind = ColumnKind::Flag;
+        cols
+    }
+
+    /// The writer's per-column memory changes no byte: rows with runs of repeated
+    /// values, signed zeros, NaN, infinities, subnormals and flags come out exactly as
+    /// `csv_row` formats them one by one (20 000 rows, several blocks).
+    #[test]
+    fn remembered_values_give_the_same_bytes_as_formatting_each() {
+        let cols: &'static [Column] = Box::leak(numbers_then_a_flag(6).into_boxed_slice());
         let specials = [
             0.0,
             -0.0,
@@ -884,17 +889,7 @@ mod tests {
             f64::NEG_INFINITY,
             1.0,
         ];
-        let mut cols = vec![
-            Column {
-                name: "x",
-                unit: "",
-                description: "",
-                kind: ColumnKind::Number,
-                group: Group::Time,
-            };
-            vals.len()
-        ];
-        cols[vals.len() - 1].kind = ColumnKind::Flag;
+        let cols = numbers_then_a_flag(vals.len());
         let mut out = Vec::new();
         csv_row(&mut out, &cols, &vals).unwrap();
         let line = String::from_utf8(out).unwrap();
