@@ -160,6 +160,10 @@ const TABLE: &[Bad] = &[
     c("gamma_init = [[20.0", "gamma_init = [[10.0", "controller.compensator.observer.gamma_init[0][0]", "outside"),
     c("gamma_max = [[60.0, 30.0, 50.0]", "gamma_max = [[60.0, 30.0]", "controller.compensator.observer.gamma_max[0]", "3 entries"),
     c("gamma_min = [[20.0", "gamma_min = [[-20.0", "controller.compensator.observer.gamma_min[0][0]", ">= 0"),
+    // --- gamma_max = "auto" narrowing a hand-picked box (auto_box = "clip" / "inside")
+    c("gamma_max = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]]", "gamma_max = \"auto\"\nauto_box = \"inside\"", "controller.compensator.observer.auto_reference", "needed with auto_box = \"inside\""),
+    c("gamma_max = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]]", "gamma_max = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]]\nauto_box = \"inside\"", "controller.compensator.observer.auto_box", "is a shape of gamma_max = \"auto\""),
+    c("gamma_max = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]]", "gamma_max = \"auto\"\nauto_box = \"inside\"\nauto_reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 3.0]]", "controller.compensator.observer.auto_reference[1][2]", ">= gamma_min[1][2]"),
     m("gamma_min = [[10.0, 5.0]]", "gamma_min = [[10.0, 50.0]]", "controller.compensator.observer.gamma_min[0][1]", "upper bound"),
     c("a_k_lower_row = [-0.5, -0.7]", "a_k_lower_row = [0.5, -0.7]", "controller.compensator.observer.law.a_k_lower_row", "hurwitz"),
     c("a_k_lower_row = [-0.5, -0.7]", "a_k_lower_row = [-0.5, 0.7]", "controller.compensator.observer.law.a_k_lower_row", "hurwitz"),
