@@ -270,10 +270,17 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
     // A robust config whose automatic box does not exist (no box meets the margin
     // target at its delay) runs with the box found at the largest smaller delay (the
     // motor case's rule, `motor_jobs`), with the predictor at its own delay, and says
-    // so; with none, the paper's box. Each check builds the config (its gain-box
-    // search, ~15 ms): in parallel.
+    // so; with none, the paper's box. The box depends on the delay, not on the encoder
+    // noise (the analysis does not model it): one search per delay, by building the
+    // first config of that delay (its gain-box search, 0.1-0.3 s), in parallel.
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let resolved = super::jobs::par_map(&checks, threads, |c: &RobustCheck| {
+    let mut firsts: Vec<&RobustCheck> = Vec::new();
+    for c in &checks {
+        if !firsts.iter().any(|f| f.delay_ticks == c.delay_ticks) {
+            firsts.push(c);
+        }
+    }
+    let per_delay = super::jobs::par_map(&firsts, threads, |c: &&RobustCheck| {
         Experiment::for_run(&c.cfg, &c.file).ok().map(|e| {
             (0..2)
                 .filter_map(|a| {
@@ -285,8 +292,26 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                 .collect::<Vec<_>>()
         })
     });
+    let resolved: Vec<Option<Vec<([f64; 3], [f64; 3])>>> = checks
+        .iter()
+        .map(|c| {
+            firsts
+                .iter()
+                .position(|f| f.delay_ticks == c.delay_ticks)
+                .and_then(|i| per_delay[i].clone())
+        })
+        .collect();
     for (k, c) in checks.iter().enumerate() {
-        if resolved[k].is_some() {
+        let Some(CompensatorSpec::Observer(o)) = jobs[c.job].cfg.controller.compensator.as_mut()
+        else {
+            continue;
+        };
+        o.auto_box = None;
+        o.auto_reference = None;
+        if let Some(boxes) = &resolved[k] {
+            // The box as resolved, written in: the run and its analysis build the same
+            // scheme without searching again (the search is most of a build).
+            set_box(o, boxes);
             continue;
         }
         let nearest = checks
@@ -295,23 +320,9 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
             .filter(|(o, r)| r.is_some() && o.noise == c.noise && o.delay_ticks < c.delay_ticks)
             .max_by_key(|(o, _)| o.delay_ticks)
             .and_then(|(o, r)| r.as_ref().map(|r| (o.delay_ticks, r)));
-        let Some(CompensatorSpec::Observer(o)) = jobs[c.job].cfg.controller.compensator.as_mut()
-        else {
-            continue;
-        };
-        o.auto_box = None;
-        o.auto_reference = None;
         match nearest {
             Some((d0, boxes)) => {
-                let n = o.gamma_min.first().map_or(3, Vec::len);
-                o.gamma_min = boxes.iter().map(|(lo, _)| lo[..n].to_vec()).collect();
-                o.gamma_max =
-                    GammaMax::Values(boxes.iter().map(|(_, hi)| hi[..n].to_vec()).collect());
-                for (init, (lo, hi)) in o.gamma_init.iter_mut().zip(boxes) {
-                    for (i, g) in init.iter_mut().enumerate().take(n) {
-                        *g = g.clamp(lo[i], hi[i]);
-                    }
-                }
+                set_box(o, boxes);
                 let shown: Vec<String> = boxes
                     .iter()
                     .map(|(lo, hi)| {
@@ -337,6 +348,19 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
         }
     }
     (jobs, meta)
+}
+
+/// The observer's box per axis set to `boxes` (`[lo, hi]`, as built), with its initial
+/// gains projected into it: what `gamma_max = "auto"` resolves to.
+fn set_box(o: &mut servolab_control::scheme::ObserverSpec, boxes: &[([f64; 3], [f64; 3])]) {
+    let n = o.gamma_min.first().map_or(3, Vec::len);
+    o.gamma_min = boxes.iter().map(|(lo, _)| lo[..n].to_vec()).collect();
+    o.gamma_max = GammaMax::Values(boxes.iter().map(|(_, hi)| hi[..n].to_vec()).collect());
+    for (init, (lo, hi)) in o.gamma_init.iter_mut().zip(boxes) {
+        for (i, g) in init.iter_mut().enumerate().take(n) {
+            *g = g.clamp(lo[i], hi[i]);
+        }
+    }
 }
 
 /// A robust configuration of [`rig_jobs`] to build before it runs: its job's index, the
