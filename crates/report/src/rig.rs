@@ -292,7 +292,7 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                 .collect::<Vec<_>>()
         })
     });
-    let resolved: Vec<Option<Vec<([f64; 3], [f64; 3])>>> = checks
+    let resolved: Vec<Option<AxisBoxes>> = checks
         .iter()
         .map(|c| {
             firsts
@@ -349,6 +349,9 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
     }
     (jobs, meta)
 }
+
+/// A resolved gain box per axis, `(lower, upper)` corners as `[p, i, d]`.
+type AxisBoxes = Vec<([f64; 3], [f64; 3])>;
 
 /// The observer's box per axis set to `boxes` (`[lo, hi]`, as built), with its initial
 /// gains projected into it: what `gamma_max = "auto"` resolves to.
