@@ -48,8 +48,8 @@ impl MarginTarget {
 }
 
 /// Gain factors checked for a target: `g^(i/4)`, `i = 0..=4`.
-fn gain_factors(target: &MarginTarget) -> impl Iterator<Item = f64> + '_ {
-    (0..=4).map(move |i| target.gain_factor.max(1.0).powf(f64::from(i) / 4.0))
+fn gain_factors(target: &MarginTarget) -> [f64; 5] {
+    core::array::from_fn(|i| target.gain_factor.max(1.0).powf(f64::from(i as u8) / 4.0))
 }
 
 /// Whether `model` meets `target`: with the observer's gains multiplied by every checked
@@ -77,12 +77,26 @@ fn damping_floor(model: &LoopModel, target: &MarginTarget) -> Option<f64> {
 fn meets_above(model: &LoopModel, target: &MarginTarget, floor: Option<f64>) -> bool {
     let rho_max = target.max_spectral_radius.min(1.0 - 1e-9);
     let gains = model.observer.map_or([0.0; 3], |o| o.gains);
-    if let Some(zeta_min) = floor
-        && model.min_damping_ratio() < zeta_min
-    {
+    // At the gains themselves (factor 1) the radius and the damping come from one
+    // decomposition; the larger factors are tried from the largest, where a box that
+    // misses the margin fails first (the verdict is the same in any order).
+    let rho_1 = match floor {
+        Some(zeta_min) => {
+            let (rho, zeta) = model.spectral_radius_and_damping();
+            if zeta < zeta_min {
+                return false;
+            }
+            rho
+        }
+        None => model.spectral_radius(),
+    };
+    if !(rho_1 < rho_max) {
         return false;
     }
-    gain_factors(target).all(|k| model.with_gains(gains.map(|g| k * g)).spectral_radius() < rho_max)
+    gain_factors(target)[1..]
+        .iter()
+        .rev()
+        .all(|&k| model.with_gains(gains.map(|g| k * g)).spectral_radius() < rho_max)
 }
 
 /// Whether `model` with each of the observer gain vectors `points` meets `target` (the

@@ -369,7 +369,32 @@ impl LoopModel {
     /// position-like state is an exact eigenvalue 1 that nothing depends on; it is
     /// removed before the eigenvalues are taken.
     pub fn spectral_radius(&self) -> f64 {
+        self.radius_of(self.state_matrix())
+    }
+
+    /// [`Self::spectral_radius`] and [`Self::min_damping_ratio`] together: the same two
+    /// values, from one eigenvalue decomposition where both take the same matrix (every
+    /// loop but a velocity PI's, whose radius drops the translation first).
+    pub fn spectral_radius_and_damping(&self) -> (f64, f64) {
         let a = self.state_matrix();
+        if matches!(self.feedback, FeedbackModel::VelocityPi { .. }) {
+            let zeta = self.damping_of(a.clone());
+            return (self.radius_of(a), zeta);
+        }
+        if a.iter().any(|v| !v.is_finite()) {
+            return (f64::INFINITY, f64::NEG_INFINITY);
+        }
+        match eigenvalues(a) {
+            Some(ev) => (
+                ev.iter().map(|z| z.norm()).fold(0.0, f64::max),
+                self.damping_of_eigenvalues(&ev),
+            ),
+            None => (f64::INFINITY, f64::NEG_INFINITY),
+        }
+    }
+
+    /// The spectral radius of the state matrix `a` (see [`Self::spectral_radius`]).
+    fn radius_of(&self, a: DMatrix<f64>) -> f64 {
         let l = self.layout();
         let a = if matches!(self.feedback, FeedbackModel::VelocityPi { .. }) {
             // Translation t: 1 on q, q_prev, qr, qh; the quotient drops q (index 0).
@@ -408,14 +433,23 @@ impl LoopModel {
     /// poles (`s = ln(z) / T`, `arg z != 0`); 1 if there are none. A pole on the negative
     /// real axis counts as oscillating at the Nyquist frequency.
     pub fn min_damping_ratio(&self) -> f64 {
-        let a = self.state_matrix();
+        self.damping_of(self.state_matrix())
+    }
+
+    /// The smallest damping ratio of the state matrix `a`'s eigenvalues.
+    fn damping_of(&self, a: DMatrix<f64>) -> f64 {
         if a.iter().any(|v| !v.is_finite()) {
             return f64::NEG_INFINITY;
         }
-        let t = self.period_s;
         let Some(ev) = eigenvalues(a) else {
             return f64::NEG_INFINITY;
         };
+        self.damping_of_eigenvalues(&ev)
+    }
+
+    /// The smallest damping ratio over the oscillatory ones of eigenvalues `ev`.
+    fn damping_of_eigenvalues(&self, ev: &nalgebra::DVector<nalgebra::Complex<f64>>) -> f64 {
+        let t = self.period_s;
         ev.iter()
             .filter(|z| z.im.abs() > 1e-12 || z.re < 0.0)
             .map(|z| {
