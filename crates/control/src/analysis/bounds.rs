@@ -90,13 +90,11 @@ fn meets_above(model: &LoopModel, target: &MarginTarget, floor: Option<f64>) -> 
         }
         None => model.spectral_radius(),
     };
-    if !(rho_1 < rho_max) {
-        return false;
-    }
-    gain_factors(target)[1..]
-        .iter()
-        .rev()
-        .all(|&k| model.with_gains(gains.map(|g| k * g)).spectral_radius() < rho_max)
+    rho_1 < rho_max
+        && gain_factors(target)[1..]
+            .iter()
+            .rev()
+            .all(|&k| model.with_gains(gains.map(|g| k * g)).spectral_radius() < rho_max)
 }
 
 /// Whether `model` with each of the observer gain vectors `points` meets `target` (the
