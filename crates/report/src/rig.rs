@@ -240,7 +240,6 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                         file: base.name.clone(),
                         paper_box,
                         delay_ticks: d,
-                        noise,
                     });
                 }
                 let name = format!("rig d{d} noise{noise} {:?}", scheme);
@@ -317,7 +316,7 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
         let nearest = checks
             .iter()
             .zip(&resolved)
-            .filter(|(o, r)| r.is_some() && o.noise == c.noise && o.delay_ticks < c.delay_ticks)
+            .filter(|(o, r)| r.is_some() && o.delay_ticks < c.delay_ticks)
             .max_by_key(|(o, _)| o.delay_ticks)
             .and_then(|(o, r)| r.as_ref().map(|r| (o.delay_ticks, r)));
         match nearest {
@@ -357,25 +356,21 @@ type AxisBoxes = Vec<([f64; 3], [f64; 3])>;
 /// gains projected into it: what `gamma_max = "auto"` resolves to.
 fn set_box(o: &mut servolab_control::scheme::ObserverSpec, boxes: &[([f64; 3], [f64; 3])]) {
     let n = o.gamma_min.first().map_or(3, Vec::len);
-    o.gamma_min = boxes.iter().map(|(lo, _)| lo[..n].to_vec()).collect();
     o.gamma_max = GammaMax::Values(boxes.iter().map(|(_, hi)| hi[..n].to_vec()).collect());
-    for (init, (lo, hi)) in o.gamma_init.iter_mut().zip(boxes) {
-        for (i, g) in init.iter_mut().enumerate().take(n) {
-            *g = g.clamp(lo[i], hi[i]);
-        }
+    for (a, (lo, hi)) in boxes.iter().enumerate() {
+        o.set_lower_bounds(a, *lo, *hi);
     }
 }
 
 /// A robust configuration of [`rig_jobs`] to build before it runs: its job's index, the
 /// config as checked (before the run's renaming), the paper's box to fall back on, and
-/// its delay and noise (to find the box of a smaller delay).
+/// its delay (to find the box of a smaller delay).
 struct RobustCheck {
     job: usize,
     cfg: Config,
     file: String,
     paper_box: GammaMax,
     delay_ticks: u32,
-    noise: f64,
 }
 
 /// The runs, from the jobs' metadata and summaries.

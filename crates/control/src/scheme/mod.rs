@@ -550,10 +550,7 @@ fn resolve_auto_gamma_max(
         let hi: Vec<f64> = top[..n].to_vec();
         if shape == AutoBoxShape::Inside {
             // The lower corner resolves too; the gains start inside the resolved box.
-            out.gamma_min[a] = bottom[..n].to_vec();
-            for (i, g) in out.gamma_init[a].iter_mut().enumerate().take(n) {
-                *g = g.clamp(bottom[i], hi[i]);
-            }
+            out.set_lower_bounds(a, bottom, top);
         }
         if let Some(i) = (0..n).find(|&i| out.gamma_init[a].get(i).is_some_and(|g| *g > hi[i])) {
             return Err(SpecError::new(

@@ -325,6 +325,21 @@ impl ObserverSpec {
         Ok(())
     }
 
+    /// Axis `a`'s lower bounds set to `lo` and its initial gains projected into
+    /// `[lo, hi]` (both as `[p, i, d]`; the first entries of `gamma_type`'s count): how a
+    /// box that moves its lower corner (`auto_box = "inside"`) takes effect.
+    pub fn set_lower_bounds(&mut self, a: usize, lo: [f64; 3], hi: [f64; 3]) {
+        let n = gamma_len(self.law.gamma_type);
+        if let Some(min) = self.gamma_min.get_mut(a) {
+            *min = lo[..n.min(3)].to_vec();
+        }
+        if let Some(init) = self.gamma_init.get_mut(a) {
+            for (i, g) in init.iter_mut().enumerate().take(n.min(3)) {
+                *g = g.clamp(lo[i], hi[i]);
+            }
+        }
+    }
+
     /// The reference box of `auto_box = "clip"` on axis `a`, as `[p, i, d]` (unused
     /// entries zero); `None` without one.
     pub(super) fn reference_box(&self, a: usize) -> Option<[f64; 3]> {
