@@ -1,6 +1,6 @@
-//! Set-up cost of `gamma_max = "auto"`: building the default circle's scheme (cascade +
-//! observer, the paper's law, the predictor over the delay) resolves its gain box by the
-//! sampled-loop analysis. The shapes `scale` (one scale on `gamma_min`), `clip` and
+//! Set-up cost of `gamma_max = "auto"`: building the bundled default circle's
+//! `[controller]` (cascade + LuGre compensation + observer with the paper's law, the
+//! predictor over the delay) resolves its gain box by the sampled-loop analysis. The shapes `scale` (one scale on `gamma_min`), `clip` and
 //! `inside` (the paper's box narrowed to the margin target from above, and from both
 //! ends), at 0 and 2 ticks of delay. Most of the time is the eigenvalue decompositions of
 //! the loop's tick matrix (docs/performance.md, "The gain-box searches").
@@ -8,45 +8,42 @@
 //! Run: `cargo bench -p servolab-control --bench gain_box`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use servolab_control::scheme::{BuildContext, RigModel, SchemeSpec};
+use servolab_control::scheme::{
+    AutoBoxShape, AutoKeyword, BuildContext, CompensatorSpec, GammaMax, RigModel, SchemeSpec,
+};
 use servolab_plant::ArmParams;
 use std::hint::black_box;
 
-fn spec(d: u32, shape: &str) -> SchemeSpec {
-    let reference = if shape == "scale" {
-        String::new()
-    } else {
-        "auto_reference = [[60.0, 30.0, 50.0], [50.0, 20.0, 40.0]]".to_string()
-    };
-    let text = format!(
-        r#"
-[feedback.cascade]
-position_bandwidth_hz = [6.0, 6.0]
-ki_pos_per_s2 = [0.0, 0.0]
-velocity_bandwidth_hz = [30.0, 30.0]
-velocity_filter_hz = 150.0
-velocity_limit_rad_s = [5.0, 5.0]
-
-[compensator.observer]
-gamma_min = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
-gamma_max = "auto"
-gamma_init = [[20.0, 6.0, 10.0], [10.0, 5.0, 4.0]]
-predictor_ticks = {d}
-auto_box = "{shape}"
-{reference}
-
-[compensator.observer.law]
-gamma_type = "pid"
-adaptive = true
-adaptation_rate = 100.0
-adaptation_sign = "corrected"
-robust_term = true
-a_k_lower_row = [-0.5, -0.7]
-q_lyapunov = [[50.0, 0.0], [0.0, 50.0]]
-backstepping_c1_per_s = 0.3
-"#
+/// The bundled default circle's `[controller]` (`configs/circle-pi-friction-proposed.toml`).
+fn bundled() -> SchemeSpec {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../configs/circle-pi-friction-proposed.toml"
     );
-    toml::from_str(&text).expect("bench spec")
+    let text = std::fs::read_to_string(path).expect("the bundled config");
+    let doc: toml::Table = toml::from_str(&text).expect("TOML");
+    doc["controller"]
+        .clone()
+        .try_into()
+        .expect("its [controller]")
+}
+
+/// That scheme with `gamma_max = "auto"` of shape `shape` (its own box as the reference
+/// for `clip` and `inside`) and the predictor over `d` ticks.
+fn spec(d: u32, shape: AutoBoxShape) -> SchemeSpec {
+    let mut s = bundled();
+    let Some(CompensatorSpec::Observer(o)) = s.compensator.as_mut() else {
+        panic!("the default circle runs the observer")
+    };
+    if let GammaMax::Values(v) = &o.gamma_max
+        && shape.uses_reference()
+    {
+        o.auto_reference = Some(v.clone());
+    }
+    o.gamma_max = GammaMax::Auto(AutoKeyword::Auto);
+    o.auto_box = Some(shape);
+    o.predictor_ticks = d;
+    s
 }
 
 fn bench(c: &mut Criterion) {
@@ -62,9 +59,13 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("gain_box");
     group.sample_size(10);
     for d in [0_u32, 2] {
-        for shape in ["scale", "clip", "inside"] {
+        for shape in [
+            AutoBoxShape::Scale,
+            AutoBoxShape::Clip,
+            AutoBoxShape::Inside,
+        ] {
             let s = spec(d, shape);
-            group.bench_function(format!("{shape}_d{d}"), |b| {
+            group.bench_function(format!("{}_d{d}", shape.name()), |b| {
                 b.iter(|| black_box(s.build(&ctx).expect("a box exists")))
             });
         }
