@@ -65,14 +65,22 @@ fn meets_the_targets(d: u32) {
 }
 
 /// No latency: the robust configuration (the paper's box narrowed to the margin target)
-/// is no worse than the paper's settings, whose box misses the target (measured:
-/// 3.5607 against 3.5612 um), and at least 30 % better than PI + friction (10.32 um).
+/// is no worse than the paper's settings, whose box misses the target, and at least 30 %
+/// better than PI + friction (10.32 um). Measured: 3.5607 against 3.5612 um, 0.015 %
+/// better: so thin a margin that the check allows 0.1 %. A rounding-level difference
+/// (another machine's libm) can flip an encoder count somewhere in the 10 000 ticks;
+/// perturbations of that kind move this RMS by up to a few hundredths of a percent (the
+/// sub-step study, docs/performance.md: 3.559 to 3.561 um). Reproduce prints both to
+/// four digits.
 #[test]
 fn robust_configuration_is_no_worse_than_the_paper_without_latency() {
     let pf = contour_rms_um(&with_delay("circle-pi-friction", 0));
     let paper = contour_rms_um(&with_delay("circle-pi-friction-proposed", 0));
     let rob = contour_rms_um(&robust(0));
-    assert!(rob <= paper, "robust {rob:.4} um vs paper {paper:.4} um");
+    assert!(
+        rob <= paper * 1.001,
+        "robust {rob:.4} um vs paper {paper:.4} um"
+    );
     assert!(
         rob < 0.7 * pf,
         "robust {rob:.2} um vs PI + friction {pf:.2} um"
