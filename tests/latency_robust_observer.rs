@@ -76,7 +76,18 @@ fn meets_the_targets(d: u32) {
 fn robust_configuration_is_no_worse_than_the_paper_without_latency() {
     let pf = contour_rms_um(&with_delay("circle-pi-friction", 0));
     let paper = contour_rms_um(&with_delay("circle-pi-friction-proposed", 0));
-    let rob = contour_rms_um(&robust(0));
+    let robust0 = robust(0);
+    // validate says that the lower bounds moved (the paper's box misses the target at
+    // its low-Gamma_p vertex, so the inside box raises Gamma_p's lower bound)
+    let d = servolab::validate::validate(&robust0, "d0.toml").unwrap();
+    assert!(
+        d.lines
+            .iter()
+            .any(|l| l.contains("auto_box = \"inside\" raised gamma_min")),
+        "{:?}",
+        d.lines
+    );
+    let rob = contour_rms_um(&robust0);
     assert!(
         rob <= paper * 1.001,
         "robust {rob:.4} um vs paper {paper:.4} um"

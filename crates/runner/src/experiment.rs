@@ -1255,6 +1255,32 @@ fn derive_lines(
     for l in controller.describe() {
         c.d.lines.push(l);
     }
+    // `auto_box = "inside"` moves the lower bounds too: say which, against the config.
+    if let Some(servolab_control::scheme::CompensatorSpec::Observer(o)) =
+        &cfg.controller.compensator
+        && o.auto_box == Some(servolab_control::scheme::AutoBoxShape::Inside)
+        && let Some(comp) = controller.compensator()
+    {
+        for (a, configured) in o.gamma_min.iter().enumerate() {
+            let Some((_, b)) = comp.loop_model(a, 1.0) else {
+                continue;
+            };
+            if configured.iter().zip(b.min).any(|(g, r)| *g != r) {
+                let show = |v: &[f64]| {
+                    v.iter()
+                        .map(|g| format!("{g:.4}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                c.d.lines.push(format!(
+                    "observer: axis {} auto_box = \"inside\" raised gamma_min [{}] to [{}] (gamma_init is projected into the box)",
+                    a + 1,
+                    show(configured),
+                    show(&b.min[..configured.len().min(3)])
+                ));
+            }
+        }
+    }
     let lsb_v = plan.card.dac.lsb_v();
     let gains = controller.velocity_gain_nm_s_per_rad();
     let fb = controller.feedback().velocity_gain_nm_s_per_rad();
