@@ -90,7 +90,7 @@ pub trait RowWriter: Send {
 }
 
 /// `timeseries.csv`: a header of column names, then one line per row, every number in
-/// its shortest round-trip form (see [`csv_row`]).
+/// its shortest round-trip form (formatted by `CsvText`).
 pub struct CsvWriter {
     w: BufWriter<File>,
     text: CsvText,
@@ -170,11 +170,18 @@ fn copy_short(dst: &mut [u8; F64_TEXT_MAX], src: &[u8]) {
     }
 }
 
-/// Formats rows into CSV text ([`csv_row`]'s bytes exactly), remembering each
-/// column's last value: a value bit-for-bit equal to the one above it in its column
-/// (a constant set-point, a gain at its bound) reuses that text instead of being
-/// formatted again. The text goes into a fixed block (`out[..len]`) by fixed-size
-/// copies; the caller empties it once it holds [`CSV_BLOCK_BYTES`].
+/// Formats rows into CSV text: every value in its shortest round-trip form, flags as
+/// `0`/`1`. `zmij` prints the same digits `core::fmt` would (the shortest representation
+/// that parses back to the same `f64`; `NaN`, `inf`, `-inf` alike) but switches to
+/// exponent notation for very small/large magnitudes (`1e-7`, not `0.0000001`), which
+/// every CSV reader parses. With `write!("{v}")` formatting dominated a run's wall time
+/// (about 1000 instructions per value under callgrind); `zmij` is several times cheaper.
+///
+/// Each column remembers its last value: a value bit-for-bit equal to the one above it
+/// in its column (a constant set-point, a gain at its bound) reuses that text instead of
+/// being formatted again. The text goes into a fixed block (`out[..len]`) by fixed-size
+/// copies; the caller empties it once it holds [`CSV_BLOCK_BYTES`]
+/// (docs/performance.md, "The CSV writer").
 struct CsvText {
     columns: &'static [Column],
     last: Vec<LastValue>,
@@ -247,29 +254,6 @@ impl CsvText {
         self.out[pos] = b'\n';
         self.len = pos + 1;
     }
-}
-
-/// One CSV row: every value in its shortest round-trip form, flags as `0`/`1`.
-///
-/// `zmij` prints the same digits `core::fmt` would (shortest representation that parses
-/// back to the same `f64`; `NaN`, `inf`, `-inf` alike) but switches to exponent notation
-/// for very small/large magnitudes (`1e-7`, not `0.0000001`), which every CSV reader
-/// parses. Formatting dominated a run's wall time with `write!("{v}")` (about 1000
-/// instructions per value under callgrind, 38 values x 10 000 rows); this is several
-/// times cheaper and allocation-free. [`CsvWriter`] writes these bytes through a
-/// per-column memory of the last value (docs/performance.md, "The CSV writer").
-pub fn csv_row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> io::Result<()> {
-    let mut buf = zmij::Buffer::new();
-    for (k, (c, v)) in columns.iter().zip(vals).enumerate() {
-        if k > 0 {
-            w.write_all(b",")?;
-        }
-        match c.kind {
-            ColumnKind::Number => w.write_all(buf.format(*v).as_bytes())?,
-            ColumnKind::Flag => w.write_all(if *v != 0.0 { b"1" } else { b"0" })?,
-        }
-    }
-    w.write_all(b"\n")
 }
 
 /// The time-series file of the run folder `dir` and its format, whichever it was
@@ -800,6 +784,22 @@ pub fn read_csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, St
 mod tests {
     use super::*;
 
+    /// The plain formatter the writer must agree with byte for byte: each value of a
+    /// row formatted on its own by `zmij` (flags `0`/`1`), comma-separated.
+    fn csv_row(w: &mut impl Write, columns: &[Column], vals: &[f64]) -> io::Result<()> {
+        let mut buf = zmij::Buffer::new();
+        for (k, (c, v)) in columns.iter().zip(vals).enumerate() {
+            if k > 0 {
+                w.write_all(b",")?;
+            }
+            match c.kind {
+                ColumnKind::Number => w.write_all(buf.format(*v).as_bytes())?,
+                ColumnKind::Flag => w.write_all(if *v != 0.0 { b"1" } else { b"0" })?,
+            }
+        }
+        w.write_all(b"\n")
+    }
+
     /// `n` columns: numbers, the last a flag.
     fn numbers_then_a_flag(n: usize) -> Vec<Column> {
         let mut cols = vec![
@@ -889,10 +889,10 @@ mod tests {
             f64::NEG_INFINITY,
             1.0,
         ];
-        let cols = numbers_then_a_flag(vals.len());
-        let mut out = Vec::new();
-        csv_row(&mut out, &cols, &vals).unwrap();
-        let line = String::from_utf8(out).unwrap();
+        let cols: &'static [Column] = Box::leak(numbers_then_a_flag(vals.len()).into_boxed_slice());
+        let mut text = CsvText::new(cols);
+        text.row(&vals);
+        let line = String::from_utf8(text.text().to_vec()).unwrap();
         let line = line.strip_suffix('\n').unwrap();
         let fields: Vec<&str> = line.split(',').collect();
         assert_eq!(fields.len(), vals.len());
