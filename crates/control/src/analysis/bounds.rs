@@ -480,34 +480,22 @@ impl ShrinkSpace {
 
     fn meets(&self, check: &GridCheck<'_>, x: Shrinks) -> bool {
         let (lo, hi) = self.corners(x);
-        if lo == self.lo {
-            check.meets(hi)
-        } else {
-            check.meets_box(lo, hi)
-        }
+        check.meets_box(lo, hi)
     }
 
     /// The unit direction of the angles on the sphere of the free variables
     /// (hyperspherical coordinates, every angle in `[0, pi/2]`: the non-negative orthant).
     fn direction(&self, ang: &[f64]) -> Vec<f64> {
         let m = self.free.len();
+        // u_k = sin a_0 ... sin a_{k-1} cos a_k, the last the product of all the sines.
         let mut u = Vec::with_capacity(m);
         let mut sines = 1.0;
-        for k in 0..m {
-            if k + 1 < m {
-                u.push(if k == 0 {
-                    ang[0].cos()
-                } else {
-                    sines * ang[k].cos()
-                });
-                sines = if k == 0 {
-                    ang[0].sin()
-                } else {
-                    sines * ang[k].sin()
-                };
-            } else {
-                u.push(sines);
-            }
+        for a in &ang[..m.saturating_sub(1)] {
+            u.push(sines * a.cos());
+            sines *= a.sin();
+        }
+        if m > 0 {
+            u.push(sines);
         }
         u
     }
