@@ -143,9 +143,8 @@ fn fallback_box_at_three_ticks_completes_with_noise() {
         .map(|a| {
             exp.controller
                 .compensator()
-                .and_then(|c| c.loop_model(a, 1.0))
+                .and_then(|c| c.gain_box(a))
                 .unwrap()
-                .1
         })
         .collect();
     let noisy = |mut cfg: Config| {

@@ -85,10 +85,10 @@ fn robust_observer_beats_the_dob_with_one_tick_of_latency() {
     // The box designed at d = 0 (what the reproduce row uses at d = 1).
     let at0 = robust_at(&["controller.compensator.observer.gamma_max=\"auto\""]);
     let exp = servolab::experiment::Experiment::from_config(&at0, "motor-1khz").unwrap();
-    let (_, gain_box) = exp
+    let gain_box = exp
         .controller
         .compensator()
-        .and_then(|c| c.loop_model(0, 1.0))
+        .and_then(|c| c.gain_box(0))
         .expect("the observer has a loop model");
     let max = format!(
         "controller.compensator.observer.gamma_max=[[{:?}, {:?}]]",

@@ -285,8 +285,8 @@ pub(super) fn rig_jobs(scenarios: &[Scenario]) -> (Vec<Job>, Vec<RigMeta>) {
                 .filter_map(|a| {
                     e.controller
                         .compensator()
-                        .and_then(|o| o.loop_model(a, 1.0))
-                        .map(|(_, b)| (b.min, b.max))
+                        .and_then(|o| o.gain_box(a))
+                        .map(|b| (b.min, b.max))
                 })
                 .collect::<Vec<_>>()
         })
@@ -741,8 +741,8 @@ pub(super) fn motor_jobs() -> (Vec<Job>, Vec<MotorMeta>) {
                             .and_then(|e| {
                                 e.controller
                                     .compensator()
-                                    .and_then(|c| c.loop_model(0, 1.0))
-                                    .map(|(_, b)| b.max)
+                                    .and_then(|c| c.gain_box(0))
+                                    .map(|b| b.max)
                             });
                         if let Some(m) = resolved {
                             sets.push(format!(

@@ -1262,7 +1262,7 @@ fn derive_lines(
         && let Some(comp) = controller.compensator()
     {
         for (a, configured) in o.gamma_min.iter().enumerate() {
-            let Some((_, b)) = comp.loop_model(a, 1.0) else {
+            let Some(b) = comp.gain_box(a) else {
                 continue;
             };
             if configured.iter().zip(b.min).any(|(g, r)| *g != r) {

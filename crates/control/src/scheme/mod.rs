@@ -255,6 +255,11 @@ pub trait Compensator: Send + core::fmt::Debug {
         let _ = (axis, inertia_kg_m2);
         None
     }
+    /// The gain box on axis `axis`: the box of [`Compensator::loop_model`], which does
+    /// not depend on the inertia. `None`: not modelled.
+    fn gain_box(&self, axis: usize) -> Option<GainBox> {
+        self.loop_model(axis, 1.0).map(|(_, b)| b)
+    }
     /// Derived quantities worth showing before a run (e.g. the Lyapunov matrix `P`).
     fn describe(&self, lines: &mut Vec<String>) {
         let _ = lines;
