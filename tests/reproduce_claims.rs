@@ -186,7 +186,17 @@ fn full_reproduce_writes_a_consistent_report() {
     let mut calls = calls.into_inner().unwrap();
     calls.sort();
     let total = calls.first().map(|c| c.1).expect("progress was reported");
-    assert_eq!(total, r.runs + 1, "runs plus the identification study");
+    assert_eq!(
+        total,
+        r.simulations + 1,
+        "simulated runs plus the identification study"
+    );
+    assert!(
+        r.simulations < r.runs && r.simulations > r.runs / 2,
+        "{} of {}",
+        r.simulations,
+        r.runs
+    );
     assert_eq!(calls, (1..=total).map(|d| (d, total)).collect::<Vec<_>>());
     assert!(r.incomplete.is_empty(), "{:?}", r.incomplete);
     assert!(r.claims.iter().all(|c| c.holds), "{:#?}", r.claims);
@@ -282,6 +292,57 @@ fn full_reproduce_writes_a_consistent_report() {
             assert_eq!(s.rms_true_rad_s, rms, "{scheme} at {hz} Hz");
         }
     }
+
+    // Encoder study: every row's folder holds its run, with the row's metrics and
+    // resolution; the rows at the bundled resolution are the paper runs themselves (the
+    // same configuration), so their folders are the paper scenarios' and the study
+    // writes no copy of them.
+    let bundled_cpr: BTreeSet<u32> = entries
+        .iter()
+        .filter(|e| e["experiment"] == "motor")
+        .map(|e| {
+            let cfg =
+                std::fs::read_to_string(dir.join(as_str(e, "dir")).join("config.toml")).unwrap();
+            let v: toml::Value = toml::from_str(&cfg).unwrap();
+            u32::try_from(v["card"]["counts_per_rev"].as_integer().unwrap()).unwrap()
+        })
+        .collect();
+    assert_eq!(bundled_cpr.len(), 1, "{bundled_cpr:?}");
+    assert!(!r.encoder.is_empty());
+    for p in &r.encoder {
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(&p.dir).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            summary["metrics"],
+            serde_json::to_value(&p.metrics).unwrap(),
+            "{}",
+            p.dir
+        );
+        let cfg = std::fs::read_to_string(dir.join(&p.dir).join("config.toml")).unwrap();
+        let v: toml::Value = toml::from_str(&cfg).unwrap();
+        assert_eq!(
+            v["card"]["counts_per_rev"].as_integer(),
+            Some(i64::from(p.counts_per_rev)),
+            "{}",
+            p.dir
+        );
+        let shared = bundled_cpr.contains(&p.counts_per_rev);
+        assert_eq!(!p.dir.starts_with("studies/"), shared, "{}", p.dir);
+    }
+    // (Beside each run folder is its lock file.)
+    let study_folders = std::fs::read_dir(dir.join("studies/encoder"))
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().is_dir())
+        .count();
+    assert_eq!(
+        study_folders,
+        r.encoder
+            .iter()
+            .filter(|p| p.dir.starts_with("studies/"))
+            .count()
+    );
 
     // Realism study: the idealised baseline first (it is the paper runs themselves),
     // then each condition with one run per circle scheme and the step keys.

@@ -45,6 +45,7 @@ pub(super) struct Job {
 }
 
 /// What a job returns.
+#[derive(Clone)]
 pub(super) struct Done {
     pub(super) summary: Summary,
     /// The requested columns, in the requested order.
@@ -107,6 +108,46 @@ pub(super) fn run_job(
         summary: r.summary,
         columns,
     })
+}
+
+/// The part of a configuration a run's results depend on: all of it but the scenario's
+/// name and description and what is written (`output`, except `record_every`, which
+/// thins the kept series). A run is deterministic in that part (test
+/// `results_do_not_depend_on_name_or_outputs`): two configurations equal in it give the
+/// same status, metrics, gains and kept series.
+fn simulation_of(c: &Config) -> Config {
+    let mut c = c.clone();
+    c.scenario.name.clear();
+    c.scenario.description.clear();
+    c.output = servolab::config::OutputSection {
+        record_every: c.output.record_every,
+        ..Default::default()
+    };
+    c
+}
+
+/// For each job, the earlier job whose results it takes instead of running: the first
+/// one that runs the same simulation ([`simulation_of`]) and keeps at least the columns
+/// it asks for. A job with a folder of its own takes another's results only if
+/// `may_share_folder(i)` (its results then live in the other's folder) and the other
+/// has a folder. `None`: the job runs.
+pub(super) fn same_runs(
+    jobs: &[Job],
+    may_share_folder: impl Fn(usize) -> bool,
+) -> Vec<Option<usize>> {
+    let sims: Vec<Config> = jobs.iter().map(|j| simulation_of(&j.cfg)).collect();
+    let mut same: Vec<Option<usize>> = Vec::with_capacity(jobs.len());
+    for (i, job) in jobs.iter().enumerate() {
+        let found = (0..i).find(|&k| {
+            let src = &jobs[k];
+            same[k].is_none()
+                && (job.columns.is_empty() || job.columns == src.columns)
+                && (job.out_dir.is_none() || (src.out_dir.is_some() && may_share_folder(i)))
+                && sims[k] == sims[i]
+        });
+        same.push(found);
+    }
+    same
 }
 
 /// Map `f` over `items` on up to `threads` scoped threads; results in item order.
@@ -198,6 +239,126 @@ mod tests {
                 "a line without its run: {l}"
             );
         }
+    }
+
+    fn bundled_short(name: &str, sets: &[&str]) -> Config {
+        let sets: Vec<servolab::overrides::Override> =
+            sets.iter().map(|s| s.parse().unwrap()).collect();
+        let text = servolab::bundled::text(name).unwrap();
+        servolab::overrides::parse_with(text, name, &sets).unwrap()
+    }
+
+    /// What `same_runs` relies on: a run's status, metrics, gains and kept series are
+    /// the same bits whatever its name and description and whether it writes files
+    /// (CSV and plots into a folder, or nothing), for the motor (100 kHz, adaptive
+    /// observer) and the circle (arm, LuGre, adaptive observer).
+    #[test]
+    fn results_do_not_depend_on_name_or_outputs() {
+        let base = std::env::temp_dir()
+            .join("servolab-report-tests")
+            .join(format!("same-results-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        for (name, sets, columns) in [
+            (
+                "motor-pi-proposed-80hz",
+                &["scenario.duration_s=0.03", "scenario.metrics_start_s=0.01"][..],
+                MOTOR_COLUMNS,
+            ),
+            (
+                "circle-pi-friction-proposed",
+                &["scenario.duration_s=1.5"][..],
+                CIRCLE_COLUMNS,
+            ),
+        ] {
+            let files = Job {
+                name: format!("{name} with files"),
+                cfg: bundled_short(name, sets),
+                label: name.into(),
+                out_dir: Some(base.join(name)),
+                columns,
+            };
+            let mut cfg = bundled_short(name, sets);
+            cfg.scenario.name = "another-name".into();
+            cfg.scenario.description = "another description".into();
+            cfg.output.csv = false;
+            cfg.output.plots = false;
+            let bare = Job {
+                name: format!("{name} without files"),
+                cfg,
+                label: "another label".into(),
+                out_dir: None,
+                columns,
+            };
+            assert!(
+                simulation_of(&files.cfg) == simulation_of(&bare.cfg),
+                "{name}: the two are one simulation"
+            );
+            let a = run_job(&files, &|| false).ok().unwrap();
+            let b = run_job(&bare, &|| false).ok().unwrap();
+            assert!(base.join(name).join("timeseries.csv").exists(), "{name}");
+            assert_eq!(a.summary.status, "completed", "{name}");
+            assert_eq!(a.summary.status, b.summary.status, "{name}");
+            // Bit for bit: serialised, every float is its shortest round-trip form.
+            let json = |v: &Summary| serde_json::to_string(&(&v.metrics, &v.gains_final)).unwrap();
+            assert_eq!(json(&a.summary), json(&b.summary), "{name}");
+            assert!(
+                a.summary.gains_final.is_some(),
+                "{name}: an adaptive run has gains"
+            );
+            assert_eq!(
+                a.summary.loop_stats.saturated_ticks,
+                b.summary.loop_stats.saturated_ticks
+            );
+            assert_eq!(a.columns.len(), columns.len(), "{name}");
+            for (x, y) in a.columns.iter().zip(&b.columns) {
+                assert!(!x.is_empty(), "{name}");
+                assert_eq!(
+                    x.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    "{name}"
+                );
+            }
+        }
+        let _ = std::fs::remove_dir_all(&base);
+    }
+
+    /// `same_runs` takes the first earlier job of the same simulation, and only when it
+    /// keeps the columns asked for and the folders allow it; a changed seed, rate or
+    /// record decimation is another simulation.
+    #[test]
+    fn same_runs_folds_only_equal_simulations() {
+        let cfg = bundled_short("motor-pi-10hz", &[]);
+        let job = |name: &str, cfg: &Config, dir: bool, columns: &'static [&'static str]| Job {
+            name: name.into(),
+            cfg: cfg.clone(),
+            label: String::new(),
+            out_dir: dir.then(|| PathBuf::from(format!("/nonexistent/{name}"))),
+            columns,
+        };
+        let mut renamed = cfg.clone();
+        renamed.scenario.name = "other".into();
+        renamed.output.csv = false;
+        let mut seed = cfg.clone();
+        seed.scenario.seed += 1;
+        let mut every = cfg.clone();
+        every.output.record_every = 2;
+        let jobs = vec![
+            job("paper", &cfg, true, MOTOR_COLUMNS),      // 0: runs
+            job("sweep", &renamed, false, &[]),           // 1: takes 0's
+            job("seed", &seed, false, &[]),               // 2: another simulation
+            job("study", &cfg, true, MOTOR_COLUMNS), // 3: its own folder; shares 0's if allowed
+            job("cols", &renamed, false, CIRCLE_COLUMNS), // 4: 0 keeps other columns
+            job("every", &every, false, &[]),        // 5: another decimation
+            job("again", &seed, false, &[]),         // 6: takes 2's (the first equal one)
+        ];
+        assert_eq!(
+            same_runs(&jobs, |_| false),
+            vec![None, Some(0), None, None, None, None, Some(2)]
+        );
+        assert_eq!(
+            same_runs(&jobs, |i| i == 3),
+            vec![None, Some(0), None, Some(0), None, None, Some(2)]
+        );
     }
 
     /// Results come back in item order whatever the thread count.

@@ -190,8 +190,11 @@ pub struct Reproduction {
     pub incomplete: Vec<String>,
     /// Wall time of the whole reproduction, s.
     pub wall_s: f64,
-    /// Runs executed.
+    /// Runs the report draws on (every row of every study).
     pub runs: usize,
+    /// Runs simulated: `runs` less those that repeat another run's configuration and
+    /// take its results.
+    pub simulations: usize,
     /// Threads used.
     pub threads: usize,
 }
@@ -200,8 +203,8 @@ impl Reproduction {
     /// A few lines for a person at a terminal.
     pub fn human(&self) -> String {
         let mut s = format!(
-            "reproduce: {} runs on {} threads in {:.1} s",
-            self.runs, self.threads, self.wall_s
+            "reproduce: {} runs ({} simulated) on {} threads in {:.1} s",
+            self.runs, self.simulations, self.threads, self.wall_s
         );
         for c in &self.claims {
             let _ = write!(
@@ -240,6 +243,7 @@ struct Ctx<'a> {
 
 struct RunInfo {
     runs: usize,
+    simulations: usize,
     threads: usize,
     /// The runs' time-series file (`timeseries.csv`, `.parquet` or `.mcap`).
     series_file: &'static str,
@@ -428,6 +432,13 @@ pub fn reproduce_with_progress(
     for j in &mut jobs {
         j.cfg.output.format = opts.format;
     }
+    // A job that repeats an earlier job's simulation (the same configuration but for
+    // its name, description and files: the sweep at the paper's frequencies, the
+    // encoder study at the bundled resolution, latency-aware nominals of schemes
+    // without a nominal model, the rig study's ideal conditions) takes that job's
+    // results instead of running again. An encoder-study row at the bundled resolution
+    // is the paper run itself: its folder is the paper run's.
+    let same_as = jobs::same_runs(&jobs, |i| (n_paper..n_enc_end).contains(&i));
     // The identification study (one `identify` run, the longest task) goes into the same
     // pool, first, so that it overlaps the short runs instead of following them, and it
     // counts in the progress display like every other run.
@@ -447,12 +458,18 @@ pub fn reproduce_with_progress(
         RigAnalysis(Vec<Option<rig::AnalysisJson>>),
         MotorAnalysis(Option<rig::AnalysisJson>),
     }
+    let simulated = same_as.iter().filter(|s| s.is_none()).count();
     let tasks: Vec<Task> = std::iter::once(Task::Identify)
-        .chain(jobs.iter().map(Task::Run))
+        .chain(
+            jobs.iter()
+                .zip(&same_as)
+                .filter(|(_, s)| s.is_none())
+                .map(|(j, _)| Task::Run(j)),
+        )
         .chain(jobs[n_traj_end..n_rig_end].iter().map(Task::RigAnalysis))
         .chain(jobs[n_rig_end..].iter().map(Task::MotorAnalysis))
         .collect();
-    let progress_total = 1 + jobs.len();
+    let progress_total = 1 + simulated;
     let finished = std::sync::atomic::AtomicUsize::new(0);
     let done = par_map(&tasks, threads, |t| {
         let r = match t {
@@ -469,13 +486,13 @@ pub fn reproduce_with_progress(
         on_done(n, progress_total);
         r
     });
-    let mut outs = Vec::with_capacity(jobs.len());
+    let mut ran = Vec::with_capacity(simulated);
     let mut ident = None;
     let (mut rig_a, mut motor_a) = (rig_meta.iter_mut(), motor_meta.iter_mut());
     for d in done {
         match d {
             TaskOut::Identify(r) => ident = r?,
-            TaskOut::Run(r) => outs.push((*r)?),
+            TaskOut::Run(r) => ran.push((*r)?),
             TaskOut::RigAnalysis(a) => {
                 if let Some(m) = rig_a.next() {
                     m.set_analysis(a);
@@ -486,6 +503,37 @@ pub fn reproduce_with_progress(
                     m.set_analysis(a);
                 }
             }
+        }
+    }
+    // Every job's results in job order: a run's own, or a copy of the run it repeats.
+    let mut outs: Vec<Done> = Vec::with_capacity(jobs.len());
+    let mut ran = ran.into_iter();
+    for (job, same) in jobs.iter().zip(&same_as) {
+        let d = match same {
+            Some(k) => outs.get(*k).cloned(),
+            None => ran.next(),
+        };
+        outs.push(d.ok_or_else(|| ReproduceError::Run {
+            name: job.name.clone(),
+            problem: "no result (the job pool lost it)".into(),
+        })?);
+    }
+    // The folder a job's results are in, relative to DIR (an earlier reproduction may
+    // have left a folder of its own for a job that now shares another's: removed, so
+    // that no folder contradicts the report).
+    let run_dir_of = |i: usize| -> Option<String> {
+        let k = same_as[i].unwrap_or(i);
+        let d = jobs[k].out_dir.as_ref()?;
+        Some(d.strip_prefix(dir).unwrap_or(d).display().to_string())
+    };
+    for (job, same) in jobs.iter().zip(&same_as) {
+        if let (Some(_), Some(own)) = (same, &job.out_dir)
+            && own.join("summary.json").exists()
+        {
+            std::fs::remove_dir_all(own).map_err(|e| ReproduceError::Output {
+                path: own.display().to_string(),
+                problem: format!("cannot remove an earlier reproduction's folder: {e}"),
+            })?;
         }
     }
 
@@ -511,13 +559,14 @@ pub fn reproduce_with_progress(
     let encoder: Vec<EncoderPoint> = enc_meta
         .iter()
         .zip(&outs[n_paper..n_enc_end])
-        .map(|((scheme, cpr, rate, name), d)| EncoderPoint {
+        .enumerate()
+        .map(|(i, ((scheme, cpr, rate, name), d))| EncoderPoint {
             scheme: scheme.to_string(),
             counts_per_rev: *cpr,
             velocity_quantum_rad_s: std::f64::consts::TAU / f64::from(*cpr) * rate,
             disturbance_hz: ENCODER_STUDY_HZ,
             status: d.summary.status.clone(),
-            dir: format!("studies/encoder/{name}"),
+            dir: run_dir_of(n_paper + i).unwrap_or_else(|| format!("studies/encoder/{name}")),
             metrics: d.summary.metrics.clone(),
         })
         .collect();
@@ -611,6 +660,7 @@ pub fn reproduce_with_progress(
     let mut reports = Vec::new();
     let info = RunInfo {
         runs,
+        simulations: simulated,
         threads: threads.min(runs.max(1)),
         series_file: opts.format.file_name(),
     };
@@ -654,6 +704,7 @@ pub fn reproduce_with_progress(
         incomplete,
         wall_s,
         runs,
+        simulations: simulated,
         threads: info.threads,
     })
 }
