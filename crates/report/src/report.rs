@@ -524,7 +524,11 @@ fn circle_section(s: &mut String, c: &Ctx, figs: &Figures, prefix: &str) {
     table(s, true);
     let _ = writeln!(
         s,
-        "The two tables differ by the encoder quantisation (one count is {}).\n",
+        "The two tables differ by the encoder quantisation (one count is {}). MAX is one sample \
+         of a loop closed through quantised encoders: a change of the simulation's rounding alone \
+         moves it wherever a count flips at another tick, so read a MAX to about one count and \
+         RMS and AIAE to a fraction of a percent (docs/performance.md, \"Levers\", measures how \
+         far: the same holds for the per-segment and rig-condition maxima below).\n",
         tool_count_text(c)
     );
     if let Some(f) = &figs.circle_path {
