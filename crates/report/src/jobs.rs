@@ -323,8 +323,8 @@ mod tests {
     }
 
     /// `same_runs` takes the first earlier job of the same simulation, and only when it
-    /// keeps the columns asked for and the folders allow it; a changed seed, rate or
-    /// record decimation is another simulation.
+    /// keeps the columns asked for and the folders allow it; a changed seed or record
+    /// decimation is another simulation.
     #[test]
     fn same_runs_folds_only_equal_simulations() {
         let cfg = bundled_short("motor-pi-10hz", &[]);
