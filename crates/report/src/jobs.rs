@@ -203,15 +203,13 @@ mod tests {
                 self.clone()
             }
         }
-        let sets: Vec<servolab::overrides::Override> = [
-            "scenario.duration_s=0.6",
-            "card.sim.plant.motor.disturbance.amplitude_nm=60.0",
-        ]
-        .iter()
-        .map(|s| s.parse().unwrap())
-        .collect();
-        let text = servolab::bundled::text("motor-pi-10hz").unwrap();
-        let cfg = servolab::overrides::parse_with(text, "motor-pi-10hz", &sets).unwrap();
+        let cfg = bundled_short(
+            "motor-pi-10hz",
+            &[
+                "scenario.duration_s=0.6",
+                "card.sim.plant.motor.disturbance.amplitude_nm=60.0",
+            ],
+        );
         let job = Job {
             name: "realism too-strong motor-pi-10hz".into(),
             cfg,
